@@ -1,0 +1,207 @@
+//! The crate's error type.
+//!
+//! Every fallible operation in `usat` returns [`Error`]. Variants carry the
+//! offending value so a caller (or a log line) can tell what went wrong without
+//! re-running the computation.
+
+use core::fmt;
+
+/// Why a transmitter layout cannot determine a position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Degeneracy {
+    /// Two transmitters share one position (within 1 µm).
+    Duplicate,
+    /// All transmitters lie on one line.
+    Collinear,
+    /// All transmitters lie in one plane (for example all at one height), so
+    /// the inverse-matrix method cannot separate the two mirror solutions
+    /// (usat-math §2).
+    Coplanar,
+    /// The horizontal projections of a triple are collinear, so the radical
+    /// line of its spheres cannot be parametrised by z (usat-math §3.4).
+    VerticalPlane,
+    /// The lines of sight from the solved point to the transmitters do not
+    /// span 3-D (the point lies in the transmitters' plane, or too few
+    /// distinct directions), so its covariance is unbounded.
+    SingularGeometry,
+}
+
+impl fmt::Display for Degeneracy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let text = match self {
+            Degeneracy::Duplicate => "two transmitters share one position",
+            Degeneracy::Collinear => "the transmitters are collinear",
+            Degeneracy::Coplanar => "the transmitters are coplanar",
+            Degeneracy::VerticalPlane => {
+                "the horizontal projections of a transmitter triple are collinear"
+            }
+            Degeneracy::SingularGeometry => {
+                "the lines of sight to the transmitters do not span three dimensions"
+            }
+        };
+        f.write_str(text)
+    }
+}
+
+/// Everything that can go wrong in `usat`.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Error {
+    /// A range is NaN, infinite, zero or negative (metres).
+    InvalidRange {
+        /// Index of the range in the input slice.
+        index: usize,
+        /// The offending value, metres.
+        value: f64,
+    },
+    /// A range exceeds the configured maximum range.
+    RangeTooLong {
+        /// Index of the range in the input slice.
+        index: usize,
+        /// The offending value, metres.
+        value: f64,
+        /// The configured maximum, metres.
+        max: f64,
+    },
+    /// A time of flight is NaN, infinite or negative (seconds).
+    InvalidTimeOfFlight(f64),
+    /// A speed of sound is NaN, infinite, zero or negative (m/s).
+    InvalidSpeedOfSound(f64),
+    /// An air temperature is NaN, infinite or at or below absolute zero (°C).
+    InvalidTemperature(f64),
+    /// A transmitter or receiver coordinate is NaN or infinite.
+    NonFiniteCoordinate {
+        /// Index of the point in its input slice.
+        index: usize,
+    },
+    /// A heading or other angle is NaN or infinite (radians).
+    NonFiniteAngle(f64),
+    /// Two inputs that must have the same length do not.
+    LengthMismatch {
+        /// Number of transmitters (or receivers) given.
+        expected: usize,
+        /// Number of ranges (or fixes) given.
+        found: usize,
+    },
+    /// The method needs more inputs than it was given.
+    TooFewTransmitters {
+        /// The minimum the method needs.
+        required: usize,
+        /// How many were given.
+        found: usize,
+    },
+    /// The transmitter layout cannot determine a position.
+    DegenerateLayout {
+        /// What is wrong with the layout.
+        degeneracy: Degeneracy,
+        /// Condition number of the design matrix (infinite if exactly singular).
+        condition_number: f64,
+    },
+    /// The spheres of a triple do not intersect: the discriminant `s`
+    /// (squared distance from the transmitter plane, m²) is below `-s_tol`
+    /// (usat-math §3.4).
+    ImaginaryIntersection {
+        /// The discriminant `s = (I² − 4HJ)/(4H)`, m².
+        discriminant: f64,
+        /// The tolerance it was compared against, m².
+        tolerance: f64,
+    },
+    /// An iterative solver stopped before its step fell below the tolerance.
+    NoConvergence {
+        /// Iterations performed.
+        iterations: usize,
+        /// Length of the last step, metres.
+        last_step: f64,
+    },
+    /// The receivers are too close together (or their fixes too scattered)
+    /// for a heading: the resultant of the per-edge estimates is too short.
+    HeadingUndetermined {
+        /// Length of the resultant of the unit heading vectors.
+        resultant: f64,
+    },
+    /// A solver or filter setting is out of its valid range.
+    InvalidSetting {
+        /// Name of the setting.
+        name: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::InvalidRange { index, value } => {
+                write!(
+                    f,
+                    "range {index} is {value} m; a range must be finite and positive"
+                )
+            }
+            Error::RangeTooLong { index, value, max } => {
+                write!(
+                    f,
+                    "range {index} is {value} m, above the maximum of {max} m"
+                )
+            }
+            Error::InvalidTimeOfFlight(t) => {
+                write!(f, "time of flight {t} s must be finite and non-negative")
+            }
+            Error::InvalidSpeedOfSound(c) => {
+                write!(f, "speed of sound {c} m/s must be finite and positive")
+            }
+            Error::InvalidTemperature(t) => {
+                write!(
+                    f,
+                    "air temperature {t} °C must be finite and above absolute zero"
+                )
+            }
+            Error::NonFiniteCoordinate { index } => {
+                write!(f, "point {index} has a NaN or infinite coordinate")
+            }
+            Error::NonFiniteAngle(a) => write!(f, "angle {a} rad must be finite"),
+            Error::LengthMismatch { expected, found } => {
+                write!(f, "expected {expected} values, found {found}")
+            }
+            Error::TooFewTransmitters { required, found } => {
+                write!(
+                    f,
+                    "the method needs at least {required} transmitters, found {found}"
+                )
+            }
+            Error::DegenerateLayout {
+                degeneracy,
+                condition_number,
+            } => write!(
+                f,
+                "degenerate transmitter layout: {degeneracy} (condition number {condition_number:e})"
+            ),
+            Error::ImaginaryIntersection {
+                discriminant,
+                tolerance,
+            } => write!(
+                f,
+                "the range spheres do not intersect: discriminant {discriminant:e} m² is below -{tolerance:e} m²"
+            ),
+            Error::NoConvergence {
+                iterations,
+                last_step,
+            } => write!(
+                f,
+                "no convergence after {iterations} iterations (last step {last_step:e} m)"
+            ),
+            Error::HeadingUndetermined { resultant } => write!(
+                f,
+                "heading undetermined: resultant of the edge estimates is {resultant:e}"
+            ),
+            Error::InvalidSetting { name, value } => {
+                write!(f, "setting `{name}` has the invalid value {value}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Shorthand for `Result<T, usat::Error>`.
+pub type Result<T> = core::result::Result<T, Error>;

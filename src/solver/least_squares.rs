@@ -1,0 +1,286 @@
+//! Nonlinear least squares on the ranges (usat-math §2, refinement).
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use super::{
+    FixDetails, Geometric, PositionSolver, Side, check_inputs, check_max_range, check_sigma,
+    finish_fix, invert_gram, line_of_sight,
+};
+use crate::error::{Error, Result};
+use crate::geometry::Transmitter;
+use crate::solver::Fix;
+
+/// Maximum-likelihood position for independent Gaussian range noise:
+/// minimises `Σ_i (|R − T_i| − d_i)²` by Levenberg–Marquardt, started from
+/// the [`Geometric`] fix on the hinted [`side`](Self::side).
+///
+/// Works with N ≥ 3 transmitters at any heights. Its covariance
+/// `σ_d²(JᵀJ)⁻¹` is the Cramér–Rao bound at the fix, and its static error
+/// attains it (see the `static_accuracy` example).
+///
+/// ```
+/// use usat::{FixDetails, LeastSquares, PositionSolver, paper_layout_flat};
+/// use nalgebra::Point3;
+/// let layout = paper_layout_flat();
+/// let truth = Point3::new(4.0, 1.0, 0.2);
+/// let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm() + 0.003).collect();
+/// let fix = LeastSquares::default().solve(&layout, &ranges)?;
+/// assert!((fix.position - truth).norm() < 0.02);
+/// let sigma_3d = fix.covariance.unwrap().trace().sqrt();
+/// assert!(sigma_3d < 0.02);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeastSquares {
+    /// Standard deviation of the range noise, metres; scales the covariance.
+    /// Default 0.006 m.
+    pub range_sigma: f64,
+    /// Iteration limit. Default 20.
+    pub max_iterations: usize,
+    /// Convergence threshold on the step length, metres. Default 1e-7 m.
+    pub tolerance: f64,
+    /// Side of the transmitters' plane for the starting point. Default below.
+    pub side: Side,
+    /// Largest accepted range, metres. Default 100 m.
+    pub max_range: f64,
+}
+
+impl Default for LeastSquares {
+    fn default() -> Self {
+        Self {
+            range_sigma: 0.006,
+            max_iterations: 20,
+            tolerance: 1e-7,
+            side: Side::Below,
+            max_range: 100.0,
+        }
+    }
+}
+
+/// Residuals and normal equations at one point.
+struct Linearisation {
+    cost: f64,
+    gram: Matrix3<f64>,
+    gradient: Vector3<f64>,
+}
+
+fn linearise(transmitters: &[Transmitter], ranges: &[f64], p: &Point3<f64>) -> Linearisation {
+    let mut out = Linearisation {
+        cost: 0.0,
+        gram: Matrix3::zeros(),
+        gradient: Vector3::zeros(),
+    };
+    for (t, &d) in transmitters.iter().zip(ranges) {
+        let (u, distance) = line_of_sight(p, &t.position);
+        let r = distance - d;
+        out.cost += r * r;
+        if distance > 0.0 {
+            out.gram += u * u.transpose();
+            out.gradient += u * r;
+        }
+    }
+    out
+}
+
+impl LeastSquares {
+    fn check_settings(&self) -> Result<()> {
+        check_sigma(self.range_sigma)?;
+        check_max_range(self.max_range)?;
+        if self.max_iterations == 0 {
+            return Err(Error::InvalidSetting {
+                name: "max_iterations",
+                value: 0.0,
+            });
+        }
+        if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
+            return Err(Error::InvalidSetting {
+                name: "tolerance",
+                value: self.tolerance,
+            });
+        }
+        Ok(())
+    }
+
+    /// Starting point: the geometric fix if it exists, otherwise the point on
+    /// the hinted side of the transmitters' centroid whose mean squared range
+    /// matches (exact for a horizontal layout and a receiver under the centroid).
+    fn start(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Point3<f64> {
+        let geometric = Geometric {
+            range_sigma: self.range_sigma,
+            side: self.side,
+            max_range: self.max_range,
+            ..Geometric::default()
+        };
+        if let Ok(fix) = geometric.solve(transmitters, ranges) {
+            return fix.position;
+        }
+        let n = transmitters.len() as f64;
+        let centroid = transmitters
+            .iter()
+            .fold(Vector3::zeros(), |a, t| a + t.position.coords)
+            / n;
+        let spread = transmitters
+            .iter()
+            .map(|t| (t.position.coords - centroid).norm_squared())
+            .sum::<f64>()
+            / n;
+        let mean_square = ranges.iter().map(|d| d * d).sum::<f64>() / n;
+        let depth = (mean_square - spread).max(1e-4).sqrt();
+        let sign = match self.side {
+            Side::Below => -1.0,
+            Side::Above => 1.0,
+        };
+        Point3::from(centroid + Vector3::z() * (sign * depth))
+    }
+}
+
+impl PositionSolver for LeastSquares {
+    fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
+        self.check_settings()?;
+        check_inputs(transmitters, ranges, 3, self.max_range)?;
+        let mut position = self.start(transmitters, ranges);
+        let mut current = linearise(transmitters, ranges, &position);
+        // Levenberg–Marquardt damping, relative to the diagonal of JᵀJ.
+        let mut damping = 1e-6;
+        let mut last_step = f64::INFINITY;
+        for iteration in 1..=self.max_iterations {
+            let mut accepted = false;
+            // A rejected step raises the damping; ten rejections in a row
+            // means the cost cannot decrease any more from here.
+            for _ in 0..10 {
+                let mut damped = current.gram;
+                for k in 0..3 {
+                    damped[(k, k)] *= 1.0 + damping;
+                }
+                let Some(chol) = damped.cholesky() else {
+                    damping *= 10.0;
+                    continue;
+                };
+                let step = -chol.solve(&current.gradient);
+                let candidate = position + step;
+                let next = linearise(transmitters, ranges, &candidate);
+                if next.cost <= current.cost {
+                    last_step = step.norm();
+                    position = candidate;
+                    current = next;
+                    damping = (damping * 0.1).max(1e-12);
+                    accepted = true;
+                    break;
+                }
+                damping *= 10.0;
+            }
+            if !accepted || last_step < self.tolerance {
+                // No downhill step left: we are at a minimum to working precision.
+                let covariance =
+                    invert_gram(&current.gram)? * (self.range_sigma * self.range_sigma);
+                return finish_fix(
+                    transmitters,
+                    ranges,
+                    position,
+                    Some(covariance),
+                    FixDetails::LeastSquares {
+                        iterations: iteration,
+                    },
+                );
+            }
+        }
+        Err(Error::NoConvergence {
+            iterations: self.max_iterations,
+            last_step,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::error::Degeneracy;
+    use crate::geometry::{paper_layout_flat, paper_layout_sloped};
+    use approx::assert_relative_eq;
+
+    fn ranges_to(layout: &[Transmitter], p: &Point3<f64>) -> Vec<f64> {
+        layout.iter().map(|t| (t.position - p).norm()).collect()
+    }
+
+    #[test]
+    fn round_trips_in_both_layouts() {
+        for layout in [paper_layout_sloped(), paper_layout_flat()] {
+            let truth = Point3::new(1.2, 0.9, 0.3);
+            let fix = LeastSquares::default()
+                .solve(&layout, &ranges_to(&layout, &truth))
+                .unwrap();
+            assert_relative_eq!(fix.position, truth, epsilon = 1e-9);
+            assert!(fix.residual_rms < 1e-9);
+        }
+    }
+
+    #[test]
+    fn covariance_equals_cramer_rao_at_the_fix() {
+        let layout = paper_layout_sloped();
+        let truth = Point3::new(2.5, 2.5, 0.0);
+        let fix = LeastSquares::default()
+            .solve(&layout, &ranges_to(&layout, &truth))
+            .unwrap();
+        let bound = crate::solver::cramer_rao_covariance(&layout, &truth, 0.006).unwrap();
+        assert_relative_eq!(fix.covariance.unwrap(), bound, epsilon = 1e-12);
+        let dop = fix.dop.unwrap();
+        assert_relative_eq!(dop.pdop() * 0.006, bound.trace().sqrt(), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn three_transmitters_use_the_side_hint() {
+        let layout = &paper_layout_flat()[..3];
+        let truth = Point3::new(3.0, 1.0, 0.5);
+        let d = ranges_to(layout, &truth);
+        let below = LeastSquares::default().solve(layout, &d).unwrap();
+        assert_relative_eq!(below.position, truth, epsilon = 1e-8);
+        let above = LeastSquares {
+            side: Side::Above,
+            ..LeastSquares::default()
+        }
+        .solve(layout, &d)
+        .unwrap();
+        assert_relative_eq!(above.position, Point3::new(3.0, 1.0, 5.1), epsilon = 1e-8);
+    }
+
+    #[test]
+    fn receiver_in_transmitter_plane_has_no_covariance() {
+        let layout = paper_layout_flat();
+        let truth = Point3::new(2.0, 1.0, 2.8);
+        let err = LeastSquares::default()
+            .solve(&layout, &ranges_to(&layout, &truth))
+            .unwrap_err();
+        assert!(matches!(
+            err,
+            Error::DegenerateLayout {
+                degeneracy: Degeneracy::SingularGeometry,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn bad_settings_are_errors() {
+        let layout = paper_layout_flat();
+        let d = ranges_to(&layout, &Point3::new(1.0, 1.0, 0.0));
+        for solver in [
+            LeastSquares {
+                range_sigma: 0.0,
+                ..LeastSquares::default()
+            },
+            LeastSquares {
+                tolerance: f64::NAN,
+                ..LeastSquares::default()
+            },
+            LeastSquares {
+                max_iterations: 0,
+                ..LeastSquares::default()
+            },
+        ] {
+            assert!(matches!(
+                solver.solve(&layout, &d),
+                Err(Error::InvalidSetting { .. })
+            ));
+        }
+    }
+}
