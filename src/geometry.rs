@@ -263,7 +263,7 @@ impl Body {
             sum += Vector2::new(estimate.cos(), estimate.sin());
         }
         let resultant = sum.norm();
-        if !(resultant >= 1e-6 * edges as f64) {
+        if resultant.is_nan() || resultant < 1e-6 * edges as f64 {
             return Err(Error::HeadingUndetermined { resultant });
         }
         Ok(wrap_angle(sum.y.atan2(sum.x)))

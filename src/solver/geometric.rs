@@ -75,6 +75,7 @@ impl TripleCoefficients {
         Point3::new(self.c - self.d * z, self.e - self.f * z, z)
     }
 
+    #[cfg(test)]
     /// `s = (I² − 4HJ)/(4H)`: squared distance from the triple's plane.
     fn discriminant(&self) -> f64 {
         (self.i * self.i - 4.0 * self.h * self.j) / (4.0 * self.h)
@@ -107,15 +108,19 @@ impl Geometric {
         let e_jk =
             0.5 * (tj.coords.norm_squared() - tk.coords.norm_squared() - (dj * dj - dk * dk));
         let delta = a_ij * b_jk - a_jk * b_ij;
-        let scale = a_ij.hypot(b_ij) * a_jk.hypot(b_jk);
-        if !(delta.abs() >= self.delta_tolerance * scale) || scale == 0.0 {
+        // |Δ| ≥ ε_Δ·ℓ_ij·ℓ_jk, compared in squares to spare a square root.
+        let scale_sq = (a_ij * a_ij + b_ij * b_ij) * (a_jk * a_jk + b_jk * b_jk);
+        let tolerance = self.delta_tolerance * self.delta_tolerance * scale_sq;
+        // NaN coordinates fail here too, since every NaN comparison is false.
+        if delta.is_nan() || delta * delta < tolerance || scale_sq == 0.0 {
             return None;
         }
         // Eqs. 7–8 in Cramer form (usat-math §3.2).
-        let c = (e_ij * b_jk - e_jk * b_ij) / delta;
-        let dd = (c_ij * b_jk - c_jk * b_ij) / delta;
-        let e = (a_ij * e_jk - a_jk * e_ij) / delta;
-        let f = (a_ij * c_jk - a_jk * c_ij) / delta;
+        let inv_delta = 1.0 / delta;
+        let c = (e_ij * b_jk - e_jk * b_ij) * inv_delta;
+        let dd = (c_ij * b_jk - c_jk * b_ij) * inv_delta;
+        let e = (a_ij * e_jk - a_jk * e_ij) * inv_delta;
+        let f = (a_ij * c_jk - a_jk * c_ij) * inv_delta;
         // Eq. 9 coefficients from sphere j (erratum E4).
         let cx = c - tj.x;
         let ey = e - tj.y;
@@ -135,7 +140,10 @@ impl Geometric {
             degeneracy: Degeneracy::VerticalPlane,
             condition_number: f64::INFINITY,
         })?;
-        let mut s = k.discriminant();
+        let inv_2h = 0.5 / k.h;
+        let quadratic = k.i * k.i - 4.0 * k.h * k.j;
+        // s = (I² − 4HJ)/(4H), the squared distance from the triple's plane.
+        let s = 0.5 * quadratic * inv_2h;
         // usat-math §3.4: 3σ of the noise of d_j² is 6·d_j·σ_d.
         let tolerance = 6.0 * d[1] * self.range_sigma;
         let clamped = s < 0.0;
@@ -145,12 +153,9 @@ impl Geometric {
                 tolerance,
             });
         }
-        if clamped {
-            s = 0.0;
-        }
-        // sqrt(I² − 4HJ) = 2·sqrt(H·s).
-        let root = (k.h * s).sqrt() / k.h;
-        let mid = -k.i / (2.0 * k.h);
+        // A clamped s = 0 puts both roots at the foot of the line on the plane.
+        let root = quadratic.max(0.0).sqrt() * inv_2h;
+        let mid = -k.i * inv_2h;
         Ok(TripleRoots {
             lower: k.point_at(mid - root),
             upper: k.point_at(mid + root),
@@ -171,18 +176,24 @@ impl Geometric {
             Side::Below => (roots.lower, roots.upper),
             Side::Above => (roots.upper, roots.lower),
         };
+        if roots.clamped {
+            return hinted;
+        }
+        // Squared ranges spare the square roots: for ranges near d,
+        // |a − b| ≈ |a² − b²|/(2d), to first order in the gap.
         let mut best_gap = 0.0;
         let mut prefers_mirror = false;
         for (l, (t, &d)) in transmitters.iter().zip(ranges).enumerate() {
             if triple.contains(&l) {
                 continue;
             }
-            let to_hinted = (hinted - t.position).norm();
-            let to_mirror = (mirror - t.position).norm();
-            let gap = (to_hinted - to_mirror).abs();
+            let to_hinted = (hinted - t.position).norm_squared();
+            let to_mirror = (mirror - t.position).norm_squared();
+            let gap = (to_hinted - to_mirror).abs() / (2.0 * d);
             if gap > best_gap {
                 best_gap = gap;
-                prefers_mirror = (to_mirror - d).abs() < (to_hinted - d).abs();
+                let d2 = d * d;
+                prefers_mirror = (to_mirror - d2).abs() < (to_hinted - d2).abs();
             }
         }
         if best_gap > 6.0 * self.range_sigma && prefers_mirror {
@@ -193,8 +204,32 @@ impl Geometric {
     }
 }
 
-impl PositionSolver for Geometric {
-    fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
+/// The mean of the per-triple fixes and how they scatter.
+struct TripleMean {
+    position: Point3<f64>,
+    used: usize,
+    spread: f64,
+    clamped: bool,
+}
+
+impl Geometric {
+    /// The first valid triple's position, without residual or DOP: a
+    /// centimetre-level starting point for [`LeastSquares`](crate::LeastSquares).
+    pub(crate) fn position(
+        &self,
+        transmitters: &[Transmitter],
+        ranges: &[f64],
+    ) -> Result<Point3<f64>> {
+        self.mean_of_triples(transmitters, ranges, 1)
+            .map(|m| m.position)
+    }
+
+    fn mean_of_triples(
+        &self,
+        transmitters: &[Transmitter],
+        ranges: &[f64],
+        max_triples: usize,
+    ) -> Result<TripleMean> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;
         if !(self.delta_tolerance >= 0.0 && self.delta_tolerance < 1.0) {
@@ -227,6 +262,9 @@ impl PositionSolver for Geometric {
                     let before = p - mean;
                     mean += before / used as f64;
                     scatter += before.dot(&(p - mean));
+                    if used == max_triples {
+                        break;
+                    }
                 }
                 Err(e) => last_error = Some(e),
             }
@@ -237,15 +275,28 @@ impl PositionSolver for Geometric {
                 found: n,
             }));
         }
+        Ok(TripleMean {
+            position: Point3::from(mean),
+            used,
+            spread: (scatter / used as f64).sqrt(),
+            clamped,
+        })
+    }
+}
+
+impl PositionSolver for Geometric {
+    fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
+        let mean = self.mean_of_triples(transmitters, ranges, usize::MAX)?;
         finish_fix(
             transmitters,
             ranges,
-            Point3::from(mean),
+            mean.position,
+            None,
             None,
             FixDetails::Geometric {
-                triples_used: used,
-                spread: (scatter / used as f64).sqrt(),
-                clamped,
+                triples_used: mean.used,
+                spread: mean.spread,
+                clamped: mean.clamped,
             },
         )
     }
@@ -388,7 +439,10 @@ mod tests {
         let fix = Geometric::default().solve(&layout, &d).unwrap();
         assert_relative_eq!(fix.position, truth, epsilon = 1e-8);
         // With the check blinded (a huge σ_d), the lower roots are wrong.
-        let blind = Geometric { range_sigma: 10.0, ..Geometric::default() };
+        let blind = Geometric {
+            range_sigma: 10.0,
+            ..Geometric::default()
+        };
         let wrong = blind.solve(&layout, &d).unwrap();
         assert!((wrong.position - truth).norm() > 0.01);
     }

@@ -4,7 +4,7 @@ use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
     FixDetails, PositionSolver, check_inputs, check_max_range, condition_from_eigenvalues,
-    finish_fix, symmetric_eigenvalues,
+    finish_fix, invert_gram, symmetric_eigenvalues,
 };
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::Transmitter;
@@ -58,7 +58,7 @@ impl InverseMatrix {
     /// [`Error::DegenerateLayout`] for duplicate, collinear or coplanar
     /// transmitters; [`Error::TooFewTransmitters`] for fewer than four.
     pub fn condition_number(&self, transmitters: &[Transmitter]) -> Result<f64> {
-        if !(self.max_condition_number >= 1.0) {
+        if self.max_condition_number.is_nan() || self.max_condition_number < 1.0 {
             return Err(Error::InvalidSetting {
                 name: "max_condition_number",
                 value: self.max_condition_number,
@@ -73,7 +73,9 @@ impl InverseMatrix {
         }
         for (i, a) in transmitters.iter().enumerate() {
             for b in &transmitters[i + 1..] {
-                if (a.position - b.position).norm() < DUPLICATE_DISTANCE {
+                if (a.position - b.position).norm_squared()
+                    < DUPLICATE_DISTANCE * DUPLICATE_DISTANCE
+                {
                     return Err(Error::DegenerateLayout {
                         degeneracy: Degeneracy::Duplicate,
                         condition_number: f64::INFINITY,
@@ -124,19 +126,13 @@ impl PositionSolver for InverseMatrix {
             gram += row * row.transpose();
             rhs += row * b;
         }
-        let offset = match gram.cholesky() {
-            Some(chol) => chol.solve(&rhs),
-            None => {
-                return Err(Error::DegenerateLayout {
-                    degeneracy: Degeneracy::Coplanar,
-                    condition_number,
-                });
-            }
-        };
+        // The condition check above guarantees the Gram matrix is invertible.
+        let offset = invert_gram(&gram)? * rhs;
         finish_fix(
             transmitters,
             ranges,
             Point3::from(reference.coords + offset),
+            None,
             None,
             FixDetails::InverseMatrix { condition_number },
         )

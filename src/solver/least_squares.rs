@@ -1,10 +1,10 @@
 //! Nonlinear least squares on the ranges (usat-math §2, refinement).
 
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 
 use super::{
     FixDetails, Geometric, PositionSolver, Side, check_inputs, check_max_range, check_sigma,
-    finish_fix, invert_gram, line_of_sight,
+    finish_fix, invert_gram, linearise,
 };
 use crate::error::{Error, Result};
 use crate::geometry::Transmitter;
@@ -57,31 +57,6 @@ impl Default for LeastSquares {
     }
 }
 
-/// Residuals and normal equations at one point.
-struct Linearisation {
-    cost: f64,
-    gram: Matrix3<f64>,
-    gradient: Vector3<f64>,
-}
-
-fn linearise(transmitters: &[Transmitter], ranges: &[f64], p: &Point3<f64>) -> Linearisation {
-    let mut out = Linearisation {
-        cost: 0.0,
-        gram: Matrix3::zeros(),
-        gradient: Vector3::zeros(),
-    };
-    for (t, &d) in transmitters.iter().zip(ranges) {
-        let (u, distance) = line_of_sight(p, &t.position);
-        let r = distance - d;
-        out.cost += r * r;
-        if distance > 0.0 {
-            out.gram += u * u.transpose();
-            out.gradient += u * r;
-        }
-    }
-    out
-}
-
 impl LeastSquares {
     fn check_settings(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
@@ -111,8 +86,8 @@ impl LeastSquares {
             max_range: self.max_range,
             ..Geometric::default()
         };
-        if let Ok(fix) = geometric.solve(transmitters, ranges) {
-            return fix.position;
+        if let Ok(position) = geometric.position(transmitters, ranges) {
+            return position;
         }
         let n = transmitters.len() as f64;
         let centroid = transmitters
@@ -152,11 +127,11 @@ impl PositionSolver for LeastSquares {
                 for k in 0..3 {
                     damped[(k, k)] *= 1.0 + damping;
                 }
-                let Some(chol) = damped.cholesky() else {
+                let Ok(inverse) = invert_gram(&damped) else {
                     damping *= 10.0;
                     continue;
                 };
-                let step = -chol.solve(&current.gradient);
+                let step = -(inverse * current.gradient);
                 let candidate = position + step;
                 let next = linearise(transmitters, ranges, &candidate);
                 if next.cost <= current.cost {
@@ -171,13 +146,12 @@ impl PositionSolver for LeastSquares {
             }
             if !accepted || last_step < self.tolerance {
                 // No downhill step left: we are at a minimum to working precision.
-                let covariance =
-                    invert_gram(&current.gram)? * (self.range_sigma * self.range_sigma);
                 return finish_fix(
                     transmitters,
                     ranges,
                     position,
-                    Some(covariance),
+                    Some(current),
+                    Some(self.range_sigma),
                     FixDetails::LeastSquares {
                         iterations: iteration,
                     },

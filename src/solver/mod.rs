@@ -194,10 +194,8 @@ pub(crate) fn check_sigma(range_sigma: f64) -> Result<()> {
 fn dop_matrix(transmitters: &[Transmitter], position: &Point3<f64>) -> Result<Matrix3<f64>> {
     let mut gram = Matrix3::zeros();
     for t in transmitters {
-        let line = position - t.position;
-        let distance = line.norm();
+        let (u, distance) = line_of_sight(position, &t.position);
         if distance > 0.0 {
-            let u = line / distance;
             gram += u * u.transpose();
         }
     }
@@ -205,21 +203,28 @@ fn dop_matrix(transmitters: &[Transmitter], position: &Point3<f64>) -> Result<Ma
 }
 
 /// Inverts a symmetric positive semi-definite 3×3 Gram matrix, or reports it
-/// singular. A relative eigenvalue floor keeps near-singular geometry from
-/// producing enormous but finite "covariances".
+/// singular. Uses the adjugate (one division, no square roots); the test
+/// `det > 1e-12·tr³` bounds the smallest eigenvalue below by about
+/// `1e-12·tr`, so near-singular geometry is an error rather than an enormous
+/// but finite "covariance".
 pub(crate) fn invert_gram(gram: &Matrix3<f64>) -> Result<Matrix3<f64>> {
-    let [largest, _, smallest] = symmetric_eigenvalues(gram);
-    let singular = Error::DegenerateLayout {
-        degeneracy: Degeneracy::SingularGeometry,
-        condition_number: condition_from_eigenvalues(largest, smallest),
-    };
-    if !(largest.is_finite() && smallest > 1e-12 * largest) {
-        return Err(singular);
+    let m = gram;
+    let c00 = m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(1, 2)];
+    let c01 = m[(0, 2)] * m[(1, 2)] - m[(0, 1)] * m[(2, 2)];
+    let c02 = m[(0, 1)] * m[(1, 2)] - m[(0, 2)] * m[(1, 1)];
+    let det = m[(0, 0)] * c00 + m[(0, 1)] * c01 + m[(0, 2)] * c02;
+    let trace = m.trace();
+    if !(trace.is_finite() && det > 1e-12 * trace * trace * trace) {
+        return Err(Error::DegenerateLayout {
+            degeneracy: Degeneracy::SingularGeometry,
+            condition_number: f64::INFINITY,
+        });
     }
-    match gram.cholesky() {
-        Some(chol) => Ok(chol.inverse()),
-        None => Err(singular),
-    }
+    let c11 = m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(0, 2)];
+    let c12 = m[(0, 1)] * m[(0, 2)] - m[(0, 0)] * m[(1, 2)];
+    let c22 = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(0, 1)];
+    let inv_det = 1.0 / det;
+    Ok(Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv_det)
 }
 
 /// 2-norm condition number of a matrix `A` from the eigenvalues of `AᵀA`.
@@ -301,26 +306,47 @@ pub(crate) fn check_max_range(max_range: f64) -> Result<()> {
     }
 }
 
-/// RMS of the range residuals at `position`, metres.
-pub(crate) fn residual_rms(
-    transmitters: &[Transmitter],
-    ranges: &[f64],
-    position: &Point3<f64>,
-) -> f64 {
-    let sum: f64 = transmitters
-        .iter()
-        .zip(ranges)
-        .map(|(t, d)| ((position - t.position).norm() - d).powi(2))
-        .sum();
-    (sum / ranges.len() as f64).sqrt()
+/// Range residuals and normal equations at one point, from one pass over
+/// the transmitters (one square root each).
+pub(crate) struct Linearisation {
+    /// `Σ (|p − T_i| − d_i)²`, m².
+    pub cost: f64,
+    /// `GᵀG` for the unit lines of sight.
+    pub gram: Matrix3<f64>,
+    /// `Gᵀr`, the half-gradient of the cost.
+    pub gradient: Vector3<f64>,
 }
 
-/// Builds a fix for `position`, or an error if it is not finite.
+pub(crate) fn linearise(
+    transmitters: &[Transmitter],
+    ranges: &[f64],
+    p: &Point3<f64>,
+) -> Linearisation {
+    let mut out = Linearisation {
+        cost: 0.0,
+        gram: Matrix3::zeros(),
+        gradient: Vector3::zeros(),
+    };
+    for (t, &d) in transmitters.iter().zip(ranges) {
+        let (u, distance) = line_of_sight(p, &t.position);
+        let r = distance - d;
+        out.cost += r * r;
+        if distance > 0.0 {
+            out.gram += u * u.transpose();
+            out.gradient += u * r;
+        }
+    }
+    out
+}
+
+/// Builds a fix for `position`, or an error if it is not finite. `at` is the
+/// linearisation at `position` when the caller already has it.
 pub(crate) fn finish_fix(
     transmitters: &[Transmitter],
     ranges: &[f64],
     position: Point3<f64>,
-    covariance: Option<Matrix3<f64>>,
+    at: Option<Linearisation>,
+    range_sigma_for_covariance: Option<f64>,
     details: FixDetails,
 ) -> Result<Fix> {
     if !position.coords.iter().all(|v| v.is_finite()) {
@@ -329,10 +355,20 @@ pub(crate) fn finish_fix(
             condition_number: f64::INFINITY,
         });
     }
+    let lin = at.unwrap_or_else(|| linearise(transmitters, ranges, &position));
+    let inverse = invert_gram(&lin.gram);
+    let covariance = match range_sigma_for_covariance {
+        Some(sigma) => Some(inverse.clone()? * (sigma * sigma)),
+        None => None,
+    };
     Ok(Fix {
         position,
-        residual_rms: residual_rms(transmitters, ranges, &position),
-        dop: Dop::at(transmitters, &position).ok(),
+        residual_rms: (lin.cost / ranges.len() as f64).sqrt(),
+        dop: inverse.ok().map(|q| Dop {
+            x: q[(0, 0)].sqrt(),
+            y: q[(1, 1)].sqrt(),
+            z: q[(2, 2)].sqrt(),
+        }),
         covariance,
         details,
     })
