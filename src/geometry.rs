@@ -109,6 +109,9 @@ impl Pose {
 /// code can keep receiver data on the stack.
 pub const MAX_RECEIVERS: usize = 8;
 
+/// Horizontal edges shorter than this carry no heading, metres.
+const MIN_EDGE: f64 = 1e-6;
+
 /// The robot body: where its receivers sit relative to the reference point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Body {
@@ -251,19 +254,26 @@ impl Body {
         self.check_receivers(receivers)?;
         let n = self.count;
         let mut sum = Vector2::zeros();
-        let edges = if n == 2 { 1 } else { n };
-        for j in 0..edges {
+        let mut used = 0usize;
+        for j in 0..if n == 2 { 1 } else { n } {
             let k = (j + 1) % n;
             let world = receivers[j] - receivers[k];
             let body = self.offsets[j] - self.offsets[k];
+            // An edge with no horizontal length has no direction to offer.
+            if body.xy().norm_squared() < MIN_EDGE * MIN_EDGE
+                || world.xy().norm_squared() < MIN_EDGE * MIN_EDGE
+            {
+                continue;
+            }
             let psi_world = world.y.atan2(world.x);
             let psi_body = body.y.atan2(body.x);
             // Weight each edge estimate equally, as eq. 12 does.
             let estimate = psi_world - psi_body;
             sum += Vector2::new(estimate.cos(), estimate.sin());
+            used += 1;
         }
         let resultant = sum.norm();
-        if resultant.is_nan() || resultant < 1e-6 * edges as f64 {
+        if used == 0 || resultant.is_nan() || resultant < 1e-6 * used as f64 {
             return Err(Error::HeadingUndetermined { resultant });
         }
         Ok(wrap_angle(sum.y.atan2(sum.x)))

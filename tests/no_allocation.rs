@@ -1,0 +1,84 @@
+//! No solver allocates on the heap per fix (the brief's hot-path rule).
+//!
+//! A counting global allocator tallies allocations made by this thread while
+//! fixes are computed. Thread-local, so the test harness's own threads do not
+//! disturb the count.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use nalgebra::Point3;
+use usat::{
+    Body, Geometric, InverseMatrix, LeastSquares, MAX_RECEIVERS, Pose, PositionSolver, Transmitter,
+    paper_layout_sloped,
+};
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+struct Counting;
+
+// SAFETY: defers every call to the system allocator unchanged; the counter is
+// a const-initialised thread-local that never allocates itself.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations_during(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+#[test]
+fn fixes_and_headings_do_not_allocate() {
+    let mut layout = paper_layout_sloped().to_vec();
+    layout.extend([
+        Transmitter::new(5, 2.5, 0.0, 2.9),
+        Transmitter::new(6, 5.0, 2.5, 2.6),
+        Transmitter::new(7, 2.5, 5.0, 2.7),
+        Transmitter::new(8, 0.0, 2.5, 3.0),
+    ]);
+    let truth = Point3::new(1.3, 2.1, 0.1);
+    let ranges: Vec<f64> = layout
+        .iter()
+        .map(|t| (t.position - truth).norm() + 0.004)
+        .collect();
+    let solvers: [&dyn PositionSolver; 3] = [
+        &InverseMatrix::default(),
+        &Geometric::default(),
+        &LeastSquares::default(),
+    ];
+    // Sanity check that the counter works at all.
+    assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+    for n in [4, 8] {
+        for solver in solvers {
+            let count = allocations_during(|| {
+                for _ in 0..100 {
+                    let fix = solver.solve(&layout[..n], &ranges[..n]);
+                    std::hint::black_box(fix.unwrap());
+                }
+            });
+            assert_eq!(count, 0, "{n} transmitters");
+        }
+    }
+    let body = Body::paper();
+    let mut buf = [Point3::origin(); MAX_RECEIVERS];
+    let count = allocations_during(|| {
+        let receivers = body.receiver_positions(&Pose::new(1.0, 2.0, 0.0, 0.3), &mut buf);
+        std::hint::black_box(body.pose_from_receivers(receivers).unwrap());
+    });
+    assert_eq!(count, 0, "pose from receivers");
+}
