@@ -120,6 +120,20 @@ pub enum Error {
         /// Length of the resultant of the unit heading vectors.
         resultant: f64,
     },
+    /// Event times must increase strictly (seconds).
+    NonIncreasingTime {
+        /// Time of the previous event.
+        previous: f64,
+        /// Time of the offending event.
+        current: f64,
+    },
+    /// A simulated run produced no estimate to score.
+    NoEstimates {
+        /// Seed of the run.
+        seed: u64,
+    },
+    /// An event names a transmitter index the estimator does not know.
+    UnknownTransmitter(usize),
     /// A solver or filter setting is out of its valid range.
     InvalidSetting {
         /// Name of the setting.
@@ -194,6 +208,17 @@ impl fmt::Display for Error {
                 f,
                 "heading undetermined: resultant of the edge estimates is {resultant:e}"
             ),
+            Error::NonIncreasingTime { previous, current } => write!(
+                f,
+                "event time {current} s does not follow the previous event at {previous} s"
+            ),
+            Error::NoEstimates { seed } => write!(f, "run with seed {seed} produced no estimate"),
+            Error::UnknownTransmitter(index) => {
+                write!(
+                    f,
+                    "event names transmitter index {index}, which the layout lacks"
+                )
+            }
             Error::InvalidSetting { name, value } => {
                 write!(f, "setting `{name}` has the invalid value {value}")
             }

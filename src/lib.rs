@@ -42,17 +42,25 @@
 //! - [`geometry`]: transmitters, body and receivers, poses, heading.
 //! - [`ranging`]: speed of sound, the range equation.
 //! - [`solver`]: the [`PositionSolver`] trait and its three solvers.
+//! - [`event`]: [`MeasurementEvent`], one firing's ranges, whatever produced them.
+//! - [`estimator`]: the [`Estimator`] trait and the per-cycle [`Snapshot`] estimator.
+//! - [`sim`]: scenarios, the event simulator, Monte Carlo runs and metrics.
 //! - [`error`]: the crate's [`Error`].
 
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
 pub mod error;
+pub mod estimator;
+pub mod event;
 pub mod geometry;
 pub mod ranging;
+pub mod sim;
 pub mod solver;
 
 pub use error::{Degeneracy, Error, Result};
+pub use estimator::{Estimator, MAX_TRANSMITTERS, PoseEstimate, Snapshot, SnapshotSchedule};
+pub use event::{MeasurementEvent, PoseReading};
 pub use geometry::{
     Body, MAX_RECEIVERS, Pose, Transmitter, paper_layout_flat, paper_layout_sloped, wrap_angle,
 };

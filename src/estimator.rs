@@ -1,0 +1,201 @@
+//! Pose estimators that consume measurement events, and the snapshot
+//! estimator of the paper's Tables 1–2 (a position solver per receiver, once
+//! per firing cycle).
+
+use nalgebra::Point3;
+
+use crate::error::{Error, Result};
+use crate::event::{MeasurementEvent, PoseReading};
+use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter};
+use crate::solver::PositionSolver;
+
+/// A pose estimate at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseEstimate {
+    /// Time the estimate refers to, seconds.
+    pub time: f64,
+    /// Estimated pose of the body reference point.
+    pub pose: Pose,
+}
+
+/// Turns a stream of measurement events into pose estimates.
+pub trait Estimator {
+    /// Consumes one firing's event, with any pose-level reading taken at the
+    /// same time (odometry, or the paper's virtual sensors). Returns a new
+    /// estimate when there is one.
+    ///
+    /// # Errors
+    /// Events out of time order, or a failure that prevents any estimate;
+    /// a single unusable measurement is dropped rather than reported.
+    fn update(
+        &mut self,
+        event: &MeasurementEvent,
+        reading: Option<&PoseReading>,
+    ) -> Result<Option<PoseEstimate>>;
+}
+
+/// When a [`Snapshot`] estimator solves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SnapshotSchedule {
+    /// Once per full firing cycle, after the last transmitter fires, from the
+    /// latest range of each transmitter (usat-math §7.2; the paper's tables).
+    #[default]
+    PerCycle,
+    /// After every firing, from the latest range of each transmitter (a
+    /// sliding window).
+    EveryFiring,
+}
+
+/// Largest number of transmitters a [`Snapshot`] estimator supports.
+pub const MAX_TRANSMITTERS: usize = 32;
+
+/// A memoryless estimator: each receiver's position from the latest range to
+/// every transmitter by a [`PositionSolver`], then the body pose from those
+/// fixes (usat-math §4–5). This is how the paper's inverse-matrix and
+/// geometric rows are produced. A receiver missing a range from this cycle
+/// is solved from the transmitters it did hear, if the solver accepts that
+/// many; a cycle without a pose is skipped.
+///
+/// ```
+/// use usat::{Estimator, Geometric, Snapshot};
+/// use usat::sim::Scenario;
+/// let scenario = Scenario::paper(0.0);
+/// let mut estimator = Snapshot::new(Geometric::default(), &scenario.transmitters, scenario.body.clone())?;
+/// let mut estimates = 0;
+/// for firing in scenario.simulate(1)? {
+///     if let Some(estimate) = estimator.update(&firing.event, None)? {
+///         assert!((estimate.pose.position - firing.truth.pose.position).norm() < 0.05);
+///         estimates += 1;
+///     }
+/// }
+/// assert!(estimates > 20);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct Snapshot<S> {
+    solver: S,
+    transmitters: Vec<Transmitter>,
+    body: Body,
+    schedule: SnapshotSchedule,
+    /// Latest range per (transmitter, receiver), with the cycle it belongs to.
+    latest: Vec<[Option<(u64, f64)>; MAX_RECEIVERS]>,
+    cycle: u64,
+    last_time: f64,
+}
+
+impl<S: PositionSolver> Snapshot<S> {
+    /// A per-cycle snapshot estimator.
+    ///
+    /// # Errors
+    /// [`Error::TooFewTransmitters`] for an empty layout;
+    /// [`Error::InvalidSetting`] for more than [`MAX_TRANSMITTERS`].
+    pub fn new(solver: S, transmitters: &[Transmitter], body: Body) -> Result<Self> {
+        if transmitters.is_empty() {
+            return Err(Error::TooFewTransmitters {
+                required: 1,
+                found: 0,
+            });
+        }
+        if transmitters.len() > MAX_TRANSMITTERS {
+            return Err(Error::InvalidSetting {
+                name: "transmitter_count",
+                value: transmitters.len() as f64,
+            });
+        }
+        Ok(Self {
+            solver,
+            transmitters: transmitters.to_vec(),
+            body,
+            schedule: SnapshotSchedule::PerCycle,
+            latest: vec![[None; MAX_RECEIVERS]; transmitters.len()],
+            cycle: 0,
+            last_time: f64::NEG_INFINITY,
+        })
+    }
+
+    /// The same estimator solving on `schedule`.
+    #[must_use]
+    pub fn with_schedule(mut self, schedule: SnapshotSchedule) -> Self {
+        self.schedule = schedule;
+        self
+    }
+
+    fn solve_pose(&self, time: f64) -> Option<PoseEstimate> {
+        let mut fixes = [Point3::origin(); MAX_RECEIVERS];
+        let mut transmitters = [self.transmitters[0]; MAX_TRANSMITTERS];
+        let mut ranges = [0.0; MAX_TRANSMITTERS];
+        // Per-cycle fixes use only this cycle's ranges; the sliding window
+        // also accepts the previous cycle's (one full cycle back at most).
+        let oldest = match self.schedule {
+            SnapshotSchedule::PerCycle => self.cycle,
+            SnapshotSchedule::EveryFiring => self.cycle.saturating_sub(1),
+        };
+        for (j, fix) in fixes
+            .iter_mut()
+            .take(self.body.receiver_count())
+            .enumerate()
+        {
+            let mut n = 0;
+            for (t, latest) in self.transmitters.iter().zip(&self.latest) {
+                if let Some((cycle, d)) = latest[j] {
+                    if cycle >= oldest {
+                        transmitters[n] = *t;
+                        ranges[n] = d;
+                        n += 1;
+                    }
+                }
+            }
+            *fix = self
+                .solver
+                .solve(&transmitters[..n], &ranges[..n])
+                .ok()?
+                .position;
+        }
+        let pose = self
+            .body
+            .pose_from_receivers(&fixes[..self.body.receiver_count()])
+            .ok()?;
+        Some(PoseEstimate { time, pose })
+    }
+}
+
+impl<S: PositionSolver> Estimator for Snapshot<S> {
+    fn update(
+        &mut self,
+        event: &MeasurementEvent,
+        _reading: Option<&PoseReading>,
+    ) -> Result<Option<PoseEstimate>> {
+        if !event.emitted_at.is_finite() || event.emitted_at <= self.last_time {
+            return Err(Error::NonIncreasingTime {
+                previous: self.last_time,
+                current: event.emitted_at,
+            });
+        }
+        if event.transmitter >= self.transmitters.len() {
+            return Err(Error::UnknownTransmitter(event.transmitter));
+        }
+        if event.receiver_count != self.body.receiver_count() {
+            return Err(Error::LengthMismatch {
+                expected: self.body.receiver_count(),
+                found: event.receiver_count,
+            });
+        }
+        self.last_time = event.emitted_at;
+        let slot = &mut self.latest[event.transmitter];
+        for (j, range) in event.ranges().iter().enumerate() {
+            // Invalid ranges are dropped here, as the spec's §6.3 drops rows.
+            slot[j] = range
+                .filter(|d| d.is_finite() && *d > 0.0)
+                .map(|d| (self.cycle, d));
+        }
+        let last_of_cycle = event.transmitter + 1 == self.transmitters.len();
+        let estimate = match self.schedule {
+            SnapshotSchedule::PerCycle if !last_of_cycle => None,
+            _ => self.solve_pose(event.emitted_at),
+        };
+        if last_of_cycle {
+            self.cycle += 1;
+        }
+        Ok(estimate)
+    }
+}

@@ -1,0 +1,131 @@
+//! Error statistics with the paper's definitions (usat-math §7.4).
+//!
+//! Per-axis errors are the signed components of `P̂ − P` (max of the absolute
+//! value); the position error is the Euclidean norm `|P̂ − P|`; the heading
+//! error is `|wrap(ψ̂ − ψ)|`. RMS is `sqrt(mean(e²))`. Statistics are per run;
+//! a Monte Carlo summary averages them over runs.
+
+use crate::geometry::{Pose, wrap_angle};
+
+/// Maximum absolute and RMS value of one error component, in SI units
+/// (metres, or radians for heading).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ErrorStat {
+    /// Largest absolute error.
+    pub max: f64,
+    /// Root mean square error.
+    pub rms: f64,
+}
+
+/// Error statistics of one run (or their mean over runs).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunMetrics {
+    /// x error, metres.
+    pub x: ErrorStat,
+    /// y error, metres.
+    pub y: ErrorStat,
+    /// z error, metres.
+    pub z: ErrorStat,
+    /// 3-D position error `|P̂ − P|`, metres.
+    pub position: ErrorStat,
+    /// Heading error `|wrap(ψ̂ − ψ)|`, radians.
+    pub heading: ErrorStat,
+    /// Number of estimates the statistics cover.
+    pub estimates: usize,
+}
+
+impl RunMetrics {
+    /// The component-wise mean of several runs' metrics (`estimates` is summed).
+    #[must_use]
+    pub fn mean(runs: &[RunMetrics]) -> RunMetrics {
+        let n = runs.len().max(1) as f64;
+        let mean_stat = |pick: fn(&RunMetrics) -> ErrorStat| ErrorStat {
+            max: runs.iter().map(|r| pick(r).max).sum::<f64>() / n,
+            rms: runs.iter().map(|r| pick(r).rms).sum::<f64>() / n,
+        };
+        RunMetrics {
+            x: mean_stat(|r| r.x),
+            y: mean_stat(|r| r.y),
+            z: mean_stat(|r| r.z),
+            position: mean_stat(|r| r.position),
+            heading: mean_stat(|r| r.heading),
+            estimates: runs.iter().map(|r| r.estimates).sum(),
+        }
+    }
+}
+
+/// Accumulates errors of estimates against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ErrorAccumulator {
+    max: [f64; 5],
+    sum_sq: [f64; 5],
+    count: usize,
+}
+
+impl ErrorAccumulator {
+    /// Adds one estimate and the true pose at the same instant.
+    pub fn add(&mut self, estimate: &Pose, truth: &Pose) {
+        let d = estimate.position - truth.position;
+        let errors = [
+            d.x,
+            d.y,
+            d.z,
+            d.norm(),
+            wrap_angle(estimate.heading - truth.heading),
+        ];
+        for ((max, sum), e) in self.max.iter_mut().zip(&mut self.sum_sq).zip(errors) {
+            *max = max.max(e.abs());
+            *sum += e * e;
+        }
+        self.count += 1;
+    }
+
+    /// Number of estimates added.
+    #[must_use]
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// The statistics so far (all zero before any estimate).
+    #[must_use]
+    pub fn metrics(&self) -> RunMetrics {
+        let n = self.count.max(1) as f64;
+        let stat = |k: usize| ErrorStat {
+            max: self.max[k],
+            rms: (self.sum_sq[k] / n).sqrt(),
+        };
+        RunMetrics {
+            x: stat(0),
+            y: stat(1),
+            z: stat(2),
+            position: stat(3),
+            heading: stat(4),
+            estimates: self.count,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn definitions_match_the_spec() {
+        let mut acc = ErrorAccumulator::default();
+        let truth = Pose::new(0.0, 0.0, 0.0, 3.1);
+        acc.add(&Pose::new(0.003, -0.004, 0.0, -3.1), &truth);
+        acc.add(&Pose::new(-0.001, 0.0, 0.0, 3.1), &truth);
+        let m = acc.metrics();
+        assert_relative_eq!(m.x.max, 0.003);
+        assert_relative_eq!(m.x.rms, (0.00001f64 / 2.0).sqrt());
+        assert_relative_eq!(m.position.max, 0.005, epsilon = 1e-15);
+        // Heading error wraps across ±π: 3.1 vs −3.1 is 2π − 6.2 ≈ 0.083 rad.
+        assert_relative_eq!(
+            m.heading.max,
+            2.0 * core::f64::consts::PI - 6.2,
+            epsilon = 1e-12
+        );
+        assert_eq!(m.estimates, 2);
+    }
+}

@@ -1,0 +1,19 @@
+//! The built-in simulator: scenarios, event streams, Monte Carlo runs and
+//! error metrics (usat-math §7).
+//!
+//! Tests, examples and benches use it to run estimators on realistic data;
+//! [`Scenario::paper`] reproduces the paper's simulation.
+
+mod metrics;
+mod monte_carlo;
+pub mod paper;
+mod scenario;
+mod trajectory;
+
+pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
+pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
+pub use scenario::{
+    NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario, SimulatedFiring, Simulation,
+    VirtualSensors,
+};
+pub use trajectory::{MotionState, Trajectory, WaypointPath};

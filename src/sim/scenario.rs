@@ -1,0 +1,469 @@
+//! A simulated room, robot, trajectory, firing schedule and noise model, and
+//! the event stream they produce.
+
+use nalgebra::Point3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use super::trajectory::{MotionState, Trajectory};
+use crate::error::{Error, Result};
+use crate::event::{MeasurementEvent, PoseReading};
+use crate::geometry::{Body, Transmitter, paper_layout_sloped};
+
+/// The firing interval of the paper preset, seconds: 60 ms.
+///
+/// The paper gives none. It must cover the longest flight in the default room
+/// (7.61 m, 22 ms) plus time for echoes to decay (usat-math §7.2 suggests
+/// ≈25 ms, i.e. ≥ 47 ms). The geometric method's error at speed is
+/// proportional to this interval (usat-math §7.3), so it was calibrated
+/// against Table 2: sweeping 50–62 ms with 100 runs per speed, 60 ms gives a
+/// geometric 3-D RMS of 114 mm at 1 m/s and 46 mm at 0.4 m/s (paper: 113.2
+/// and 46.2); 50 ms gives 93 mm at 1 m/s. Reproduce with
+/// `cargo run --release --example reproduce_paper -- --firing-interval 0.05`.
+pub const PAPER_FIRING_INTERVAL: f64 = 0.06;
+
+/// Where the range is measured from while the robot moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RangeGeometry {
+    /// From the receiver's true position when the burst arrives (solved
+    /// with the flight time): the physical case, and the default.
+    #[default]
+    AtReception,
+    /// From the receiver's position at the firing instant (motion during
+    /// the flight ignored; usat-math §7.2's simpler model).
+    AtEmission,
+}
+
+/// What corrupts a simulated range.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    /// Standard deviation of the zero-mean Gaussian range noise, metres.
+    /// Paper: 0.006 m.
+    pub range_sigma: f64,
+    /// Speed-of-sound factor `α = c_nominal / c_true` (usat-math §1.2): the
+    /// measured range is `α·d_true`. 1 for a correct temperature; ≈1.005 for
+    /// a 3 K error.
+    pub alpha: f64,
+    /// Uncalibrated constant range offset (the part of `d0` calibration
+    /// missed), metres, added to every range.
+    pub range_bias: f64,
+    /// Probability that an arrival is missed (`None` in the event).
+    pub miss_probability: f64,
+    /// Probability that an arrival is an echo or multipath reflection: the
+    /// range is too long by a uniform amount in `(0, outlier_max_excess]`.
+    pub outlier_probability: f64,
+    /// Largest excess length of an outlier, metres.
+    pub outlier_max_excess: f64,
+}
+
+impl NoiseModel {
+    /// The paper's noise: 6 mm Gaussian, nothing else (usat-math §7.1).
+    #[must_use]
+    pub fn paper() -> Self {
+        Self {
+            range_sigma: 0.006,
+            alpha: 1.0,
+            range_bias: 0.0,
+            miss_probability: 0.0,
+            outlier_probability: 0.0,
+            outlier_max_excess: 1.0,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let checks = [
+            ("range_sigma", self.range_sigma, self.range_sigma >= 0.0),
+            ("alpha", self.alpha, self.alpha > 0.0),
+            ("range_bias", self.range_bias, true),
+            (
+                "miss_probability",
+                self.miss_probability,
+                (0.0..=1.0).contains(&self.miss_probability),
+            ),
+            (
+                "outlier_probability",
+                self.outlier_probability,
+                (0.0..=1.0).contains(&self.outlier_probability),
+            ),
+            (
+                "outlier_max_excess",
+                self.outlier_max_excess,
+                self.outlier_max_excess >= 0.0,
+            ),
+        ];
+        for (name, value, ok) in checks {
+            if !(ok && value.is_finite()) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The paper's virtual sensors (usat-math eq. 15): true position, heading
+/// and speed plus Gaussian noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VirtualSensors {
+    /// Position noise per axis, metres. Paper: 0.05 m.
+    pub position_sigma: f64,
+    /// Heading noise, radians. Paper: 0.1501 rad (8.6°).
+    pub heading_sigma: f64,
+    /// Speed noise, m/s. Paper: 0.005 m/s.
+    pub speed_sigma: f64,
+}
+
+impl VirtualSensors {
+    /// The paper's values (usat-math §6.5).
+    #[must_use]
+    pub fn paper() -> Self {
+        Self {
+            position_sigma: 0.05,
+            heading_sigma: 0.1501,
+            speed_sigma: 0.005,
+        }
+    }
+
+    fn sample(&self, truth: &MotionState, rng: &mut ChaCha8Rng) -> PoseReading {
+        let mut normal = || -> f64 { StandardNormal.sample(rng) };
+        let p = truth.pose.position;
+        let position = Point3::new(
+            p.x + self.position_sigma * normal(),
+            p.y + self.position_sigma * normal(),
+            p.z + self.position_sigma * normal(),
+        );
+        PoseReading {
+            position: Some(position),
+            heading: Some(crate::geometry::wrap_angle(
+                truth.pose.heading + self.heading_sigma * normal(),
+            )),
+            speed: Some(truth.speed + self.speed_sigma * normal()),
+        }
+    }
+}
+
+/// A complete simulated experiment. Every field is public and may be
+/// overridden; [`Scenario::paper`] is the paper's simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Transmitter layout; they fire in slice order, cyclically.
+    pub transmitters: Vec<Transmitter>,
+    /// The robot body and its receivers.
+    pub body: Body,
+    /// The body's true motion.
+    pub trajectory: Trajectory,
+    /// Time between successive firings, seconds.
+    pub firing_interval: f64,
+    /// Time of the first firing, seconds. Negative values give a stationary
+    /// hold before the motion starts at `t = 0` (the paper initialises its
+    /// EKF while the robot stands still).
+    pub start_time: f64,
+    /// No firing after this time, seconds.
+    pub end_time: f64,
+    /// True speed of sound, m/s (sets flight and reception times).
+    pub speed_of_sound: f64,
+    /// Range noise.
+    pub noise: NoiseModel,
+    /// Where moving ranges are measured from.
+    pub range_geometry: RangeGeometry,
+    /// Virtual pose sensors (eq. 15), sampled at every firing.
+    pub virtual_sensors: VirtualSensors,
+}
+
+impl Scenario {
+    /// The paper's simulation (usat-math §7) at `speed` m/s: layout S, the
+    /// paper's body (2W = 0.885 m, 2L = 0.815 m), the straight run
+    /// (1, 1, 0) → (4, 4, 0) m at 45°, firing every
+    /// [`PAPER_FIRING_INTERVAL`] (60 ms), 6 mm range noise, 20 °C air, a 1 s
+    /// stationary hold, and the run ending when the robot reaches (4, 4, 0)
+    /// (5 s when standing still).
+    #[must_use]
+    pub fn paper(speed: f64) -> Self {
+        let trajectory = Trajectory::paper_line(speed);
+        let end_time = trajectory.end_time().unwrap_or(5.0);
+        Self {
+            transmitters: paper_layout_sloped().to_vec(),
+            body: Body::paper(),
+            trajectory,
+            firing_interval: PAPER_FIRING_INTERVAL,
+            start_time: -1.0,
+            end_time,
+            speed_of_sound: 343.21,
+            noise: NoiseModel::paper(),
+            range_geometry: RangeGeometry::AtReception,
+            virtual_sensors: VirtualSensors::paper(),
+        }
+    }
+
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`Error::TooFewTransmitters`] for an empty layout,
+    /// [`Error::NonFiniteCoordinate`] for a bad transmitter, and
+    /// [`Error::InvalidSetting`] for any out-of-range number.
+    pub fn validate(&self) -> Result<()> {
+        if self.transmitters.is_empty() {
+            return Err(Error::TooFewTransmitters {
+                required: 1,
+                found: 0,
+            });
+        }
+        if let Some(index) = self
+            .transmitters
+            .iter()
+            .position(|t| !t.position.coords.iter().all(|v| v.is_finite()))
+        {
+            return Err(Error::NonFiniteCoordinate { index });
+        }
+        let checks = [
+            (
+                "firing_interval",
+                self.firing_interval,
+                self.firing_interval > 0.0,
+            ),
+            ("start_time", self.start_time, true),
+            ("end_time", self.end_time, self.end_time >= self.start_time),
+            (
+                "speed_of_sound",
+                self.speed_of_sound,
+                self.speed_of_sound > 0.0,
+            ),
+            (
+                "position_sigma",
+                self.virtual_sensors.position_sigma,
+                self.virtual_sensors.position_sigma >= 0.0,
+            ),
+            (
+                "heading_sigma",
+                self.virtual_sensors.heading_sigma,
+                self.virtual_sensors.heading_sigma >= 0.0,
+            ),
+            (
+                "speed_sigma",
+                self.virtual_sensors.speed_sigma,
+                self.virtual_sensors.speed_sigma >= 0.0,
+            ),
+        ];
+        for (name, value, ok) in checks {
+            if !(ok && value.is_finite()) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        self.noise.validate()?;
+        self.trajectory.validate()
+    }
+
+    /// Number of firings in the run.
+    #[must_use]
+    pub fn firing_count(&self) -> usize {
+        // Small epsilon so an end time on the grid includes its firing.
+        ((self.end_time - self.start_time) / self.firing_interval + 1e-9).floor() as usize + 1
+    }
+
+    /// The event stream for `seed`. The same seed gives bit-identical events
+    /// on every platform (ChaCha8 streams, fixed draw order).
+    ///
+    /// # Errors
+    /// As [`Scenario::validate`].
+    ///
+    /// ```
+    /// use usat::sim::Scenario;
+    /// let scenario = Scenario::paper(1.0);
+    /// let firings: Vec<_> = scenario.simulate(7)?.collect();
+    /// assert_eq!(firings.len(), scenario.firing_count());
+    /// assert_eq!(firings[1].event.transmitter, 1);
+    /// # Ok::<(), usat::Error>(())
+    /// ```
+    pub fn simulate(&self, seed: u64) -> Result<Simulation<'_>> {
+        self.validate()?;
+        let range_rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut sensor_rng = ChaCha8Rng::seed_from_u64(seed);
+        // A separate stream, so enabling or ignoring the virtual sensors never
+        // changes the ranges.
+        sensor_rng.set_stream(1);
+        Ok(Simulation {
+            scenario: self,
+            index: 0,
+            count: self.firing_count(),
+            range_rng,
+            sensor_rng,
+        })
+    }
+
+    /// Measured range from transmitter `t` to receiver `j` for a burst
+    /// emitted at `emitted_at`, before noise.
+    fn true_range(&self, t: &Transmitter, j: usize, emitted_at: f64) -> f64 {
+        let at = |time: f64| {
+            self.body
+                .receiver_position(&self.trajectory.state_at(time).pose, j)
+        };
+        let mut range = (at(emitted_at) - t.position).norm();
+        if self.range_geometry == RangeGeometry::AtReception {
+            // Fixed point of d = |R(t + d/c) − T|; contracts by v/c ≈ 0.003 per pass.
+            for _ in 0..3 {
+                range = (at(emitted_at + range / self.speed_of_sound) - t.position).norm();
+            }
+        }
+        range
+    }
+}
+
+/// One simulated firing: the event an estimator sees, and the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimulatedFiring {
+    /// What the receivers measured.
+    pub event: MeasurementEvent,
+    /// True motion at the emission time.
+    pub truth: MotionState,
+    /// The virtual sensors' reading at the emission time (eq. 15).
+    pub reading: PoseReading,
+}
+
+/// Iterator over a scenario's firings, from [`Scenario::simulate`]. Does not
+/// allocate per firing.
+#[derive(Debug, Clone)]
+pub struct Simulation<'a> {
+    scenario: &'a Scenario,
+    index: usize,
+    count: usize,
+    range_rng: ChaCha8Rng,
+    sensor_rng: ChaCha8Rng,
+}
+
+impl Iterator for Simulation<'_> {
+    type Item = SimulatedFiring;
+
+    fn next(&mut self) -> Option<SimulatedFiring> {
+        if self.index >= self.count {
+            return None;
+        }
+        let s = self.scenario;
+        let k = self.index;
+        self.index += 1;
+        let emitted_at = s.start_time + k as f64 * s.firing_interval;
+        let transmitter = k % s.transmitters.len();
+        let t = &s.transmitters[transmitter];
+        let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
+        let noise = &s.noise;
+        for j in 0..s.body.receiver_count() {
+            // Fixed draw order per receiver (miss, outlier, excess, noise) keeps
+            // streams aligned whatever the probabilities are.
+            let missed = self.range_rng.random::<f64>() < noise.miss_probability;
+            let outlier = self.range_rng.random::<f64>() < noise.outlier_probability;
+            let excess = self.range_rng.random::<f64>() * noise.outlier_max_excess;
+            let gaussian: f64 = StandardNormal.sample(&mut self.range_rng);
+            if missed {
+                continue;
+            }
+            let mut range = noise.alpha * s.true_range(t, j, emitted_at)
+                + noise.range_bias
+                + noise.range_sigma * gaussian;
+            if outlier {
+                range += excess;
+            }
+            // A range at or below zero cannot be measured; the detector would
+            // report nothing.
+            event.ranges[j] = (range > 0.0).then_some(range);
+        }
+        let truth = s.trajectory.state_at(emitted_at);
+        let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
+        Some(SimulatedFiring {
+            event,
+            truth,
+            reading,
+        })
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.count - self.index;
+        (left, Some(left))
+    }
+}
+
+impl ExactSizeIterator for Simulation<'_> {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn still_noise_free_ranges_are_exact() {
+        let mut scenario = Scenario::paper(0.0);
+        scenario.noise.range_sigma = 0.0;
+        for firing in scenario.simulate(1).unwrap() {
+            let t = &scenario.transmitters[firing.event.transmitter];
+            for (j, d) in firing.event.ranges().iter().enumerate() {
+                let r = scenario.body.receiver_position(&firing.truth.pose, j);
+                assert_relative_eq!(d.unwrap(), (r - t.position).norm(), epsilon = 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn reception_geometry_uses_the_position_at_arrival() {
+        let mut scenario = Scenario::paper(1.0);
+        scenario.noise.range_sigma = 0.0;
+        let firing = scenario.simulate(1).unwrap().nth(40).unwrap();
+        let t = &scenario.transmitters[firing.event.transmitter];
+        let d = firing.event.ranges[0].unwrap();
+        let arrival = firing.event.emitted_at + d / scenario.speed_of_sound;
+        let r = scenario
+            .body
+            .receiver_position(&scenario.trajectory.state_at(arrival).pose, 0);
+        assert_relative_eq!(d, (r - t.position).norm(), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn misses_and_outliers_follow_their_probabilities() {
+        let mut scenario = Scenario::paper(0.0);
+        scenario.end_time = 200.0;
+        scenario.noise.miss_probability = 0.1;
+        scenario.noise.outlier_probability = 0.05;
+        scenario.noise.outlier_max_excess = 0.5;
+        scenario.noise.range_sigma = 0.0;
+        let (mut total, mut missed, mut long) = (0, 0, 0);
+        for firing in scenario.simulate(3).unwrap() {
+            let t = &scenario.transmitters[firing.event.transmitter];
+            for (j, d) in firing.event.ranges().iter().enumerate() {
+                total += 1;
+                match d {
+                    None => missed += 1,
+                    Some(d) => {
+                        let r = scenario.body.receiver_position(&firing.truth.pose, j);
+                        if *d > (r - t.position).norm() + 1e-9 {
+                            long += 1;
+                        }
+                    }
+                }
+            }
+        }
+        // 16,004 draws: binomial standard errors ≈ 0.24 % and 0.17 %.
+        let miss_rate = f64::from(missed) / f64::from(total);
+        let outlier_rate = f64::from(long) / f64::from(total - missed);
+        assert!((miss_rate - 0.1).abs() < 0.012, "{miss_rate}");
+        assert!((outlier_rate - 0.05).abs() < 0.009, "{outlier_rate}");
+    }
+
+    #[test]
+    fn invalid_settings_are_rejected() {
+        let mut s = Scenario::paper(1.0);
+        s.firing_interval = 0.0;
+        assert!(matches!(
+            s.simulate(1),
+            Err(Error::InvalidSetting {
+                name: "firing_interval",
+                ..
+            })
+        ));
+        let mut s = Scenario::paper(1.0);
+        s.noise.miss_probability = 1.5;
+        assert!(s.simulate(1).is_err());
+        let mut s = Scenario::paper(1.0);
+        s.transmitters.clear();
+        assert!(s.simulate(1).is_err());
+        let mut s = Scenario::paper(f64::NAN);
+        s.end_time = 5.0;
+        assert!(s.simulate(1).is_err());
+    }
+}
