@@ -18,7 +18,10 @@
 use std::time::Instant;
 
 use usat::sim::{MonteCarlo, RunMetrics, Scenario, paper};
-use usat::{Geometric, InverseMatrix, PositionSolver, Snapshot};
+use usat::{
+    Estimator, Geometric, InverseMatrix, PaperEkf, PaperEkfConfig, PositionSolver, Snapshot,
+    TightEkf, TightEkfConfig, VirtualSensorSource,
+};
 
 struct Options {
     csv: bool,
@@ -74,9 +77,11 @@ struct Cell {
     paper: f64,
 }
 
-fn sweep<S: PositionSolver + Clone + Sync>(
-    solver: S,
+/// Mean metrics over the runs at each of the paper's speeds, for the
+/// estimator `make` builds for a scenario.
+fn sweep<E: Estimator>(
     options: &Options,
+    make: impl Fn(&Scenario) -> Result<E, usat::Error> + Sync,
 ) -> Result<Vec<RunMetrics>, usat::Error> {
     paper::SPEEDS
         .iter()
@@ -85,21 +90,36 @@ fn sweep<S: PositionSolver + Clone + Sync>(
                 firing_interval: options.firing_interval,
                 ..Scenario::paper(speed)
             };
-            let make = || {
-                Snapshot::new(
-                    solver.clone(),
-                    &scenario.transmitters,
-                    scenario.body.clone(),
-                )
-            };
             let monte_carlo = MonteCarlo {
                 runs: options.runs,
                 first_seed: options.seed,
                 ..MonteCarlo::default()
             };
-            Ok(monte_carlo.run(&scenario, make)?.mean)
+            Ok(monte_carlo.run(&scenario, || make(&scenario))?.mean)
         })
         .collect()
+}
+
+fn snapshot<S: PositionSolver + Clone + Sync>(
+    solver: S,
+) -> impl Fn(&Scenario) -> Result<Snapshot<S>, usat::Error> + Sync {
+    move |s: &Scenario| Snapshot::new(solver.clone(), &s.transmitters, s.body.clone())
+}
+
+fn paper_ekf(
+    sensors: VirtualSensorSource,
+) -> impl Fn(&Scenario) -> Result<PaperEkf, usat::Error> + Sync {
+    move |s: &Scenario| {
+        let config = PaperEkfConfig {
+            sensors,
+            ..PaperEkfConfig::paper(s.firing_interval)
+        };
+        PaperEkf::new(config, &s.transmitters, s.body.clone())
+    }
+}
+
+fn tight_ekf(s: &Scenario) -> Result<TightEkf, usat::Error> {
+    TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone())
 }
 
 fn axis_cells(
@@ -207,27 +227,30 @@ fn main() {
     };
     let started = Instant::now();
     let result = (|| -> Result<Vec<Cell>, usat::Error> {
-        let inverse = sweep(InverseMatrix::default(), &options)?;
-        let geometric = sweep(Geometric::default(), &options)?;
+        let inverse = sweep(&options, snapshot(InverseMatrix::default()))?;
+        let geometric = sweep(&options, snapshot(Geometric::default()))?;
+        let ekf_readings = sweep(&options, paper_ekf(VirtualSensorSource::Readings))?;
+        let ekf_fixes = sweep(&options, paper_ekf(VirtualSensorSource::GeometricFixes))?;
+        let tight = sweep(&options, tight_ekf)?;
         let mut cells = Vec::new();
-        axis_cells(
-            "inverse_matrix",
-            &inverse,
-            &paper::TABLE_1_INVERSE_MATRIX,
-            &mut cells,
-        );
-        axis_cells(
-            "geometric",
-            &geometric,
-            &paper::TABLE_1_GEOMETRIC,
-            &mut cells,
-        );
+        let t1 = (&paper::TABLE_1_INVERSE_MATRIX, &paper::TABLE_1_GEOMETRIC);
+        axis_cells("inverse_matrix", &inverse, t1.0, &mut cells);
+        axis_cells("geometric", &geometric, t1.1, &mut cells);
         pose_cells(
             "geometric",
             &geometric,
             &paper::TABLE_2_GEOMETRIC,
             &mut cells,
         );
+        // Every filter row is set beside the paper's EKF column.
+        pose_cells("ekf_paper", &ekf_readings, &paper::TABLE_2_EKF, &mut cells);
+        pose_cells(
+            "ekf_paper_geometric",
+            &ekf_fixes,
+            &paper::TABLE_2_EKF,
+            &mut cells,
+        );
+        pose_cells("ekf_tight", &tight, &paper::TABLE_2_EKF, &mut cells);
         Ok(cells)
     })();
     let cells = match result {

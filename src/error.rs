@@ -132,6 +132,9 @@ pub enum Error {
         /// Seed of the run.
         seed: u64,
     },
+    /// A filter's covariance lost positive definiteness or its state became
+    /// non-finite; the filter must be re-initialised.
+    CovarianceNotPositive,
     /// An event names a transmitter index the estimator does not know.
     UnknownTransmitter(usize),
     /// A solver or filter setting is out of its valid range.
@@ -213,6 +216,9 @@ impl fmt::Display for Error {
                 "event time {current} s does not follow the previous event at {previous} s"
             ),
             Error::NoEstimates { seed } => write!(f, "run with seed {seed} produced no estimate"),
+            Error::CovarianceNotPositive => f.write_str(
+                "filter covariance is no longer positive definite (or the state is not finite)",
+            ),
             Error::UnknownTransmitter(index) => {
                 write!(
                     f,

@@ -2,7 +2,7 @@
 //! estimator of the paper's Tables 1–2 (a position solver per receiver, once
 //! per firing cycle).
 
-use nalgebra::Point3;
+use nalgebra::{Matrix4, Point3};
 
 use crate::error::{Error, Result};
 use crate::event::{MeasurementEvent, PoseReading};
@@ -16,6 +16,9 @@ pub struct PoseEstimate {
     pub time: f64,
     /// Estimated pose of the body reference point.
     pub pose: Pose,
+    /// Covariance of (x, y, z, heading) in m² / m·rad / rad², when the
+    /// estimator has one.
+    pub covariance: Option<Matrix4<f64>>,
 }
 
 /// Turns a stream of measurement events into pose estimates.
@@ -32,6 +35,9 @@ pub trait Estimator {
         event: &MeasurementEvent,
         reading: Option<&PoseReading>,
     ) -> Result<Option<PoseEstimate>>;
+
+    /// The current estimate, if the estimator has one yet.
+    fn estimate(&self) -> Option<PoseEstimate>;
 }
 
 /// When a [`Snapshot`] estimator solves.
@@ -77,10 +83,12 @@ pub struct Snapshot<S> {
     transmitters: Vec<Transmitter>,
     body: Body,
     schedule: SnapshotSchedule,
+    max_residual: f64,
     /// Latest range per (transmitter, receiver), with the cycle it belongs to.
     latest: Vec<[Option<(u64, f64)>; MAX_RECEIVERS]>,
     cycle: u64,
     last_time: f64,
+    last_estimate: Option<PoseEstimate>,
 }
 
 impl<S: PositionSolver> Snapshot<S> {
@@ -107,9 +115,11 @@ impl<S: PositionSolver> Snapshot<S> {
             transmitters: transmitters.to_vec(),
             body,
             schedule: SnapshotSchedule::PerCycle,
+            max_residual: f64::INFINITY,
             latest: vec![[None; MAX_RECEIVERS]; transmitters.len()],
             cycle: 0,
             last_time: f64::NEG_INFINITY,
+            last_estimate: None,
         })
     }
 
@@ -118,6 +128,44 @@ impl<S: PositionSolver> Snapshot<S> {
     pub fn with_schedule(mut self, schedule: SnapshotSchedule) -> Self {
         self.schedule = schedule;
         self
+    }
+
+    /// The same estimator rejecting any receiver fix whose RMS range
+    /// residual exceeds `max_residual` metres (an echo among its ranges)
+    /// after dropping its most positive residual once, and any pose whose
+    /// receiver fixes stray more than `10·max_residual` from the rigid body.
+    /// Default: no limit.
+    #[must_use]
+    pub fn with_max_residual(mut self, max_residual: f64) -> Self {
+        self.max_residual = max_residual;
+        self
+    }
+
+    /// One receiver's position. With a residual limit, a fix above it has
+    /// its longest-by-residual range dropped (echoes are always too long)
+    /// and is solved again from the rest.
+    fn solve_receiver(
+        &self,
+        transmitters: &mut [Transmitter],
+        ranges: &mut [f64],
+    ) -> Option<Point3<f64>> {
+        let fix = self.solver.solve(transmitters, ranges).ok()?;
+        if fix.residual_rms <= self.max_residual {
+            return Some(fix.position);
+        }
+        let n = ranges.len();
+        if n < 4 || !fix.residual_rms.is_finite() {
+            return None;
+        }
+        let residual = |k: usize| ranges[k] - (fix.position - transmitters[k].position).norm();
+        let worst = (0..n).max_by(|&a, &b| residual(a).total_cmp(&residual(b)))?;
+        transmitters.swap(worst, n - 1);
+        ranges.swap(worst, n - 1);
+        let again = self
+            .solver
+            .solve(&transmitters[..n - 1], &ranges[..n - 1])
+            .ok()?;
+        (again.residual_rms <= self.max_residual).then_some(again.position)
     }
 
     fn solve_pose(&self, time: f64) -> Option<PoseEstimate> {
@@ -145,17 +193,25 @@ impl<S: PositionSolver> Snapshot<S> {
                     }
                 }
             }
-            *fix = self
-                .solver
-                .solve(&transmitters[..n], &ranges[..n])
-                .ok()?
-                .position;
+            *fix = self.solve_receiver(&mut transmitters[..n], &mut ranges[..n])?;
         }
-        let pose = self
-            .body
-            .pose_from_receivers(&fixes[..self.body.receiver_count()])
-            .ok()?;
-        Some(PoseEstimate { time, pose })
+        let fixes = &fixes[..self.body.receiver_count()];
+        let pose = self.body.pose_from_receivers(fixes).ok()?;
+        if self.max_residual.is_finite() {
+            // The receiver fixes must also fit the rigid body; a wrong
+            // choice of which range to drop shows here.
+            let fits = fixes.iter().enumerate().all(|(j, fix)| {
+                (self.body.receiver_position(&pose, j) - fix).norm() <= 10.0 * self.max_residual
+            });
+            if !fits {
+                return None;
+            }
+        }
+        Some(PoseEstimate {
+            time,
+            pose,
+            covariance: None,
+        })
     }
 }
 
@@ -196,6 +252,13 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
         if last_of_cycle {
             self.cycle += 1;
         }
+        if estimate.is_some() {
+            self.last_estimate = estimate;
+        }
         Ok(estimate)
+    }
+
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.last_estimate
     }
 }

@@ -18,10 +18,15 @@ use crate::error::{Error, Result};
 /// ```
 #[must_use]
 pub fn wrap_angle(angle: f64) -> f64 {
-    let wrapped = angle.sin().atan2(angle.cos());
-    // atan2 returns −π for (−0, −1); the half-open interval (−π, π] wants +π.
-    if wrapped <= -core::f64::consts::PI {
-        wrapped + 2.0 * core::f64::consts::PI
+    use core::f64::consts::{PI, TAU};
+    // Filters wrap every step, so the common in-range case returns at once
+    // and the rest avoids transcendental functions.
+    if angle > -PI && angle <= PI {
+        return angle;
+    }
+    let wrapped = (angle + PI).rem_euclid(TAU) - PI;
+    if wrapped <= -PI {
+        wrapped + TAU
     } else {
         wrapped
     }

@@ -44,6 +44,7 @@
 //! - [`solver`]: the [`PositionSolver`] trait and its three solvers.
 //! - [`event`]: [`MeasurementEvent`], one firing's ranges, whatever produced them.
 //! - [`estimator`]: the [`Estimator`] trait and the per-cycle [`Snapshot`] estimator.
+//! - [`track`]: the paper's EKF and the tightly coupled range filter.
 //! - [`sim`]: scenarios, the event simulator, Monte Carlo runs and metrics.
 //! - [`error`]: the crate's [`Error`].
 
@@ -57,6 +58,7 @@ pub mod geometry;
 pub mod ranging;
 pub mod sim;
 pub mod solver;
+pub mod track;
 
 pub use error::{Degeneracy, Error, Result};
 pub use estimator::{Estimator, MAX_TRANSMITTERS, PoseEstimate, Snapshot, SnapshotSchedule};
@@ -68,4 +70,8 @@ pub use ranging::{RangeModel, check_range, speed_of_sound};
 pub use solver::{
     Dop, Fix, FixDetails, Geometric, InverseMatrix, LeastSquares, PositionSolver, Side,
     cramer_rao_covariance,
+};
+pub use track::{
+    CovarianceUpdate, MotionModel, PaperEkf, PaperEkfConfig, PaperMeasurementNoise,
+    PaperProcessNoise, TightEkf, TightEkfConfig, VirtualSensorSource,
 };

@@ -8,9 +8,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use nalgebra::Point3;
+use usat::sim::Scenario;
 use usat::{
-    Body, Geometric, InverseMatrix, LeastSquares, MAX_RECEIVERS, Pose, PositionSolver, Transmitter,
-    paper_layout_sloped,
+    Body, Estimator, Geometric, InverseMatrix, LeastSquares, MAX_RECEIVERS, PaperEkf,
+    PaperEkfConfig, Pose, PositionSolver, TightEkf, TightEkfConfig, Transmitter,
+    VirtualSensorSource, paper_layout_sloped,
 };
 
 thread_local! {
@@ -81,4 +83,51 @@ fn fixes_and_headings_do_not_allocate() {
         std::hint::black_box(body.pose_from_receivers(receivers).unwrap());
     });
     assert_eq!(count, 0, "pose from receivers");
+}
+
+#[test]
+fn filter_steps_do_not_allocate() {
+    let scenario = Scenario::paper(1.0);
+    let firings: Vec<_> = scenario.simulate(4).unwrap().collect();
+    let (warm_up, measured) = firings.split_at(40);
+    let mut filters: Vec<Box<dyn Estimator>> = vec![
+        Box::new(
+            TightEkf::new(
+                TightEkfConfig::default(),
+                &scenario.transmitters,
+                scenario.body.clone(),
+            )
+            .unwrap(),
+        ),
+        Box::new(
+            PaperEkf::new(
+                PaperEkfConfig::paper(scenario.firing_interval),
+                &scenario.transmitters,
+                scenario.body.clone(),
+            )
+            .unwrap(),
+        ),
+        Box::new(
+            PaperEkf::new(
+                PaperEkfConfig {
+                    sensors: VirtualSensorSource::GeometricFixes,
+                    ..PaperEkfConfig::paper(scenario.firing_interval)
+                },
+                &scenario.transmitters,
+                scenario.body.clone(),
+            )
+            .unwrap(),
+        ),
+    ];
+    for filter in &mut filters {
+        for firing in warm_up {
+            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+        }
+        let count = allocations_during(|| {
+            for firing in measured {
+                std::hint::black_box(filter.update(&firing.event, Some(&firing.reading)).unwrap());
+            }
+        });
+        assert_eq!(count, 0);
+    }
 }

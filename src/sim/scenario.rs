@@ -51,8 +51,11 @@ pub struct NoiseModel {
     /// Probability that an arrival is missed (`None` in the event).
     pub miss_probability: f64,
     /// Probability that an arrival is an echo or multipath reflection: the
-    /// range is too long by a uniform amount in `(0, outlier_max_excess]`.
+    /// range is too long by a uniform amount in
+    /// `[outlier_min_excess, outlier_max_excess)`.
     pub outlier_probability: f64,
+    /// Smallest excess length of an outlier, metres.
+    pub outlier_min_excess: f64,
     /// Largest excess length of an outlier, metres.
     pub outlier_max_excess: f64,
 }
@@ -67,7 +70,8 @@ impl NoiseModel {
             range_bias: 0.0,
             miss_probability: 0.0,
             outlier_probability: 0.0,
-            outlier_max_excess: 1.0,
+            outlier_min_excess: 0.3,
+            outlier_max_excess: 3.0,
         }
     }
 
@@ -87,9 +91,14 @@ impl NoiseModel {
                 (0.0..=1.0).contains(&self.outlier_probability),
             ),
             (
+                "outlier_min_excess",
+                self.outlier_min_excess,
+                self.outlier_min_excess >= 0.0,
+            ),
+            (
                 "outlier_max_excess",
                 self.outlier_max_excess,
-                self.outlier_max_excess >= 0.0,
+                self.outlier_max_excess >= self.outlier_min_excess,
             ),
         ];
         for (name, value, ok) in checks {
@@ -350,7 +359,9 @@ impl Iterator for Simulation<'_> {
             // streams aligned whatever the probabilities are.
             let missed = self.range_rng.random::<f64>() < noise.miss_probability;
             let outlier = self.range_rng.random::<f64>() < noise.outlier_probability;
-            let excess = self.range_rng.random::<f64>() * noise.outlier_max_excess;
+            let excess = noise.outlier_min_excess
+                + self.range_rng.random::<f64>()
+                    * (noise.outlier_max_excess - noise.outlier_min_excess);
             let gaussian: f64 = StandardNormal.sample(&mut self.range_rng);
             if missed {
                 continue;
@@ -420,6 +431,7 @@ mod tests {
         scenario.end_time = 200.0;
         scenario.noise.miss_probability = 0.1;
         scenario.noise.outlier_probability = 0.05;
+        scenario.noise.outlier_min_excess = 0.0;
         scenario.noise.outlier_max_excess = 0.5;
         scenario.noise.range_sigma = 0.0;
         let (mut total, mut missed, mut long) = (0, 0, 0);

@@ -1,0 +1,63 @@
+//! One filter step on the paper's scenario: the paper EKF's predict plus
+//! 9-row update (virtual position, heading, speed and four ranges), and the
+//! tight filter's firing (predict to each of four arrivals plus four scalar
+//! range updates). Filters are initialised and events prepared outside the
+//! timed loop.
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+use usat::sim::{Scenario, SimulatedFiring};
+use usat::{CovarianceUpdate, Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
+
+/// The filter after `warm_up` firings of a 1 m/s run, and the firings after.
+fn prepared<E: Estimator + Clone>(mut filter: E, warm_up: usize) -> (E, Vec<SimulatedFiring>) {
+    let scenario = Scenario::paper(1.0);
+    let firings: Vec<SimulatedFiring> = scenario.simulate(42).unwrap().collect();
+    for firing in &firings[..warm_up] {
+        filter.update(&firing.event, Some(&firing.reading)).unwrap();
+    }
+    assert!(
+        filter.estimate().is_some(),
+        "filter initialised during warm-up"
+    );
+    (filter, firings[warm_up..].to_vec())
+}
+
+fn bench_step<E: Estimator + Clone>(c: &mut Criterion, name: &str, filter: E) {
+    let (filter, firings) = prepared(filter, 40);
+    let mut k = 0;
+    c.bench_function(name, |b| {
+        b.iter_batched_ref(
+            || {
+                k = (k + 1) % firings.len().min(20);
+                (filter.clone(), firings[k])
+            },
+            |(f, firing)| f.update(black_box(&firing.event), black_box(Some(&firing.reading))),
+            BatchSize::SmallInput,
+        )
+    });
+}
+
+fn filters(c: &mut Criterion) {
+    let s = Scenario::paper(1.0);
+    for (form, label) in [
+        (CovarianceUpdate::Joseph, "joseph"),
+        (CovarianceUpdate::Standard, "standard"),
+    ] {
+        let config = PaperEkfConfig {
+            covariance_update: form,
+            ..PaperEkfConfig::paper(s.firing_interval)
+        };
+        let paper = PaperEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
+        bench_step(c, &format!("paper_ekf_step_9_rows/{label}"), paper);
+        let config = TightEkfConfig {
+            covariance_update: form,
+            ..TightEkfConfig::default()
+        };
+        let tight = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
+        bench_step(c, &format!("tight_ekf_firing_4_ranges/{label}"), tight);
+    }
+}
+
+criterion_group!(benches, filters);
+criterion_main!(benches);

@@ -1,0 +1,199 @@
+//! Tracking filters (usat-math §6).
+//!
+//! - [`PaperEkf`]: the paper's 6-state EKF (eqs. 16–26, corrected): virtual
+//!   pose sensors plus α times the four ranges of each firing.
+//! - [`TightEkf`]: a tightly coupled filter that fuses every arrival as a
+//!   scalar update at its own reception time, with the receiver's lever arm,
+//!   a constant-turn-rate motion model and χ² gating of echoes.
+//!
+//! Both implement [`Estimator`](crate::Estimator); neither allocates per step.
+
+mod paper_ekf;
+mod tight;
+
+pub use paper_ekf::{
+    PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
+};
+pub use tight::{MotionModel, TightEkf, TightEkfConfig};
+
+use nalgebra::{SMatrix, SVector, Vector3};
+
+use crate::error::{Error, Result};
+
+/// Outcome of one scalar measurement update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum ScalarOutcome {
+    /// Applied; normalised innovation squared `ν²/S`.
+    Accepted(f64),
+    /// Rejected by the χ² gate; normalised innovation squared.
+    Rejected(f64),
+}
+
+/// How a measurement update recomputes the covariance. A runtime choice:
+/// it changes results only by rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CovarianceUpdate {
+    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, evaluated in that
+    /// factored order: a sum of positive semi-definite terms for any gain,
+    /// so rounding cannot make P indefinite. About four times the work of
+    /// the standard form.
+    #[default]
+    Joseph,
+    /// The standard form `P − K H P` (here `P − b bᵀ/s`): cheapest, and
+    /// adequate when P is well conditioned.
+    Standard,
+}
+
+/// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
+/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`. Returns the
+/// normalised innovation squared, or the rejection if it exceeds `gate`.
+/// P stays symmetric only to rounding; callers [`symmetrise`] once after a
+/// batch of updates.
+#[inline(always)]
+pub(crate) fn scalar_update<const N: usize>(
+    x: &mut SVector<f64, N>,
+    p: &mut SMatrix<f64, N, N>,
+    row: &SVector<f64, N>,
+    innovation: f64,
+    r: f64,
+    gate: Option<f64>,
+    form: CovarianceUpdate,
+) -> Result<ScalarOutcome> {
+    // Plain column-major arrays (nalgebra's storage) let the compiler
+    // unroll and vectorise these fixed-size loops.
+    let h = &row.data.0[0];
+    let columns = &mut p.data.0;
+    // b = P hᵀ, by columns of P.
+    let mut b = [0.0; N];
+    for (column, &weight) in columns.iter().zip(h) {
+        for (bi, &pij) in b.iter_mut().zip(column) {
+            *bi += pij * weight;
+        }
+    }
+    let s = h.iter().zip(&b).map(|(hi, bi)| hi * bi).sum::<f64>() + r;
+    if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
+        return Err(Error::CovarianceNotPositive);
+    }
+    let nis = innovation * innovation / s;
+    if let Some(threshold) = gate {
+        if nis > threshold {
+            return Ok(ScalarOutcome::Rejected(nis));
+        }
+    }
+    let inv_s = 1.0 / s;
+    let k = b.map(|bi| bi * inv_s);
+    for (xi, ki) in x.iter_mut().zip(&k) {
+        *xi += ki * innovation;
+    }
+    match form {
+        CovarianceUpdate::Standard => {
+            for (column, &bj) in columns.iter_mut().zip(&b) {
+                let scale = bj * inv_s;
+                for (pij, bi) in column.iter_mut().zip(&b) {
+                    *pij -= bi * scale;
+                }
+            }
+        }
+        CovarianceUpdate::Joseph => {
+            // M = (I − k h) P = P − k bᵀ (P symmetric, so h P = bᵀ).
+            for (column, &bj) in columns.iter_mut().zip(&b) {
+                for (pij, ki) in column.iter_mut().zip(&k) {
+                    *pij -= ki * bj;
+                }
+            }
+            // M (I − k h)ᵀ = M − (M hᵀ) kᵀ, then + r k kᵀ.
+            let mut mh = [0.0; N];
+            for (column, &weight) in columns.iter().zip(h) {
+                for (mi, &mij) in mh.iter_mut().zip(column.iter()) {
+                    *mi += mij * weight;
+                }
+            }
+            for (column, &kj) in columns.iter_mut().zip(&k) {
+                for ((pij, mi), ki) in column.iter_mut().zip(&mh).zip(&k) {
+                    *pij += (r * ki - mi) * kj;
+                }
+            }
+        }
+    }
+    Ok(ScalarOutcome::Accepted(nis))
+}
+
+/// Replaces `p` by `(p + pᵀ)/2`.
+// Mirrored access needs both indices; an iterator would hide the symmetry.
+#[allow(clippy::needless_range_loop)]
+pub(crate) fn symmetrise<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+    let columns = &mut p.data.0;
+    for j in 0..N {
+        for i in j + 1..N {
+            let m = 0.5 * (columns[j][i] + columns[i][j]);
+            columns[j][i] = m;
+            columns[i][j] = m;
+        }
+    }
+}
+
+/// Errors unless the state and covariance are finite and the covariance
+/// diagonal is non-negative: the failures that matter (NaN, blow-up, a
+/// variance driven below zero) show there first. A zero is allowed: a state
+/// held fixed by the model, such as the straight model's yaw rate. The
+/// property tests check the full eigenvalue condition.
+pub(crate) fn check_health<const N: usize>(
+    x: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+) -> Result<()> {
+    // A sum is finite only if every term is (an infinity or NaN anywhere,
+    // or an overflow, makes it infinite or NaN), and it vectorises.
+    let columns = &p.data.0;
+    let total: f64 = x.data.0[0].iter().sum::<f64>()
+        + columns.iter().map(|c| c.iter().sum::<f64>()).sum::<f64>();
+    let finite = total.is_finite();
+    let diagonal_ok = columns.iter().enumerate().all(|(i, c)| c[i] >= 0.0);
+    if finite && diagonal_ok {
+        Ok(())
+    } else {
+        Err(Error::CovarianceNotPositive)
+    }
+}
+
+/// `P ← A P Aᵀ` for `A = I + E`, with `E` given by its few non-zero
+/// entries `(row, column, value)`. The motion models' Jacobians are the
+/// identity plus a handful of entries, so this costs O(n·|E|) instead of the
+/// O(n³) of two dense products, and works in place.
+///
+/// Precondition (checked in debug builds): no entry reads a row (column)
+/// that an earlier entry has already changed, so the in-place passes see
+/// the original values.
+#[inline(always)]
+pub(crate) fn propagate_sparse<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    entries: &[(usize, usize, f64)],
+) {
+    debug_assert!(
+        entries
+            .iter()
+            .enumerate()
+            .all(|(k, &(_, c, _))| entries[..k].iter().all(|&(r, _, _)| r != c))
+    );
+    let columns = &mut p.data.0;
+    // (I + E) P: each entry adds a multiple of one row (entry r of every column).
+    for &(r, c, v) in entries {
+        for column in columns.iter_mut() {
+            column[r] += v * column[c];
+        }
+    }
+    // … (I + E)ᵀ: each entry adds a multiple of one column.
+    for &(r, c, v) in entries {
+        let source = columns[c];
+        for (target, s) in columns[r].iter_mut().zip(&source) {
+            *target += v * s;
+        }
+    }
+    symmetrise(p);
+}
+
+/// `∂R/∂ψ` for a body-frame offset at heading ψ: the receiver's lever arm
+/// rotated by 90°.
+pub(crate) fn lever_arm_derivative(offset: &Vector3<f64>, heading: f64) -> (f64, f64) {
+    let (s, c) = heading.sin_cos();
+    (-s * offset.x - c * offset.y, c * offset.x - s * offset.y)
+}

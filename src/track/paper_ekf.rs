@@ -1,0 +1,608 @@
+//! The paper's 6-state EKF (usat-math §6, eqs. 16–26, corrected).
+
+use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
+
+use super::{
+    CovarianceUpdate, ScalarOutcome, check_health, lever_arm_derivative, propagate_sparse,
+    scalar_update, symmetrise,
+};
+use crate::error::{Error, Result};
+use crate::estimator::{Estimator, PoseEstimate, Snapshot};
+use crate::event::{MeasurementEvent, PoseReading};
+use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
+use crate::solver::Geometric;
+
+/// Measurement noise standard deviations, the paper's R (usat-math §6.5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperMeasurementNoise {
+    /// Virtual position sensor, per axis, metres. Paper: 0.05 m.
+    pub position: f64,
+    /// Virtual heading sensor, radians. Paper: 0.1501 rad (8.6°).
+    pub heading: f64,
+    /// Each range, metres. Paper: 0.006 m.
+    pub range: f64,
+    /// Virtual speed sensor, m/s. Paper: 0.005 m/s.
+    pub speed: f64,
+}
+
+/// Process noise standard deviations per firing step, the paper's Q
+/// (usat-math §6.5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperProcessNoise {
+    /// Position, per axis, metres. Paper: 0.001 m.
+    pub position: f64,
+    /// Heading, radians. Paper: 0.02967 rad (1.7°).
+    pub heading: f64,
+    /// Speed-of-sound factor α (dimensionless). Paper: 1e-4.
+    pub alpha: f64,
+    /// Speed, m/s. Paper: 0.0007 m/s.
+    pub speed: f64,
+}
+
+/// Where the EKF's virtual position and heading rows come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VirtualSensorSource {
+    /// From the [`PoseReading`] passed with each event: in simulation the
+    /// paper's truth-plus-noise sensors (eq. 15).
+    #[default]
+    Readings,
+    /// As a real robot has them (usat-math §6.3): position and heading from
+    /// the geometric per-cycle fix, when a new one exists; speed only from a
+    /// reading's `speed` (odometry), else that row is dropped.
+    GeometricFixes,
+}
+
+/// Settings of [`PaperEkf`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperEkfConfig {
+    /// Measurement noise R.
+    pub measurement: PaperMeasurementNoise,
+    /// Process noise Q, per step of `firing_interval`; scaled by `Δt/T_f`
+    /// when the interval varies.
+    pub process: PaperProcessNoise,
+    /// Nominal firing interval `T_f`, seconds.
+    pub firing_interval: f64,
+    /// Stationary geometric fixes averaged for the initial state
+    /// (usat-math §6.7). Default 4 (about 1 s at 60 ms firings).
+    pub init_cycles: usize,
+    /// Source of the virtual position and heading rows.
+    pub sensors: VirtualSensorSource,
+    /// Optional χ² gate on each range's normalised innovation squared; the
+    /// paper has none (`None`).
+    pub range_gate: Option<f64>,
+    /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
+    /// Default 100 m.
+    pub max_range: f64,
+    /// Covariance update form. Default Joseph (usat-math §6.6).
+    pub covariance_update: CovarianceUpdate,
+}
+
+impl PaperEkfConfig {
+    /// The paper's settings (usat-math §6.5) for firings every
+    /// `firing_interval` seconds.
+    #[must_use]
+    pub fn paper(firing_interval: f64) -> Self {
+        Self {
+            measurement: PaperMeasurementNoise {
+                position: 0.05,
+                heading: 0.1501,
+                range: 0.006,
+                speed: 0.005,
+            },
+            process: PaperProcessNoise {
+                position: 0.001,
+                heading: 0.02967,
+                alpha: 1e-4,
+                speed: 0.0007,
+            },
+            firing_interval,
+            init_cycles: 4,
+            sensors: VirtualSensorSource::Readings,
+            range_gate: None,
+            max_range: 100.0,
+            covariance_update: CovarianceUpdate::Joseph,
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let m = &self.measurement;
+        let q = &self.process;
+        for (name, value) in [
+            ("measurement.position", m.position),
+            ("measurement.heading", m.heading),
+            ("measurement.range", m.range),
+            ("measurement.speed", m.speed),
+            ("process.position", q.position),
+            ("process.heading", q.heading),
+            ("process.alpha", q.alpha),
+            ("process.speed", q.speed),
+            ("firing_interval", self.firing_interval),
+            ("max_range", self.max_range),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        if self.init_cycles == 0 {
+            return Err(Error::InvalidSetting {
+                name: "init_cycles",
+                value: 0.0,
+            });
+        }
+        if let Some(gate) = self.range_gate {
+            if gate.is_nan() || gate <= 0.0 {
+                return Err(Error::InvalidSetting {
+                    name: "range_gate",
+                    value: gate,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Running mean and variance of the stationary fixes (Welford).
+#[derive(Debug, Clone, Copy, Default)]
+struct StationaryFixes {
+    count: usize,
+    mean: Vector3<f64>,
+    m2: Vector3<f64>,
+    heading_ref: f64,
+    heading_mean: f64,
+    heading_m2: f64,
+}
+
+impl StationaryFixes {
+    fn add(&mut self, pose: &Pose) {
+        if self.count == 0 {
+            self.heading_ref = pose.heading;
+        }
+        self.count += 1;
+        let n = self.count as f64;
+        let delta = pose.position.coords - self.mean;
+        self.mean += delta / n;
+        self.m2 += delta.component_mul(&(pose.position.coords - self.mean));
+        // Headings relative to the first one, so the mean never straddles ±π.
+        let h = wrap_angle(pose.heading - self.heading_ref);
+        let dh = h - self.heading_mean;
+        self.heading_mean += dh / n;
+        self.heading_m2 += dh * (h - self.heading_mean);
+    }
+}
+
+/// The filter's state `X = [x, y, z, ψ, α, v]` (eq. 17) and covariance.
+#[derive(Debug, Clone, Copy)]
+struct FilterState {
+    x: Vector6<f64>,
+    p: Matrix6<f64>,
+    time: f64,
+}
+
+/// The paper's extended Kalman filter (usat-math §6), one predict/update per
+/// firing. State `[x, y, z, ψ, α, v]`; process model of eq. 17 (straight
+/// line, no yaw rate); measurement = virtual position, heading and speed plus
+/// `α·d_ij` for the receivers that heard the firing transmitter (eq. 16).
+/// Rows without a value are dropped.
+///
+/// The update is linearised once at the predicted state (eq. 24) and applied
+/// row by row (equivalent to the batch update for a diagonal R), each with
+/// the Joseph form by default ([`PaperEkfConfig::covariance_update`]).
+///
+/// ```
+/// use usat::{Estimator, PaperEkf, PaperEkfConfig};
+/// use usat::sim::Scenario;
+/// let scenario = Scenario::paper(1.0);
+/// let config = PaperEkfConfig::paper(scenario.firing_interval);
+/// let mut ekf = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone())?;
+/// for firing in scenario.simulate(1)? {
+///     ekf.update(&firing.event, Some(&firing.reading))?;
+/// }
+/// let estimate = ekf.estimate().expect("initialised during the stationary hold");
+/// let truth = scenario.trajectory.state_at(estimate.time).pose;
+/// assert!((estimate.pose.position - truth.position).norm() < 0.05);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct PaperEkf {
+    config: PaperEkfConfig,
+    transmitters: Vec<Transmitter>,
+    body: Body,
+    snapshot: Snapshot<Geometric>,
+    stationary: StationaryFixes,
+    state: Option<FilterState>,
+    rejected_ranges: usize,
+}
+
+/// Maximum rows of one update: position (3), heading, speed, and one range
+/// per receiver.
+const MAX_ROWS: usize = 5 + crate::geometry::MAX_RECEIVERS;
+
+impl PaperEkf {
+    /// A filter for `transmitters` and `body`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a bad configuration, and the errors of
+    /// [`Snapshot::new`].
+    pub fn new(config: PaperEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
+        config.validate()?;
+        let geometric = Geometric {
+            range_sigma: config.measurement.range,
+            ..Geometric::default()
+        };
+        Ok(Self {
+            config,
+            transmitters: transmitters.to_vec(),
+            snapshot: Snapshot::new(geometric, transmitters, body.clone())?,
+            body,
+            stationary: StationaryFixes::default(),
+            state: None,
+            rejected_ranges: 0,
+        })
+    }
+
+    /// Number of ranges the χ² gate has rejected so far.
+    #[must_use]
+    pub fn rejected_ranges(&self) -> usize {
+        self.rejected_ranges
+    }
+
+    /// The full state `[x, y, z, ψ, α, v]` and its covariance, once
+    /// initialised.
+    #[must_use]
+    pub fn state(&self) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+        self.state.map(|s| (s.x, s.p))
+    }
+
+    fn check_event(&self, event: &MeasurementEvent) -> Result<()> {
+        if event.transmitter >= self.transmitters.len() {
+            return Err(Error::UnknownTransmitter(event.transmitter));
+        }
+        if event.receiver_count != self.body.receiver_count() {
+            return Err(Error::LengthMismatch {
+                expected: self.body.receiver_count(),
+                found: event.receiver_count,
+            });
+        }
+        Ok(())
+    }
+
+    fn initialise(&mut self, time: f64) {
+        let fixes = &self.stationary;
+        let n = fixes.count as f64;
+        // Sample variances need two fixes; one fix gets the floors only.
+        let var = |m2: f64| if fixes.count > 1 { m2 / (n - 1.0) } else { 0.0 };
+        let pos_floor = 0.005f64.powi(2);
+        let heading_floor = 0.5f64.to_radians().powi(2);
+        let x = Vector6::new(
+            fixes.mean.x,
+            fixes.mean.y,
+            fixes.mean.z,
+            wrap_angle(fixes.heading_ref + fixes.heading_mean),
+            1.0,
+            0.0,
+        );
+        let p = Matrix6::from_diagonal(&Vector6::new(
+            var(fixes.m2.x).max(pos_floor),
+            var(fixes.m2.y).max(pos_floor),
+            var(fixes.m2.z).max(pos_floor),
+            var(fixes.heading_m2).max(heading_floor),
+            0.005f64.powi(2),
+            0.05f64.powi(2),
+        ));
+        self.state = Some(FilterState { x, p, time });
+    }
+
+    /// Predict (eqs. 17, 25, 26): `X ← f(X)`, `P ← A P Aᵀ + Q`.
+    fn predict(state: &mut FilterState, dt: f64, config: &PaperEkfConfig) {
+        let x = &mut state.x;
+        let (s, c) = x[3].sin_cos();
+        let v = x[5];
+        // Eq. 26 at X̂(k|k), before the state moves: the identity plus these.
+        let jacobian = [
+            (0, 3, -v * s * dt),
+            (0, 5, c * dt),
+            (1, 3, v * c * dt),
+            (1, 5, s * dt),
+        ];
+        x[0] += v * c * dt;
+        x[1] += v * s * dt;
+        let q = &config.process;
+        let scale = dt / config.firing_interval;
+        let q_diag = [
+            q.position.powi(2),
+            q.position.powi(2),
+            q.position.powi(2),
+            q.heading.powi(2),
+            q.alpha.powi(2),
+            q.speed.powi(2),
+        ];
+        propagate_sparse(&mut state.p, &jacobian);
+        for (k, qk) in q_diag.iter().enumerate() {
+            state.p[(k, k)] += qk * scale;
+        }
+        state.time += dt;
+    }
+
+    /// The range row of H (eq. 24) and the predicted range `α·d_ij`.
+    fn range_row(
+        &self,
+        x: &Vector6<f64>,
+        transmitter: usize,
+        receiver: usize,
+    ) -> (SVector<f64, 6>, f64) {
+        let pose = Pose {
+            position: Point3::new(x[0], x[1], x[2]),
+            heading: x[3],
+        };
+        let t = self.transmitters[transmitter].position;
+        let r = self.body.receiver_position(&pose, receiver);
+        let line = r - t;
+        let d = line.norm();
+        let alpha = x[4];
+        let (dx_dpsi, dy_dpsi) = lever_arm_derivative(&self.body.offsets()[receiver], x[3]);
+        let row = Vector6::new(
+            alpha * line.x / d,
+            alpha * line.y / d,
+            alpha * line.z / d,
+            alpha * (line.x * dx_dpsi + line.y * dy_dpsi) / d,
+            d,
+            0.0,
+        );
+        (row, alpha * d)
+    }
+
+    fn correct(
+        &mut self,
+        event: &MeasurementEvent,
+        virtual_pose: Option<Pose>,
+        speed: Option<f64>,
+    ) -> Result<()> {
+        let Some(mut state) = self.state else {
+            return Ok(());
+        };
+        let predicted = state.x;
+        let m = self.config.measurement;
+        // Linearise every row at the predicted state (eq. 24).
+        let mut rows = [(Vector6::zeros(), 0.0, 0.0, false); MAX_ROWS];
+        let mut n = 0;
+        let mut push = |row: Vector6<f64>, innovation: f64, variance: f64, is_range: bool| {
+            rows[n] = (row, innovation, variance, is_range);
+            n += 1;
+        };
+        if let Some(pose) = virtual_pose {
+            for axis in 0..3 {
+                push(
+                    Vector6::ith(axis, 1.0),
+                    pose.position[axis] - predicted[axis],
+                    m.position.powi(2),
+                    false,
+                );
+            }
+            push(
+                Vector6::ith(3, 1.0),
+                wrap_angle(pose.heading - predicted[3]),
+                m.heading.powi(2),
+                false,
+            );
+        }
+        if let Some(v) = speed {
+            push(
+                Vector6::ith(5, 1.0),
+                v - predicted[5],
+                m.speed.powi(2),
+                false,
+            );
+        }
+        for (j, range) in event.ranges().iter().enumerate() {
+            // Ranges that fail the §1 checks are dropped (usat-math §6.3).
+            let Some(d) =
+                range.filter(|d| d.is_finite() && *d > 0.0 && *d <= self.config.max_range)
+            else {
+                continue;
+            };
+            let (row, expected) = self.range_row(&predicted, event.transmitter, j);
+            push(row, d - expected, m.range.powi(2), true);
+        }
+        for &(row, innovation, variance, is_range) in &rows[..n] {
+            // Sequential form of the batch update: the innovation is taken
+            // about the predicted state, less what earlier rows already moved.
+            let mut moved = state.x - predicted;
+            moved[3] = wrap_angle(moved[3]);
+            let nu = innovation - row.dot(&moved);
+            let gate = if is_range {
+                self.config.range_gate
+            } else {
+                None
+            };
+            if let ScalarOutcome::Rejected(_) = scalar_update(
+                &mut state.x,
+                &mut state.p,
+                &row,
+                nu,
+                variance,
+                gate,
+                self.config.covariance_update,
+            )? {
+                self.rejected_ranges += 1;
+            }
+        }
+        state.x[3] = wrap_angle(state.x[3]);
+        // The updates keep P symmetric to rounding; make it exact.
+        symmetrise(&mut state.p);
+        check_health(&state.x, &state.p)?;
+        self.state = Some(state);
+        Ok(())
+    }
+}
+
+impl Estimator for PaperEkf {
+    fn update(
+        &mut self,
+        event: &MeasurementEvent,
+        reading: Option<&PoseReading>,
+    ) -> Result<Option<PoseEstimate>> {
+        // The geometric snapshot serves the initialisation and, in the
+        // real-robot mode, the virtual sensors; it also checks time order,
+        // transmitter index and receiver count. Otherwise check here.
+        let needs_snapshot =
+            self.state.is_none() || self.config.sensors == VirtualSensorSource::GeometricFixes;
+        let fix = if needs_snapshot {
+            self.snapshot.update(event, None)?
+        } else {
+            self.check_event(event)?;
+            None
+        };
+        let Some(mut state) = self.state else {
+            if let Some(fix) = fix {
+                self.stationary.add(&fix.pose);
+                if self.stationary.count >= self.config.init_cycles {
+                    self.initialise(fix.time);
+                    return Ok(self.estimate());
+                }
+            }
+            return Ok(None);
+        };
+        let dt = event.emitted_at - state.time;
+        if dt.is_nan() || dt <= 0.0 {
+            return Err(Error::NonIncreasingTime {
+                previous: state.time,
+                current: event.emitted_at,
+            });
+        }
+        Self::predict(&mut state, dt, &self.config);
+        self.state = Some(state);
+        let (virtual_pose, speed) = match self.config.sensors {
+            VirtualSensorSource::Readings => {
+                let pose = reading.and_then(|r| {
+                    Some(Pose {
+                        position: r.position?,
+                        heading: r.heading?,
+                    })
+                });
+                (pose, reading.and_then(|r| r.speed))
+            }
+            VirtualSensorSource::GeometricFixes => {
+                (fix.map(|f| f.pose), reading.and_then(|r| r.speed))
+            }
+        };
+        let finite_pose = virtual_pose
+            .filter(|p| p.heading.is_finite() && p.position.coords.iter().all(|v| v.is_finite()));
+        self.correct(event, finite_pose, speed.filter(|v| v.is_finite()))?;
+        Ok(self.estimate())
+    }
+
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.state.map(|s| PoseEstimate {
+            time: s.time,
+            pose: Pose {
+                position: Point3::new(s.x[0], s.x[1], s.x[2]),
+                heading: s.x[3],
+            },
+            covariance: Some(Matrix4::from(s.p.fixed_view::<4, 4>(0, 0))),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use core::f64::consts::FRAC_PI_4;
+
+    fn test_filter() -> PaperEkf {
+        let transmitters = [Transmitter::new(1, 0.0, 0.0, 2.8)];
+        PaperEkf::new(PaperEkfConfig::paper(0.06), &transmitters, Body::paper()).unwrap()
+    }
+
+    #[test]
+    fn range_rows_match_the_spec_test_vector() {
+        // usat-math §6.4: X = [1, 1, 0, π/4, 1, 0.5], T = (0, 0, 2.8).
+        let ekf = test_filter();
+        let x = Vector6::new(1.0, 1.0, 0.0, FRAC_PI_4, 1.0, 0.5);
+        let (row, d) = ekf.range_row(&x, 0, 0);
+        assert_relative_eq!(d, 2.991702441, epsilon = 1e-9);
+        let expected = Vector6::new(
+            0.325985382,
+            0.133355253,
+            -0.935921956,
+            0.192630129,
+            2.991702441,
+            0.0,
+        );
+        assert_relative_eq!(row, expected, epsilon = 1e-9);
+        let h: Vec<f64> = (1..4).map(|j| ekf.range_row(&x, 0, j).0[3]).collect();
+        assert_relative_eq!(h[0], 0.170284301, epsilon = 1e-9);
+        assert_relative_eq!(h[1], -0.170284301, epsilon = 1e-9);
+        assert_relative_eq!(h[2], -0.192630129, epsilon = 1e-9);
+        let d: Vec<f64> = (0..4).map(|j| ekf.range_row(&x, 0, j).1).collect();
+        assert_relative_eq!(d[1], 3.384293354, epsilon = 1e-9);
+        assert_relative_eq!(d[3], 2.991702441, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn range_rows_match_finite_differences() {
+        let ekf = test_filter();
+        for x in &[
+            Vector6::new(1.0, 1.0, 0.0, FRAC_PI_4, 1.0, 0.5),
+            Vector6::new(3.2, -0.4, 0.3, -2.9, 1.004, 0.0),
+            Vector6::new(-1.0, 2.5, 0.1, 1.7, 0.998, 1.2),
+        ] {
+            for j in 0..4 {
+                let (row, _) = ekf.range_row(x, 0, j);
+                for i in 0..6 {
+                    let step = 1e-6;
+                    let mut up = *x;
+                    let mut down = *x;
+                    up[i] += step;
+                    down[i] -= step;
+                    let numeric =
+                        (ekf.range_row(&up, 0, j).1 - ekf.range_row(&down, 0, j).1) / (2.0 * step);
+                    assert_relative_eq!(row[i], numeric, epsilon = 1e-8);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn process_jacobian_matches_finite_differences() {
+        // Eq. 26 (corrected sign of A[1,4]) against central differences of f.
+        let config = PaperEkfConfig::paper(0.06);
+        let f = |x: Vector6<f64>| {
+            let mut s = FilterState {
+                x,
+                p: Matrix6::identity(),
+                time: 0.0,
+            };
+            PaperEkf::predict(&mut s, 0.06, &config);
+            s.x
+        };
+        let x = Vector6::new(1.0, 2.0, 0.0, 0.7, 1.0, 0.8);
+        let mut s = FilterState {
+            x,
+            p: Matrix6::zeros(),
+            time: 0.0,
+        };
+        PaperEkf::predict(&mut s, 0.06, &config);
+        // With P = 0 the predicted covariance is Q; use P = I to read A·Aᵀ.
+        let mut numeric = Matrix6::zeros();
+        for i in 0..6 {
+            let step = 1e-6;
+            let (mut up, mut down) = (x, x);
+            up[i] += step;
+            down[i] -= step;
+            numeric.set_column(i, &((f(up) - f(down)) / (2.0 * step)));
+        }
+        let mut with_identity = FilterState {
+            x,
+            p: Matrix6::identity(),
+            time: 0.0,
+        };
+        PaperEkf::predict(&mut with_identity, 0.06, &config);
+        let q = s.p;
+        assert_relative_eq!(
+            with_identity.p - q,
+            numeric * numeric.transpose(),
+            epsilon = 1e-9
+        );
+    }
+}

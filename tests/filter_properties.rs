@@ -1,0 +1,150 @@
+//! Over random event streams (NaN and negative ranges, echoes, gaps,
+//! repeated and backward times, unknown transmitters) both filters never
+//! panic; whenever they hold a state it is finite with a symmetric positive
+//! semi-definite covariance.
+
+use nalgebra::{DMatrix, Point3};
+use proptest::prelude::*;
+use usat::sim::Scenario;
+use usat::{
+    Estimator, MeasurementEvent, PaperEkf, PaperEkfConfig, PoseReading, TightEkf, TightEkfConfig,
+    VirtualSensorSource,
+};
+
+#[derive(Debug, Clone)]
+enum RangeKind {
+    Good,
+    Missing,
+    Nan,
+    Negative,
+    Echo(f64),
+    Huge,
+}
+
+fn range_kind() -> impl Strategy<Value = RangeKind> {
+    prop_oneof![
+        12 => Just(RangeKind::Good),
+        2 => Just(RangeKind::Missing),
+        1 => Just(RangeKind::Nan),
+        1 => Just(RangeKind::Negative),
+        2 => (0.3..3.0f64).prop_map(RangeKind::Echo),
+        1 => Just(RangeKind::Huge),
+    ]
+}
+
+/// Time step to the next event: mostly regular, sometimes a gap, a repeat or a step back.
+fn time_step() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        10 => Just(0.06),
+        1 => 0.5..5.0f64,
+        1 => Just(0.0),
+        1 => -0.1..0.0f64,
+        1 => 1e-6..0.01f64,
+    ]
+}
+
+fn stream() -> impl Strategy<Value = Vec<(f64, usize, [RangeKind; 4])>> {
+    prop::collection::vec(
+        (
+            time_step(),
+            prop_oneof![9 => 0usize..4, 1 => 4usize..6],
+            prop::array::uniform4(range_kind()),
+        ),
+        0..120,
+    )
+}
+
+fn check_covariance(x: &[f64], p: DMatrix<f64>) -> Result<(), TestCaseError> {
+    prop_assert!(x.iter().all(|v| v.is_finite()), "state {x:?}");
+    prop_assert!(p.iter().all(|v| v.is_finite()));
+    let asym = (&p - p.transpose()).abs().max();
+    prop_assert!(asym <= 1e-12 * p.abs().max().max(1e-30), "asymmetry {asym}");
+    let eigen = p.clone().symmetric_eigenvalues();
+    let scale = p.abs().max();
+    prop_assert!(
+        eigen.iter().all(|&e| e >= -1e-9 * scale),
+        "eigenvalues {eigen}"
+    );
+    Ok(())
+}
+
+/// Feeds a clean stationary start (so the filters initialise), then the random stream.
+fn drive(
+    filter: &mut dyn Estimator,
+    steps: &[(f64, usize, [RangeKind; 4])],
+    check: &dyn Fn(&dyn Estimator) -> Result<(), TestCaseError>,
+) -> Result<(), TestCaseError> {
+    let scenario = Scenario::paper(0.0);
+    let mut time = 0.0;
+    let mut last = PoseReading::default();
+    for firing in scenario.simulate(3).unwrap().take(30) {
+        time = firing.event.emitted_at;
+        last = firing.reading;
+        let _ = filter.update(&firing.event, Some(&firing.reading));
+        check(filter)?;
+    }
+    let truth = scenario.trajectory.state_at(0.0).pose;
+    for (dt, transmitter, kinds) in steps {
+        time += dt;
+        let mut event = MeasurementEvent::new(time, *transmitter, 4);
+        for (j, kind) in kinds.iter().enumerate() {
+            let exact = scenario.transmitters.get(*transmitter).map_or(3.0, |t| {
+                (scenario.body.receiver_position(&truth, j) - t.position).norm()
+            });
+            event.ranges[j] = match kind {
+                RangeKind::Good => Some(exact + 0.004),
+                RangeKind::Missing => None,
+                RangeKind::Nan => Some(f64::NAN),
+                RangeKind::Negative => Some(-exact),
+                RangeKind::Echo(e) => Some(exact + e),
+                RangeKind::Huge => Some(1e12),
+            };
+        }
+        let reading = PoseReading {
+            position: Some(Point3::new(f64::NAN, 1.0, 0.0)),
+            ..last
+        };
+        let _ = filter.update(&event, Some(&reading));
+        check(filter)?;
+    }
+    Ok(())
+}
+
+proptest! {
+    #[test]
+    fn tight_filter_stays_healthy(steps in stream()) {
+        let s = Scenario::paper(0.0);
+        let mut filter = TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone()).unwrap();
+        let check = |f: &dyn Estimator| -> Result<(), TestCaseError> {
+            if let Some(e) = f.estimate() {
+                prop_assert!(e.pose.heading.is_finite());
+                let c = e.covariance.unwrap();
+                check_covariance(&[e.pose.position.x, e.pose.position.y, e.pose.position.z], DMatrix::from_iterator(4, 4, c.iter().copied()))?;
+            }
+            Ok(())
+        };
+        drive(&mut filter, &steps, &check)?;
+        if let Some((x, p, _)) = filter.state() {
+            check_covariance(x.as_slice(), DMatrix::from_iterator(7, 7, p.iter().copied()))?;
+        }
+    }
+
+    #[test]
+    fn paper_ekf_stays_healthy(steps in stream(), real in any::<bool>()) {
+        let s = Scenario::paper(0.0);
+        let sensors = if real { VirtualSensorSource::GeometricFixes } else { VirtualSensorSource::Readings };
+        let config = PaperEkfConfig { sensors, ..PaperEkfConfig::paper(s.firing_interval) };
+        let mut filter = PaperEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
+        let check = |f: &dyn Estimator| -> Result<(), TestCaseError> {
+            if let Some(e) = f.estimate() {
+                let c = e.covariance.unwrap();
+                check_covariance(&[e.pose.position.x, e.pose.heading], DMatrix::from_iterator(4, 4, c.iter().copied()))?;
+            }
+            Ok(())
+        };
+        drive(&mut filter, &steps, &check)?;
+        if let Some((x, p)) = filter.state() {
+            check_covariance(x.as_slice(), DMatrix::from_iterator(6, 6, p.iter().copied()))?;
+        }
+    }
+}

@@ -1,0 +1,140 @@
+//! The filters meet the tracking acceptance figures in the paper's scenario,
+//! with fixed seeds. Each bound is the figure; the measured values
+//! (100 runs, `reproduce_paper`) sit well inside them, so 20 runs' sampling
+//! scatter (a few per cent) cannot flip a result.
+
+use usat::sim::{MonteCarlo, RunMetrics, Scenario, Trajectory};
+use usat::{
+    Estimator, Geometric, MotionModel, PaperEkf, PaperEkfConfig, Pose, Snapshot, TightEkf,
+    TightEkfConfig, VirtualSensorSource,
+};
+
+const RUNS: usize = 20;
+
+fn run<E: Estimator>(
+    scenario: &Scenario,
+    make: impl Fn(&Scenario) -> usat::Result<E> + Sync,
+) -> RunMetrics {
+    MonteCarlo {
+        runs: RUNS,
+        first_seed: 500,
+        ..MonteCarlo::default()
+    }
+    .run(scenario, || make(scenario))
+    .unwrap()
+    .mean
+}
+
+fn tight(s: &Scenario) -> usat::Result<TightEkf> {
+    TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone())
+}
+
+fn geometric(s: &Scenario) -> usat::Result<Snapshot<Geometric>> {
+    Snapshot::new(Geometric::default(), &s.transmitters, s.body.clone())
+}
+
+fn paper_ekf(sensors: VirtualSensorSource) -> impl Fn(&Scenario) -> usat::Result<PaperEkf> + Sync {
+    move |s| {
+        let config = PaperEkfConfig {
+            sensors,
+            ..PaperEkfConfig::paper(s.firing_interval)
+        };
+        PaperEkf::new(config, &s.transmitters, s.body.clone())
+    }
+}
+
+#[test]
+fn paper_ekf_beats_the_geometric_method_in_both_sensor_modes() {
+    for speed in [0.2, 0.6, 1.0] {
+        let scenario = Scenario::paper(speed);
+        let geo = run(&scenario, geometric).position.rms;
+        for sensors in [
+            VirtualSensorSource::Readings,
+            VirtualSensorSource::GeometricFixes,
+        ] {
+            let ekf = run(&scenario, paper_ekf(sensors)).position.rms;
+            assert!(
+                ekf < geo,
+                "v={speed} {sensors:?}: EKF {ekf} vs geometric {geo}"
+            );
+            if speed == 1.0 {
+                assert!(
+                    ekf <= 0.02282,
+                    "{sensors:?}: {ekf} m vs the paper's 22.82 mm"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn tight_filter_removes_the_motion_error() {
+    let rest = run(&Scenario::paper(0.0), tight);
+    let fast = run(&Scenario::paper(1.0), tight);
+    assert!(
+        fast.position.rms < 0.008,
+        "1 m/s RMS {} m",
+        fast.position.rms
+    );
+    assert!(
+        fast.position.rms <= 1.3 * rest.position.rms,
+        "{} vs rest {}",
+        fast.position.rms,
+        rest.position.rms
+    );
+    assert!(
+        fast.heading.rms.to_degrees() < 0.4,
+        "heading RMS {}°",
+        fast.heading.rms.to_degrees()
+    );
+}
+
+#[test]
+fn tight_filter_rejects_echo_outliers() {
+    let clean = Scenario::paper(1.0);
+    let mut echoes = clean.clone();
+    echoes.noise.outlier_probability = 0.1;
+    echoes.noise.outlier_min_excess = 0.3;
+    echoes.noise.outlier_max_excess = 3.0;
+    let base = run(&clean, tight).position.rms;
+    let dirty = run(&echoes, tight).position.rms;
+    assert!(dirty <= 1.25 * base, "with echoes {dirty} vs clean {base}");
+    // And the gate reports what it rejected.
+    let mut filter = tight(&echoes).unwrap();
+    let mut total = 0;
+    for firing in echoes.simulate(9).unwrap() {
+        filter.update(&firing.event, None).unwrap();
+        total += firing.event.ranges().iter().flatten().count();
+    }
+    let rejected = filter.rejected_ranges() as f64 / total as f64;
+    assert!(
+        rejected > 0.05 && rejected < 0.2,
+        "rejected fraction {rejected}"
+    );
+}
+
+#[test]
+fn turn_rate_model_tracks_a_turn() {
+    let mut scenario = Scenario::paper(0.0);
+    scenario.trajectory = Trajectory::Arc {
+        start: Pose::new(2.5, 1.0, 0.0, 0.0),
+        speed: 0.75,
+        yaw_rate: 0.5,
+    };
+    scenario.end_time = 8.0;
+    let ctrv = run(&scenario, tight).position.rms;
+    assert!(ctrv < 0.010, "turning RMS {ctrv} m");
+    let straight = run(&scenario, |s| {
+        let config = TightEkfConfig {
+            motion: MotionModel::Straight,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    })
+    .position
+    .rms;
+    assert!(
+        straight > ctrv,
+        "the straight model should do worse on a turn: {straight} vs {ctrv}"
+    );
+}
