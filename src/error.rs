@@ -137,6 +137,31 @@ pub enum Error {
     CovarianceNotPositive,
     /// An event names a transmitter index the estimator does not know.
     UnknownTransmitter(usize),
+    /// No arrival was found in the listening window: nothing rose far
+    /// enough above the noise (or, for the period detector, no run of
+    /// carrier periods matched).
+    NoArrival {
+        /// Best output SNR seen (linear power ratio).
+        snr: f64,
+    },
+    /// Too many samples sat at the A/D full scale for an amplitude-based
+    /// estimate.
+    Saturated {
+        /// Number of clipped samples.
+        clipped: usize,
+    },
+    /// The listening window holds too few samples for the detector.
+    WindowTooShort {
+        /// Samples given.
+        samples: usize,
+        /// Samples needed.
+        required: usize,
+    },
+    /// A sample is NaN or infinite.
+    NonFiniteSample {
+        /// Index of the first such sample in the window.
+        index: usize,
+    },
     /// A solver or filter setting is out of its valid range.
     InvalidSetting {
         /// Name of the setting.
@@ -225,6 +250,19 @@ impl fmt::Display for Error {
                     "event names transmitter index {index}, which the layout lacks"
                 )
             }
+            Error::NoArrival { snr } => {
+                write!(f, "no arrival in the window (best output SNR {snr:.3})")
+            }
+            Error::Saturated { clipped } => {
+                write!(f, "{clipped} samples clipped at full scale")
+            }
+            Error::WindowTooShort { samples, required } => {
+                write!(
+                    f,
+                    "window of {samples} samples is shorter than the {required} needed"
+                )
+            }
+            Error::NonFiniteSample { index } => write!(f, "sample {index} is NaN or infinite"),
             Error::InvalidSetting { name, value } => {
                 write!(f, "setting `{name}` has the invalid value {value}")
             }

@@ -56,6 +56,7 @@ pub mod estimator;
 pub mod event;
 pub mod geometry;
 pub mod ranging;
+pub mod signal;
 pub mod sim;
 pub mod solver;
 pub mod track;
