@@ -107,10 +107,8 @@ proptest! {
             ThresholdDetector { settings, ..ThresholdDetector::default() }.detect(&buffer),
             PeriodDetector { settings, ..PeriodDetector::default() }.detect(&buffer),
         ];
-        for result in results {
-            if let Ok(arrival) = result {
-                prop_assert!(arrival.time.is_finite() && arrival.time >= -1e-3);
-            }
+        for arrival in results.into_iter().flatten() {
+            prop_assert!(arrival.time.is_finite() && arrival.time >= -1e-3);
         }
     }
 

@@ -207,3 +207,39 @@ fn non_increasing_times_are_rejected() {
         Err(usat::Error::NonIncreasingTime { .. })
     ));
 }
+
+#[test]
+fn waveform_ranging_runs_the_whole_chain() {
+    use usat::signal::{MatchedFilter, PeriodDetector};
+    use usat::sim::{DetectorChoice, WaveformRanging};
+    let base = Scenario {
+        end_time: 0.0,
+        ..Scenario::paper(1.0)
+    };
+    for (detector, tolerance) in [
+        // Matched filtering at 15–27 dB SNR resolves ranges to micrometres;
+        // the period detector slips by carrier periods (8.6 mm each) with SNR.
+        (
+            DetectorChoice::MatchedFilter(MatchedFilter::default()),
+            0.001,
+        ),
+        (DetectorChoice::Period(PeriodDetector::default()), 0.03),
+    ] {
+        let scenario = Scenario {
+            waveform: Some(WaveformRanging::with_detector(detector)),
+            ..base.clone()
+        };
+        let mut compared = 0;
+        for firing in scenario.simulate(3).unwrap() {
+            for (measured, truth) in firing.event.ranges().iter().zip(&firing.true_ranges) {
+                let d = measured.expect("every arrival detected at these SNRs");
+                assert!(
+                    (d - truth).abs() < tolerance,
+                    "{detector:?}: {d} vs {truth}"
+                );
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 4 * scenario.firing_count());
+    }
+}

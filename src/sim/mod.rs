@@ -9,6 +9,7 @@ mod monte_carlo;
 pub mod paper;
 mod scenario;
 mod trajectory;
+mod waveform;
 
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
@@ -17,3 +18,4 @@ pub use scenario::{
     VirtualSensors,
 };
 pub use trajectory::{MotionState, Trajectory, WaypointPath};
+pub use waveform::{DetectorChoice, WaveformRanging};

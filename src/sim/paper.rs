@@ -29,8 +29,8 @@ pub const TABLE_1_GEOMETRIC: [AxisRow; 6] = [
     [97.3, 39.2, 93.7, 45.7, 172.9, 96.0],
 ];
 
-/// Position and heading error of one method at one speed: P max [mm],
-/// P RMS [mm], ψ max [°], ψ RMS [°].
+/// Position and heading error of one method at one speed: P max (mm),
+/// P RMS (mm), ψ max (°), ψ RMS (°).
 pub type PoseRow = [f64; 4];
 
 /// Table 2, geometric method columns.

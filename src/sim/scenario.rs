@@ -7,9 +7,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::trajectory::{MotionState, Trajectory};
+use super::waveform::{FrontEnd, WaveformRanging};
 use crate::error::{Error, Result};
 use crate::event::{MeasurementEvent, PoseReading};
-use crate::geometry::{Body, Transmitter, paper_layout_sloped};
+use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, paper_layout_sloped};
 
 /// The firing interval of the paper preset, seconds: 60 ms.
 ///
@@ -177,6 +178,11 @@ pub struct Scenario {
     pub range_geometry: RangeGeometry,
     /// Virtual pose sensors (eq. 15), sampled at every firing.
     pub virtual_sensors: VirtualSensors,
+    /// `Some`: ranges come from synthesised waveforms and an arrival
+    /// detector (misses are the detector's), and of the [`NoiseModel`] only
+    /// `alpha` and `range_bias` apply. `None` (default): true range plus the
+    /// noise model.
+    pub waveform: Option<WaveformRanging>,
 }
 
 impl Scenario {
@@ -201,6 +207,7 @@ impl Scenario {
             noise: NoiseModel::paper(),
             range_geometry: RangeGeometry::AtReception,
             virtual_sensors: VirtualSensors::paper(),
+            waveform: None,
         }
     }
 
@@ -259,6 +266,9 @@ impl Scenario {
             }
         }
         self.noise.validate()?;
+        if let Some(waveform) = &self.waveform {
+            waveform.validate()?;
+        }
         self.trajectory.validate()
     }
 
@@ -290,12 +300,17 @@ impl Scenario {
         // A separate stream, so enabling or ignoring the virtual sensors never
         // changes the ranges.
         sensor_rng.set_stream(1);
+        let front = match &self.waveform {
+            Some(waveform) => Some(FrontEnd::new(waveform, self.speed_of_sound)?),
+            None => None,
+        };
         Ok(Simulation {
             scenario: self,
             index: 0,
             count: self.firing_count(),
             range_rng,
             sensor_rng,
+            front,
         })
     }
 
@@ -326,6 +341,9 @@ pub struct SimulatedFiring {
     pub truth: MotionState,
     /// The virtual sensors' reading at the emission time (eq. 15).
     pub reading: PoseReading,
+    /// True range per receiver (at reception, or emission, per
+    /// [`RangeGeometry`]), metres; zero beyond the receiver count.
+    pub true_ranges: [f64; MAX_RECEIVERS],
 }
 
 /// Iterator over a scenario's firings, from [`Scenario::simulate`]. Does not
@@ -337,6 +355,7 @@ pub struct Simulation<'a> {
     count: usize,
     range_rng: ChaCha8Rng,
     sensor_rng: ChaCha8Rng,
+    front: Option<FrontEnd>,
 }
 
 impl Iterator for Simulation<'_> {
@@ -354,7 +373,42 @@ impl Iterator for Simulation<'_> {
         let t = &s.transmitters[transmitter];
         let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
         let noise = &s.noise;
-        for j in 0..s.body.receiver_count() {
+        let mut true_ranges = [0.0; MAX_RECEIVERS];
+        for (j, slot) in true_ranges
+            .iter_mut()
+            .enumerate()
+            .take(s.body.receiver_count())
+        {
+            *slot = s.true_range(t, j, emitted_at);
+        }
+        if let Some(front) = &mut self.front {
+            for (j, &range) in true_ranges.iter().enumerate().take(s.body.receiver_count()) {
+                // Closing speed from the change of distance over ±1 ms.
+                let h = 1e-3;
+                let distance = |time: f64| {
+                    (s.body
+                        .receiver_position(&s.trajectory.state_at(time).pose, j)
+                        - t.position)
+                        .norm()
+                };
+                let closing = (distance(emitted_at - h) - distance(emitted_at + h)) / (2.0 * h);
+                let delay = range / s.speed_of_sound;
+                event.ranges[j] = front
+                    .time_of_flight(delay, range, closing, &mut self.range_rng)
+                    .map(|tof| noise.alpha * s.speed_of_sound * tof + noise.range_bias)
+                    .filter(|d| *d > 0.0);
+            }
+            let truth = s.trajectory.state_at(emitted_at);
+            let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
+            return Some(SimulatedFiring {
+                event,
+                truth,
+                reading,
+                true_ranges,
+            });
+        }
+        let count = s.body.receiver_count();
+        for (slot, &true_range) in event.ranges.iter_mut().zip(&true_ranges).take(count) {
             // Fixed draw order per receiver (miss, outlier, excess, noise) keeps
             // streams aligned whatever the probabilities are.
             let missed = self.range_rng.random::<f64>() < noise.miss_probability;
@@ -366,15 +420,14 @@ impl Iterator for Simulation<'_> {
             if missed {
                 continue;
             }
-            let mut range = noise.alpha * s.true_range(t, j, emitted_at)
-                + noise.range_bias
-                + noise.range_sigma * gaussian;
+            let mut range =
+                noise.alpha * true_range + noise.range_bias + noise.range_sigma * gaussian;
             if outlier {
                 range += excess;
             }
             // A range at or below zero cannot be measured; the detector would
             // report nothing.
-            event.ranges[j] = (range > 0.0).then_some(range);
+            *slot = (range > 0.0).then_some(range);
         }
         let truth = s.trajectory.state_at(emitted_at);
         let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
@@ -382,6 +435,7 @@ impl Iterator for Simulation<'_> {
             event,
             truth,
             reading,
+            true_ranges,
         })
     }
 

@@ -1,0 +1,162 @@
+//! End-to-end ranging in the simulator: synthesise each arrival's waveform
+//! and run an arrival detector on it, instead of adding Gaussian noise to
+//! the true range.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::signal::{
+    ArrivalDetector, ArrivalStream, Channel, EnvelopeDetector, EnvelopeStream, MatchedFilter,
+    MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector, ThresholdStream,
+};
+
+/// Which arrival detector the simulated receivers run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum DetectorChoice {
+    /// [`MatchedFilter`].
+    MatchedFilter(MatchedFilter),
+    /// [`EnvelopeDetector`].
+    Envelope(EnvelopeDetector),
+    /// [`ThresholdDetector`].
+    Threshold(ThresholdDetector),
+    /// The paper's [`PeriodDetector`].
+    Period(PeriodDetector),
+}
+
+/// Settings of waveform-level ranging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WaveformRanging {
+    /// Propagation, noise, echo and A/D model.
+    pub channel: Channel,
+    /// The detector. Its burst should match the channel's.
+    pub detector: DetectorChoice,
+    /// Listening window after each emission, seconds. Default 25 ms (the
+    /// longest flight in the default room, 22 ms, plus the burst).
+    pub window: f64,
+    /// Range at which the detector's constant offset is calibrated, metres
+    /// (as `d0` is calibrated at a known distance). Default 3 m.
+    pub calibration_range: f64,
+}
+
+impl WaveformRanging {
+    /// Default channel with the given detector.
+    #[must_use]
+    pub fn with_detector(detector: DetectorChoice) -> Self {
+        Self {
+            channel: Channel::default(),
+            detector,
+            window: 0.025,
+            calibration_range: 3.0,
+        }
+    }
+
+    pub(crate) fn validate(&self) -> Result<()> {
+        self.channel.validate()?;
+        let samples = self.window * self.channel.burst.sample_rate_hz;
+        if !(1024.0..=1e7).contains(&samples) {
+            return Err(Error::InvalidSetting {
+                name: "window",
+                value: self.window,
+            });
+        }
+        if !(self.calibration_range.is_finite() && self.calibration_range > 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "calibration_range",
+                value: self.calibration_range,
+            });
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Stream {
+    Matched(MatchedFilterStream),
+    Envelope(EnvelopeStream),
+    Threshold(ThresholdStream),
+    Period(PeriodStream),
+}
+
+impl Stream {
+    fn detect(&mut self, window: &[f64]) -> Result<f64> {
+        fn run(stream: &mut impl ArrivalStream, window: &[f64]) -> Result<f64> {
+            stream.push(window);
+            stream.finish().map(|a| a.time)
+        }
+        match self {
+            Stream::Matched(s) => run(s, window),
+            Stream::Envelope(s) => run(s, window),
+            Stream::Threshold(s) => run(s, window),
+            Stream::Period(s) => run(s, window),
+        }
+    }
+}
+
+/// The receiver front end of one simulation run: its buffer, detector
+/// stream and calibrated offset. Allocated once per run.
+#[derive(Debug, Clone)]
+pub(crate) struct FrontEnd {
+    settings: WaveformRanging,
+    buffer: Vec<f64>,
+    stream: Stream,
+    offset: f64,
+}
+
+impl FrontEnd {
+    pub(crate) fn new(settings: &WaveformRanging, speed_of_sound: f64) -> Result<Self> {
+        settings.validate()?;
+        let stream = match settings.detector {
+            DetectorChoice::MatchedFilter(d) => Stream::Matched(d.stream()?),
+            DetectorChoice::Envelope(d) => Stream::Envelope(d.stream()?),
+            DetectorChoice::Threshold(d) => Stream::Threshold(d.stream()?),
+            DetectorChoice::Period(d) => Stream::Period(d.stream()?),
+        };
+        let samples = (settings.window * settings.channel.burst.sample_rate_hz) as usize;
+        let mut front = Self {
+            settings: *settings,
+            buffer: vec![0.0; samples],
+            stream,
+            offset: 0.0,
+        };
+        front.offset = front.calibrate(speed_of_sound)?;
+        Ok(front)
+    }
+
+    /// Mean detected-minus-true time at the calibration range, over 64
+    /// windows from a fixed seed: the same for every run, like a lab
+    /// calibration.
+    fn calibrate(&mut self, speed_of_sound: f64) -> Result<f64> {
+        let range = self.settings.calibration_range;
+        let delay = range / speed_of_sound;
+        let channel = self.settings.channel;
+        let mut rng = ChaCha8Rng::seed_from_u64(0x00ca_11b7);
+        let mut sum = 0.0;
+        let trials = 64;
+        for _ in 0..trials {
+            channel.synthesize(delay, range, 0.0, &mut rng, &mut self.buffer);
+            sum += self.stream.detect(&self.buffer)? - delay;
+        }
+        Ok(sum / f64::from(trials))
+    }
+
+    /// Detected time of flight, seconds, for a burst from `range` metres
+    /// arriving after `delay` s while closing at `radial_speed` m/s; `None`
+    /// when the detector finds no arrival.
+    pub(crate) fn time_of_flight(
+        &mut self,
+        delay: f64,
+        range: f64,
+        radial_speed: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<f64> {
+        self.settings
+            .channel
+            .synthesize(delay, range, radial_speed, rng, &mut self.buffer);
+        self.stream
+            .detect(&self.buffer)
+            .ok()
+            .map(|t| t - self.offset)
+    }
+}
