@@ -162,6 +162,13 @@ pub enum Error {
         /// Index of the first such sample in the window.
         index: usize,
     },
+    /// A setup or log file could not be read.
+    Parse {
+        /// 1-based line of the problem (0 when unknown).
+        line: usize,
+        /// What is wrong, from the parser.
+        message: String,
+    },
     /// A solver or filter setting is out of its valid range.
     InvalidSetting {
         /// Name of the setting.
@@ -263,6 +270,7 @@ impl fmt::Display for Error {
                 )
             }
             Error::NonFiniteSample { index } => write!(f, "sample {index} is NaN or infinite"),
+            Error::Parse { line, message } => write!(f, "line {line}: {message}"),
             Error::InvalidSetting { name, value } => {
                 write!(f, "setting `{name}` has the invalid value {value}")
             }

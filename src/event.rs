@@ -8,6 +8,7 @@ use nalgebra::Point3;
 
 /// One transmitter firing and the range each receiver measured from it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MeasurementEvent {
     /// Emission time of the burst, seconds (the RF sync time).
     pub emitted_at: f64,
@@ -50,6 +51,7 @@ impl MeasurementEvent {
 /// the paper's "virtual sensors" (usat-math eq. 15) in simulation, odometry or
 /// a compass on a real robot. Any field may be absent.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PoseReading {
     /// Position of the body reference point, metres.
     pub position: Option<Point3<f64>>,

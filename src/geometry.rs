@@ -34,6 +34,7 @@ pub fn wrap_angle(angle: f64) -> f64 {
 
 /// A fixed ultrasonic transmitter ("satellite") on or near the ceiling.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Transmitter {
     /// Identifier as used by the hardware or log (firing slot, address, …).
     pub id: u32,
@@ -80,6 +81,7 @@ pub fn paper_layout_flat() -> [Transmitter; 4] {
 
 /// Position and heading of the robot's reference point.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Pose {
     /// Reference point `P` in the world frame, metres.
     pub position: Point3<f64>,

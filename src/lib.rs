@@ -56,6 +56,9 @@ pub mod estimator;
 pub mod event;
 pub mod geometry;
 pub mod ranging;
+pub mod replay;
+#[cfg(feature = "setup")]
+pub mod setup;
 pub mod signal;
 pub mod sim;
 pub mod solver;

@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 
 /// Envelope of the transmitted burst.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum BurstWindow {
     /// Constant amplitude (an ideally driven transducer).
     Rectangular,
@@ -16,6 +17,7 @@ pub enum BurstWindow {
 /// A windowed sinusoidal burst `w(t/T)·sin(2π f_c t)`, `0 ≤ t < T`,
 /// `T = cycles / f_c`, and the sample rate it is observed at.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Burst {
     /// Carrier frequency, Hz. Default 40 kHz, the usual air transducer
     /// (usat-math §1.3).

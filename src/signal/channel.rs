@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 
 /// A second, weaker, later copy of the burst (a floor or wall reflection).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Echo {
     /// Delay after the direct arrival, seconds.
     pub extra_delay: f64,
@@ -18,6 +19,7 @@ pub struct Echo {
 
 /// The A/D converter: bipolar, `bits` of resolution over ±`full_scale`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Adc {
     /// Resolution, bits. Default 12 (common in microcontroller ADCs).
     pub bits: u32,
@@ -44,6 +46,7 @@ impl Default for Adc {
 /// SNR, where quoted, is `10·log₁₀(A²·P/σ²)` with `P` the burst's mean power
 /// at unit amplitude ([`Burst::mean_power`]): burst power over noise power.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Channel {
     /// The transmitted burst and the sample rate.
     pub burst: Burst,

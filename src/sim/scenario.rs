@@ -26,6 +26,7 @@ pub const PAPER_FIRING_INTERVAL: f64 = 0.06;
 
 /// Where the range is measured from while the robot moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum RangeGeometry {
     /// From the receiver's true position when the burst arrives (solved
     /// with the flight time): the physical case, and the default.
@@ -38,6 +39,7 @@ pub enum RangeGeometry {
 
 /// What corrupts a simulated range.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct NoiseModel {
     /// Standard deviation of the zero-mean Gaussian range noise, metres.
     /// Paper: 0.006 m.
@@ -114,6 +116,7 @@ impl NoiseModel {
 /// The paper's virtual sensors (usat-math eq. 15): true position, heading
 /// and speed plus Gaussian noise.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct VirtualSensors {
     /// Position noise per axis, metres. Paper: 0.05 m.
     pub position_sigma: f64,

@@ -46,6 +46,7 @@ pub trait PositionSolver {
 /// cannot tell a point from its mirror image across that plane (usat-math
 /// §3.3), so solvers that can see both take this as a hint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum Side {
     /// Below the transmitters (ceiling-mounted transmitters, the usual case).
     #[default]

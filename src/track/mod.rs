@@ -32,6 +32,7 @@ pub(crate) enum ScalarOutcome {
 /// How a measurement update recomputes the covariance. A runtime choice:
 /// it changes results only by rounding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum CovarianceUpdate {
     /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, evaluated in that
     /// factored order: a sum of positive semi-definite terms for any gain,

@@ -14,6 +14,7 @@ use crate::solver::Geometric;
 
 /// Measurement noise standard deviations, the paper's R (usat-math §6.5).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperMeasurementNoise {
     /// Virtual position sensor, per axis, metres. Paper: 0.05 m.
     pub position: f64,
@@ -28,6 +29,7 @@ pub struct PaperMeasurementNoise {
 /// Process noise standard deviations per firing step, the paper's Q
 /// (usat-math §6.5).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperProcessNoise {
     /// Position, per axis, metres. Paper: 0.001 m.
     pub position: f64,
@@ -41,6 +43,7 @@ pub struct PaperProcessNoise {
 
 /// Where the EKF's virtual position and heading rows come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum VirtualSensorSource {
     /// From the [`PoseReading`] passed with each event: in simulation the
     /// paper's truth-plus-noise sensors (eq. 15).
@@ -54,6 +57,7 @@ pub enum VirtualSensorSource {
 
 /// Settings of [`PaperEkf`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperEkfConfig {
     /// Measurement noise R.
     pub measurement: PaperMeasurementNoise,

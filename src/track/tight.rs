@@ -41,6 +41,7 @@ fn rotate((s, c): (f64, f64), theta: f64) -> (f64, f64) {
 
 /// The motion model of [`TightEkf`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum MotionModel {
     /// The paper's model: straight line at constant speed, yaw rate fixed at
     /// zero (heading changes only through process noise).
@@ -53,6 +54,7 @@ pub enum MotionModel {
 /// Settings of [`TightEkf`]. Process noise is given as continuous-time
 /// densities, so the filter is right for any firing interval.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TightEkfConfig {
     /// Range noise standard deviation, metres. Default 0.006 m.
     pub range_sigma: f64,

@@ -1,0 +1,413 @@
+//! Measured data on disk: the arrival log and the ground-truth file.
+//!
+//! # Arrival log (CSV, one row per detected arrival)
+//! ```text
+//! time_s,transmitter,receiver,tof_s
+//! 0.000000,1,1,0.0087153
+//! 0.000000,1,2,0.0090011
+//! ```
+//! `time_s` is the emission time of the burst (from the RF sync), seconds;
+//! `transmitter` and `receiver` are the ids of the setup; `tof_s` the measured
+//! time of flight, seconds. Rows of one firing (same `time_s` and
+//! transmitter) must be consecutive; a missed arrival is simply absent. A
+//! header line is optional; blank lines and lines starting with `#` are
+//! skipped.
+//!
+//! # Truth (CSV): `time_s,x,y,z,heading_rad`
+//! The body reference point and heading at `time_s`, metres and radians.
+//!
+//! Readers never stop at a bad row: each one is reported as a [`LogIssue`]
+//! naming its line, and the rest of the file is used.
+
+use core::fmt;
+use std::io::{self, Write};
+
+use crate::event::MeasurementEvent;
+use crate::geometry::{MAX_RECEIVERS, Pose};
+use crate::ranging::RangeModel;
+
+/// What was wrong with one line of a log.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum LogProblem {
+    /// The line does not have the expected fields, or a field is not a number.
+    Malformed(String),
+    /// The transmitter id is not in the setup.
+    UnknownTransmitter(u32),
+    /// The receiver id is not in the setup.
+    UnknownReceiver(u32),
+    /// The time of flight is NaN, infinite, negative, or gives no valid range.
+    InvalidTimeOfFlight(f64),
+    /// The emission time is not finite.
+    InvalidTime(f64),
+    /// The emission time is earlier than the previous firing's.
+    TimeBackwards {
+        /// Previous firing's emission time, seconds.
+        previous: f64,
+        /// This row's, seconds.
+        current: f64,
+    },
+    /// A second firing (another transmitter) at the same emission time.
+    SimultaneousFiring(f64),
+    /// The same receiver appears twice in one firing; the first is kept.
+    DuplicateArrival(u32),
+}
+
+/// One problem in a log, with its 1-based line number.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogIssue {
+    /// 1-based line number.
+    pub line: usize,
+    /// What is wrong.
+    pub problem: LogProblem,
+}
+
+impl fmt::Display for LogIssue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "line {}: ", self.line)?;
+        match &self.problem {
+            LogProblem::Malformed(what) => write!(f, "malformed row ({what}); skipped"),
+            LogProblem::UnknownTransmitter(id) => write!(f, "unknown transmitter id {id}; skipped"),
+            LogProblem::UnknownReceiver(id) => write!(f, "unknown receiver id {id}; skipped"),
+            LogProblem::InvalidTimeOfFlight(t) => {
+                write!(f, "invalid time of flight {t} s; skipped")
+            }
+            LogProblem::InvalidTime(t) => write!(f, "invalid emission time {t} s; skipped"),
+            LogProblem::TimeBackwards { previous, current } => {
+                write!(
+                    f,
+                    "emission time {current} s is before the previous firing at {previous} s; skipped"
+                )
+            }
+            LogProblem::SimultaneousFiring(t) => {
+                write!(f, "a second transmitter fires at {t} s; skipped")
+            }
+            LogProblem::DuplicateArrival(id) => write!(
+                f,
+                "receiver {id} appears twice in one firing; second skipped"
+            ),
+        }
+    }
+}
+
+/// The events read from an arrival log, and what was skipped.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ArrivalLog {
+    /// One event per firing, in time order.
+    pub events: Vec<MeasurementEvent>,
+    /// Rows turned into ranges.
+    pub rows_used: usize,
+    /// Every skipped row and why.
+    pub issues: Vec<LogIssue>,
+}
+
+fn is_skippable(line: &str) -> bool {
+    let t = line.trim();
+    t.is_empty() || t.starts_with('#')
+}
+
+fn fields<const N: usize>(line: &str) -> Result<[f64; N], String> {
+    let mut out = [0.0; N];
+    let mut parts = line.split(',');
+    for (k, slot) in out.iter_mut().enumerate() {
+        let part = parts
+            .next()
+            .ok_or_else(|| format!("expected {N} fields, found {k}"))?;
+        *slot = part
+            .trim()
+            .parse::<f64>()
+            .map_err(|e| format!("field {}: {e}", k + 1))?;
+    }
+    if parts.next().is_some() {
+        return Err(format!("more than {N} fields"));
+    }
+    Ok(out)
+}
+
+fn id_field(value: f64) -> Result<u32, String> {
+    if value.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&value) {
+        Ok(value as u32)
+    } else {
+        Err(format!("id {value} is not a non-negative integer"))
+    }
+}
+
+/// Reads an arrival log. Ids are looked up in `transmitter_ids` and
+/// `receiver_ids` (the setup's order gives the indices); times of flight
+/// become ranges through `model` (`d = c·TOF + d0`).
+#[must_use]
+pub fn read_arrivals(
+    text: &str,
+    transmitter_ids: &[u32],
+    receiver_ids: &[u32],
+    model: &RangeModel,
+) -> ArrivalLog {
+    let mut log = ArrivalLog::default();
+    let receiver_count = receiver_ids.len().min(MAX_RECEIVERS);
+    let mut current: Option<MeasurementEvent> = None;
+    let mut header_allowed = true;
+    for (index, raw) in text.lines().enumerate() {
+        let line = index + 1;
+        if is_skippable(raw) {
+            continue;
+        }
+        let issue = |problem| LogIssue { line, problem };
+        let values = match fields::<4>(raw) {
+            Ok(v) => v,
+            Err(what) => {
+                // The first content line may be the header.
+                if !(header_allowed && raw.trim_start().starts_with("time_s")) {
+                    log.issues.push(issue(LogProblem::Malformed(what)));
+                }
+                header_allowed = false;
+                continue;
+            }
+        };
+        header_allowed = false;
+        let [time, transmitter, receiver, tof] = values;
+        let (transmitter, receiver) = match (id_field(transmitter), id_field(receiver)) {
+            (Ok(t), Ok(r)) => (t, r),
+            (Err(what), _) | (_, Err(what)) => {
+                log.issues.push(issue(LogProblem::Malformed(what)));
+                continue;
+            }
+        };
+        if !time.is_finite() {
+            log.issues.push(issue(LogProblem::InvalidTime(time)));
+            continue;
+        }
+        let Some(t_index) = transmitter_ids.iter().position(|&id| id == transmitter) else {
+            log.issues
+                .push(issue(LogProblem::UnknownTransmitter(transmitter)));
+            continue;
+        };
+        let Some(r_index) = receiver_ids
+            .iter()
+            .take(receiver_count)
+            .position(|&id| id == receiver)
+        else {
+            log.issues
+                .push(issue(LogProblem::UnknownReceiver(receiver)));
+            continue;
+        };
+        let Ok(range) = model.range(tof) else {
+            log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
+            continue;
+        };
+        // Same firing as the open event?
+        if let Some(event) = &mut current {
+            if event.emitted_at == time && event.transmitter == t_index {
+                if event.ranges[r_index].is_some() {
+                    log.issues
+                        .push(issue(LogProblem::DuplicateArrival(receiver)));
+                } else {
+                    event.ranges[r_index] = Some(range);
+                    log.rows_used += 1;
+                }
+                continue;
+            }
+            if time < event.emitted_at {
+                log.issues.push(issue(LogProblem::TimeBackwards {
+                    previous: event.emitted_at,
+                    current: time,
+                }));
+                continue;
+            }
+            if time == event.emitted_at {
+                log.issues.push(issue(LogProblem::SimultaneousFiring(time)));
+                continue;
+            }
+            log.events.push(*event);
+        }
+        let mut event = MeasurementEvent::new(time, t_index, receiver_count);
+        event.ranges[r_index] = Some(range);
+        log.rows_used += 1;
+        current = Some(event);
+    }
+    if let Some(event) = current {
+        log.events.push(event);
+    }
+    log
+}
+
+/// Writes events as an arrival log (with header), converting ranges back to
+/// times of flight through `model`.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_arrivals(
+    events: &[MeasurementEvent],
+    transmitter_ids: &[u32],
+    receiver_ids: &[u32],
+    model: &RangeModel,
+    out: &mut impl Write,
+) -> io::Result<()> {
+    writeln!(out, "time_s,transmitter,receiver,tof_s")?;
+    for event in events {
+        for (j, range) in event.ranges().iter().enumerate() {
+            let Some(range) = range else { continue };
+            let Ok(tof) = model.time_of_flight(*range) else {
+                continue;
+            };
+            writeln!(
+                out,
+                "{:.6},{},{},{:.9}",
+                event.emitted_at, transmitter_ids[event.transmitter], receiver_ids[j], tof
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Reads a truth file: `(time, pose)` rows and the skipped lines.
+#[must_use]
+pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
+    let mut rows = Vec::new();
+    let mut issues = Vec::new();
+    let mut header_allowed = true;
+    for (index, raw) in text.lines().enumerate() {
+        let line = index + 1;
+        if is_skippable(raw) {
+            continue;
+        }
+        match fields::<5>(raw) {
+            Ok([t, x, y, z, heading]) if [t, x, y, z, heading].iter().all(|v| v.is_finite()) => {
+                if rows.last().is_some_and(|&(previous, _)| t <= previous) {
+                    let previous = rows.last().map_or(t, |&(p, _)| p);
+                    issues.push(LogIssue {
+                        line,
+                        problem: LogProblem::TimeBackwards {
+                            previous,
+                            current: t,
+                        },
+                    });
+                } else {
+                    rows.push((t, Pose::new(x, y, z, heading)));
+                }
+            }
+            Ok(_) => issues.push(LogIssue {
+                line,
+                problem: LogProblem::Malformed("non-finite value".into()),
+            }),
+            Err(what) => {
+                if !(header_allowed && raw.trim_start().starts_with("time_s")) {
+                    issues.push(LogIssue {
+                        line,
+                        problem: LogProblem::Malformed(what),
+                    });
+                }
+            }
+        }
+        header_allowed = false;
+    }
+    (rows, issues)
+}
+
+/// Writes a truth file (with header).
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_truth(rows: &[(f64, Pose)], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "time_s,x,y,z,heading_rad")?;
+    for (t, pose) in rows {
+        let p = pose.position;
+        writeln!(
+            out,
+            "{t:.6},{:.6},{:.6},{:.6},{:.6}",
+            p.x, p.y, p.z, pose.heading
+        )?;
+    }
+    Ok(())
+}
+
+/// The truth pose at `time`, linearly interpolated between rows (heading
+/// along the shorter arc); `None` outside the rows' span.
+#[must_use]
+pub fn truth_at(rows: &[(f64, Pose)], time: f64) -> Option<Pose> {
+    let after = rows.partition_point(|&(t, _)| t < time);
+    if after == 0 {
+        return rows.first().filter(|(t, _)| *t == time).map(|&(_, p)| p);
+    }
+    let (t1, p1) = *rows.get(after).unwrap_or(rows.last()?);
+    let (t0, p0) = rows[after - 1];
+    if after == rows.len() {
+        return (t0 == time).then_some(p0);
+    }
+    let w = (time - t0) / (t1 - t0);
+    let position = p0.position + (p1.position - p0.position) * w;
+    let heading = crate::geometry::wrap_angle(
+        p0.heading + w * crate::geometry::wrap_angle(p1.heading - p0.heading),
+    );
+    Some(Pose { position, heading })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> RangeModel {
+        RangeModel::new(343.0, 0.0).unwrap()
+    }
+
+    #[test]
+    fn groups_rows_into_firings_and_reports_bad_lines() {
+        let text = "time_s,transmitter,receiver,tof_s\n\
+                    0.0,1,1,0.01\n\
+                    0.0,1,2,0.011\n\
+                    0.06,2,1,0.012\n\
+                    oops\n\
+                    0.06,9,1,0.012\n\
+                    0.06,2,7,0.012\n\
+                    0.06,2,2,-0.5\n\
+                    0.03,1,1,0.01\n\
+                    0.12,3,1,NaN\n\
+                    0.12,3,2,0.013\n";
+        let log = read_arrivals(text, &[1, 2, 3], &[1, 2], &model());
+        assert_eq!(log.events.len(), 3);
+        assert_eq!(log.rows_used, 4);
+        assert!((log.events[0].ranges[1].unwrap() - 3.773).abs() < 1e-9);
+        assert_eq!(log.events[1].ranges[1], None);
+        let lines: Vec<usize> = log.issues.iter().map(|i| i.line).collect();
+        assert_eq!(lines, vec![5, 6, 7, 8, 9, 10]);
+        assert!(matches!(
+            log.issues[1].problem,
+            LogProblem::UnknownTransmitter(9)
+        ));
+        assert!(matches!(
+            log.issues[4].problem,
+            LogProblem::TimeBackwards { .. }
+        ));
+        assert!(log.issues[0].to_string().starts_with("line 5: malformed"));
+    }
+
+    #[test]
+    fn arrivals_round_trip() {
+        let mut event = MeasurementEvent::new(0.12, 1, 2);
+        event.ranges[0] = Some(3.2);
+        let mut text = Vec::new();
+        write_arrivals(&[event], &[5, 6], &[1, 2], &model(), &mut text).unwrap();
+        let log = read_arrivals(
+            std::str::from_utf8(&text).unwrap(),
+            &[5, 6],
+            &[1, 2],
+            &model(),
+        );
+        assert!(log.issues.is_empty());
+        assert_eq!(log.events.len(), 1);
+        assert!((log.events[0].ranges[0].unwrap() - 3.2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn truth_interpolates() {
+        let rows = vec![
+            (0.0, Pose::new(0.0, 0.0, 0.0, 3.0)),
+            (1.0, Pose::new(1.0, 2.0, 0.0, -3.0)),
+        ];
+        let mid = truth_at(&rows, 0.5).unwrap();
+        assert!((mid.position.x - 0.5).abs() < 1e-12);
+        // Heading interpolates across ±π, not through 0.
+        assert!(mid.heading.abs() > 3.0);
+        assert!(truth_at(&rows, 1.5).is_none());
+        assert!(truth_at(&rows, -0.1).is_none());
+    }
+}

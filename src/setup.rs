@@ -1,0 +1,456 @@
+//! Setup files: a room, a robot, the air, the filter and (optionally) a
+//! simulation, in TOML. Needs the `setup` feature (on by default).
+//!
+//! ```toml
+//! firing_interval_s = 0.06
+//! range_offset_m = 0.0
+//!
+//! [air]
+//! temperature_c = 20.0          # or: speed_of_sound_mps = 343.2
+//!
+//! [[transmitter]]
+//! id = 1
+//! position = [0.0, 0.0, 2.8]    # metres, world frame (z up)
+//!
+//! [[receiver]]
+//! id = 1
+//! offset = [-0.4425, -0.4075, 0.0]   # metres, body frame (x forward, y left)
+//!
+//! [filter]
+//! kind = "tight"                 # tight | paper | geometric | least-squares
+//! range_sigma_m = 0.006
+//!
+//! [simulation]                   # optional; makes the file a scenario too
+//! duration_s = 4.0
+//! hold_s = 1.0
+//! range_sigma_m = 0.006
+//! trajectory = { kind = "line", start = [1.0, 1.0, 0.0], end = [4.0, 4.0, 0.0], speed_mps = 1.0 }
+//! ```
+//!
+//! ```
+//! let text = r#"
+//! firing_interval_s = 0.06
+//! [air]
+//! temperature_c = 20.0
+//! [[transmitter]]
+//! id = 1
+//! position = [0.0, 0.0, 2.8]
+//! [[receiver]]
+//! id = 7
+//! offset = [0.0, 0.0, 0.0]
+//! "#;
+//! let setup = usat::setup::Setup::from_toml(text)?;
+//! assert_eq!(setup.receiver_ids(), vec![7]);
+//! # Ok::<(), usat::Error>(())
+//! ```
+
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::geometry::{Body, Pose, Transmitter};
+use crate::ranging::RangeModel;
+use crate::sim::{NoiseModel, Scenario, Trajectory, WaypointPath};
+use crate::track::{CovarianceUpdate, MotionModel};
+
+/// A transmitter entry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TransmitterSpec {
+    /// Hardware id, as in the log.
+    pub id: u32,
+    /// Position, metres.
+    pub position: [f64; 3],
+}
+
+/// A receiver entry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReceiverSpec {
+    /// Hardware id, as in the log.
+    pub id: u32,
+    /// Offset from the body reference point in the body frame, metres.
+    pub offset: [f64; 3],
+}
+
+/// Air: give the temperature or the speed of sound.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AirSpec {
+    /// Air temperature, °C.
+    pub temperature_c: Option<f64>,
+    /// Speed of sound, m/s (takes precedence over the temperature).
+    pub speed_of_sound_mps: Option<f64>,
+}
+
+/// Which estimator a replay runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterKind {
+    /// [`TightEkf`](crate::TightEkf).
+    #[default]
+    Tight,
+    /// [`PaperEkf`](crate::PaperEkf) with virtual sensors from the geometric fixes.
+    Paper,
+    /// Per-cycle [`Geometric`](crate::Geometric) snapshot.
+    Geometric,
+    /// Per-cycle [`LeastSquares`](crate::LeastSquares) snapshot.
+    LeastSquares,
+}
+
+/// Filter settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterSpec {
+    /// Estimator. Default tight.
+    pub kind: FilterKind,
+    /// Range noise standard deviation, metres. Default 0.006.
+    pub range_sigma_m: f64,
+    /// χ² gate for the tight filter; `0` disables it. Default 10.83.
+    pub gate: f64,
+    /// Motion model of the tight filter. Default constant turn rate.
+    pub motion: MotionModel,
+    /// Covariance update form. Default Joseph.
+    pub covariance_update: CovarianceUpdate,
+}
+
+impl Default for FilterSpec {
+    fn default() -> Self {
+        Self {
+            kind: FilterKind::Tight,
+            range_sigma_m: 0.006,
+            gate: 10.83,
+            motion: MotionModel::ConstantTurnRate,
+            covariance_update: CovarianceUpdate::Joseph,
+        }
+    }
+}
+
+/// A simulated trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TrajectorySpec {
+    /// Standing still.
+    Still {
+        /// Position, metres.
+        position: [f64; 3],
+        /// Heading, radians.
+        heading_rad: f64,
+    },
+    /// Straight line at constant speed.
+    Line {
+        /// Start, metres.
+        start: [f64; 3],
+        /// End, metres.
+        end: [f64; 3],
+        /// Speed, m/s.
+        speed_mps: f64,
+    },
+    /// Circular arc.
+    Arc {
+        /// Start position, metres.
+        start: [f64; 3],
+        /// Start heading, radians.
+        heading_rad: f64,
+        /// Speed, m/s.
+        speed_mps: f64,
+        /// Yaw rate, rad/s.
+        yaw_rate_radps: f64,
+    },
+    /// Straight segments through waypoints.
+    Waypoints {
+        /// Points, metres.
+        points: Vec<[f64; 3]>,
+        /// Speed of each segment, m/s.
+        speeds_mps: Vec<f64>,
+    },
+}
+
+/// A simulation: makes a setup a complete scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSpec {
+    /// The body's motion (starting at t = 0).
+    pub trajectory: TrajectorySpec,
+    /// Length of the run after the hold, seconds.
+    pub duration_s: f64,
+    /// Stationary hold before the motion, seconds. Default 1.
+    #[serde(default = "default_hold")]
+    pub hold_s: f64,
+    /// Gaussian range noise, metres. Default 0.006.
+    #[serde(default = "default_sigma")]
+    pub range_sigma_m: f64,
+    /// Probability of a missed arrival. Default 0.
+    #[serde(default)]
+    pub miss_probability: f64,
+    /// Probability of an echo outlier (0.3–3 m too long). Default 0.
+    #[serde(default)]
+    pub outlier_probability: f64,
+}
+
+fn default_hold() -> f64 {
+    1.0
+}
+
+fn default_sigma() -> f64 {
+    0.006
+}
+
+/// A whole setup file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setup {
+    /// Time between firings, seconds.
+    pub firing_interval_s: f64,
+    /// Range offset `d0`, metres (usat-math eq. 1). Default 0.
+    #[serde(default)]
+    pub range_offset_m: f64,
+    /// Air.
+    #[serde(default)]
+    pub air: AirSpec,
+    /// Transmitters, in firing order.
+    #[serde(rename = "transmitter")]
+    pub transmitters: Vec<TransmitterSpec>,
+    /// Receivers, in body order.
+    #[serde(rename = "receiver")]
+    pub receivers: Vec<ReceiverSpec>,
+    /// Filter.
+    #[serde(default)]
+    pub filter: FilterSpec,
+    /// Optional simulation.
+    #[serde(default)]
+    pub simulation: Option<SimulationSpec>,
+}
+
+fn point(p: &[f64; 3]) -> Point3<f64> {
+    Point3::new(p[0], p[1], p[2])
+}
+
+impl Setup {
+    /// Parses and checks a setup.
+    ///
+    /// # Errors
+    /// [`Error::Parse`] with the line of a TOML or schema error; the checks
+    /// of [`Setup::validate`].
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let setup: Setup = toml::from_str(text).map_err(|e| {
+            let line = e.span().map_or(0, |span| {
+                text[..span.start.min(text.len())].lines().count().max(1)
+            });
+            Error::Parse {
+                line,
+                message: e.message().to_string(),
+            }
+        })?;
+        setup.validate()?;
+        Ok(setup)
+    }
+
+    /// The setup as TOML.
+    ///
+    /// # Errors
+    /// [`Error::Parse`] if serialisation fails (it does not for valid setups).
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| Error::Parse {
+            line: 0,
+            message: e.to_string(),
+        })
+    }
+
+    /// Checks ids are unique, numbers finite, and the pieces consistent.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`], [`Error::TooFewTransmitters`], and the
+    /// errors of [`Body::from_offsets`] and [`RangeModel::new`].
+    pub fn validate(&self) -> Result<()> {
+        if self.transmitters.is_empty() {
+            return Err(Error::TooFewTransmitters {
+                required: 1,
+                found: 0,
+            });
+        }
+        for (k, t) in self.transmitters.iter().enumerate() {
+            if self.transmitters[..k].iter().any(|o| o.id == t.id) {
+                return Err(Error::InvalidSetting {
+                    name: "transmitter.id (duplicate)",
+                    value: f64::from(t.id),
+                });
+            }
+            if !t.position.iter().all(|v| v.is_finite()) {
+                return Err(Error::NonFiniteCoordinate { index: k });
+            }
+        }
+        for (k, r) in self.receivers.iter().enumerate() {
+            if self.receivers[..k].iter().any(|o| o.id == r.id) {
+                return Err(Error::InvalidSetting {
+                    name: "receiver.id (duplicate)",
+                    value: f64::from(r.id),
+                });
+            }
+        }
+        if !(self.firing_interval_s.is_finite() && self.firing_interval_s > 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "firing_interval_s",
+                value: self.firing_interval_s,
+            });
+        }
+        self.body()?;
+        self.range_model()?;
+        if let Some(sim) = &self.simulation {
+            self.scenario_from(sim)?.validate()?;
+        }
+        Ok(())
+    }
+
+    /// Transmitters in firing order.
+    #[must_use]
+    pub fn transmitters(&self) -> Vec<Transmitter> {
+        self.transmitters
+            .iter()
+            .map(|t| Transmitter {
+                id: t.id,
+                position: point(&t.position),
+            })
+            .collect()
+    }
+
+    /// Transmitter ids in firing order.
+    #[must_use]
+    pub fn transmitter_ids(&self) -> Vec<u32> {
+        self.transmitters.iter().map(|t| t.id).collect()
+    }
+
+    /// Receiver ids in body order.
+    #[must_use]
+    pub fn receiver_ids(&self) -> Vec<u32> {
+        self.receivers.iter().map(|r| r.id).collect()
+    }
+
+    /// The robot body.
+    ///
+    /// # Errors
+    /// As [`Body::from_offsets`].
+    pub fn body(&self) -> Result<Body> {
+        let offsets: Vec<Vector3<f64>> = self
+            .receivers
+            .iter()
+            .map(|r| Vector3::new(r.offset[0], r.offset[1], r.offset[2]))
+            .collect();
+        Body::from_offsets(&offsets)
+    }
+
+    /// Speed of sound, m/s: given, or from the temperature, or 20 °C.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSpeedOfSound`] / [`Error::InvalidTemperature`].
+    pub fn speed_of_sound(&self) -> Result<f64> {
+        match (self.air.speed_of_sound_mps, self.air.temperature_c) {
+            (Some(c), _) if c.is_finite() && c > 0.0 => Ok(c),
+            (Some(c), _) => Err(Error::InvalidSpeedOfSound(c)),
+            (None, Some(t)) => crate::ranging::speed_of_sound(t),
+            (None, None) => crate::ranging::speed_of_sound(20.0),
+        }
+    }
+
+    /// The range model `d = c·TOF + d0`.
+    ///
+    /// # Errors
+    /// As [`Setup::speed_of_sound`] and [`RangeModel::new`].
+    pub fn range_model(&self) -> Result<RangeModel> {
+        RangeModel::new(self.speed_of_sound()?, self.range_offset_m)
+    }
+
+    /// The simulation scenario, if the setup has a `[simulation]` section.
+    ///
+    /// # Errors
+    /// Invalid trajectory or noise settings.
+    pub fn scenario(&self) -> Result<Option<Scenario>> {
+        self.simulation
+            .as_ref()
+            .map(|sim| self.scenario_from(sim))
+            .transpose()
+    }
+
+    fn scenario_from(&self, sim: &SimulationSpec) -> Result<Scenario> {
+        let trajectory = match &sim.trajectory {
+            TrajectorySpec::Still {
+                position,
+                heading_rad,
+            } => Trajectory::Still(Pose {
+                position: point(position),
+                heading: *heading_rad,
+            }),
+            TrajectorySpec::Line {
+                start,
+                end,
+                speed_mps,
+            } => Trajectory::Line {
+                start: point(start),
+                end: point(end),
+                speed: *speed_mps,
+            },
+            TrajectorySpec::Arc {
+                start,
+                heading_rad,
+                speed_mps,
+                yaw_rate_radps,
+            } => Trajectory::Arc {
+                start: Pose {
+                    position: point(start),
+                    heading: *heading_rad,
+                },
+                speed: *speed_mps,
+                yaw_rate: *yaw_rate_radps,
+            },
+            TrajectorySpec::Waypoints { points, speeds_mps } => Trajectory::Waypoints(
+                WaypointPath::new(points.iter().map(point).collect(), speeds_mps.clone())?,
+            ),
+        };
+        let noise = NoiseModel {
+            range_sigma: sim.range_sigma_m,
+            miss_probability: sim.miss_probability,
+            outlier_probability: sim.outlier_probability,
+            ..NoiseModel::paper()
+        };
+        Ok(Scenario {
+            transmitters: self.transmitters(),
+            body: self.body()?,
+            trajectory,
+            firing_interval: self.firing_interval_s,
+            start_time: -sim.hold_s,
+            end_time: sim.duration_s,
+            speed_of_sound: self.speed_of_sound()?,
+            noise,
+            ..Scenario::paper(0.0)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PAPER: &str = include_str!("../data/sample/setup.toml");
+
+    #[test]
+    fn sample_setup_is_the_paper_scenario() {
+        let setup = Setup::from_toml(PAPER).unwrap();
+        let scenario = setup.scenario().unwrap().unwrap();
+        assert_eq!(scenario.transmitters, crate::paper_layout_sloped().to_vec());
+        assert_eq!(scenario.body, Body::paper());
+        let again = Setup::from_toml(&setup.to_toml().unwrap()).unwrap();
+        assert_eq!(again, setup);
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let bad = "firing_interval_s = 0.06\n[[transmitter]]\nid = 1\nposition = [0.0, 0.0]\n";
+        match Setup::from_toml(bad) {
+            Err(Error::Parse { line, .. }) => assert_eq!(line, 4),
+            other => panic!("{other:?}"),
+        }
+        let dup = "firing_interval_s = 0.06\n[[transmitter]]\nid = 1\nposition = [0,0,2]\n[[transmitter]]\nid = 1\nposition = [1,0,2]\n[[receiver]]\nid = 1\noffset = [0,0,0]\n";
+        assert!(matches!(
+            Setup::from_toml(dup),
+            Err(Error::InvalidSetting { .. })
+        ));
+    }
+}

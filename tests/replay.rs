@@ -1,0 +1,125 @@
+//! Setup files and logs: round trips through the on-disk formats, and
+//! parsers that never panic on malformed input.
+
+use proptest::prelude::*;
+use usat::replay::{read_arrivals, read_truth, truth_at, write_arrivals, write_truth};
+use usat::setup::Setup;
+use usat::sim::ErrorAccumulator;
+use usat::{Estimator, TightEkf, TightEkfConfig};
+
+const SAMPLE: &str = include_str!("../data/sample/setup.toml");
+const SIX: &str = include_str!("../data/rooms/six_transmitters_s_path.toml");
+
+/// simulate -> CSV text -> parse -> tight filter; returns the position RMS
+/// from t = 0, metres.
+fn round_trip_rms(setup_text: &str, seed: u64) -> f64 {
+    let setup = Setup::from_toml(setup_text).unwrap();
+    let scenario = setup.scenario().unwrap().unwrap();
+    let model = setup.range_model().unwrap();
+    let firings: Vec<_> = scenario.simulate(seed).unwrap().collect();
+    let events: Vec<_> = firings.iter().map(|f| f.event).collect();
+    let truth: Vec<_> = firings
+        .iter()
+        .map(|f| (f.event.emitted_at, f.truth.pose))
+        .collect();
+    let (mut log_text, mut truth_text) = (Vec::new(), Vec::new());
+    write_arrivals(
+        &events,
+        &setup.transmitter_ids(),
+        &setup.receiver_ids(),
+        &model,
+        &mut log_text,
+    )
+    .unwrap();
+    write_truth(&truth, &mut truth_text).unwrap();
+
+    let log = read_arrivals(
+        std::str::from_utf8(&log_text).unwrap(),
+        &setup.transmitter_ids(),
+        &setup.receiver_ids(),
+        &model,
+    );
+    assert!(log.issues.is_empty(), "{:?}", log.issues);
+    assert_eq!(log.events.len(), events.len());
+    let (truth, issues) = read_truth(std::str::from_utf8(&truth_text).unwrap());
+    assert!(issues.is_empty());
+    let config = TightEkfConfig {
+        speed_of_sound: model.speed_of_sound,
+        ..TightEkfConfig::default()
+    };
+    let mut filter = TightEkf::new(config, &setup.transmitters(), setup.body().unwrap()).unwrap();
+    let mut errors = ErrorAccumulator::default();
+    for event in &log.events {
+        if let Some(e) = filter.update(event, None).unwrap() {
+            // The last estimates lie past the last truth row (reception after
+            // the final emission); they are not scored.
+            if let Some(t) = truth_at(&truth, e.time).filter(|_| e.time >= 0.0) {
+                errors.add(&e.pose, &t);
+            }
+        }
+    }
+    errors.metrics().position.rms
+}
+
+#[test]
+fn simulate_then_track_round_trips_at_the_filters_accuracy() {
+    // The filter issue's figure at 1 m/s is 6.7 mm (mean of 100 runs) and
+    // its bound 8 mm; the CSV round trip (µs-rounded times of flight) must
+    // not lose that. Mean over 5 seeds.
+    let rms: f64 = (1..=5)
+        .map(|seed| round_trip_rms(SAMPLE, seed))
+        .sum::<f64>()
+        / 5.0;
+    assert!(rms < 0.008, "round-trip RMS {rms} m");
+}
+
+#[test]
+fn six_transmitters_and_an_s_path_track_without_code_changes() {
+    // 8 m × 6 m, mixed heights, five receivers, 0.5 m/s S-curve.
+    let rms = round_trip_rms(SIX, 3);
+    assert!(rms < 0.012, "RMS {rms} m");
+}
+
+proptest! {
+    #[test]
+    fn arrival_parser_never_panics(text in "(\\PC{0,40}\n){0,30}") {
+        let setup = Setup::from_toml(SAMPLE).unwrap();
+        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_model().unwrap());
+        for event in &log.events {
+            prop_assert!(event.emitted_at.is_finite());
+            prop_assert!(event.ranges().iter().flatten().all(|d| d.is_finite() && *d > 0.0));
+        }
+        // Every content line is accounted for: used or reported.
+        let content = text.lines().filter(|l| !l.trim().is_empty() && !l.trim().starts_with('#')).count();
+        prop_assert!(log.rows_used + log.issues.len() <= content);
+    }
+
+    #[test]
+    fn arrival_parser_handles_numeric_garbage(
+        rows in prop::collection::vec(
+            (
+                prop_oneof![Just(f64::NAN), -1.0..5.0f64, Just(1e300)],
+                0u32..7,
+                0u32..7,
+                prop_oneof![Just(f64::NAN), Just(-0.01), 0.0..0.03f64, Just(f64::INFINITY)],
+            ),
+            0..60,
+        ),
+    ) {
+        let text: String = rows.iter().map(|(t, tx, rx, tof)| format!("{t},{tx},{rx},{tof}\n")).collect();
+        let setup = Setup::from_toml(SAMPLE).unwrap();
+        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_model().unwrap());
+        // Nothing silently dropped: each row is used or reported.
+        prop_assert_eq!(log.rows_used + log.issues.len(), rows.len());
+        for pair in log.events.windows(2) {
+            prop_assert!(pair[1].emitted_at > pair[0].emitted_at);
+        }
+    }
+
+    #[test]
+    fn truth_and_setup_parsers_never_panic(text in "\\PC{0,400}") {
+        let (rows, _) = read_truth(&text);
+        prop_assert!(rows.windows(2).all(|w| w[1].0 > w[0].0));
+        let _ = Setup::from_toml(&text);
+    }
+}
