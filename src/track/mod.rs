@@ -34,10 +34,11 @@ pub(crate) enum ScalarOutcome {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum CovarianceUpdate {
-    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, evaluated in that
-    /// factored order: a sum of positive semi-definite terms for any gain,
-    /// so rounding cannot make P indefinite. About four times the work of
-    /// the standard form.
+    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, for one row
+    /// expanded as `P − K bᵀ − b Kᵀ + s K Kᵀ` (`b = P Hᵀ`, `s = H P Hᵀ + R`).
+    /// Valid for any gain, so rounding in K changes P only to second order
+    /// (the standard form's error is first order). About twice the
+    /// arithmetic of the standard form.
     #[default]
     Joseph,
     /// The standard form `P − K H P` (here `P − b bᵀ/s`): cheapest, and
@@ -48,8 +49,8 @@ pub enum CovarianceUpdate {
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
 /// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`. Returns the
 /// normalised innovation squared, or the rejection if it exceeds `gate`.
-/// P stays symmetric only to rounding; callers [`symmetrise`] once after a
-/// batch of updates.
+/// Only one triangle is computed and then mirrored, so P stays exactly
+/// symmetric.
 #[inline(always)]
 pub(crate) fn scalar_update<const N: usize>(
     x: &mut SVector<f64, N>,
@@ -86,37 +87,41 @@ pub(crate) fn scalar_update<const N: usize>(
     for (xi, ki) in x.iter_mut().zip(&k) {
         *xi += ki * innovation;
     }
+    // Lower triangle only (entry i ≥ j of column j), then mirrored: half the
+    // work, and P stays exactly symmetric.
     match form {
         CovarianceUpdate::Standard => {
-            for (column, &bj) in columns.iter_mut().zip(&b) {
-                let scale = bj * inv_s;
-                for (pij, bi) in column.iter_mut().zip(&b) {
+            for (j, column) in columns.iter_mut().enumerate() {
+                let scale = b[j] * inv_s;
+                for (pij, bi) in column[j..].iter_mut().zip(&b[j..]) {
                     *pij -= bi * scale;
                 }
             }
         }
         CovarianceUpdate::Joseph => {
-            // M = (I − k h) P = P − k bᵀ (P symmetric, so h P = bᵀ).
-            for (column, &bj) in columns.iter_mut().zip(&b) {
-                for (pij, ki) in column.iter_mut().zip(&k) {
-                    *pij -= ki * bj;
-                }
-            }
-            // M (I − k h)ᵀ = M − (M hᵀ) kᵀ, then + r k kᵀ.
-            let mut mh = [0.0; N];
-            for (column, &weight) in columns.iter().zip(h) {
-                for (mi, &mij) in mh.iter_mut().zip(column.iter()) {
-                    *mi += mij * weight;
-                }
-            }
-            for (column, &kj) in columns.iter_mut().zip(&k) {
-                for ((pij, mi), ki) in column.iter_mut().zip(&mh).zip(&k) {
-                    *pij += (r * ki - mi) * kj;
+            // Entry (i, j) gains s k_i k_j − k_i b_j − b_i k_j = k_i (s k_j − b_j) − b_i k_j.
+            for (j, column) in columns.iter_mut().enumerate() {
+                let (a, c) = (s * k[j] - b[j], k[j]);
+                for ((pij, ki), bi) in column[j..].iter_mut().zip(&k[j..]).zip(&b[j..]) {
+                    *pij += ki * a - bi * c;
                 }
             }
         }
     }
+    mirror_lower(p);
     Ok(ScalarOutcome::Accepted(nis))
+}
+
+/// Copies the lower triangle of `p` onto the upper.
+// Mirrored access needs both indices; an iterator would hide the symmetry.
+#[allow(clippy::needless_range_loop)]
+fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+    let columns = &mut p.data.0;
+    for j in 0..N {
+        for i in j + 1..N {
+            columns[i][j] = columns[j][i];
+        }
+    }
 }
 
 /// Replaces `p` by `(p + pᵀ)/2`.

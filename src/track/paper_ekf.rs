@@ -4,7 +4,7 @@ use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
 use super::{
     CovarianceUpdate, ScalarOutcome, check_health, lever_arm_derivative, propagate_sparse,
-    scalar_update, symmetrise,
+    scalar_update,
 };
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot};
@@ -431,8 +431,6 @@ impl PaperEkf {
             }
         }
         state.x[3] = wrap_angle(state.x[3]);
-        // The updates keep P symmetric to rounding; make it exact.
-        symmetrise(&mut state.p);
         check_health(&state.x, &state.p)?;
         self.state = Some(state);
         Ok(())

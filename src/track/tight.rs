@@ -3,9 +3,7 @@
 
 use nalgebra::{Matrix4, Point3, SMatrix, SVector};
 
-use super::{
-    CovarianceUpdate, ScalarOutcome, check_health, propagate_sparse, scalar_update, symmetrise,
-};
+use super::{CovarianceUpdate, ScalarOutcome, check_health, propagate_sparse, scalar_update};
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot};
 use crate::event::{MeasurementEvent, PoseReading};
@@ -553,8 +551,6 @@ impl Model<'_> {
             sin_cos = rotate(sin_cos, x[PSI] - heading_before);
             x[PSI] = wrap_angle(x[PSI]);
         }
-        // The updates keep P symmetric to rounding; make it exact once.
-        symmetrise(p);
         Ok((accepted, rejected))
     }
 }
