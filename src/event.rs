@@ -19,6 +19,10 @@ pub struct MeasurementEvent {
     pub ranges: [Option<f64>; MAX_RECEIVERS],
     /// Number of receivers on the body.
     pub receiver_count: usize,
+    /// Standard deviation of each range, metres, when the ranging front end
+    /// reports one (from its detector's quality figure); `None` makes an
+    /// estimator use its configured range noise.
+    pub range_sigmas: [Option<f64>; MAX_RECEIVERS],
 }
 
 impl MeasurementEvent {
@@ -37,7 +41,20 @@ impl MeasurementEvent {
             transmitter,
             ranges: [None; MAX_RECEIVERS],
             receiver_count,
+            range_sigmas: [None; MAX_RECEIVERS],
         }
+    }
+
+    /// Standard deviation of receiver `j`'s range: the reported one if it is
+    /// finite and positive, else `default` (metres).
+    #[must_use]
+    pub fn range_sigma(&self, j: usize, default: f64) -> f64 {
+        self.range_sigmas
+            .get(j)
+            .copied()
+            .flatten()
+            .filter(|s| s.is_finite() && *s > 0.0)
+            .unwrap_or(default)
     }
 
     /// The per-receiver ranges, metres (`None` = missed arrival).
@@ -59,4 +76,22 @@ pub struct PoseReading {
     pub heading: Option<f64>,
     /// Longitudinal speed, m/s.
     pub speed: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reported_sigmas_override_the_default_only_when_valid() {
+        let mut event = MeasurementEvent::new(0.0, 0, 4);
+        event.range_sigmas[0] = Some(0.002);
+        event.range_sigmas[1] = Some(f64::NAN);
+        event.range_sigmas[2] = Some(-1.0);
+        assert_eq!(event.range_sigma(0, 0.006), 0.002);
+        assert_eq!(event.range_sigma(1, 0.006), 0.006);
+        assert_eq!(event.range_sigma(2, 0.006), 0.006);
+        assert_eq!(event.range_sigma(3, 0.006), 0.006);
+        assert_eq!(event.range_sigma(99, 0.006), 0.006);
+    }
 }

@@ -396,10 +396,16 @@ impl Iterator for Simulation<'_> {
                 };
                 let closing = (distance(emitted_at - h) - distance(emitted_at + h)) / (2.0 * h);
                 let delay = range / s.speed_of_sound;
-                event.ranges[j] = front
-                    .time_of_flight(delay, range, closing, &mut self.range_rng)
-                    .map(|tof| noise.alpha * s.speed_of_sound * tof + noise.range_bias)
-                    .filter(|d| *d > 0.0);
+                let scale = noise.alpha * s.speed_of_sound;
+                if let Some((tof, sigma)) =
+                    front.time_of_flight(delay, range, closing, &mut self.range_rng)
+                {
+                    let d = scale * tof + noise.range_bias;
+                    if d > 0.0 {
+                        event.ranges[j] = Some(d);
+                        event.range_sigmas[j] = sigma.map(|t| scale * t);
+                    }
+                }
             }
             let truth = s.trajectory.state_at(emitted_at);
             let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);

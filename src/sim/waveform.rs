@@ -7,8 +7,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
 use crate::signal::{
-    ArrivalDetector, ArrivalStream, Channel, EnvelopeDetector, EnvelopeStream, MatchedFilter,
-    MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector, ThresholdStream,
+    Arrival, ArrivalDetector, ArrivalStream, Channel, EnvelopeDetector, EnvelopeStream,
+    MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector,
+    ThresholdStream,
 };
 
 /// Which arrival detector the simulated receivers run.
@@ -80,10 +81,10 @@ enum Stream {
 }
 
 impl Stream {
-    fn detect(&mut self, window: &[f64]) -> Result<f64> {
-        fn run(stream: &mut impl ArrivalStream, window: &[f64]) -> Result<f64> {
+    fn detect(&mut self, window: &[f64]) -> Result<Arrival> {
+        fn run(stream: &mut impl ArrivalStream, window: &[f64]) -> Result<Arrival> {
             stream.push(window);
-            stream.finish().map(|a| a.time)
+            stream.finish()
         }
         match self {
             Stream::Matched(s) => run(s, window),
@@ -136,27 +137,30 @@ impl FrontEnd {
         let trials = 64;
         for _ in 0..trials {
             channel.synthesize(delay, range, 0.0, &mut rng, &mut self.buffer);
-            sum += self.stream.detect(&self.buffer)? - delay;
+            sum += self.stream.detect(&self.buffer)?.time - delay;
         }
         Ok(sum / f64::from(trials))
     }
 
     /// Detected time of flight, seconds, for a burst from `range` metres
-    /// arriving after `delay` s while closing at `radial_speed` m/s; `None`
-    /// when the detector finds no arrival.
+    /// arriving after `delay` s while closing at `radial_speed` m/s, with its
+    /// standard deviation when the detector's is trustworthy (the matched
+    /// filter's, which `tof_accuracy` validates against the Cramér–Rao
+    /// bound; the others' quality figures are optimistic, so `None`).
+    /// `None` overall when the detector finds no arrival.
     pub(crate) fn time_of_flight(
         &mut self,
         delay: f64,
         range: f64,
         radial_speed: f64,
         rng: &mut ChaCha8Rng,
-    ) -> Option<f64> {
+    ) -> Option<(f64, Option<f64>)> {
         self.settings
             .channel
             .synthesize(delay, range, radial_speed, rng, &mut self.buffer);
-        self.stream
-            .detect(&self.buffer)
-            .ok()
-            .map(|t| t - self.offset)
+        let arrival = self.stream.detect(&self.buffer).ok()?;
+        let sigma = matches!(self.settings.detector, DetectorChoice::MatchedFilter(_))
+            .then_some(arrival.time_sigma);
+        Some((arrival.time - self.offset, sigma))
     }
 }

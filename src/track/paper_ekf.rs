@@ -405,7 +405,12 @@ impl PaperEkf {
                 continue;
             };
             let (row, expected) = self.range_row(&predicted, event.transmitter, j);
-            push(row, d - expected, m.range.powi(2), true);
+            push(
+                row,
+                d - expected,
+                event.range_sigma(j, m.range).powi(2),
+                true,
+            );
         }
         for &(row, innovation, variance, is_range) in &rows[..n] {
             // Sequential form of the batch update: the innovation is taken

@@ -382,13 +382,19 @@ impl TightEkf {
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *state;
         // Arrivals in order of reception time t_emit + d/c.
-        let mut arrivals = [(0.0, 0usize, 0.0); MAX_RECEIVERS];
+        let mut arrivals = [(0.0, 0usize, 0.0, 0.0); MAX_RECEIVERS];
         let mut n = 0;
         for (j, range) in event.ranges().iter().enumerate() {
             if let Some(d) =
                 range.filter(|d| d.is_finite() && *d > 0.0 && *d <= self.config.max_range)
             {
-                arrivals[n] = (event.emitted_at + d / self.config.speed_of_sound, j, d);
+                let variance = event.range_sigma(j, self.config.range_sigma).powi(2);
+                arrivals[n] = (
+                    event.emitted_at + d / self.config.speed_of_sound,
+                    j,
+                    d,
+                    variance,
+                );
                 n += 1;
             }
         }
@@ -513,11 +519,10 @@ impl Model<'_> {
     fn fuse_arrivals(
         &self,
         transmitter: usize,
-        arrivals: &[(f64, usize, f64)],
+        arrivals: &[(f64, usize, f64, f64)],
         state: &mut (State, Covariance, f64),
     ) -> Result<(usize, usize)> {
         let (x, p, time) = (&mut state.0, &mut state.1, &mut state.2);
-        let variance = self.config.range_sigma.powi(2);
         let (mut accepted, mut rejected) = (0, 0);
         // Covariance and state move to the first arrival. Each later arrival
         // (at most a few milliseconds after) is fused through the motion
@@ -532,7 +537,7 @@ impl Model<'_> {
         }
         // sin ψ, cos ψ, carried through the updates by small rotations.
         let mut sin_cos = x[PSI].sin_cos();
-        for &(received, j, d) in arrivals {
+        for &(received, j, d, variance) in arrivals {
             let delta = (received - *time).max(0.0);
             let (row, expected) = self.arrival_row(x, sin_cos, delta, transmitter, j);
             let heading_before = x[PSI];
