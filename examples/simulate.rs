@@ -9,7 +9,7 @@
 use std::fs::File;
 use std::io::BufWriter;
 
-use usat::replay::{write_arrivals, write_truth};
+use usat::replay::{write_arrivals_calibrated, write_truth};
 use usat::setup::Setup;
 
 struct Options {
@@ -67,11 +67,15 @@ fn run(options: &Options) -> Result<(), String> {
             .map(BufWriter::new)
             .map_err(|e| format!("{path}: {e}"))
     };
-    write_arrivals(
+    // The log holds raw ranges: undo the setup's per-pair calibration.
+    let calibration = setup.calibration().map_err(|e| e.to_string())?;
+    let ids = (setup.transmitter_ids(), setup.receiver_ids());
+    write_arrivals_calibrated(
         &events,
-        &setup.transmitter_ids(),
-        &setup.receiver_ids(),
+        &ids.0,
+        &ids.1,
         &model,
+        &calibration,
         &mut create(&options.log)?,
     )
     .map_err(|e| format!("{}: {e}", options.log))?;

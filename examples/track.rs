@@ -16,8 +16,9 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 
 use plotters::prelude::*;
-use usat::replay::{ArrivalLog, read_arrivals, read_truth, truth_at};
-use usat::setup::{FilterKind, Setup};
+use usat::replay::read_arrivals_calibrated;
+use usat::replay::{ArrivalLog, read_truth, truth_at};
+use usat::setup::{FilterKind, Medium, Setup};
 use usat::sim::ErrorAccumulator;
 use usat::{
     Estimator, Geometric, LeastSquares, PaperEkf, PaperEkfConfig, PoseEstimate, Snapshot, TightEkf,
@@ -120,12 +121,11 @@ fn run(o: &Options) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", o.setup))?;
     let transmitters = setup.transmitters();
     let body = setup.body().map_err(|e| format!("{}: {e}", o.setup))?;
-    let log = read_arrivals(
-        &read(&o.log)?,
-        &setup.transmitter_ids(),
-        &setup.receiver_ids(),
-        &model,
-    );
+    let calibration = setup
+        .calibration()
+        .map_err(|e| format!("{}: {e}", o.setup))?;
+    let ids = (setup.transmitter_ids(), setup.receiver_ids());
+    let log = read_arrivals_calibrated(&read(&o.log)?, &ids.0, &ids.1, &model, &calibration);
 
     let spec = setup.filter;
     let kind = o.filter.unwrap_or(spec.kind);
@@ -138,6 +138,7 @@ fn run(o: &Options) -> Result<(), String> {
                 covariance_update: spec.covariance_update,
                 gate: (spec.gate > 0.0).then_some(spec.gate),
                 speed_of_sound: model.speed_of_sound,
+                estimate_alpha: setup.medium == Medium::Ultrasound,
                 ..TightEkfConfig::default()
             };
             Chosen::Tight(

@@ -26,6 +26,75 @@ use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
 use crate::ranging::RangeModel;
 
+/// Per transmitter–receiver pair range calibration: a logged (raw) range
+/// becomes `(raw − bias)/(1 + scale)` before any solver or filter sees it.
+/// Pairs not listed are used as logged.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PairCalibration {
+    /// `(transmitter index, receiver index, bias m, scale)`.
+    entries: Vec<(usize, usize, f64, f64)>,
+}
+
+impl PairCalibration {
+    /// No calibration.
+    #[must_use]
+    pub fn none() -> Self {
+        Self::default()
+    }
+
+    /// Adds (or replaces) the calibration of one pair, by indices.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidSetting`] for a non-finite bias or a scale
+    /// that is not finite and above −1.
+    pub fn set(
+        &mut self,
+        transmitter: usize,
+        receiver: usize,
+        bias: f64,
+        scale: f64,
+    ) -> crate::Result<()> {
+        if !bias.is_finite() {
+            return Err(crate::Error::InvalidSetting {
+                name: "calibration.bias_m",
+                value: bias,
+            });
+        }
+        if !(scale.is_finite() && scale > -1.0) {
+            return Err(crate::Error::InvalidSetting {
+                name: "calibration.scale",
+                value: scale,
+            });
+        }
+        self.entries
+            .retain(|&(t, r, _, _)| (t, r) != (transmitter, receiver));
+        self.entries.push((transmitter, receiver, bias, scale));
+        Ok(())
+    }
+
+    fn pair(&self, transmitter: usize, receiver: usize) -> (f64, f64) {
+        self.entries
+            .iter()
+            .find(|&&(t, r, _, _)| (t, r) == (transmitter, receiver))
+            .map_or((0.0, 0.0), |&(_, _, b, k)| (b, k))
+    }
+
+    /// The calibrated range from a raw one, metres.
+    #[must_use]
+    pub fn apply(&self, transmitter: usize, receiver: usize, raw: f64) -> f64 {
+        let (bias, scale) = self.pair(transmitter, receiver);
+        (raw - bias) / (1.0 + scale)
+    }
+
+    /// The raw range that calibrates to `range`, metres (the inverse of
+    /// [`apply`](Self::apply)).
+    #[must_use]
+    pub fn raw(&self, transmitter: usize, receiver: usize, range: f64) -> f64 {
+        let (bias, scale) = self.pair(transmitter, receiver);
+        range * (1.0 + scale) + bias
+    }
+}
+
 /// What was wrong with one line of a log.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
@@ -142,6 +211,24 @@ pub fn read_arrivals(
     receiver_ids: &[u32],
     model: &RangeModel,
 ) -> ArrivalLog {
+    read_arrivals_calibrated(
+        text,
+        transmitter_ids,
+        receiver_ids,
+        model,
+        &PairCalibration::none(),
+    )
+}
+
+/// [`read_arrivals`] with a per-pair calibration applied to every range.
+#[must_use]
+pub fn read_arrivals_calibrated(
+    text: &str,
+    transmitter_ids: &[u32],
+    receiver_ids: &[u32],
+    model: &RangeModel,
+    calibration: &PairCalibration,
+) -> ArrivalLog {
     let mut log = ArrivalLog::default();
     let receiver_count = receiver_ids.len().min(MAX_RECEIVERS);
     let mut current: Option<MeasurementEvent> = None;
@@ -190,7 +277,10 @@ pub fn read_arrivals(
                 .push(issue(LogProblem::UnknownReceiver(receiver)));
             continue;
         };
-        let Ok(range) = model.range(tof) else {
+        let range = model
+            .range(tof)
+            .map(|raw| calibration.apply(t_index, r_index, raw));
+        let Some(range) = range.ok().filter(|d| d.is_finite() && *d > 0.0) else {
             log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
             continue;
         };
@@ -231,7 +321,8 @@ pub fn read_arrivals(
 }
 
 /// Writes events as an arrival log (with header), converting ranges back to
-/// times of flight through `model`.
+/// times of flight through `model`. Times of flight are written with 13
+/// significant digits, enough for radio ranging's nanoseconds.
 ///
 /// # Errors
 /// I/O errors from `out`.
@@ -242,16 +333,40 @@ pub fn write_arrivals(
     model: &RangeModel,
     out: &mut impl Write,
 ) -> io::Result<()> {
+    write_arrivals_calibrated(
+        events,
+        transmitter_ids,
+        receiver_ids,
+        model,
+        &PairCalibration::none(),
+        out,
+    )
+}
+
+/// [`write_arrivals`] writing raw ranges: the inverse of `calibration` is
+/// applied, so that [`read_arrivals_calibrated`] recovers the events.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_arrivals_calibrated(
+    events: &[MeasurementEvent],
+    transmitter_ids: &[u32],
+    receiver_ids: &[u32],
+    model: &RangeModel,
+    calibration: &PairCalibration,
+    out: &mut impl Write,
+) -> io::Result<()> {
     writeln!(out, "time_s,transmitter,receiver,tof_s")?;
     for event in events {
         for (j, range) in event.ranges().iter().enumerate() {
             let Some(range) = range else { continue };
-            let Ok(tof) = model.time_of_flight(*range) else {
+            let raw = calibration.raw(event.transmitter, j, *range);
+            let Ok(tof) = model.time_of_flight(raw) else {
                 continue;
             };
             writeln!(
                 out,
-                "{:.6},{},{},{:.9}",
+                "{:.6},{},{},{:.12e}",
                 event.emitted_at, transmitter_ids[event.transmitter], receiver_ids[j], tof
             )?;
         }

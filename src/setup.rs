@@ -4,9 +4,16 @@
 //! ```toml
 //! firing_interval_s = 0.06
 //! range_offset_m = 0.0
+//! medium = "ultrasound"          # or "radio": speed of light, α fixed
 //!
 //! [air]
 //! temperature_c = 20.0          # or: speed_of_sound_mps = 343.2
+//!
+//! [[calibration]]               # optional, per pair: (raw − bias_m)/(1 + scale)
+//! transmitter = 1
+//! receiver = 1
+//! bias_m = 0.012
+//! scale = 0.0004
 //!
 //! [[transmitter]]
 //! id = 1
@@ -50,6 +57,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::geometry::{Body, Pose, Transmitter};
 use crate::ranging::RangeModel;
+use crate::replay::PairCalibration;
+
+/// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
+/// ranging system's calibration).
+pub const SPEED_OF_LIGHT: f64 = 299_792_458.0;
 use crate::sim::{NoiseModel, Scenario, Trajectory, WaypointPath};
 use crate::track::{CovarianceUpdate, MotionModel};
 
@@ -79,6 +91,36 @@ pub struct AirSpec {
     pub temperature_c: Option<f64>,
     /// Speed of sound, m/s (takes precedence over the temperature).
     pub speed_of_sound_mps: Option<f64>,
+}
+
+/// What carries the ranging signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Medium {
+    /// Sound in air: speed from the air section, α estimated by the tight
+    /// filter, flight time modelled. The default.
+    #[default]
+    Ultrasound,
+    /// Radio (e.g. ultra-wideband): the speed of light, α fixed at 1, and
+    /// flight times too short for motion during flight to matter.
+    Radio,
+}
+
+/// Calibration of one transmitter–receiver pair: a logged range becomes
+/// `(raw − bias_m)/(1 + scale)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationSpec {
+    /// Transmitter id.
+    pub transmitter: u32,
+    /// Receiver id.
+    pub receiver: u32,
+    /// Range bias, metres. Default 0.
+    #[serde(default)]
+    pub bias_m: f64,
+    /// Range scale error (dimensionless). Default 0.
+    #[serde(default)]
+    pub scale: f64,
 }
 
 /// Which estimator a replay runs.
@@ -206,6 +248,12 @@ pub struct Setup {
     /// Air.
     #[serde(default)]
     pub air: AirSpec,
+    /// Signal medium. Default ultrasound.
+    #[serde(default)]
+    pub medium: Medium,
+    /// Per-pair range calibrations.
+    #[serde(default, rename = "calibration", skip_serializing_if = "Vec::is_empty")]
+    pub calibrations: Vec<CalibrationSpec>,
     /// Transmitters, in firing order.
     #[serde(rename = "transmitter")]
     pub transmitters: Vec<TransmitterSpec>,
@@ -294,6 +342,7 @@ impl Setup {
         }
         self.body()?;
         self.range_model()?;
+        self.calibration()?;
         if let Some(sim) = &self.simulation {
             self.scenario_from(sim)?.validate()?;
         }
@@ -337,11 +386,16 @@ impl Setup {
         Body::from_offsets(&offsets)
     }
 
-    /// Speed of sound, m/s: given, or from the temperature, or 20 °C.
+    /// Propagation speed, m/s: the speed of light for radio; for
+    /// ultrasound the given speed of sound, or that of the air temperature,
+    /// or of 20 °C air.
     ///
     /// # Errors
     /// [`Error::InvalidSpeedOfSound`] / [`Error::InvalidTemperature`].
-    pub fn speed_of_sound(&self) -> Result<f64> {
+    pub fn propagation_speed(&self) -> Result<f64> {
+        if self.medium == Medium::Radio {
+            return Ok(SPEED_OF_LIGHT);
+        }
         match (self.air.speed_of_sound_mps, self.air.temperature_c) {
             (Some(c), _) if c.is_finite() && c > 0.0 => Ok(c),
             (Some(c), _) => Err(Error::InvalidSpeedOfSound(c)),
@@ -350,12 +404,40 @@ impl Setup {
         }
     }
 
+    /// The per-pair calibration, by indices.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for an unknown id or a bad bias or scale.
+    pub fn calibration(&self) -> Result<PairCalibration> {
+        let mut calibration = PairCalibration::none();
+        for c in &self.calibrations {
+            let t = self
+                .transmitters
+                .iter()
+                .position(|t| t.id == c.transmitter)
+                .ok_or(Error::InvalidSetting {
+                    name: "calibration.transmitter (unknown id)",
+                    value: f64::from(c.transmitter),
+                })?;
+            let r = self
+                .receivers
+                .iter()
+                .position(|r| r.id == c.receiver)
+                .ok_or(Error::InvalidSetting {
+                    name: "calibration.receiver (unknown id)",
+                    value: f64::from(c.receiver),
+                })?;
+            calibration.set(t, r, c.bias_m, c.scale)?;
+        }
+        Ok(calibration)
+    }
+
     /// The range model `d = c·TOF + d0`.
     ///
     /// # Errors
     /// As [`Setup::speed_of_sound`] and [`RangeModel::new`].
     pub fn range_model(&self) -> Result<RangeModel> {
-        RangeModel::new(self.speed_of_sound()?, self.range_offset_m)
+        RangeModel::new(self.propagation_speed()?, self.range_offset_m)
     }
 
     /// The simulation scenario, if the setup has a `[simulation]` section.
@@ -417,7 +499,7 @@ impl Setup {
             firing_interval: self.firing_interval_s,
             start_time: -sim.hold_s,
             end_time: sim.duration_s,
-            speed_of_sound: self.speed_of_sound()?,
+            speed_of_sound: self.propagation_speed()?,
             noise,
             ..Scenario::paper(0.0)
         })

@@ -123,3 +123,58 @@ proptest! {
         let _ = Setup::from_toml(&text);
     }
 }
+
+const RADIO: &str = include_str!("../data/rooms/radio_uwb.toml");
+
+proptest! {
+    #[test]
+    fn calibration_round_trips(bias in -1.0..1.0f64, scale in -0.5..0.5f64, range in 0.1..50.0f64) {
+        let mut calibration = usat::replay::PairCalibration::none();
+        calibration.set(2, 1, bias, scale).unwrap();
+        let raw = calibration.raw(2, 1, range);
+        prop_assert!((calibration.apply(2, 1, raw) - range).abs() < 1e-12 * range.max(1.0));
+        // Other pairs pass through.
+        prop_assert_eq!(calibration.apply(0, 0, range), range);
+    }
+}
+
+#[test]
+fn calibrated_radio_logs_round_trip() {
+    let setup = Setup::from_toml(RADIO).unwrap();
+    assert_eq!(
+        setup.range_model().unwrap().speed_of_sound,
+        usat::setup::SPEED_OF_LIGHT
+    );
+    let calibration = setup.calibration().unwrap();
+    let model = setup.range_model().unwrap();
+    let scenario = setup.scenario().unwrap().unwrap();
+    let events: Vec<_> = scenario
+        .simulate(2)
+        .unwrap()
+        .map(|f| f.event)
+        .take(200)
+        .collect();
+    let mut text = Vec::new();
+    let (tx, rx) = (setup.transmitter_ids(), setup.receiver_ids());
+    usat::replay::write_arrivals_calibrated(&events, &tx, &rx, &model, &calibration, &mut text)
+        .unwrap();
+    let text = String::from_utf8(text).unwrap();
+    // The raw log differs from the calibrated ranges on the calibrated pairs…
+    let raw = read_arrivals(&text, &tx, &rx, &model);
+    let back = usat::replay::read_arrivals_calibrated(&text, &tx, &rx, &model, &calibration);
+    assert!(back.issues.is_empty());
+    let mut differs = false;
+    for ((original, raw), back) in events.iter().zip(&raw.events).zip(&back.events) {
+        for j in 0..original.receiver_count {
+            let (o, r, b) = (
+                original.ranges[j].unwrap(),
+                raw.ranges[j].unwrap(),
+                back.ranges[j].unwrap(),
+            );
+            // … and the calibrated read recovers them to the log's 13 digits.
+            assert!((o - b).abs() < 1e-6, "{o} vs {b}");
+            differs |= (o - r).abs() > 0.05;
+        }
+    }
+    assert!(differs, "the calibrated pairs should differ in the raw log");
+}

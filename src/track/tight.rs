@@ -76,6 +76,9 @@ pub struct TightEkfConfig {
     pub vertical_noise: f64,
     /// Random walk of α, 1/√s. Default 1e-5.
     pub alpha_noise: f64,
+    /// Whether α is estimated. `false` holds it at 1 (radio ranging, or
+    /// ultrasound with a trusted speed of sound). Default true.
+    pub estimate_alpha: bool,
     /// Prior standard deviation of α: about 0.0018 per kelvin of air
     /// temperature uncertainty. Default 0.005 (≈3 K); see
     /// [`with_known_temperature`](Self::with_known_temperature).
@@ -111,6 +114,7 @@ impl Default for TightEkfConfig {
             position_noise: 0.001,
             vertical_noise: 0.0001,
             alpha_noise: 1e-5,
+            estimate_alpha: true,
             alpha_prior_sigma: 0.005,
             speed_prior_sigma: 0.5,
             gate: Some(10.83),
@@ -302,7 +306,11 @@ impl TightEkf {
             0.03f64.powi(2),
             0.01f64.powi(2),
             3f64.to_radians().powi(2),
-            c.alpha_prior_sigma.powi(2),
+            if c.estimate_alpha {
+                c.alpha_prior_sigma.powi(2)
+            } else {
+                0.0
+            },
             c.speed_prior_sigma.powi(2),
             yaw_rate_var,
         ]));
@@ -364,7 +372,11 @@ impl TightEkf {
             config.position_noise.powi(2) * dt,
             config.vertical_noise.powi(2) * dt,
             config.heading_noise.powi(2) * dt,
-            config.alpha_noise.powi(2) * dt,
+            if config.estimate_alpha {
+                config.alpha_noise.powi(2) * dt
+            } else {
+                0.0
+            },
             config.acceleration_noise.powi(2) * dt,
             yaw_noise,
         ];
