@@ -435,7 +435,7 @@ impl Setup {
     /// The range model `d = c·TOF + d0`.
     ///
     /// # Errors
-    /// As [`Setup::speed_of_sound`] and [`RangeModel::new`].
+    /// As [`Setup::propagation_speed`] and [`RangeModel::new`].
     pub fn range_model(&self) -> Result<RangeModel> {
         RangeModel::new(self.propagation_speed()?, self.range_offset_m)
     }
