@@ -226,7 +226,8 @@ fn main() {
         }
     };
     let started = Instant::now();
-    let result = (|| -> Result<Vec<Cell>, usat::Error> {
+    type Consistency = Vec<(&'static str, Vec<Option<f64>>)>;
+    let result = (|| -> Result<(Vec<Cell>, Consistency), usat::Error> {
         let inverse = sweep(&options, snapshot(InverseMatrix::default()))?;
         let geometric = sweep(&options, snapshot(Geometric::default()))?;
         let ekf_readings = sweep(&options, paper_ekf(VirtualSensorSource::Readings))?;
@@ -251,10 +252,21 @@ fn main() {
             &mut cells,
         );
         pose_cells("ekf_tight", &tight, &paper::TABLE_2_EKF, &mut cells);
-        Ok(cells)
+        let consistency = vec![
+            (
+                "ekf_paper",
+                ekf_readings.iter().map(|m| m.nees).collect::<Vec<_>>(),
+            ),
+            (
+                "ekf_paper_geometric",
+                ekf_fixes.iter().map(|m| m.nees).collect(),
+            ),
+            ("ekf_tight", tight.iter().map(|m| m.nees).collect()),
+        ];
+        Ok((cells, consistency))
     })();
-    let cells = match result {
-        Ok(cells) => cells,
+    let (cells, consistency) = match result {
+        Ok(found) => found,
         Err(e) => {
             eprintln!("simulation failed: {e}");
             std::process::exit(1);
@@ -290,5 +302,15 @@ fn main() {
         "2",
         &["p_max_mm", "p_rms_mm", "psi_max_deg", "psi_rms_deg"],
     );
+    println!(
+        "\nFilter consistency: mean NEES of (x, y, z, ψ) per speed (4 = consistent, larger = over-confident)"
+    );
+    for (method, values) in &consistency {
+        let cells: Vec<String> = values
+            .iter()
+            .map(|v| v.map_or("-".into(), |n| format!("{n:.1}")))
+            .collect();
+        println!("  {method:<22}{}", cells.join("  "));
+    }
     println!("\nComputed in {:.2} s", started.elapsed().as_secs_f64());
 }

@@ -32,6 +32,11 @@ pub struct RunMetrics {
     pub heading: ErrorStat,
     /// Number of estimates the statistics cover.
     pub estimates: usize,
+    /// Mean normalised estimation error squared of (x, y, z, ψ),
+    /// `eᵀ P⁻¹ e`, over the estimates that carry a covariance; `None` when
+    /// none does. A consistent filter averages 4 (the state dimension);
+    /// larger means over-confident.
+    pub nees: Option<f64>,
 }
 
 impl RunMetrics {
@@ -50,6 +55,10 @@ impl RunMetrics {
             position: mean_stat(|r| r.position),
             heading: mean_stat(|r| r.heading),
             estimates: runs.iter().map(|r| r.estimates).sum(),
+            nees: {
+                let values: Vec<f64> = runs.iter().filter_map(|r| r.nees).collect();
+                (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
+            },
         }
     }
 }
@@ -60,6 +69,8 @@ pub struct ErrorAccumulator {
     max: [f64; 5],
     sum_sq: [f64; 5],
     count: usize,
+    nees_sum: f64,
+    nees_count: usize,
 }
 
 impl ErrorAccumulator {
@@ -78,6 +89,20 @@ impl ErrorAccumulator {
             *sum += e * e;
         }
         self.count += 1;
+    }
+
+    /// Adds an estimate's normalised estimation error squared from its
+    /// (x, y, z, ψ) covariance; a singular covariance is skipped.
+    pub fn add_nees(&mut self, estimate: &Pose, covariance: &nalgebra::Matrix4<f64>, truth: &Pose) {
+        let d = estimate.position - truth.position;
+        let e = nalgebra::Vector4::new(d.x, d.y, d.z, wrap_angle(estimate.heading - truth.heading));
+        if let Some(chol) = covariance.cholesky() {
+            let nees = e.dot(&chol.solve(&e));
+            if nees.is_finite() {
+                self.nees_sum += nees;
+                self.nees_count += 1;
+            }
+        }
     }
 
     /// Number of estimates added.
@@ -101,6 +126,7 @@ impl ErrorAccumulator {
             position: stat(3),
             heading: stat(4),
             estimates: self.count,
+            nees: (self.nees_count > 0).then(|| self.nees_sum / self.nees_count as f64),
         }
     }
 }

@@ -99,6 +99,9 @@ impl MonteCarlo {
                 if estimate.time >= self.score_from {
                     let truth = scenario.trajectory.state_at(estimate.time).pose;
                     errors.add(&estimate.pose, &truth);
+                    if let Some(covariance) = &estimate.covariance {
+                        errors.add_nees(&estimate.pose, covariance, &truth);
+                    }
                 }
             }
         }
