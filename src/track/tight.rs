@@ -25,7 +25,11 @@ const YAW_RATE: usize = 6;
 /// small turns between arrivals (error below 1e-17 for |θ| < 0.01), the
 /// library functions otherwise.
 fn rotate((s, c): (f64, f64), theta: f64) -> (f64, f64) {
-    let (st, ct) = if theta.abs() < 0.01 {
+    let (st, ct) = if theta.abs() < 1e-3 {
+        // Error below θ⁵/120 < 1e-17.
+        let t2 = theta * theta;
+        (theta * (1.0 - t2 / 6.0), 1.0 - t2 * (0.5 - t2 / 24.0))
+    } else if theta.abs() < 0.01 {
         let t2 = theta * theta;
         (
             theta * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)),
@@ -482,13 +486,25 @@ impl Model<'_> {
         transmitter: usize,
         receiver: usize,
     ) -> (State, f64) {
-        let (at_reception, jacobian, at_reception_sin_cos) =
-            TightEkf::step_mean_from(x, sin_cos, delta, self.config.motion);
+        // The state moved by the motion model to the reception instant: only
+        // x, y and ψ change (midpoint heading, as in `step_mean_from`).
+        let (v, w) = (x[SPEED], x[YAW_RATE]);
+        let turns = self.config.motion == MotionModel::ConstantTurnRate;
+        let w = if turns { w } else { 0.0 };
+        let (sm, cm) = rotate(sin_cos, 0.5 * w * delta);
+        let mut moved = *x;
+        moved[0] += v * cm * delta;
+        moved[1] += v * sm * delta;
+        moved[PSI] += w * delta;
         let (mut row, expected) =
-            self.range_row(&at_reception, at_reception_sin_cos, transmitter, receiver);
-        let direct = row;
-        for &(r, c, v) in &jacobian {
-            row[c] += direct[r] * v;
+            self.range_row(&moved, rotate(sin_cos, w * delta), transmitter, receiver);
+        // Chain rule through the motion Jacobian (identity plus the entries
+        // of `step_mean_from`).
+        let (r0, r1, r_psi) = (row[0], row[1], row[PSI]);
+        row[PSI] += v * delta * (r1 * cm - r0 * sm);
+        row[SPEED] += delta * (r0 * cm + r1 * sm);
+        if turns {
+            row[YAW_RATE] += 0.5 * v * delta * delta * (r1 * cm - r0 * sm) + r_psi * delta;
         }
         (row, expected)
     }
@@ -605,13 +621,13 @@ impl Estimator for TightEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        self.state.map(|(x, p, time)| PoseEstimate {
-            time,
+        self.state.as_ref().map(|(x, p, time)| PoseEstimate {
+            time: *time,
             pose: Pose {
                 position: Point3::new(x[0], x[1], x[2]),
                 heading: x[PSI],
             },
-            covariance: Some(Matrix4::from(p.fixed_view::<4, 4>(0, 0))),
+            covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
         })
     }
 }
