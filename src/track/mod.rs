@@ -47,7 +47,8 @@ pub enum CovarianceUpdate {
 }
 
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
-/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`. Returns the
+/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
+/// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
 /// normalised innovation squared, or the rejection if it exceeds `gate`.
 /// Only one triangle is computed and then mirrored, so P stays exactly
 /// symmetric.
@@ -60,19 +61,26 @@ pub(crate) fn scalar_update<const N: usize>(
     r: f64,
     gate: Option<f64>,
     form: CovarianceUpdate,
+    unit: Option<usize>,
 ) -> Result<ScalarOutcome> {
     // Plain column-major arrays (nalgebra's storage) let the compiler
     // unroll and vectorise these fixed-size loops.
     let h = &row.data.0[0];
     let columns = &mut p.data.0;
-    // b = P hᵀ, by columns of P.
-    let mut b = [0.0; N];
-    for (column, &weight) in columns.iter().zip(h) {
-        for (bi, &pij) in b.iter_mut().zip(column) {
-            *bi += pij * weight;
+    // b = P hᵀ, by columns of P; a row that reads one state directly
+    // (`unit`, as the virtual sensors do) just picks that column.
+    let (b, s) = match unit {
+        Some(k) if k < N => (columns[k], columns[k][k] + r),
+        _ => {
+            let mut b = [0.0; N];
+            for (column, &weight) in columns.iter().zip(h) {
+                for (bi, &pij) in b.iter_mut().zip(column) {
+                    *bi += pij * weight;
+                }
+            }
+            (b, h.iter().zip(&b).map(|(hi, bi)| hi * bi).sum::<f64>() + r)
         }
-    }
-    let s = h.iter().zip(&b).map(|(hi, bi)| hi * bi).sum::<f64>() + r;
+    };
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }

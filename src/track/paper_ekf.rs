@@ -367,10 +367,11 @@ impl PaperEkf {
         let predicted = state.x;
         let m = self.config.measurement;
         // Linearise every row at the predicted state (eq. 24).
-        let mut rows = [(Vector6::zeros(), 0.0, 0.0, false); MAX_ROWS];
+        // (row, innovation, variance, the state a unit row reads, if it is one)
+        let mut rows = [(Vector6::zeros(), 0.0, 0.0, None); MAX_ROWS];
         let mut n = 0;
-        let mut push = |row: Vector6<f64>, innovation: f64, variance: f64, is_range: bool| {
-            rows[n] = (row, innovation, variance, is_range);
+        let mut push = |row: Vector6<f64>, innovation: f64, variance: f64, unit: Option<usize>| {
+            rows[n] = (row, innovation, variance, unit);
             n += 1;
         };
         if let Some(pose) = virtual_pose {
@@ -379,14 +380,14 @@ impl PaperEkf {
                     Vector6::ith(axis, 1.0),
                     pose.position[axis] - predicted[axis],
                     m.position.powi(2),
-                    false,
+                    Some(axis),
                 );
             }
             push(
                 Vector6::ith(3, 1.0),
                 wrap_angle(pose.heading - predicted[3]),
                 m.heading.powi(2),
-                false,
+                Some(3),
             );
         }
         if let Some(v) = speed {
@@ -394,7 +395,7 @@ impl PaperEkf {
                 Vector6::ith(5, 1.0),
                 v - predicted[5],
                 m.speed.powi(2),
-                false,
+                Some(5),
             );
         }
         for (j, range) in event.ranges().iter().enumerate() {
@@ -409,16 +410,16 @@ impl PaperEkf {
                 row,
                 d - expected,
                 event.range_sigma(j, m.range).powi(2),
-                true,
+                None,
             );
         }
-        for &(row, innovation, variance, is_range) in &rows[..n] {
+        for &(row, innovation, variance, unit) in &rows[..n] {
             // Sequential form of the batch update: the innovation is taken
             // about the predicted state, less what earlier rows already moved.
             let mut moved = state.x - predicted;
             moved[3] = wrap_angle(moved[3]);
             let nu = innovation - row.dot(&moved);
-            let gate = if is_range {
+            let gate = if unit.is_none() {
                 self.config.range_gate
             } else {
                 None
@@ -431,6 +432,7 @@ impl PaperEkf {
                 variance,
                 gate,
                 self.config.covariance_update,
+                unit,
             )? {
                 self.rejected_ranges += 1;
             }

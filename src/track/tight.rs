@@ -577,6 +577,7 @@ impl Model<'_> {
                 variance,
                 self.config.gate,
                 self.config.covariance_update,
+                None,
             )? {
                 ScalarOutcome::Accepted(_) => accepted += 1,
                 ScalarOutcome::Rejected(_) => rejected += 1,
