@@ -317,6 +317,61 @@ impl Body {
         })
     }
 
+    /// Pose by a least-squares rigid fit of the body offsets to the
+    /// receiver fixes (2-D Procrustes about the vertical, height from the
+    /// mean): the optimal heading for any layout with a horizontal baseline,
+    /// weighting every receiver equally rather than every edge.
+    ///
+    /// # Errors
+    /// As [`heading_from_receivers`](Self::heading_from_receivers);
+    /// [`Error::HeadingUndetermined`] when the offsets or fixes have no
+    /// horizontal spread.
+    ///
+    /// ```
+    /// use usat::{Body, Pose};
+    /// use nalgebra::{Point3, Vector3};
+    /// let body = Body::from_offsets(&[
+    ///     Vector3::new(0.2, 0.0, 0.0),
+    ///     Vector3::new(-0.1, 0.15, 0.0),
+    ///     Vector3::new(-0.1, -0.15, 0.0),
+    /// ])?;
+    /// let pose = Pose::new(2.0, 1.0, 0.0, -1.2);
+    /// let mut buf = [Point3::origin(); usat::MAX_RECEIVERS];
+    /// let fit = body.fit_pose(body.receiver_positions(&pose, &mut buf))?;
+    /// assert!((fit.heading + 1.2).abs() < 1e-12 && (fit.position - pose.position).norm() < 1e-12);
+    /// # Ok::<(), usat::Error>(())
+    /// ```
+    pub fn fit_pose(&self, receivers: &[Point3<f64>]) -> Result<Pose> {
+        self.check_receivers(receivers)?;
+        let n = self.count as f64;
+        let world_mean = receivers.iter().fold(Vector3::zeros(), |a, r| a + r.coords) / n;
+        let body_mean = self.offsets().iter().fold(Vector3::zeros(), |a, o| a + o) / n;
+        // Σ b wᵀ over centred horizontal coordinates; the rotation angle that
+        // maximises Σ wᵢ·R bᵢ is atan2(Σ b×w, Σ b·w).
+        let (mut cross, mut dot, mut spread) = (0.0, 0.0, 0.0);
+        for (r, o) in receivers.iter().zip(self.offsets()) {
+            let w = (r.coords - world_mean).xy();
+            let b = (o - body_mean).xy();
+            cross += b.x * w.y - b.y * w.x;
+            dot += b.x * w.x + b.y * w.y;
+            spread += b.norm_squared();
+        }
+        let resultant = cross.hypot(dot);
+        if !(spread > MIN_EDGE * MIN_EDGE && resultant > 1e-6 * spread) {
+            return Err(Error::HeadingUndetermined { resultant });
+        }
+        let heading = wrap_angle(cross.atan2(dot));
+        let rotated = Pose {
+            position: Point3::origin(),
+            heading,
+        }
+        .transform(&body_mean);
+        Ok(Pose {
+            position: Point3::from(world_mean - rotated.coords),
+            heading,
+        })
+    }
+
     fn check_receivers(&self, receivers: &[Point3<f64>]) -> Result<()> {
         if receivers.len() != self.count {
             return Err(Error::LengthMismatch {
@@ -414,6 +469,31 @@ mod tests {
         let est = body.pose_from_receivers(r).unwrap();
         assert_relative_eq!(est.position, pose.position, epsilon = 1e-12);
         assert_relative_eq!(est.heading, pose.heading, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn rigid_fit_agrees_with_edges_on_exact_data_and_averages_noise() {
+        let body = Body::paper();
+        let pose = Pose::new(3.0, 2.0, 0.1, 2.9);
+        let mut buf = [Point3::origin(); MAX_RECEIVERS];
+        let r = body.receiver_positions(&pose, &mut buf).to_vec();
+        let fit = body.fit_pose(&r).unwrap();
+        assert_relative_eq!(fit.heading, 2.9, epsilon = 1e-12);
+        assert_relative_eq!(fit.position, pose.position, epsilon = 1e-12);
+        // One fix off by 1 cm sideways: both methods move, both stay close.
+        let mut noisy = r.clone();
+        noisy[0].y += 0.01;
+        let edges = body.heading_from_receivers(&noisy).unwrap();
+        let fitted = body.fit_pose(&noisy).unwrap().heading;
+        assert!(wrap_angle(edges - 2.9).abs() < 0.02 && wrap_angle(fitted - 2.9).abs() < 0.02);
+        // A body with no horizontal spread has no heading.
+        let mast = Body::from_offsets(&[Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 0.5)])
+            .unwrap();
+        let fixes = [Point3::new(1.0, 1.0, 0.0), Point3::new(1.0, 1.0, 0.5)];
+        assert!(matches!(
+            mast.fit_pose(&fixes),
+            Err(Error::HeadingUndetermined { .. })
+        ));
     }
 
     #[test]

@@ -206,14 +206,16 @@ proptest! {
         let pose = Pose::new(x, y, z, heading);
         let mut buf = [Point3::origin(); MAX_RECEIVERS];
         let receivers = body.receiver_positions(&pose, &mut buf);
-        match body.pose_from_receivers(receivers) {
-            Ok(est) => {
-                prop_assert!((est.position - pose.position).norm() < 1e-9);
-                prop_assert!(usat::wrap_angle(est.heading - heading).abs() < 1e-9);
+        for estimate in [body.pose_from_receivers(receivers), body.fit_pose(receivers)] {
+            match estimate {
+                Ok(est) => {
+                    prop_assert!((est.position - pose.position).norm() < 1e-9);
+                    prop_assert!(usat::wrap_angle(est.heading - heading).abs() < 1e-9);
+                }
+                // Offsets drawn almost on top of each other leave no heading.
+                Err(Error::HeadingUndetermined { .. }) => {}
+                Err(e) => prop_assert!(false, "{e}"),
             }
-            // Offsets drawn almost on top of each other leave no heading.
-            Err(Error::HeadingUndetermined { .. }) => {}
-            Err(e) => prop_assert!(false, "{e}"),
         }
     }
 }
