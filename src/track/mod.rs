@@ -46,6 +46,18 @@ pub enum CovarianceUpdate {
     Standard,
 }
 
+/// One scalar measurement for [`scalar_update`].
+pub(crate) struct ScalarMeasurement<const N: usize> {
+    /// ∂h/∂x.
+    pub row: SVector<f64, N>,
+    /// `z − h(x̂)`.
+    pub innovation: f64,
+    /// Noise variance `r`.
+    pub variance: f64,
+    /// `Some(k)` when the row is the unit vector of state `k`.
+    pub unit: Option<usize>,
+}
+
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
 /// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
 /// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
@@ -56,13 +68,16 @@ pub enum CovarianceUpdate {
 pub(crate) fn scalar_update<const N: usize>(
     x: &mut SVector<f64, N>,
     p: &mut SMatrix<f64, N, N>,
-    row: &SVector<f64, N>,
-    innovation: f64,
-    r: f64,
+    measurement: &ScalarMeasurement<N>,
     gate: Option<f64>,
     form: CovarianceUpdate,
-    unit: Option<usize>,
 ) -> Result<ScalarOutcome> {
+    let &ScalarMeasurement {
+        ref row,
+        innovation,
+        variance: r,
+        unit,
+    } = measurement;
     // Plain column-major arrays (nalgebra's storage) let the compiler
     // unroll and vectorise these fixed-size loops.
     let h = &row.data.0[0];

@@ -3,8 +3,8 @@
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
 use super::{
-    CovarianceUpdate, ScalarOutcome, check_health, lever_arm_derivative, propagate_sparse,
-    scalar_update,
+    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, lever_arm_derivative,
+    propagate_sparse, scalar_update,
 };
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot};
@@ -424,15 +424,18 @@ impl PaperEkf {
             } else {
                 None
             };
+            let measurement = ScalarMeasurement {
+                row,
+                innovation: nu,
+                variance,
+                unit,
+            };
             if let ScalarOutcome::Rejected(_) = scalar_update(
                 &mut state.x,
                 &mut state.p,
-                &row,
-                nu,
-                variance,
+                &measurement,
                 gate,
                 self.config.covariance_update,
-                unit,
             )? {
                 self.rejected_ranges += 1;
             }

@@ -3,7 +3,10 @@
 
 use nalgebra::{Matrix4, Point3, SMatrix, SVector};
 
-use super::{CovarianceUpdate, ScalarOutcome, check_health, propagate_sparse, scalar_update};
+use super::{
+    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
+    scalar_update,
+};
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot};
 use crate::event::{MeasurementEvent, PoseReading};
@@ -569,15 +572,18 @@ impl Model<'_> {
             let delta = (received - *time).max(0.0);
             let (row, expected) = self.arrival_row(x, sin_cos, delta, transmitter, j);
             let heading_before = x[PSI];
+            let measurement = ScalarMeasurement {
+                row,
+                innovation: d - expected,
+                variance,
+                unit: None,
+            };
             match scalar_update(
                 x,
                 p,
-                &row,
-                d - expected,
-                variance,
+                &measurement,
                 self.config.gate,
                 self.config.covariance_update,
-                None,
             )? {
                 ScalarOutcome::Accepted(_) => accepted += 1,
                 ScalarOutcome::Rejected(_) => rejected += 1,
