@@ -99,13 +99,13 @@ pub(crate) fn scalar_update<const N: usize>(
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }
-    let nis = innovation * innovation / s;
+    let inv_s = 1.0 / s;
+    let nis = innovation * innovation * inv_s;
     if let Some(threshold) = gate {
         if nis > threshold {
             return Ok(ScalarOutcome::Rejected(nis));
         }
     }
-    let inv_s = 1.0 / s;
     let k = b.map(|bi| bi * inv_s);
     for (xi, ki) in x.iter_mut().zip(&k) {
         *xi += ki * innovation;

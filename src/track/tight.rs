@@ -3,10 +3,7 @@
 
 use nalgebra::{Matrix4, Point3, SMatrix, SVector};
 
-use super::{
-    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
-    scalar_update,
-};
+use super::{CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, scalar_update};
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot};
 use crate::event::{MeasurementEvent, PoseReading};
@@ -24,20 +21,55 @@ const ALPHA: usize = 4;
 const SPEED: usize = 5;
 const YAW_RATE: usize = 6;
 
+/// `P ← A P Aᵀ` for the motion Jacobian `A = I + E` of [`TightEkf::step_mean_from`],
+/// whose entries sit in rows x, y, ψ and columns ψ, v, ω; the same as
+/// [`propagate_sparse`](super::propagate_sparse) with the indices fixed.
+fn propagate_ctrv(p: &mut Covariance, jacobian: &SparseJacobian) {
+    let e = jacobian.map(|(_, _, v)| v);
+    debug_assert!(jacobian.iter().map(|&(r, c, _)| (r, c)).eq([
+        (0, PSI),
+        (0, SPEED),
+        (0, YAW_RATE),
+        (1, PSI),
+        (1, SPEED),
+        (1, YAW_RATE),
+        (PSI, YAW_RATE)
+    ]));
+    let columns = &mut p.data.0;
+    // (I + E) P: rows x and y gain multiples of rows ψ, v, ω; then row ψ of ω
+    // (last, so rows x and y read the original row ψ).
+    for c in columns.iter_mut() {
+        let (psi, v, w) = (c[PSI], c[SPEED], c[YAW_RATE]);
+        c[0] += e[0] * psi + e[1] * v + e[2] * w;
+        c[1] += e[3] * psi + e[4] * v + e[5] * w;
+        c[PSI] += e[6] * w;
+    }
+    // … (I + E)ᵀ: the same on columns.
+    let (psi, v, w) = (columns[PSI], columns[SPEED], columns[YAW_RATE]);
+    for i in 0..7 {
+        columns[0][i] += e[0] * psi[i] + e[1] * v[i] + e[2] * w[i];
+        columns[1][i] += e[3] * psi[i] + e[4] * v[i] + e[5] * w[i];
+        columns[PSI][i] += e[6] * w[i];
+    }
+    super::symmetrise(p);
+}
+
 /// `(sin, cos)` of `ψ + θ` from those of `ψ`: a Taylor rotation for the
-/// small turns between arrivals (error below 1e-17 for |θ| < 0.01), the
+/// turns within a firing interval (|θ| < 0.1, error below 1e-17), the
 /// library functions otherwise.
 fn rotate((s, c): (f64, f64), theta: f64) -> (f64, f64) {
+    let t2 = theta * theta;
     let (st, ct) = if theta.abs() < 1e-3 {
         // Error below θ⁵/120 < 1e-17.
-        let t2 = theta * theta;
         (theta * (1.0 - t2 / 6.0), 1.0 - t2 * (0.5 - t2 / 24.0))
-    } else if theta.abs() < 0.01 {
-        let t2 = theta * theta;
-        (
-            theta * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)),
-            1.0 - t2 / 2.0 * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0)),
-        )
+    } else if theta.abs() < 0.1 {
+        // Taylor to θ⁹ and θ¹⁰: error below θ¹¹/11! < 3e-19.
+        let sin =
+            theta * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0))));
+        let cos = 1.0
+            - t2 / 2.0
+                * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0 * (1.0 - t2 / 90.0))));
+        (sin, cos)
     } else {
         theta.sin_cos()
     };
@@ -324,17 +356,11 @@ impl TightEkf {
         self.state = Some((x, p, time));
     }
 
-    /// The motion model's mean step by `dt` seconds and its Jacobian, as the
-    /// identity plus the returned entries. Midpoint-heading integration:
-    /// exact for straight motion, O(dt³) for turns.
-    fn step_mean(x: &State, dt: f64, motion: MotionModel) -> (State, SparseJacobian) {
-        let (next, jacobian, _) = Self::step_mean_from(x, x[PSI].sin_cos(), dt, motion);
-        (next, jacobian)
-    }
-
-    /// [`step_mean`](Self::step_mean) given `(sin ψ, cos ψ)`; also returns
-    /// the sine and cosine of the new heading. Small turns rotate the given
-    /// pair instead of calling `sin_cos` again.
+    /// The motion model's mean step by `dt` seconds from a state whose
+    /// heading has sine and cosine `(s0, c0)`, the Jacobian of the step (the
+    /// identity plus the returned entries), and the sine and cosine of the
+    /// new heading. Midpoint-heading integration: exact for straight
+    /// motion, O(dt³) for turns.
     #[inline(always)]
     fn step_mean_from(
         x: &State,
@@ -367,8 +393,11 @@ impl TightEkf {
     }
 
     /// Propagates state and covariance by `dt` seconds.
-    fn predict(x: &mut State, p: &mut Covariance, dt: f64, config: &TightEkfConfig) {
-        let (next, jacobian) = Self::step_mean(x, dt, config.motion);
+    /// Propagates state and covariance by `dt` seconds; returns the sine and
+    /// cosine of the new heading.
+    fn predict(x: &mut State, p: &mut Covariance, dt: f64, config: &TightEkfConfig) -> (f64, f64) {
+        let (next, jacobian, sin_cos) =
+            Self::step_mean_from(x, x[PSI].sin_cos(), dt, config.motion);
         *x = next;
         let yaw_noise = match config.motion {
             MotionModel::Straight => 0.0,
@@ -387,10 +416,11 @@ impl TightEkf {
             config.acceleration_noise.powi(2) * dt,
             yaw_noise,
         ];
-        propagate_sparse(p, &jacobian);
+        propagate_ctrv(p, &jacobian);
         for (k, qk) in q.iter().enumerate() {
             p[(k, k)] += qk;
         }
+        sin_cos
     }
 
     fn fuse(&mut self, event: &MeasurementEvent) -> Result<()> {
@@ -562,12 +592,14 @@ impl Model<'_> {
         // An arrival earlier than the filter's time (only possible when
         // flights overlap the next firing) is fused at the filter's time.
         let first = arrivals.first().map_or(*time, |a| a.0);
-        if first > *time {
-            TightEkf::predict(x, p, first - *time, self.config);
-            *time = first;
-        }
         // sin ψ, cos ψ, carried through the updates by small rotations.
-        let mut sin_cos = x[PSI].sin_cos();
+        let mut sin_cos = if first > *time {
+            let sin_cos = TightEkf::predict(x, p, first - *time, self.config);
+            *time = first;
+            sin_cos
+        } else {
+            x[PSI].sin_cos()
+        };
         for &(received, j, d, variance) in arrivals {
             let delta = (received - *time).max(0.0);
             let (row, expected) = self.arrival_row(x, sin_cos, delta, transmitter, j);
