@@ -51,6 +51,11 @@
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]
 
+// The README's Rust examples are compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
+
 pub mod error;
 pub mod estimator;
 pub mod event;
