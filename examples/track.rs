@@ -76,6 +76,20 @@ fn parse_options() -> Result<Options, String> {
     Ok(o)
 }
 
+/// The height of every receiver when the body's height is known and all
+/// receivers sit at one height in the body frame (a snapshot solves each
+/// receiver with one solver); otherwise `None`, and height is estimated.
+fn receiver_height(known: Option<f64>, body: &usat::Body) -> Option<f64> {
+    let z0 = body.offsets().first()?.z;
+    let level = body.offsets().iter().all(|o| (o.z - z0).abs() < 1e-9);
+    if known.is_some() && !level {
+        eprintln!(
+            "known_height_m: receivers at different heights; the least-squares snapshot estimates height"
+        );
+    }
+    known.filter(|_| level).map(|h| h + z0)
+}
+
 /// The estimator a run uses, kept concrete so its own counters can be read.
 enum Chosen {
     Tight(TightEkf),
@@ -139,6 +153,7 @@ fn run(o: &Options) -> Result<(), String> {
                 gate: (spec.gate > 0.0).then_some(spec.gate),
                 speed_of_sound: model.speed_of_sound,
                 estimate_alpha: setup.medium == Medium::Ultrasound,
+                known_height: spec.known_height_m,
                 ..TightEkfConfig::default()
             };
             Chosen::Tight(
@@ -169,6 +184,7 @@ fn run(o: &Options) -> Result<(), String> {
             Snapshot::new(
                 LeastSquares {
                     range_sigma: sigma,
+                    known_height: receiver_height(spec.known_height_m, &body),
                     ..LeastSquares::default()
                 },
                 &transmitters,

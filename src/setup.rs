@@ -152,6 +152,11 @@ pub struct FilterSpec {
     pub motion: MotionModel,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
+    /// Known height of the body reference point, metres (planar motion on a
+    /// level floor), for the tight filter and the least-squares snapshot
+    /// (which needs all receivers at one body-frame height). Default: none
+    /// (height estimated).
+    pub known_height_m: Option<f64>,
 }
 
 impl Default for FilterSpec {
@@ -162,6 +167,7 @@ impl Default for FilterSpec {
             gate: 10.83,
             motion: MotionModel::ConstantTurnRate,
             covariance_update: CovarianceUpdate::Joseph,
+            known_height_m: None,
         }
     }
 }

@@ -88,6 +88,16 @@ fn solvers() -> [(&'static str, Box<dyn PositionSolver>); 3] {
     ]
 }
 
+/// Every solver plus the planar least-squares variant, for the no-panic test.
+fn all_solvers() -> Vec<Box<dyn PositionSolver>> {
+    let mut all: Vec<Box<dyn PositionSolver>> = solvers().into_iter().map(|(_, s)| s).collect();
+    all.push(Box::new(LeastSquares {
+        known_height: Some(0.0),
+        ..LeastSquares::default()
+    }));
+    all
+}
+
 proptest! {
     #[test]
     fn noise_free_ranges_round_trip((layout, truth) in layout_and_receiver()) {
@@ -154,13 +164,21 @@ proptest! {
     }
 
     #[test]
+    fn known_height_round_trips((layout, truth) in layout_and_receiver()) {
+        let d = exact_ranges(&layout, &truth);
+        let planar = LeastSquares { known_height: Some(truth.z), ..LeastSquares::default() };
+        let fix = planar.solve(&layout, &d).unwrap();
+        prop_assert!((fix.position - truth).norm() < 1e-8, "{:?}", fix.position);
+    }
+
+    #[test]
     fn solvers_never_panic_and_ok_is_finite(
         transmitters in any_transmitters(),
         ranges in prop::collection::vec(any_float(), 0..10),
     ) {
-        for (name, solver) in &solvers() {
+        for solver in &all_solvers() {
             if let Ok(fix) = solver.solve(&transmitters, &ranges) {
-                prop_assert!(fix.position.coords.iter().all(|v| v.is_finite()), "{name}: {:?}", fix);
+                prop_assert!(fix.position.coords.iter().all(|v| v.is_finite()), "{:?}", fix);
                 prop_assert!(fix.residual_rms.is_finite());
             }
         }

@@ -138,3 +138,24 @@ fn turn_rate_model_tracks_a_turn() {
         "the straight model should do worse on a turn: {straight} vs {ctrv}"
     );
 }
+
+#[test]
+fn known_height_pins_z_and_does_not_hurt() {
+    let scenario = Scenario::paper(1.0);
+    let planar = |s: &Scenario| {
+        let config = TightEkfConfig {
+            known_height: Some(0.0),
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    };
+    let free = run(&scenario, tight);
+    let pinned = run(&scenario, planar);
+    assert_eq!(pinned.z.max, 0.0, "z is held at the known height");
+    assert!(
+        pinned.position.rms <= free.position.rms,
+        "{} vs {}",
+        pinned.position.rms,
+        free.position.rms
+    );
+}

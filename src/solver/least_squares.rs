@@ -43,6 +43,12 @@ pub struct LeastSquares {
     pub side: Side,
     /// Largest accepted range, metres. Default 100 m.
     pub max_range: f64,
+    /// Known height of the receiver, metres (a robot on a level floor):
+    /// `Some(z)` solves for x and y only. It matters most when the
+    /// transmitters are barely above the receivers, where ranges hardly
+    /// observe height and the mirror solutions lie close together. The
+    /// covariance then has zero variance in z. Default `None`.
+    pub known_height: Option<f64>,
 }
 
 impl Default for LeastSquares {
@@ -53,6 +59,7 @@ impl Default for LeastSquares {
             tolerance: 1e-7,
             side: Side::Below,
             max_range: 100.0,
+            known_height: None,
         }
     }
 }
@@ -66,6 +73,14 @@ impl LeastSquares {
                 name: "max_iterations",
                 value: 0.0,
             });
+        }
+        if let Some(z) = self.known_height {
+            if !z.is_finite() {
+                return Err(Error::InvalidSetting {
+                    name: "known_height",
+                    value: z,
+                });
+            }
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return Err(Error::InvalidSetting {
@@ -109,10 +124,111 @@ impl LeastSquares {
     }
 }
 
+/// Planar starting point: with z known, each sphere is a circle in the
+/// plane z = h of radius² `d² − (h − c)²`; differences against the last
+/// transmitter are linear in (x, y), solved by 2×2 normal equations.
+fn planar_start(transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Option<Point3<f64>> {
+    let n = transmitters.len();
+    let (reference, d_ref) = (transmitters[n - 1].position, ranges[n - 1]);
+    let radius_sq = |t: &Point3<f64>, d: f64| d * d - (h - t.z) * (h - t.z);
+    let r_ref = radius_sq(&reference, d_ref);
+    let (mut a, mut b) = (nalgebra::Matrix2::zeros(), nalgebra::Vector2::zeros());
+    for (t, &d) in transmitters[..n - 1].iter().zip(ranges) {
+        // With p = (x, y) − ref: 2 (t − ref)·p = |t − ref|² − r_t + r_ref.
+        let row = nalgebra::Vector2::new(t.position.x - reference.x, t.position.y - reference.y);
+        let rhs = 0.5 * (row.norm_squared() - radius_sq(&t.position, d) + r_ref);
+        a += row * row.transpose();
+        b += row * rhs;
+    }
+    let p = a.try_inverse()? * b;
+    let start = Point3::new(reference.x + p.x, reference.y + p.y, h);
+    start.coords.iter().all(|v| v.is_finite()).then_some(start)
+}
+
+impl LeastSquares {
+    /// Levenberg–Marquardt in (x, y) with z held at `h`.
+    fn solve_planar(&self, transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Result<Fix> {
+        let mut position = planar_start(transmitters, ranges, h).unwrap_or_else(|| {
+            let mut p = self.start(transmitters, ranges);
+            p.z = h;
+            p
+        });
+        let mut current = linearise(transmitters, ranges, &position);
+        let mut damping = 1e-6;
+        let mut last_step = f64::INFINITY;
+        for iteration in 1..=self.max_iterations {
+            let mut accepted = false;
+            for _ in 0..10 {
+                let g = &current.gram;
+                let (a, b, d) = (
+                    g[(0, 0)] * (1.0 + damping),
+                    g[(0, 1)],
+                    g[(1, 1)] * (1.0 + damping),
+                );
+                let det = a * d - b * b;
+                if !(det > 1e-12 * (a + d) * (a + d)) {
+                    damping *= 10.0;
+                    continue;
+                }
+                let (gx, gy) = (current.gradient.x, current.gradient.y);
+                let step =
+                    nalgebra::Vector3::new(-(d * gx - b * gy) / det, -(a * gy - b * gx) / det, 0.0);
+                let candidate = position + step;
+                let next = linearise(transmitters, ranges, &candidate);
+                if next.cost <= current.cost {
+                    last_step = step.norm();
+                    position = candidate;
+                    current = next;
+                    damping = (damping * 0.1).max(1e-12);
+                    accepted = true;
+                    break;
+                }
+                damping *= 10.0;
+            }
+            if !accepted || last_step < self.tolerance {
+                let g = &current.gram;
+                let det = g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(0, 1)];
+                let trace = g[(0, 0)] + g[(1, 1)];
+                if !(det > 1e-12 * trace * trace) {
+                    return Err(Error::DegenerateLayout {
+                        degeneracy: crate::error::Degeneracy::SingularGeometry,
+                        condition_number: f64::INFINITY,
+                    });
+                }
+                let scale = self.range_sigma * self.range_sigma / det;
+                let mut covariance = nalgebra::Matrix3::zeros();
+                covariance[(0, 0)] = g[(1, 1)] * scale;
+                covariance[(1, 1)] = g[(0, 0)] * scale;
+                covariance[(0, 1)] = -g[(0, 1)] * scale;
+                covariance[(1, 0)] = -g[(0, 1)] * scale;
+                let mut fix = finish_fix(
+                    transmitters,
+                    ranges,
+                    position,
+                    Some(current),
+                    None,
+                    FixDetails::LeastSquares {
+                        iterations: iteration,
+                    },
+                )?;
+                fix.covariance = Some(covariance);
+                return Ok(fix);
+            }
+        }
+        Err(Error::NoConvergence {
+            iterations: self.max_iterations,
+            last_step,
+        })
+    }
+}
+
 impl PositionSolver for LeastSquares {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
         self.check_settings()?;
         check_inputs(transmitters, ranges, 3, self.max_range)?;
+        if let Some(h) = self.known_height {
+            return self.solve_planar(transmitters, ranges, h);
+        }
         let mut position = self.start(transmitters, ranges);
         let mut current = linearise(transmitters, ranges, &position);
         // Levenberg–Marquardt damping, relative to the diagonal of JᵀJ.
@@ -231,6 +347,44 @@ mod tests {
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn known_height_solves_in_the_plane() {
+        // Transmitters only 8 cm above the receiver: height is nearly
+        // unobservable, but with z known x and y are exact and stable.
+        let layout = [
+            Transmitter::new(1, 0.0, 0.0, 0.08),
+            Transmitter::new(2, 7.0, 0.0, 0.08),
+            Transmitter::new(3, 7.0, 6.0, 0.08),
+            Transmitter::new(4, 0.0, 6.0, 0.08),
+            Transmitter::new(5, 3.5, 0.0, 0.08),
+        ];
+        let truth = Point3::new(2.3, 4.1, 0.0);
+        let planar = LeastSquares {
+            known_height: Some(0.0),
+            ..LeastSquares::default()
+        };
+        let exact = planar.solve(&layout, &ranges_to(&layout, &truth)).unwrap();
+        assert_relative_eq!(exact.position, truth, epsilon = 1e-9);
+        let c = exact.covariance.unwrap();
+        assert_eq!((c[(2, 2)], c[(0, 2)]), (0.0, 0.0));
+        assert!(c[(0, 0)] > 0.0 && c[(1, 1)] > 0.0);
+        // With noise, x and y stay within centimetres and z stays put.
+        let mut noisy = ranges_to(&layout, &truth);
+        noisy[0] += 0.006;
+        noisy[3] -= 0.006;
+        let fixed = planar.solve(&layout, &noisy).unwrap();
+        assert!((fixed.position - truth).norm() < 0.05);
+        assert_eq!(fixed.position.z, 0.0);
+        assert!(
+            LeastSquares {
+                known_height: Some(f64::NAN),
+                ..LeastSquares::default()
+            }
+            .solve(&layout, &noisy)
+            .is_err()
+        );
     }
 
     #[test]

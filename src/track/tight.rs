@@ -115,6 +115,10 @@ pub struct TightEkfConfig {
     pub vertical_noise: f64,
     /// Random walk of α, 1/√s. Default 1e-5.
     pub alpha_noise: f64,
+    /// Known height of the body reference point, metres (a robot on a
+    /// level floor): `Some(z)` pins z there (zero variance, no vertical
+    /// process noise). Default `None` (z estimated).
+    pub known_height: Option<f64>,
     /// Whether α is estimated. `false` holds it at 1 (radio ranging, or
     /// ultrasound with a trusted speed of sound). Default true.
     pub estimate_alpha: bool,
@@ -153,6 +157,7 @@ impl Default for TightEkfConfig {
             position_noise: 0.001,
             vertical_noise: 0.0001,
             alpha_noise: 1e-5,
+            known_height: None,
             estimate_alpha: true,
             alpha_prior_sigma: 0.005,
             speed_prior_sigma: 0.5,
@@ -329,7 +334,7 @@ impl TightEkf {
         let x = State::from_column_slice(&[
             pose.position.x,
             pose.position.y,
-            pose.position.z,
+            c.known_height.unwrap_or(pose.position.z),
             pose.heading,
             1.0,
             0.0,
@@ -343,7 +348,11 @@ impl TightEkf {
         let p = Covariance::from_diagonal(&State::from_column_slice(&[
             0.03f64.powi(2),
             0.03f64.powi(2),
-            0.01f64.powi(2),
+            if c.known_height.is_some() {
+                0.0
+            } else {
+                0.01f64.powi(2)
+            },
             3f64.to_radians().powi(2),
             if c.estimate_alpha {
                 c.alpha_prior_sigma.powi(2)
@@ -406,7 +415,11 @@ impl TightEkf {
         let q = [
             config.position_noise.powi(2) * dt,
             config.position_noise.powi(2) * dt,
-            config.vertical_noise.powi(2) * dt,
+            if config.known_height.is_some() {
+                0.0
+            } else {
+                config.vertical_noise.powi(2) * dt
+            },
             config.heading_noise.powi(2) * dt,
             if config.estimate_alpha {
                 config.alpha_noise.powi(2) * dt
