@@ -166,7 +166,7 @@ impl LeastSquares {
                     g[(1, 1)] * (1.0 + damping),
                 );
                 let det = a * d - b * b;
-                if !(det > 1e-12 * (a + d) * (a + d)) {
+                if det.is_nan() || det <= 1e-12 * (a + d) * (a + d) {
                     damping *= 10.0;
                     continue;
                 }
@@ -189,7 +189,7 @@ impl LeastSquares {
                 let g = &current.gram;
                 let det = g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(0, 1)];
                 let trace = g[(0, 0)] + g[(1, 1)];
-                if !(det > 1e-12 * trace * trace) {
+                if det.is_nan() || det <= 1e-12 * trace * trace {
                     return Err(Error::DegenerateLayout {
                         degeneracy: crate::error::Degeneracy::SingularGeometry,
                         condition_number: f64::INFINITY,
