@@ -40,6 +40,37 @@ pub trait Estimator {
     fn estimate(&self) -> Option<PoseEstimate>;
 }
 
+/// Checks an event against an estimator's layout and its last event time:
+/// time finite and strictly later, transmitter index known, receiver count
+/// matching the body.
+///
+/// # Errors
+/// [`Error::NonIncreasingTime`], [`Error::UnknownTransmitter`],
+/// [`Error::LengthMismatch`].
+pub(crate) fn check_event(
+    event: &MeasurementEvent,
+    previous_time: f64,
+    transmitter_count: usize,
+    receiver_count: usize,
+) -> Result<()> {
+    if !event.emitted_at.is_finite() || event.emitted_at <= previous_time {
+        return Err(Error::NonIncreasingTime {
+            previous: previous_time,
+            current: event.emitted_at,
+        });
+    }
+    if event.transmitter >= transmitter_count {
+        return Err(Error::UnknownTransmitter(event.transmitter));
+    }
+    if event.receiver_count != receiver_count {
+        return Err(Error::LengthMismatch {
+            expected: receiver_count,
+            found: event.receiver_count,
+        });
+    }
+    Ok(())
+}
+
 /// When a [`Snapshot`] estimator solves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SnapshotSchedule {
@@ -221,21 +252,12 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
         event: &MeasurementEvent,
         _reading: Option<&PoseReading>,
     ) -> Result<Option<PoseEstimate>> {
-        if !event.emitted_at.is_finite() || event.emitted_at <= self.last_time {
-            return Err(Error::NonIncreasingTime {
-                previous: self.last_time,
-                current: event.emitted_at,
-            });
-        }
-        if event.transmitter >= self.transmitters.len() {
-            return Err(Error::UnknownTransmitter(event.transmitter));
-        }
-        if event.receiver_count != self.body.receiver_count() {
-            return Err(Error::LengthMismatch {
-                expected: self.body.receiver_count(),
-                found: event.receiver_count,
-            });
-        }
+        check_event(
+            event,
+            self.last_time,
+            self.transmitters.len(),
+            self.body.receiver_count(),
+        )?;
         self.last_time = event.emitted_at;
         let slot = &mut self.latest[event.transmitter];
         for (j, range) in event.ranges().iter().enumerate() {

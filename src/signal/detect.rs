@@ -189,6 +189,19 @@ impl Intake {
         (self.noise_sum_sq / n as f64).sqrt()
     }
 
+    /// Output SNR `envelope²/(σ̂²·Σs²)` of a correlation peak with squared
+    /// envelope `peak_sq`, for a template of energy `energy`; infinite when
+    /// the leading samples held no noise at all.
+    fn output_snr(&self, peak_sq: f64, energy: f64) -> f64 {
+        let sigma = self.noise_sigma();
+        let noise = sigma * sigma * energy;
+        if noise > 0.0 {
+            peak_sq / noise
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// Errors that override any detection, checked at `finish`.
     fn check(&self, required: usize) -> Result<()> {
         if let Some(index) = self.first_bad {
@@ -367,13 +380,7 @@ impl MatchedFilterStream {
     }
 
     fn estimate(&self) -> Result<Arrival> {
-        let sigma = self.intake.noise_sigma();
-        let noise = sigma * sigma * self.energy;
-        let snr = if noise > 0.0 {
-            self.best_envelope / noise
-        } else {
-            f64::INFINITY
-        };
+        let snr = self.intake.output_snr(self.best_envelope, self.energy);
         let Some((lag, window)) = self.best else {
             return Err(Error::NoArrival { snr: 0.0 });
         };
@@ -586,13 +593,7 @@ impl ArrivalStream for EnvelopeStream {
 
 impl EnvelopeStream {
     fn estimate(&self) -> Result<Arrival> {
-        let sigma = self.intake.noise_sigma();
-        let noise = sigma * sigma * self.energy;
-        let snr = if noise > 0.0 {
-            self.peak / noise
-        } else {
-            f64::INFINITY
-        };
+        let snr = self.intake.output_snr(self.peak, self.energy);
         if self.peak <= 0.0 || snr.is_nan() || snr < 10f64.powf(self.detector.min_snr_db / 10.0) {
             return Err(Error::NoArrival {
                 snr: if snr.is_finite() { snr } else { 0.0 },
@@ -716,15 +717,11 @@ impl ArrivalStream for ThresholdStream {
     fn finish(&mut self) -> Result<Arrival> {
         let s = &self.detector.settings;
         let result = self.intake.check(s.noise_samples + 1).and_then(|()| {
-            let sigma = self.intake.noise_sigma();
             let crossing = self.crossing.ok_or(Error::NoArrival { snr: 0.0 })?;
-            // Output-SNR equivalent from the peak amplitude after the trigger.
+            // Output-SNR equivalent from the peak amplitude after the trigger:
+            // a matched correlation would peak at amplitude × Σs².
             let energy = Correlator::template_energy(&s.burst);
-            let snr = if sigma > 0.0 {
-                self.peak.powi(2) * energy / sigma.powi(2)
-            } else {
-                f64::INFINITY
-            };
+            let snr = self.intake.output_snr((self.peak * energy).powi(2), energy);
             Ok(arrival(
                 crossing * s.burst.sample_interval(),
                 snr,
@@ -904,13 +901,7 @@ impl ArrivalStream for PeriodStream {
         let s = &self.detector.settings;
         let required = s.noise_samples.max(s.burst.template_len()) + 1;
         let result = self.intake.check(required).and_then(|()| {
-            let sigma = self.intake.noise_sigma();
-            let noise = sigma * sigma * self.energy;
-            let snr = if noise > 0.0 {
-                self.peak / noise
-            } else {
-                f64::INFINITY
-            };
+            let snr = self.intake.output_snr(self.peak, self.energy);
             let time = self.arrival.ok_or(Error::NoArrival { snr: 0.0 })?;
             Ok(arrival(time * s.burst.sample_interval(), snr, s.omega()))
         });

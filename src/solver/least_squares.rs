@@ -1,12 +1,12 @@
 //! Nonlinear least squares on the ranges (usat-math §2, refinement).
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
-    FixDetails, Geometric, PositionSolver, Side, check_inputs, check_max_range, check_sigma,
-    finish_fix, invert_gram, linearise,
+    FixDetails, Geometric, Linearisation, PositionSolver, Side, check_inputs, check_max_range,
+    check_sigma, finish_fix, invert_gram, linearise,
 };
-use crate::error::{Error, Result};
+use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::Transmitter;
 use crate::solver::Fix;
 
@@ -145,38 +145,86 @@ fn planar_start(transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Option<
     start.coords.iter().all(|v| v.is_finite()).then_some(start)
 }
 
-impl LeastSquares {
-    /// Levenberg–Marquardt in (x, y) with z held at `h`.
-    fn solve_planar(&self, transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Result<Fix> {
-        let mut position = planar_start(transmitters, ranges, h).unwrap_or_else(|| {
-            let mut p = self.start(transmitters, ranges);
-            p.z = h;
-            p
+/// The damped step `−(JᵀJ + λ·diag JᵀJ)⁻¹ Jᵀr` in all three coordinates.
+fn full_step(lin: &Linearisation, damping: f64) -> Option<Vector3<f64>> {
+    let mut damped = lin.gram;
+    for k in 0..3 {
+        damped[(k, k)] *= 1.0 + damping;
+    }
+    invert_gram(&damped)
+        .ok()
+        .map(|inverse| -(inverse * lin.gradient))
+}
+
+/// The damped step in x and y only (z known), by the 2×2 closed form.
+fn planar_step(lin: &Linearisation, damping: f64) -> Option<Vector3<f64>> {
+    let g = &lin.gram;
+    let (a, b, d) = (
+        g[(0, 0)] * (1.0 + damping),
+        g[(0, 1)],
+        g[(1, 1)] * (1.0 + damping),
+    );
+    let det = a * d - b * b;
+    if det.is_nan() || det <= 1e-12 * (a + d) * (a + d) {
+        return None;
+    }
+    let (gx, gy) = (lin.gradient.x, lin.gradient.y);
+    Some(Vector3::new(
+        -(d * gx - b * gy) / det,
+        -(a * gy - b * gx) / det,
+        0.0,
+    ))
+}
+
+/// σ²·(JᵀJ)⁻¹ restricted to x and y, embedded with zero z rows and columns.
+fn planar_covariance(lin: &Linearisation, range_sigma: f64) -> Result<Matrix3<f64>> {
+    let g = &lin.gram;
+    let det = g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(0, 1)];
+    let trace = g[(0, 0)] + g[(1, 1)];
+    if det.is_nan() || det <= 1e-12 * trace * trace {
+        return Err(Error::DegenerateLayout {
+            degeneracy: Degeneracy::SingularGeometry,
+            condition_number: f64::INFINITY,
         });
+    }
+    let scale = range_sigma * range_sigma / det;
+    let mut covariance = Matrix3::zeros();
+    covariance[(0, 0)] = g[(1, 1)] * scale;
+    covariance[(1, 1)] = g[(0, 0)] * scale;
+    covariance[(0, 1)] = -g[(0, 1)] * scale;
+    covariance[(1, 0)] = -g[(0, 1)] * scale;
+    Ok(covariance)
+}
+
+impl LeastSquares {
+    /// Levenberg–Marquardt from `start` with the damped step `step` (`None`
+    /// when singular). Returns the minimum, its linearisation and the
+    /// iteration count.
+    fn minimise(
+        &self,
+        transmitters: &[Transmitter],
+        ranges: &[f64],
+        start: Point3<f64>,
+        step: impl Fn(&Linearisation, f64) -> Option<Vector3<f64>>,
+    ) -> Result<(Point3<f64>, Linearisation, usize)> {
+        let mut position = start;
         let mut current = linearise(transmitters, ranges, &position);
+        // Damping relative to the diagonal of JᵀJ.
         let mut damping = 1e-6;
         let mut last_step = f64::INFINITY;
         for iteration in 1..=self.max_iterations {
             let mut accepted = false;
+            // A rejected step raises the damping; ten rejections in a row
+            // means the cost cannot decrease any more from here.
             for _ in 0..10 {
-                let g = &current.gram;
-                let (a, b, d) = (
-                    g[(0, 0)] * (1.0 + damping),
-                    g[(0, 1)],
-                    g[(1, 1)] * (1.0 + damping),
-                );
-                let det = a * d - b * b;
-                if det.is_nan() || det <= 1e-12 * (a + d) * (a + d) {
+                let Some(delta) = step(&current, damping) else {
                     damping *= 10.0;
                     continue;
-                }
-                let (gx, gy) = (current.gradient.x, current.gradient.y);
-                let step =
-                    nalgebra::Vector3::new(-(d * gx - b * gy) / det, -(a * gy - b * gx) / det, 0.0);
-                let candidate = position + step;
+                };
+                let candidate = position + delta;
                 let next = linearise(transmitters, ranges, &candidate);
                 if next.cost <= current.cost {
-                    last_step = step.norm();
+                    last_step = delta.norm();
                     position = candidate;
                     current = next;
                     damping = (damping * 0.1).max(1e-12);
@@ -186,33 +234,8 @@ impl LeastSquares {
                 damping *= 10.0;
             }
             if !accepted || last_step < self.tolerance {
-                let g = &current.gram;
-                let det = g[(0, 0)] * g[(1, 1)] - g[(0, 1)] * g[(0, 1)];
-                let trace = g[(0, 0)] + g[(1, 1)];
-                if det.is_nan() || det <= 1e-12 * trace * trace {
-                    return Err(Error::DegenerateLayout {
-                        degeneracy: crate::error::Degeneracy::SingularGeometry,
-                        condition_number: f64::INFINITY,
-                    });
-                }
-                let scale = self.range_sigma * self.range_sigma / det;
-                let mut covariance = nalgebra::Matrix3::zeros();
-                covariance[(0, 0)] = g[(1, 1)] * scale;
-                covariance[(1, 1)] = g[(0, 0)] * scale;
-                covariance[(0, 1)] = -g[(0, 1)] * scale;
-                covariance[(1, 0)] = -g[(0, 1)] * scale;
-                let mut fix = finish_fix(
-                    transmitters,
-                    ranges,
-                    position,
-                    Some(current),
-                    None,
-                    FixDetails::LeastSquares {
-                        iterations: iteration,
-                    },
-                )?;
-                fix.covariance = Some(covariance);
-                return Ok(fix);
+                // No downhill step left: a minimum to working precision.
+                return Ok((position, current, iteration));
             }
         }
         Err(Error::NoConvergence {
@@ -227,57 +250,35 @@ impl PositionSolver for LeastSquares {
         self.check_settings()?;
         check_inputs(transmitters, ranges, 3, self.max_range)?;
         if let Some(h) = self.known_height {
-            return self.solve_planar(transmitters, ranges, h);
+            let start = planar_start(transmitters, ranges, h).unwrap_or_else(|| {
+                let mut p = self.start(transmitters, ranges);
+                p.z = h;
+                p
+            });
+            let (position, lin, iterations) =
+                self.minimise(transmitters, ranges, start, planar_step)?;
+            let covariance = planar_covariance(&lin, self.range_sigma)?;
+            let mut fix = finish_fix(
+                transmitters,
+                ranges,
+                position,
+                Some(lin),
+                None,
+                FixDetails::LeastSquares { iterations },
+            )?;
+            fix.covariance = Some(covariance);
+            return Ok(fix);
         }
-        let mut position = self.start(transmitters, ranges);
-        let mut current = linearise(transmitters, ranges, &position);
-        // Levenberg–Marquardt damping, relative to the diagonal of JᵀJ.
-        let mut damping = 1e-6;
-        let mut last_step = f64::INFINITY;
-        for iteration in 1..=self.max_iterations {
-            let mut accepted = false;
-            // A rejected step raises the damping; ten rejections in a row
-            // means the cost cannot decrease any more from here.
-            for _ in 0..10 {
-                let mut damped = current.gram;
-                for k in 0..3 {
-                    damped[(k, k)] *= 1.0 + damping;
-                }
-                let Ok(inverse) = invert_gram(&damped) else {
-                    damping *= 10.0;
-                    continue;
-                };
-                let step = -(inverse * current.gradient);
-                let candidate = position + step;
-                let next = linearise(transmitters, ranges, &candidate);
-                if next.cost <= current.cost {
-                    last_step = step.norm();
-                    position = candidate;
-                    current = next;
-                    damping = (damping * 0.1).max(1e-12);
-                    accepted = true;
-                    break;
-                }
-                damping *= 10.0;
-            }
-            if !accepted || last_step < self.tolerance {
-                // No downhill step left: we are at a minimum to working precision.
-                return finish_fix(
-                    transmitters,
-                    ranges,
-                    position,
-                    Some(current),
-                    Some(self.range_sigma),
-                    FixDetails::LeastSquares {
-                        iterations: iteration,
-                    },
-                );
-            }
-        }
-        Err(Error::NoConvergence {
-            iterations: self.max_iterations,
-            last_step,
-        })
+        let start = self.start(transmitters, ranges);
+        let (position, lin, iterations) = self.minimise(transmitters, ranges, start, full_step)?;
+        finish_fix(
+            transmitters,
+            ranges,
+            position,
+            Some(lin),
+            Some(self.range_sigma),
+            FixDetails::LeastSquares { iterations },
+        )
     }
 }
 

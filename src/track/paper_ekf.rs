@@ -7,7 +7,7 @@ use super::{
     propagate_sparse, scalar_update,
 };
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, PoseEstimate, Snapshot};
+use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::solver::Geometric;
@@ -257,19 +257,6 @@ impl PaperEkf {
         self.state.map(|s| (s.x, s.p))
     }
 
-    fn check_event(&self, event: &MeasurementEvent) -> Result<()> {
-        if event.transmitter >= self.transmitters.len() {
-            return Err(Error::UnknownTransmitter(event.transmitter));
-        }
-        if event.receiver_count != self.body.receiver_count() {
-            return Err(Error::LengthMismatch {
-                expected: self.body.receiver_count(),
-                found: event.receiver_count,
-            });
-        }
-        Ok(())
-    }
-
     fn initialise(&mut self, time: f64) {
         let fixes = &self.stationary;
         let n = fixes.count as f64;
@@ -461,7 +448,13 @@ impl Estimator for PaperEkf {
         let fix = if needs_snapshot {
             self.snapshot.update(event, None)?
         } else {
-            self.check_event(event)?;
+            // Time order is checked against the filter's own time below.
+            check_event(
+                event,
+                f64::NEG_INFINITY,
+                self.transmitters.len(),
+                self.body.receiver_count(),
+            )?;
             None
         };
         let Some(mut state) = self.state else {

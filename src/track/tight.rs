@@ -5,7 +5,7 @@ use nalgebra::{Matrix4, Point3, SMatrix, SVector};
 
 use super::{CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, scalar_update};
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, PoseEstimate, Snapshot};
+use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter, wrap_angle};
 use crate::solver::LeastSquares;
@@ -646,21 +646,12 @@ impl Estimator for TightEkf {
         event: &MeasurementEvent,
         _reading: Option<&PoseReading>,
     ) -> Result<Option<PoseEstimate>> {
-        if !event.emitted_at.is_finite() || event.emitted_at <= self.last_emission {
-            return Err(Error::NonIncreasingTime {
-                previous: self.last_emission,
-                current: event.emitted_at,
-            });
-        }
-        if event.transmitter >= self.transmitters.len() {
-            return Err(Error::UnknownTransmitter(event.transmitter));
-        }
-        if event.receiver_count != self.body.receiver_count() {
-            return Err(Error::LengthMismatch {
-                expected: self.body.receiver_count(),
-                found: event.receiver_count,
-            });
-        }
+        check_event(
+            event,
+            self.last_emission,
+            self.transmitters.len(),
+            self.body.receiver_count(),
+        )?;
         self.last_emission = event.emitted_at;
         if self.state.is_none() {
             if let Some(fix) = self.snapshot.update(event, None)? {
