@@ -62,7 +62,7 @@ use crate::replay::PairCalibration;
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
 /// ranging system's calibration).
 pub const SPEED_OF_LIGHT: f64 = 299_792_458.0;
-use crate::sim::{NoiseModel, Scenario, Trajectory, WaypointPath};
+use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
 use crate::track::{CovarianceUpdate, MotionModel};
 
 /// A transmitter entry.
@@ -232,6 +232,15 @@ pub struct SimulationSpec {
     /// Probability of an echo outlier (0.3–3 m too long). Default 0.
     #[serde(default)]
     pub outlier_probability: f64,
+    /// Firing-interval jitter (uniform ±), seconds. Default 0.
+    #[serde(default)]
+    pub jitter_s: f64,
+    /// Probability that an interval stalls. Default 0.
+    #[serde(default)]
+    pub stall_probability: f64,
+    /// Stall length, seconds. Default 0.
+    #[serde(default)]
+    pub stall_s: f64,
 }
 
 fn default_hold() -> f64 {
@@ -507,6 +516,11 @@ impl Setup {
             end_time: sim.duration_s,
             speed_of_sound: self.propagation_speed()?,
             noise,
+            timing: FiringTiming {
+                jitter: sim.jitter_s,
+                stall_probability: sim.stall_probability,
+                stall: sim.stall_s,
+            },
             ..Scenario::paper(0.0)
         })
     }

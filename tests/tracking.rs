@@ -159,3 +159,38 @@ fn known_height_pins_z_and_does_not_hurt() {
         free.position.rms
     );
 }
+
+#[test]
+fn irregular_firings_with_jitter_and_stalls_still_track() {
+    // ±10 ms jitter on the 60 ms interval and 3 % of intervals stalled by
+    // 0.3 s: the filters scale their process noise with the actual interval.
+    let mut scenario = Scenario::paper(1.0);
+    scenario.timing = usat::sim::FiringTiming {
+        jitter: 0.01,
+        stall_probability: 0.03,
+        stall: 0.3,
+    };
+    let irregular = run(&scenario, tight);
+    let regular = run(&Scenario::paper(1.0), tight);
+    assert!(
+        irregular.position.rms < 0.010,
+        "RMS {} m",
+        irregular.position.rms
+    );
+    assert!(
+        irregular.position.rms < 1.5 * regular.position.rms,
+        "{} vs {}",
+        irregular.position.rms,
+        regular.position.rms
+    );
+    // The stream really is irregular, and strictly increasing (seed 2 has
+    // stalls; seed 1 happens to have none).
+    let times: Vec<f64> = scenario
+        .simulate(2)
+        .unwrap()
+        .map(|f| f.event.emitted_at)
+        .collect();
+    let gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(gaps.iter().all(|g| *g > 0.0));
+    assert!(gaps.iter().any(|g| *g > 0.3) && gaps.iter().any(|g| (g - 0.06).abs() > 0.005));
+}

@@ -14,8 +14,8 @@ mod waveform;
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
 pub use scenario::{
-    NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario, SimulatedFiring, Simulation,
-    VirtualSensors,
+    FiringTiming, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario, SimulatedFiring,
+    Simulation, VirtualSensors,
 };
 pub use trajectory::{MotionState, Trajectory, WaypointPath};
 pub use waveform::{DetectorChoice, WaveformRanging};

@@ -24,6 +24,19 @@ use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, paper_layout_sloped};
 /// `cargo run --release --example reproduce_paper -- --firing-interval 0.05`.
 pub const PAPER_FIRING_INTERVAL: f64 = 0.06;
 
+/// Irregular firing: real schedulers jitter, and radio links stall.
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FiringTiming {
+    /// Each interval varies uniformly within ±`jitter`, seconds (below
+    /// half the firing interval). Default 0.
+    pub jitter: f64,
+    /// Probability that an interval is stretched by a stall. Default 0.
+    pub stall_probability: f64,
+    /// Length of a stall, seconds. Default 0.
+    pub stall: f64,
+}
+
 /// Where the range is measured from while the robot moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -181,6 +194,10 @@ pub struct Scenario {
     pub range_geometry: RangeGeometry,
     /// Virtual pose sensors (eq. 15), sampled at every firing.
     pub virtual_sensors: VirtualSensors,
+    /// Irregular intervals between firings (none by default). Times come
+    /// from their own random stream, so enabling this leaves the ranges'
+    /// noise unchanged.
+    pub timing: FiringTiming,
     /// `Some`: ranges come from synthesised waveforms and an arrival
     /// detector (misses are the detector's), and of the [`NoiseModel`] only
     /// `alpha` and `range_bias` apply. `None` (default): true range plus the
@@ -210,6 +227,7 @@ impl Scenario {
             noise: NoiseModel::paper(),
             range_geometry: RangeGeometry::AtReception,
             virtual_sensors: VirtualSensors::paper(),
+            timing: FiringTiming::default(),
             waveform: None,
         }
     }
@@ -269,13 +287,32 @@ impl Scenario {
             }
         }
         self.noise.validate()?;
+        let t = &self.timing;
+        for (name, value, ok) in [
+            (
+                "timing.jitter",
+                t.jitter,
+                t.jitter >= 0.0 && t.jitter < 0.5 * self.firing_interval,
+            ),
+            (
+                "timing.stall_probability",
+                t.stall_probability,
+                (0.0..=1.0).contains(&t.stall_probability),
+            ),
+            ("timing.stall", t.stall, t.stall >= 0.0),
+        ] {
+            if !(ok && value.is_finite()) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
         if let Some(waveform) = &self.waveform {
             waveform.validate()?;
         }
         self.trajectory.validate()
     }
 
-    /// Number of firings in the run.
+    /// Number of firings in the run (on the regular grid; with
+    /// [`FiringTiming`] stalls the last ones fall later than `end_time`).
     #[must_use]
     pub fn firing_count(&self) -> usize {
         // Small epsilon so an end time on the grid includes its firing.
@@ -303,6 +340,8 @@ impl Scenario {
         // A separate stream, so enabling or ignoring the virtual sensors never
         // changes the ranges.
         sensor_rng.set_stream(1);
+        let mut timing_rng = ChaCha8Rng::seed_from_u64(seed);
+        timing_rng.set_stream(2);
         let front = match &self.waveform {
             Some(waveform) => Some(FrontEnd::new(waveform, self.speed_of_sound)?),
             None => None,
@@ -313,6 +352,8 @@ impl Scenario {
             count: self.firing_count(),
             range_rng,
             sensor_rng,
+            timing_rng,
+            next_emission: self.start_time,
             front,
         })
     }
@@ -358,6 +399,8 @@ pub struct Simulation<'a> {
     count: usize,
     range_rng: ChaCha8Rng,
     sensor_rng: ChaCha8Rng,
+    timing_rng: ChaCha8Rng,
+    next_emission: f64,
     front: Option<FrontEnd>,
 }
 
@@ -371,7 +414,17 @@ impl Iterator for Simulation<'_> {
         let s = self.scenario;
         let k = self.index;
         self.index += 1;
-        let emitted_at = s.start_time + k as f64 * s.firing_interval;
+        let emitted_at = if s.timing == FiringTiming::default() {
+            // The regular grid, free of accumulated rounding.
+            s.start_time + k as f64 * s.firing_interval
+        } else {
+            self.next_emission
+        };
+        let timing = &s.timing;
+        let jitter = (2.0 * self.timing_rng.random::<f64>() - 1.0) * timing.jitter;
+        let stalled = self.timing_rng.random::<f64>() < timing.stall_probability;
+        self.next_emission =
+            emitted_at + s.firing_interval + jitter + if stalled { timing.stall } else { 0.0 };
         let transmitter = k % s.transmitters.len();
         let t = &s.transmitters[transmitter];
         let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
