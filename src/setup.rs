@@ -232,6 +232,12 @@ pub struct SimulationSpec {
     /// Probability of an echo outlier (0.3–3 m too long). Default 0.
     #[serde(default)]
     pub outlier_probability: f64,
+    /// Per-pair slowly wandering range error, metres. Default 0.
+    #[serde(default)]
+    pub correlated_sigma_m: f64,
+    /// Its correlation time, seconds. Default 1.
+    #[serde(default = "default_correlation_time")]
+    pub correlation_time_s: f64,
     /// Firing-interval jitter (uniform ±), seconds. Default 0.
     #[serde(default)]
     pub jitter_s: f64,
@@ -249,6 +255,10 @@ fn default_hold() -> f64 {
 
 fn default_sigma() -> f64 {
     0.006
+}
+
+fn default_correlation_time() -> f64 {
+    1.0
 }
 
 /// A whole setup file.
@@ -505,6 +515,8 @@ impl Setup {
             range_sigma: sim.range_sigma_m,
             miss_probability: sim.miss_probability,
             outlier_probability: sim.outlier_probability,
+            correlated_sigma: sim.correlated_sigma_m,
+            correlation_time: sim.correlation_time_s,
             ..NoiseModel::paper()
         };
         Ok(Scenario {

@@ -194,3 +194,25 @@ fn irregular_firings_with_jitter_and_stalls_still_track() {
     assert!(gaps.iter().all(|g| *g > 0.0));
     assert!(gaps.iter().any(|g| *g > 0.3) && gaps.iter().any(|g| (g - 0.06).abs() > 0.005));
 }
+
+#[test]
+fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency() {
+    // 6 mm of per-pair error wandering over 1 s on top of 6 mm white noise
+    // (measured, 20 runs: NEES 12.3 at the nominal σ, 3.4 at σ = 12 mm).
+    let mut scenario = Scenario::paper(1.0);
+    scenario.noise.correlated_sigma = 0.006;
+    scenario.noise.correlation_time = 1.0;
+    let with_sigma = |sigma: f64| {
+        move |s: &Scenario| {
+            let config = TightEkfConfig {
+                range_sigma: sigma,
+                ..TightEkfConfig::default()
+            };
+            TightEkf::new(config, &s.transmitters, s.body.clone())
+        }
+    };
+    let nominal = run(&scenario, with_sigma(0.006)).nees.unwrap();
+    let inflated = run(&scenario, with_sigma(0.012)).nees.unwrap();
+    assert!(nominal > 8.0, "over-confidence should show: NEES {nominal}");
+    assert!((2.0..6.0).contains(&inflated), "NEES {inflated}");
+}

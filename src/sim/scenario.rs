@@ -9,6 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::trajectory::{MotionState, Trajectory};
 use super::waveform::{FrontEnd, WaveformRanging};
 use crate::error::{Error, Result};
+use crate::estimator::MAX_TRANSMITTERS;
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, paper_layout_sloped};
 
@@ -74,6 +75,12 @@ pub struct NoiseModel {
     pub outlier_min_excess: f64,
     /// Largest excess length of an outlier, metres.
     pub outlier_max_excess: f64,
+    /// Standard deviation of a slowly wandering error per transmitter–
+    /// receiver pair, metres (first-order Gauss–Markov: multipath and air
+    /// that change over about `correlation_time`). Default 0.
+    pub correlated_sigma: f64,
+    /// Correlation time of that error, seconds. Default 1.
+    pub correlation_time: f64,
 }
 
 impl NoiseModel {
@@ -88,6 +95,8 @@ impl NoiseModel {
             outlier_probability: 0.0,
             outlier_min_excess: 0.3,
             outlier_max_excess: 3.0,
+            correlated_sigma: 0.0,
+            correlation_time: 1.0,
         }
     }
 
@@ -110,6 +119,16 @@ impl NoiseModel {
                 "outlier_min_excess",
                 self.outlier_min_excess,
                 self.outlier_min_excess >= 0.0,
+            ),
+            (
+                "correlated_sigma",
+                self.correlated_sigma,
+                self.correlated_sigma >= 0.0,
+            ),
+            (
+                "correlation_time",
+                self.correlation_time,
+                self.correlation_time > 0.0,
             ),
             (
                 "outlier_max_excess",
@@ -342,6 +361,16 @@ impl Scenario {
         sensor_rng.set_stream(1);
         let mut timing_rng = ChaCha8Rng::seed_from_u64(seed);
         timing_rng.set_stream(2);
+        let mut drift_rng = ChaCha8Rng::seed_from_u64(seed);
+        drift_rng.set_stream(3);
+        // Start each pair's wandering error in its stationary distribution.
+        let mut drift = [[0.0; MAX_RECEIVERS]; MAX_TRANSMITTERS];
+        if self.noise.correlated_sigma > 0.0 {
+            for e in drift.iter_mut().flatten() {
+                let z: f64 = StandardNormal.sample(&mut drift_rng);
+                *e = self.noise.correlated_sigma * z;
+            }
+        }
         let front = match &self.waveform {
             Some(waveform) => Some(FrontEnd::new(waveform, self.speed_of_sound)?),
             None => None,
@@ -353,6 +382,9 @@ impl Scenario {
             range_rng,
             sensor_rng,
             timing_rng,
+            drift_rng,
+            drift,
+            last_emission: None,
             next_emission: self.start_time,
             front,
         })
@@ -400,6 +432,10 @@ pub struct Simulation<'a> {
     range_rng: ChaCha8Rng,
     sensor_rng: ChaCha8Rng,
     timing_rng: ChaCha8Rng,
+    drift_rng: ChaCha8Rng,
+    /// Wandering error per (transmitter, receiver), metres.
+    drift: [[f64; MAX_RECEIVERS]; MAX_TRANSMITTERS],
+    last_emission: Option<f64>,
     next_emission: f64,
     front: Option<FrontEnd>,
 }
@@ -428,6 +464,18 @@ impl Iterator for Simulation<'_> {
         let transmitter = k % s.transmitters.len();
         let t = &s.transmitters[transmitter];
         let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
+        // Advance every pair's wandering error to this firing.
+        if s.noise.correlated_sigma > 0.0 {
+            let dt = self.last_emission.map_or(0.0, |last| emitted_at - last);
+            let keep = (-dt / s.noise.correlation_time).exp();
+            let kick = s.noise.correlated_sigma * (1.0 - keep * keep).sqrt();
+            for e in self.drift.iter_mut().flatten() {
+                let z: f64 = StandardNormal.sample(&mut self.drift_rng);
+                *e = keep * *e + kick * z;
+            }
+        }
+        self.last_emission = Some(emitted_at);
+        let drift = self.drift[transmitter.min(MAX_TRANSMITTERS - 1)];
         let noise = &s.noise;
         let mut true_ranges = [0.0; MAX_RECEIVERS];
         for (j, slot) in true_ranges
@@ -470,7 +518,13 @@ impl Iterator for Simulation<'_> {
             });
         }
         let count = s.body.receiver_count();
-        for (slot, &true_range) in event.ranges.iter_mut().zip(&true_ranges).take(count) {
+        for ((slot, &true_range), &wander) in event
+            .ranges
+            .iter_mut()
+            .zip(&true_ranges)
+            .zip(&drift)
+            .take(count)
+        {
             // Fixed draw order per receiver (miss, outlier, excess, noise) keeps
             // streams aligned whatever the probabilities are.
             let missed = self.range_rng.random::<f64>() < noise.miss_probability;
@@ -483,7 +537,7 @@ impl Iterator for Simulation<'_> {
                 continue;
             }
             let mut range =
-                noise.alpha * true_range + noise.range_bias + noise.range_sigma * gaussian;
+                noise.alpha * true_range + noise.range_bias + wander + noise.range_sigma * gaussian;
             if outlier {
                 range += excess;
             }
