@@ -120,7 +120,7 @@ pub enum Error {
         /// Length of the resultant of the unit heading vectors.
         resultant: f64,
     },
-    /// Event times must increase strictly (seconds).
+    /// Event times must not decrease (seconds); equal times form one epoch.
     NonIncreasingTime {
         /// Time of the previous event.
         previous: f64,
@@ -245,7 +245,7 @@ impl fmt::Display for Error {
             ),
             Error::NonIncreasingTime { previous, current } => write!(
                 f,
-                "event time {current} s does not follow the previous event at {previous} s"
+                "event time {current} s is before the previous event at {previous} s"
             ),
             Error::NoEstimates { seed } => write!(f, "run with seed {seed} produced no estimate"),
             Error::CovarianceNotPositive => f.write_str(

@@ -41,8 +41,8 @@ pub trait Estimator {
 }
 
 /// Checks an event against an estimator's layout and its last event time:
-/// time finite and strictly later, transmitter index known, receiver count
-/// matching the body.
+/// time finite and not earlier (equal times are one epoch of simultaneous
+/// ranges), transmitter index known, receiver count matching the body.
 ///
 /// # Errors
 /// [`Error::NonIncreasingTime`], [`Error::UnknownTransmitter`],
@@ -53,7 +53,7 @@ pub(crate) fn check_event(
     transmitter_count: usize,
     receiver_count: usize,
 ) -> Result<()> {
-    if !event.emitted_at.is_finite() || event.emitted_at <= previous_time {
+    if !event.emitted_at.is_finite() || event.emitted_at < previous_time {
         return Err(Error::NonIncreasingTime {
             previous: previous_time,
             current: event.emitted_at,
@@ -81,6 +81,11 @@ pub enum SnapshotSchedule {
     /// After every firing, from the latest range of each transmitter (a
     /// sliding window).
     EveryFiring,
+    /// Once per epoch of simultaneous ranges (events sharing one time, in
+    /// any transmitter order, as from ultra-wideband or coded-burst
+    /// systems): an epoch's fix is produced when the first event of the next
+    /// epoch arrives, or by [`Snapshot::finish_epoch`].
+    PerEpoch,
 }
 
 /// Largest number of transmitters a [`Snapshot`] estimator supports.
@@ -120,6 +125,8 @@ pub struct Snapshot<S> {
     cycle: u64,
     last_time: f64,
     last_estimate: Option<PoseEstimate>,
+    /// Time of the open epoch and whether it holds any range (per-epoch schedule).
+    epoch: Option<f64>,
 }
 
 impl<S: PositionSolver> Snapshot<S> {
@@ -151,7 +158,21 @@ impl<S: PositionSolver> Snapshot<S> {
             cycle: 0,
             last_time: f64::NEG_INFINITY,
             last_estimate: None,
+            epoch: None,
         })
+    }
+
+    /// Closes the open epoch (per-epoch schedule): its fix from all of its
+    /// ranges, or `None` if it has none or cannot be solved. Call after the
+    /// last event of a stream; later epochs close themselves.
+    pub fn finish_epoch(&mut self) -> Option<PoseEstimate> {
+        let time = self.epoch.take()?;
+        let estimate = self.solve_pose(time);
+        self.cycle += 1;
+        if estimate.is_some() {
+            self.last_estimate = estimate;
+        }
+        estimate
     }
 
     /// The same estimator solving on `schedule`.
@@ -206,7 +227,7 @@ impl<S: PositionSolver> Snapshot<S> {
         // Per-cycle fixes use only this cycle's ranges; the sliding window
         // also accepts the previous cycle's (one full cycle back at most).
         let oldest = match self.schedule {
-            SnapshotSchedule::PerCycle => self.cycle,
+            SnapshotSchedule::PerCycle | SnapshotSchedule::PerEpoch => self.cycle,
             SnapshotSchedule::EveryFiring => self.cycle.saturating_sub(1),
         };
         for (j, fix) in fixes
@@ -259,12 +280,22 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
             self.body.receiver_count(),
         )?;
         self.last_time = event.emitted_at;
+        let mut closed = None;
+        if self.schedule == SnapshotSchedule::PerEpoch
+            && self.epoch.is_some_and(|t| event.emitted_at > t)
+        {
+            closed = self.finish_epoch();
+        }
         let slot = &mut self.latest[event.transmitter];
         for (j, range) in event.ranges().iter().enumerate() {
             // Invalid ranges are dropped here, as the spec's §6.3 drops rows.
             slot[j] = range
                 .filter(|d| d.is_finite() && *d > 0.0)
                 .map(|d| (self.cycle, d));
+        }
+        if self.schedule == SnapshotSchedule::PerEpoch {
+            self.epoch = Some(event.emitted_at);
+            return Ok(closed);
         }
         let last_of_cycle = event.transmitter + 1 == self.transmitters.len();
         let estimate = match self.schedule {

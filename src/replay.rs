@@ -116,7 +116,8 @@ pub enum LogProblem {
         /// This row's, seconds.
         current: f64,
     },
-    /// A second firing (another transmitter) at the same emission time.
+    /// A second firing at the same emission time (no longer reported:
+    /// equal times form an epoch).
     SimultaneousFiring(f64),
     /// The same receiver appears twice in one firing; the first is kept.
     DuplicateArrival(u32),
@@ -303,10 +304,8 @@ pub fn read_arrivals_calibrated(
                 }));
                 continue;
             }
-            if time == event.emitted_at {
-                log.issues.push(issue(LogProblem::SimultaneousFiring(time)));
-                continue;
-            }
+            // Another transmitter at the same time: the next part of one
+            // epoch of simultaneous ranges, its own event.
             log.events.push(*event);
         }
         let mut event = MeasurementEvent::new(time, t_index, receiver_count);

@@ -238,6 +238,10 @@ pub struct SimulationSpec {
     /// Its correlation time, seconds. Default 1.
     #[serde(default = "default_correlation_time")]
     pub correlation_time_s: f64,
+    /// All transmitters fire at once each interval (epochs of simultaneous
+    /// ranges). Default false.
+    #[serde(default)]
+    pub simultaneous: bool,
     /// Firing-interval jitter (uniform ±), seconds. Default 0.
     #[serde(default)]
     pub jitter_s: f64,
@@ -528,6 +532,7 @@ impl Setup {
             end_time: sim.duration_s,
             speed_of_sound: self.propagation_speed()?,
             noise,
+            simultaneous: sim.simultaneous,
             timing: FiringTiming {
                 jitter: sim.jitter_s,
                 stall_probability: sim.stall_probability,

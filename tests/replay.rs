@@ -112,7 +112,7 @@ proptest! {
         // Nothing silently dropped: each row is used or reported.
         prop_assert_eq!(log.rows_used + log.issues.len(), rows.len());
         for pair in log.events.windows(2) {
-            prop_assert!(pair[1].emitted_at > pair[0].emitted_at);
+            prop_assert!(pair[1].emitted_at >= pair[0].emitted_at);
         }
     }
 

@@ -200,12 +200,15 @@ fn non_increasing_times_are_rejected() {
         scenario.body.clone(),
     )
     .unwrap();
-    let firing = scenario.simulate(1).unwrap().next().unwrap();
-    estimator.update(&firing.event, None).unwrap();
+    let mut firings = scenario.simulate(1).unwrap();
+    let (first, second) = (firings.next().unwrap(), firings.next().unwrap());
+    estimator.update(&second.event, None).unwrap();
+    // An earlier event is refused; an equal time is another part of one epoch.
     assert!(matches!(
-        estimator.update(&firing.event, None),
+        estimator.update(&first.event, None),
         Err(usat::Error::NonIncreasingTime { .. })
     ));
+    assert!(estimator.update(&second.event, None).is_ok());
 }
 
 #[test]

@@ -216,3 +216,32 @@ fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency(
     assert!(nominal > 8.0, "over-confidence should show: NEES {nominal}");
     assert!((2.0..6.0).contains(&inflated), "NEES {inflated}");
 }
+
+#[test]
+fn epochs_of_simultaneous_ranges_remove_the_motion_error_even_for_snapshots() {
+    use usat::SnapshotSchedule;
+    // All four transmitters at once every 60 ms: no staleness between
+    // ranges, so even a per-epoch geometric fix has no motion error.
+    let scenario = Scenario {
+        simultaneous: true,
+        ..Scenario::paper(1.0)
+    };
+    let per_epoch = |s: &Scenario| {
+        Snapshot::new(Geometric::default(), &s.transmitters, s.body.clone())
+            .map(|e| e.with_schedule(SnapshotSchedule::PerEpoch))
+    };
+    let snapshot = run(&scenario, per_epoch);
+    assert!(
+        snapshot.position.rms < 0.02,
+        "per-epoch geometric RMS {} m",
+        snapshot.position.rms
+    );
+    let filter = run(&scenario, tight);
+    assert!(
+        filter.position.rms < 0.008,
+        "tight RMS {} m",
+        filter.position.rms
+    );
+    let nees = filter.nees.unwrap();
+    assert!((2.0..6.0).contains(&nees), "NEES {nees}");
+}

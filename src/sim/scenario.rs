@@ -213,6 +213,11 @@ pub struct Scenario {
     pub range_geometry: RangeGeometry,
     /// Virtual pose sensors (eq. 15), sampled at every firing.
     pub virtual_sensors: VirtualSensors,
+    /// `true`: every transmitter fires at once in each interval (an epoch of
+    /// simultaneous ranges, as coded bursts or radio two-way ranging give),
+    /// reported as one event per transmitter with the same time. Default
+    /// `false` (the paper's one-after-another schedule).
+    pub simultaneous: bool,
     /// Irregular intervals between firings (none by default). Times come
     /// from their own random stream, so enabling this leaves the ranges'
     /// noise unchanged.
@@ -246,6 +251,7 @@ impl Scenario {
             noise: NoiseModel::paper(),
             range_geometry: RangeGeometry::AtReception,
             virtual_sensors: VirtualSensors::paper(),
+            simultaneous: false,
             timing: FiringTiming::default(),
             waveform: None,
         }
@@ -330,12 +336,20 @@ impl Scenario {
         self.trajectory.validate()
     }
 
-    /// Number of firings in the run (on the regular grid; with
-    /// [`FiringTiming`] stalls the last ones fall later than `end_time`).
+    /// Number of events in the run: one per firing, or one per transmitter
+    /// and epoch when [`simultaneous`](Self::simultaneous) (on the regular
+    /// grid; with [`FiringTiming`] stalls the last ones fall later than
+    /// `end_time`).
     #[must_use]
     pub fn firing_count(&self) -> usize {
         // Small epsilon so an end time on the grid includes its firing.
-        ((self.end_time - self.start_time) / self.firing_interval + 1e-9).floor() as usize + 1
+        let slots =
+            ((self.end_time - self.start_time) / self.firing_interval + 1e-9).floor() as usize + 1;
+        if self.simultaneous {
+            slots * self.transmitters.len()
+        } else {
+            slots
+        }
     }
 
     /// The event stream for `seed`. The same seed gives bit-identical events
@@ -386,6 +400,7 @@ impl Scenario {
             drift,
             last_emission: None,
             next_emission: self.start_time,
+            slot_time: self.start_time,
             front,
         })
     }
@@ -437,6 +452,8 @@ pub struct Simulation<'a> {
     drift: [[f64; MAX_RECEIVERS]; MAX_TRANSMITTERS],
     last_emission: Option<f64>,
     next_emission: f64,
+    /// Emission time of the current firing (or epoch).
+    slot_time: f64,
     front: Option<FrontEnd>,
 }
 
@@ -450,18 +467,30 @@ impl Iterator for Simulation<'_> {
         let s = self.scenario;
         let k = self.index;
         self.index += 1;
-        let emitted_at = if s.timing == FiringTiming::default() {
-            // The regular grid, free of accumulated rounding.
-            s.start_time + k as f64 * s.firing_interval
+        let n_tx = s.transmitters.len();
+        // In epoch mode all transmitters of epoch k / N share one time.
+        let (slot, opens_slot) = if s.simultaneous {
+            (k / n_tx, k % n_tx == 0)
         } else {
-            self.next_emission
+            (k, true)
         };
-        let timing = &s.timing;
-        let jitter = (2.0 * self.timing_rng.random::<f64>() - 1.0) * timing.jitter;
-        let stalled = self.timing_rng.random::<f64>() < timing.stall_probability;
-        self.next_emission =
-            emitted_at + s.firing_interval + jitter + if stalled { timing.stall } else { 0.0 };
-        let transmitter = k % s.transmitters.len();
+        if opens_slot {
+            self.slot_time = if s.timing == FiringTiming::default() {
+                // The regular grid, free of accumulated rounding.
+                s.start_time + slot as f64 * s.firing_interval
+            } else {
+                self.next_emission
+            };
+            let timing = &s.timing;
+            let jitter = (2.0 * self.timing_rng.random::<f64>() - 1.0) * timing.jitter;
+            let stalled = self.timing_rng.random::<f64>() < timing.stall_probability;
+            self.next_emission = self.slot_time
+                + s.firing_interval
+                + jitter
+                + if stalled { timing.stall } else { 0.0 };
+        }
+        let emitted_at = self.slot_time;
+        let transmitter = k % n_tx;
         let t = &s.transmitters[transmitter];
         let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
         // Advance every pair's wandering error to this firing.

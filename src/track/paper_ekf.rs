@@ -468,13 +468,16 @@ impl Estimator for PaperEkf {
             return Ok(None);
         };
         let dt = event.emitted_at - state.time;
-        if dt.is_nan() || dt <= 0.0 {
+        if dt.is_nan() || dt < 0.0 {
             return Err(Error::NonIncreasingTime {
                 previous: state.time,
                 current: event.emitted_at,
             });
         }
-        Self::predict(&mut state, dt, &self.config);
+        // Equal times are one epoch: its rows apply at the same state time.
+        if dt > 0.0 {
+            Self::predict(&mut state, dt, &self.config);
+        }
         self.state = Some(state);
         let (virtual_pose, speed) = match self.config.sensors {
             VirtualSensorSource::Readings => {
