@@ -238,6 +238,9 @@ pub struct SimulationSpec {
     /// Its correlation time, seconds. Default 1.
     #[serde(default = "default_correlation_time")]
     pub correlation_time_s: f64,
+    /// Constant sideslip (course minus heading), radians. Default 0.
+    #[serde(default)]
+    pub sideslip_rad: f64,
     /// All transmitters fire at once each interval (epochs of simultaneous
     /// ranges). Default false.
     #[serde(default)]
@@ -514,6 +517,14 @@ impl Setup {
             TrajectorySpec::Waypoints { points, speeds_mps } => Trajectory::Waypoints(
                 WaypointPath::new(points.iter().map(point).collect(), speeds_mps.clone())?,
             ),
+        };
+        let trajectory = if sim.sideslip_rad == 0.0 {
+            trajectory
+        } else {
+            Trajectory::Slipping {
+                path: Box::new(trajectory),
+                sideslip: sim.sideslip_rad,
+            }
         };
         let noise = NoiseModel {
             range_sigma: sim.range_sigma_m,

@@ -245,3 +245,47 @@ fn epochs_of_simultaneous_ranges_remove_the_motion_error_even_for_snapshots() {
     let nees = filter.nees.unwrap();
     assert!((2.0..6.0).contains(&nees), "NEES {nees}");
 }
+
+#[test]
+fn holonomic_model_tracks_sideslip_that_a_unicycle_model_cannot() {
+    use usat::sim::Trajectory;
+    // 0.5 m/s along the paper's line with 12° between course and heading
+    // (measured, 20 runs: CTRV 24.8 mm RMS with NEES 106; holonomic 7.4 mm,
+    // heading 0.09°, NEES 2.8).
+    let mut scenario = Scenario::paper(0.5);
+    scenario.trajectory = Trajectory::Slipping {
+        path: Box::new(Trajectory::paper_line(0.5)),
+        sideslip: 12f64.to_radians(),
+    };
+    scenario.end_time = scenario.trajectory.end_time().unwrap();
+    let holonomic = |s: &Scenario| {
+        let config = TightEkfConfig {
+            motion: MotionModel::Holonomic,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    };
+    let slip = run(&scenario, holonomic);
+    let unicycle = run(&scenario, tight);
+    assert!(
+        slip.position.rms < 0.010,
+        "holonomic RMS {} m",
+        slip.position.rms
+    );
+    assert!(
+        slip.heading.rms.to_degrees() < 0.5,
+        "heading {}°",
+        slip.heading.rms.to_degrees()
+    );
+    assert!(
+        (2.0..6.0).contains(&slip.nees.unwrap()),
+        "NEES {:?}",
+        slip.nees
+    );
+    assert!(
+        unicycle.position.rms > 2.0 * slip.position.rms,
+        "{} vs {}",
+        unicycle.position.rms,
+        slip.position.rms
+    );
+}

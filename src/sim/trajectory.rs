@@ -45,6 +45,15 @@ pub enum Trajectory {
     },
     /// Straight segments through waypoints, each at its own speed.
     Waypoints(WaypointPath),
+    /// Another trajectory driven with a constant sideslip: the body's
+    /// heading is the path's course minus `sideslip` radians (a pushed
+    /// trolley or slipping wheels), position and speed unchanged.
+    Slipping {
+        /// The path the reference point follows.
+        path: Box<Trajectory>,
+        /// Course minus heading, radians.
+        sideslip: f64,
+    },
 }
 
 /// A path through waypoints with one speed per segment. Built by
@@ -200,6 +209,12 @@ impl Trajectory {
                 }
             }
             Trajectory::Waypoints(_) => Ok(()),
+            Trajectory::Slipping { path, sideslip } => {
+                if !sideslip.is_finite() {
+                    return Err(Error::NonFiniteAngle(*sideslip));
+                }
+                path.validate()
+            }
         }
     }
 
@@ -211,6 +226,7 @@ impl Trajectory {
                 Some((end - start).norm() / speed)
             }
             Trajectory::Waypoints(path) => path.arrival.last().copied(),
+            Trajectory::Slipping { path, .. } => path.end_time(),
             _ => None,
         }
     }
@@ -272,6 +288,11 @@ impl Trajectory {
                 }
             }
             Trajectory::Waypoints(path) => path.state_at(t),
+            Trajectory::Slipping { path, sideslip } => {
+                let mut state = path.state_at(t);
+                state.pose.heading = wrap_angle(state.pose.heading - sideslip);
+                state
+            }
         }
     }
 }

@@ -86,6 +86,12 @@ pub enum MotionModel {
     /// Constant turn rate and speed (CTRV): the yaw rate is a state.
     #[default]
     ConstantTurnRate,
+    /// Velocity not tied to the heading (omnidirectional robots, pushed
+    /// trolleys, sideslip): the speed state is the forward and the yaw-rate
+    /// state the lateral body-frame velocity, m/s; the heading follows its
+    /// random walk (`heading_noise`), and the lateral velocity the
+    /// acceleration noise.
+    Holonomic,
 }
 
 /// Settings of [`TightEkf`]. Process noise is given as continuous-time
@@ -343,6 +349,7 @@ impl TightEkf {
         let yaw_rate_var = match c.motion {
             MotionModel::Straight => 0.0,
             MotionModel::ConstantTurnRate => 0.3f64.powi(2),
+            MotionModel::Holonomic => c.speed_prior_sigma.powi(2),
         };
         // A single cycle's fix: a few centimetres if the robot was moving.
         let p = Covariance::from_diagonal(&State::from_column_slice(&[
@@ -377,6 +384,24 @@ impl TightEkf {
         dt: f64,
         motion: MotionModel,
     ) -> (State, SparseJacobian, (f64, f64)) {
+        if motion == MotionModel::Holonomic {
+            // Body-frame velocity (forward, lateral) turned into the world.
+            let (vf, vl) = (x[SPEED], x[YAW_RATE]);
+            let (s, c) = (s0, c0);
+            let jacobian = [
+                (0, PSI, -(vf * s + vl * c) * dt),
+                (0, SPEED, c * dt),
+                (0, YAW_RATE, -s * dt),
+                (1, PSI, (vf * c - vl * s) * dt),
+                (1, SPEED, s * dt),
+                (1, YAW_RATE, c * dt),
+                (PSI, YAW_RATE, 0.0),
+            ];
+            let mut next = *x;
+            next[0] += (vf * c - vl * s) * dt;
+            next[1] += (vf * s + vl * c) * dt;
+            return (next, jacobian, (s0, c0));
+        }
         let v = x[SPEED];
         let w = x[YAW_RATE];
         let (s, c) = rotate((s0, c0), 0.5 * w * dt);
@@ -401,7 +426,6 @@ impl TightEkf {
         (next, jacobian, rotate((s0, c0), w * dt))
     }
 
-    /// Propagates state and covariance by `dt` seconds.
     /// Propagates state and covariance by `dt` seconds; returns the sine and
     /// cosine of the new heading.
     fn predict(x: &mut State, p: &mut Covariance, dt: f64, config: &TightEkfConfig) -> (f64, f64) {
@@ -411,6 +435,8 @@ impl TightEkf {
         let yaw_noise = match config.motion {
             MotionModel::Straight => 0.0,
             MotionModel::ConstantTurnRate => config.yaw_acceleration_noise.powi(2) * dt,
+            // The slot holds the lateral velocity: an acceleration.
+            MotionModel::Holonomic => config.acceleration_noise.powi(2) * dt,
         };
         let q = [
             config.position_noise.powi(2) * dt,
@@ -475,6 +501,9 @@ impl TightEkf {
             let v = self.config.manoeuvre_speed_sigma;
             let p = &mut state.1;
             p[(SPEED, SPEED)] += v * v;
+            if self.config.motion == MotionModel::Holonomic {
+                p[(YAW_RATE, YAW_RATE)] += v * v;
+            }
             // The unmodelled motion acted since the last fused arrival (at
             // least 50 ms, a firing interval).
             let spread = v * (arrivals[0].0 - saved.2).max(0.05);
@@ -532,6 +561,20 @@ impl Model<'_> {
         transmitter: usize,
         receiver: usize,
     ) -> (State, f64) {
+        if self.config.motion == MotionModel::Holonomic {
+            // Body-frame velocity turned into the world; heading unchanged.
+            let (vf, vl) = (x[SPEED], x[YAW_RATE]);
+            let (s, c) = sin_cos;
+            let mut moved = *x;
+            moved[0] += (vf * c - vl * s) * delta;
+            moved[1] += (vf * s + vl * c) * delta;
+            let (mut row, expected) = self.range_row(&moved, sin_cos, transmitter, receiver);
+            let (r0, r1) = (row[0], row[1]);
+            row[PSI] += delta * (r1 * (vf * c - vl * s) - r0 * (vf * s + vl * c));
+            row[SPEED] += delta * (r0 * c + r1 * s);
+            row[YAW_RATE] += delta * (r1 * c - r0 * s);
+            return (row, expected);
+        }
         // The state moved by the motion model to the reception instant: only
         // x, y and ψ change (midpoint heading, as in `step_mean_from`).
         let (v, w) = (x[SPEED], x[YAW_RATE]);
@@ -714,6 +757,38 @@ mod tests {
                 assert_relative_eq!(row[k], numeric, epsilon = 1e-8);
             }
         }
+    }
+
+    #[test]
+    fn holonomic_process_jacobian_matches_finite_differences() {
+        let config = TightEkfConfig {
+            motion: MotionModel::Holonomic,
+            ..TightEkfConfig::default()
+        };
+        let x0 = State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, -0.3]);
+        let dt = 0.04;
+        let f = |mut x: State| {
+            let mut p = Covariance::identity();
+            TightEkf::predict(&mut x, &mut p, dt, &config);
+            x
+        };
+        let mut numeric = Covariance::zeros();
+        for k in 0..7 {
+            let step = 1e-6;
+            let (mut up, mut down) = (x0, x0);
+            up[k] += step;
+            down[k] -= step;
+            numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
+        }
+        let (mut x, mut p_zero, mut p_one) = (x0, Covariance::zeros(), Covariance::identity());
+        TightEkf::predict(&mut x, &mut p_zero, dt, &config);
+        let mut x = x0;
+        TightEkf::predict(&mut x, &mut p_one, dt, &config);
+        assert_relative_eq!(
+            p_one - p_zero,
+            numeric * numeric.transpose(),
+            epsilon = 1e-9
+        );
     }
 
     #[test]
