@@ -58,10 +58,12 @@ fn run(options: &Options) -> Result<(), String> {
         .map_err(|e| e.to_string())?
         .collect();
     let events: Vec<_> = firings.iter().map(|f| f.event).collect();
-    let truth: Vec<_> = firings
+    let mut truth: Vec<_> = firings
         .iter()
         .map(|f| (f.event.emitted_at, f.truth.pose))
         .collect();
+    // Epochs repeat a time once per transmitter: one truth row per time.
+    truth.dedup_by(|b, a| b.0 == a.0);
     let create = |path: &str| {
         File::create(path)
             .map(BufWriter::new)

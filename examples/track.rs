@@ -154,6 +154,9 @@ fn run(o: &Options) -> Result<(), String> {
                 speed_of_sound: model.speed_of_sound,
                 estimate_alpha: setup.medium == Medium::Ultrasound,
                 known_height: spec.known_height_m,
+                heading_noise: spec
+                    .heading_noise_rad
+                    .unwrap_or(TightEkfConfig::default().heading_noise),
                 ..TightEkfConfig::default()
             };
             Chosen::Tight(

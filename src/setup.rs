@@ -152,6 +152,9 @@ pub struct FilterSpec {
     pub motion: MotionModel,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
+    /// Heading random walk of the tight filter, rad/√s (the only heading
+    /// change of the holonomic model). Default: the filter's (0.002).
+    pub heading_noise_rad: Option<f64>,
     /// Known height of the body reference point, metres (planar motion on a
     /// level floor), for the tight filter and the least-squares snapshot
     /// (which needs all receivers at one body-frame height). Default: none
@@ -168,6 +171,7 @@ impl Default for FilterSpec {
             motion: MotionModel::ConstantTurnRate,
             covariance_update: CovarianceUpdate::Joseph,
             known_height_m: None,
+            heading_noise_rad: None,
         }
     }
 }

@@ -281,8 +281,16 @@ impl TightEkf {
     /// [`Snapshot::new`].
     pub fn new(config: TightEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
         config.validate()?;
+        // With a known body height and level receivers, the first fixes are
+        // planar too (the receivers' height is the body's plus their offset).
+        let level_height = body
+            .offsets()
+            .first()
+            .map(|o| o.z)
+            .filter(|z0| body.offsets().iter().all(|o| (o.z - z0).abs() < 1e-9));
         let solver = LeastSquares {
             range_sigma: config.range_sigma,
+            known_height: config.known_height.zip(level_height).map(|(h, z0)| h + z0),
             ..LeastSquares::default()
         };
         Ok(Self {
