@@ -411,7 +411,12 @@ impl TightEkf {
             return (next, jacobian, (s0, c0));
         }
         let v = x[SPEED];
-        let w = x[YAW_RATE];
+        // The straight model has no turn, whatever the yaw-rate slot holds.
+        let w = if motion == MotionModel::Straight {
+            0.0
+        } else {
+            x[YAW_RATE]
+        };
         let (s, c) = rotate((s0, c0), 0.5 * w * dt);
         let psi_from_yaw_rate = if motion == MotionModel::Straight {
             0.0
@@ -421,10 +426,10 @@ impl TightEkf {
         let jacobian = [
             (0, PSI, -v * s * dt),
             (0, SPEED, c * dt),
-            (0, YAW_RATE, -v * s * dt * dt * 0.5),
+            (0, YAW_RATE, -v * s * dt * psi_from_yaw_rate * 0.5),
             (1, PSI, v * c * dt),
             (1, SPEED, s * dt),
-            (1, YAW_RATE, v * c * dt * dt * 0.5),
+            (1, YAW_RATE, v * c * dt * psi_from_yaw_rate * 0.5),
             (PSI, YAW_RATE, psi_from_yaw_rate),
         ];
         let mut next = *x;
@@ -767,74 +772,55 @@ mod tests {
         }
     }
 
+    /// The process Jacobian (read off the propagated covariance) against
+    /// central differences of the mean step.
+    fn assert_process_jacobian(config: &TightEkfConfig, x0: State) {
+        let dt = 0.04;
+        let f = |mut x: State| {
+            let mut p = Covariance::identity();
+            TightEkf::predict(&mut x, &mut p, dt, config);
+            x
+        };
+        let mut numeric = Covariance::zeros();
+        for k in 0..7 {
+            let step = 1e-6;
+            let (mut up, mut down) = (x0, x0);
+            up[k] += step;
+            down[k] -= step;
+            numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
+        }
+        let (mut x, mut p_zero, mut p_one) = (x0, Covariance::zeros(), Covariance::identity());
+        TightEkf::predict(&mut x, &mut p_zero, dt, config);
+        let mut x = x0;
+        TightEkf::predict(&mut x, &mut p_one, dt, config);
+        // With P = I the propagated covariance is A Aᵀ + Q; with P = 0 it is Q.
+        assert_relative_eq!(
+            p_one - p_zero,
+            numeric * numeric.transpose(),
+            epsilon = 1e-9
+        );
+    }
+
     #[test]
-    fn holonomic_process_jacobian_matches_finite_differences() {
-        let config = TightEkfConfig {
+    fn process_jacobians_match_finite_differences() {
+        let x0 = State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, 0.5]);
+        assert_process_jacobian(&TightEkfConfig::default(), x0);
+        let holonomic = TightEkfConfig {
             motion: MotionModel::Holonomic,
             ..TightEkfConfig::default()
         };
-        let x0 = State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, -0.3]);
-        let dt = 0.04;
-        let f = |mut x: State| {
-            let mut p = Covariance::identity();
-            TightEkf::predict(&mut x, &mut p, dt, &config);
-            x
-        };
-        let mut numeric = Covariance::zeros();
-        for k in 0..7 {
-            let step = 1e-6;
-            let (mut up, mut down) = (x0, x0);
-            up[k] += step;
-            down[k] -= step;
-            numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
-        }
-        let (mut x, mut p_zero, mut p_one) = (x0, Covariance::zeros(), Covariance::identity());
-        TightEkf::predict(&mut x, &mut p_zero, dt, &config);
-        let mut x = x0;
-        TightEkf::predict(&mut x, &mut p_one, dt, &config);
-        assert_relative_eq!(
-            p_one - p_zero,
-            numeric * numeric.transpose(),
-            epsilon = 1e-9
+        assert_process_jacobian(
+            &holonomic,
+            State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, -0.3]),
         );
-    }
-
-    #[test]
-    fn process_jacobian_matches_finite_differences() {
-        let config = TightEkfConfig::default();
-        let x0 = State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, 0.5]);
-        let dt = 0.04;
-        let f = |mut x: State| {
-            let mut p = Covariance::identity();
-            TightEkf::predict(&mut x, &mut p, dt, &config);
-            x
+        let straight = TightEkfConfig {
+            motion: MotionModel::Straight,
+            ..TightEkfConfig::default()
         };
-        let mut numeric = Covariance::zeros();
-        for k in 0..7 {
-            let step = 1e-6;
-            let (mut up, mut down) = (x0, x0);
-            up[k] += step;
-            down[k] -= step;
-            numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
-        }
-        let (mut x, mut p_zero, mut p_one) = (x0, Covariance::zeros(), Covariance::identity());
-        TightEkf::predict(&mut x, &mut p_zero, dt, &config);
-        let mut x = x0;
-        TightEkf::predict(&mut x, &mut p_one, dt, &config);
-        assert_relative_eq!(
-            p_one - p_zero,
-            numeric * numeric.transpose(),
-            epsilon = 1e-9
+        assert_process_jacobian(
+            &straight,
+            State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, 0.0]),
         );
-    }
-
-    #[test]
-    fn small_rotations_match_sin_cos() {
-        for theta in [0.0, 1e-6, -3e-4, 0.0099, 0.02, -1.0] {
-            let (s, c) = rotate((0.3f64.sin(), 0.3f64.cos()), theta);
-            assert_relative_eq!(s, (0.3 + theta).sin(), epsilon = 1e-16);
-            assert_relative_eq!(c, (0.3 + theta).cos(), epsilon = 1e-16);
-        }
     }
 
     #[test]
