@@ -64,6 +64,8 @@ pub(crate) struct ScalarMeasurement<const N: usize> {
 /// normalised innovation squared, or the rejection if it exceeds `gate`.
 /// Only one triangle is computed and then mirrored, so P stays exactly
 /// symmetric.
+// Index loops over fixed bounds: the form the vectoriser handles best here.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 pub(crate) fn scalar_update<const N: usize>(
     x: &mut SVector<f64, N>,
@@ -78,24 +80,35 @@ pub(crate) fn scalar_update<const N: usize>(
         variance: r,
         unit,
     } = measurement;
-    // Plain column-major arrays (nalgebra's storage) let the compiler
-    // unroll and vectorise these fixed-size loops.
+    // Plain column-major arrays (nalgebra's storage) with constant loop
+    // bounds, so the compiler unrolls and vectorises these loops over rows.
     let h = &row.data.0[0];
     let columns = &mut p.data.0;
-    // b = P hᵀ, by columns of P; a row that reads one state directly
-    // (`unit`, as the virtual sensors do) just picks that column.
-    let (b, s) = match unit {
-        Some(k) if k < N => (columns[k], columns[k][k] + r),
+    // b = P hᵀ, a sum of the columns of P; a row that reads one state
+    // directly (`unit`, as the virtual sensors do) just picks that column.
+    let b = match unit {
+        Some(k) if k < N => columns[k],
         _ => {
-            let mut b = [0.0; N];
-            for (column, &weight) in columns.iter().zip(h) {
-                for (bi, &pij) in b.iter_mut().zip(column) {
-                    *bi += pij * weight;
+            // Two interleaved partial sums halve the chain of dependent additions.
+            let mut parts = [[0.0; N]; 2];
+            for (j, (column, &weight)) in columns.iter().zip(h).enumerate() {
+                let part = &mut parts[j % 2];
+                for i in 0..N {
+                    part[i] += column[i] * weight;
                 }
             }
-            (b, h.iter().zip(&b).map(|(hi, bi)| hi * bi).sum::<f64>() + r)
+            let mut b = parts[0];
+            for i in 0..N {
+                b[i] += parts[1][i];
+            }
+            b
         }
     };
+    let mut terms = [0.0; N];
+    for i in 0..N {
+        terms[i] = h[i] * b[i];
+    }
+    let s = tree_sum(terms) + r;
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }
@@ -106,16 +119,58 @@ pub(crate) fn scalar_update<const N: usize>(
             return Ok(ScalarOutcome::Rejected(nis));
         }
     }
-    let k = b.map(|bi| bi * inv_s);
-    for (xi, ki) in x.iter_mut().zip(&k) {
-        *xi += ki * innovation;
+    for (xi, bi) in x.iter_mut().zip(&b) {
+        *xi += bi * inv_s * innovation;
     }
-    // Lower triangle only (entry i ≥ j of column j), then mirrored: half the
-    // work, and P stays exactly symmetric.
+    downdate_lower(p, &b, s, inv_s, form);
+    mirror_lower(p);
+    Ok(ScalarOutcome::Accepted(nis))
+}
+
+/// `a · b`, summed as a balanced tree: a shorter dependency chain than a
+/// running sum, which matters on the filters' critical path.
+#[inline(always)]
+pub(crate) fn dot_arrays<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
+    let mut terms = [0.0; N];
+    for ((t, x), y) in terms.iter_mut().zip(a).zip(b) {
+        *t = x * y;
+    }
+    tree_sum(terms)
+}
+
+/// Sum of `terms` by pairwise halving (a balanced tree of additions); the
+/// loops have constant bounds and unroll completely.
+#[inline(always)]
+pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
+    let mut n = N;
+    while n > 1 {
+        let half = n.div_ceil(2);
+        for i in 0..n / 2 {
+            terms[i] += terms[i + half];
+        }
+        n = half;
+    }
+    if N == 0 { 0.0 } else { terms[0] }
+}
+
+/// The covariance change of one scalar update with `b = P hᵀ` and
+/// innovation variance `s` (`inv_s = 1/s`, gain `k = b/s`), in `form`, on
+/// the lower triangle only (entry i ≥ j of column j): half the work, and
+/// [`mirror_lower`] then makes P exactly symmetric.
+#[inline(always)]
+pub(crate) fn downdate_lower<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    b: &[f64; N],
+    s: f64,
+    inv_s: f64,
+    form: CovarianceUpdate,
+) {
+    let k = b.map(|bi| bi * inv_s);
+    let columns = &mut p.data.0;
     match form {
         CovarianceUpdate::Standard => {
             for (j, column) in columns.iter_mut().enumerate() {
-                let scale = b[j] * inv_s;
+                let scale = k[j];
                 for (pij, bi) in column[j..].iter_mut().zip(&b[j..]) {
                     *pij -= bi * scale;
                 }
@@ -131,14 +186,12 @@ pub(crate) fn scalar_update<const N: usize>(
             }
         }
     }
-    mirror_lower(p);
-    Ok(ScalarOutcome::Accepted(nis))
 }
 
 /// Copies the lower triangle of `p` onto the upper.
 // Mirrored access needs both indices; an iterator would hide the symmetry.
 #[allow(clippy::needless_range_loop)]
-fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+pub(crate) fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
     let columns = &mut p.data.0;
     for j in 0..N {
         for i in j + 1..N {

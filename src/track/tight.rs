@@ -22,8 +22,14 @@ const SPEED: usize = 5;
 const YAW_RATE: usize = 6;
 
 /// `P ← A P Aᵀ` for the motion Jacobian `A = I + E` of [`TightEkf::step_mean_from`],
-/// whose entries sit in rows x, y, ψ and columns ψ, v, ω; the same as
-/// [`propagate_sparse`](super::propagate_sparse) with the indices fixed.
+/// whose entries sit in rows x, y, ψ and columns ψ, v, ω.
+///
+/// Only rows and columns x, y, ψ change. With `M = A P`, whose rows x, y, ψ
+/// are the rows of P combined by E, entry `(i, j)` of `M Aᵀ` is row j of M
+/// at i when only j is in {x, y, ψ} (P is symmetric), and `M_i · A_j` when
+/// both are. Each entry is computed once and written to both triangles, so
+/// P stays exactly symmetric with no separate pass; about 130 flops instead
+/// of two dense 7×7 products' 700.
 fn propagate_ctrv(p: &mut Covariance, jacobian: &SparseJacobian) {
     let e = jacobian.map(|(_, _, v)| v);
     debug_assert!(jacobian.iter().map(|&(r, c, _)| (r, c)).eq([
@@ -36,44 +42,81 @@ fn propagate_ctrv(p: &mut Covariance, jacobian: &SparseJacobian) {
         (PSI, YAW_RATE)
     ]));
     let columns = &mut p.data.0;
-    // (I + E) P: rows x and y gain multiples of rows ψ, v, ω; then row ψ of ω
-    // (last, so rows x and y read the original row ψ).
-    for c in columns.iter_mut() {
-        let (psi, v, w) = (c[PSI], c[SPEED], c[YAW_RATE]);
-        c[0] += e[0] * psi + e[1] * v + e[2] * w;
-        c[1] += e[3] * psi + e[4] * v + e[5] * w;
-        c[PSI] += e[6] * w;
-    }
-    // … (I + E)ᵀ: the same on columns.
-    let (psi, v, w) = (columns[PSI], columns[SPEED], columns[YAW_RATE]);
+    let (c_psi, c_v, c_w) = (columns[PSI], columns[SPEED], columns[YAW_RATE]);
+    // Rows x, y, ψ of M = A P (columns of the symmetric P serve as rows).
+    let mut m = [columns[0], columns[1], c_psi];
     for i in 0..7 {
-        columns[0][i] += e[0] * psi[i] + e[1] * v[i] + e[2] * w[i];
-        columns[1][i] += e[3] * psi[i] + e[4] * v[i] + e[5] * w[i];
-        columns[PSI][i] += e[6] * w[i];
+        m[0][i] += e[0] * c_psi[i] + e[1] * c_v[i] + e[2] * c_w[i];
+        m[1][i] += e[3] * c_psi[i] + e[4] * c_v[i] + e[5] * c_w[i];
+        m[2][i] += e[6] * c_w[i];
     }
-    super::symmetrise(p);
+    // Rows of E for x, y, ψ over columns ψ, v, ω.
+    let e_rows = [[e[0], e[1], e[2]], [e[3], e[4], e[5]], [0.0, 0.0, e[6]]];
+    const CHANGED: [usize; 3] = [0, 1, PSI];
+    for (a, &i) in CHANGED.iter().enumerate() {
+        // Both in {x, y, ψ}: the lower triangle, mirrored.
+        for (b, &j) in CHANGED.iter().enumerate().take(a + 1) {
+            let row = &m[a];
+            let value = row[j]
+                + e_rows[b][0] * row[PSI]
+                + e_rows[b][1] * row[SPEED]
+                + e_rows[b][2] * row[YAW_RATE];
+            columns[j][i] = value;
+            columns[i][j] = value;
+        }
+        // One index outside: row i of M, unchanged by Aᵀ there.
+        for k in [2, ALPHA, SPEED, YAW_RATE] {
+            columns[k][i] = m[a][k];
+            columns[i][k] = m[a][k];
+        }
+    }
 }
 
-/// `(sin, cos)` of `ψ + θ` from those of `ψ`: a Taylor rotation for the
-/// turns within a firing interval (|θ| < 0.1, error below 1e-17), the
-/// library functions otherwise.
-fn rotate((s, c): (f64, f64), theta: f64) -> (f64, f64) {
+/// `(sin θ, cos θ)` for the small turns within a firing interval: Taylor
+/// series below 0.1 rad (error below 3e-19, no library call), the library
+/// functions above.
+#[inline(always)]
+fn small_turn(theta: f64) -> (f64, f64) {
     let t2 = theta * theta;
-    let (st, ct) = if theta.abs() < 1e-3 {
+    if theta.abs() < 1e-3 {
         // Error below θ⁵/120 < 1e-17.
-        (theta * (1.0 - t2 / 6.0), 1.0 - t2 * (0.5 - t2 / 24.0))
+        (
+            theta * (1.0 - t2 * (1.0 / 6.0)),
+            1.0 - t2 * (0.5 - t2 * (1.0 / 24.0)),
+        )
     } else if theta.abs() < 0.1 {
-        // Taylor to θ⁹ and θ¹⁰: error below θ¹¹/11! < 3e-19.
-        let sin =
-            theta * (1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0))));
+        // Taylor to θ⁹ and θ¹⁰: error below θ¹¹/11! < 3e-19. Horner form
+        // with the reciprocals of the factorial ratios (multiplications, not
+        // divisions, which would dominate the filter's step).
+        let sin = theta
+            * (1.0
+                - t2 * (1.0 / 6.0)
+                    * (1.0
+                        - t2 * (1.0 / 20.0)
+                            * (1.0 - t2 * (1.0 / 42.0) * (1.0 - t2 * (1.0 / 72.0)))));
         let cos = 1.0
-            - t2 / 2.0
-                * (1.0 - t2 / 12.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0 * (1.0 - t2 / 90.0))));
+            - t2 * 0.5
+                * (1.0
+                    - t2 * (1.0 / 12.0)
+                        * (1.0
+                            - t2 * (1.0 / 30.0)
+                                * (1.0 - t2 * (1.0 / 56.0) * (1.0 - t2 * (1.0 / 90.0)))));
         (sin, cos)
     } else {
         theta.sin_cos()
-    };
+    }
+}
+
+/// `(sin, cos)` of `ψ + θ` from those of `ψ` and of `θ`.
+#[inline(always)]
+fn turn_by((s, c): (f64, f64), (st, ct): (f64, f64)) -> (f64, f64) {
     (s * ct + c * st, c * ct - s * st)
+}
+
+/// `(sin, cos)` of `ψ + θ` from those of `ψ`.
+#[inline(always)]
+fn rotate(sin_cos: (f64, f64), theta: f64) -> (f64, f64) {
+    turn_by(sin_cos, small_turn(theta))
 }
 
 /// The motion model of [`TightEkf`].
@@ -264,7 +307,7 @@ pub struct TightEkf {
     transmitters: Vec<Transmitter>,
     body: Body,
     snapshot: Snapshot<LeastSquares>,
-    state: Option<(State, Covariance, f64)>,
+    state: Option<Track>,
     last_emission: f64,
     rejected: usize,
     accepted: usize,
@@ -340,7 +383,7 @@ impl TightEkf {
     /// The full state `[x, y, z, ψ, α, v, ω]`, its covariance and its time.
     #[must_use]
     pub fn state(&self) -> Option<(SVector<f64, 7>, SMatrix<f64, 7, 7>, f64)> {
-        self.state
+        self.state.map(|t| (t.x, t.p, t.time))
     }
 
     fn initialise(&mut self, pose: &Pose, time: f64) {
@@ -377,7 +420,7 @@ impl TightEkf {
             c.speed_prior_sigma.powi(2),
             yaw_rate_var,
         ]));
-        self.state = Some((x, p, time));
+        self.state = Some(Track::new(x, p, time));
     }
 
     /// The motion model's mean step by `dt` seconds from a state whose
@@ -417,7 +460,9 @@ impl TightEkf {
         } else {
             x[YAW_RATE]
         };
-        let (s, c) = rotate((s0, c0), 0.5 * w * dt);
+        // Midpoint heading, then the same half turn again to the end.
+        let half = small_turn(0.5 * w * dt);
+        let (s, c) = turn_by((s0, c0), half);
         let psi_from_yaw_rate = if motion == MotionModel::Straight {
             0.0
         } else {
@@ -436,15 +481,15 @@ impl TightEkf {
         next[0] += v * c * dt;
         next[1] += v * s * dt;
         next[PSI] = wrap_angle(x[PSI] + w * dt);
-        (next, jacobian, rotate((s0, c0), w * dt))
+        (next, jacobian, turn_by((s, c), half))
     }
 
-    /// Propagates state and covariance by `dt` seconds; returns the sine and
-    /// cosine of the new heading.
-    fn predict(x: &mut State, p: &mut Covariance, dt: f64, config: &TightEkfConfig) -> (f64, f64) {
+    /// Propagates the track by `dt` seconds.
+    fn predict(track: &mut Track, dt: f64, config: &TightEkfConfig) {
         let (next, jacobian, sin_cos) =
-            Self::step_mean_from(x, x[PSI].sin_cos(), dt, config.motion);
-        *x = next;
+            Self::step_mean_from(&track.x, track.sin_cos, dt, config.motion);
+        track.x = next;
+        track.sin_cos = sin_cos;
         let yaw_noise = match config.motion {
             MotionModel::Straight => 0.0,
             MotionModel::ConstantTurnRate => config.yaw_acceleration_noise.powi(2) * dt,
@@ -468,20 +513,19 @@ impl TightEkf {
             config.acceleration_noise.powi(2) * dt,
             yaw_noise,
         ];
-        propagate_ctrv(p, &jacobian);
+        propagate_ctrv(&mut track.p, &jacobian);
         for (k, qk) in q.iter().enumerate() {
-            p[(k, k)] += qk;
+            track.p[(k, k)] += qk;
         }
-        sin_cos
     }
 
     fn fuse(&mut self, event: &MeasurementEvent) -> Result<()> {
-        let Some(state) = self.state.as_mut() else {
+        let Some(track) = self.state.as_mut() else {
             return Ok(());
         };
         // The state before this firing: restored on any failure, and the
         // starting point again if the firing turns out to be a manoeuvre.
-        let saved = *state;
+        let saved = *track;
         // Arrivals in order of reception time t_emit + d/c.
         let mut arrivals = [(0.0, 0usize, 0.0, 0.0); MAX_RECEIVERS];
         let mut n = 0;
@@ -506,31 +550,31 @@ impl TightEkf {
             transmitters: &self.transmitters,
             body: &self.body,
         };
-        let mut outcome = model.fuse_arrivals(event.transmitter, arrivals, state);
+        let mut outcome = model.fuse_arrivals(event.transmitter, arrivals, track);
         let manoeuvre = matches!(outcome, Ok((_, rejected)) if rejected >= 3.min(n).max(2));
         if manoeuvre {
             // Coherent misfit across receivers: the robot changed its motion.
-            *state = saved;
+            *track = saved;
             let v = self.config.manoeuvre_speed_sigma;
-            let p = &mut state.1;
+            let p = &mut track.p;
             p[(SPEED, SPEED)] += v * v;
             if self.config.motion == MotionModel::Holonomic {
                 p[(YAW_RATE, YAW_RATE)] += v * v;
             }
             // The unmodelled motion acted since the last fused arrival (at
             // least 50 ms, a firing interval).
-            let spread = v * (arrivals[0].0 - saved.2).max(0.05);
+            let spread = v * (arrivals[0].0 - saved.time).max(0.05);
             for k in 0..2 {
                 p[(k, k)] += spread * spread;
             }
             p[(PSI, PSI)] += (5f64.to_radians()).powi(2);
-            outcome = model.fuse_arrivals(event.transmitter, arrivals, state);
+            outcome = model.fuse_arrivals(event.transmitter, arrivals, track);
         }
-        let checked = outcome.and_then(|counts| check_health(&state.0, &state.1).map(|()| counts));
+        let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
         let (accepted, rejected) = match checked {
             Ok(counts) => counts,
             Err(e) => {
-                *state = saved;
+                *track = saved;
                 return Err(e);
             }
         };
@@ -593,13 +637,14 @@ impl Model<'_> {
         let (v, w) = (x[SPEED], x[YAW_RATE]);
         let turns = self.config.motion == MotionModel::ConstantTurnRate;
         let w = if turns { w } else { 0.0 };
-        let (sm, cm) = rotate(sin_cos, 0.5 * w * delta);
+        let half = small_turn(0.5 * w * delta);
+        let (sm, cm) = turn_by(sin_cos, half);
         let mut moved = *x;
         moved[0] += v * cm * delta;
         moved[1] += v * sm * delta;
         moved[PSI] += w * delta;
         let (mut row, expected) =
-            self.range_row(&moved, rotate(sin_cos, w * delta), transmitter, receiver);
+            self.range_row(&moved, turn_by((sm, cm), half), transmitter, receiver);
         // Chain rule through the motion Jacobian (identity plus the entries
         // of `step_mean_from`).
         let (r0, r1, r_psi) = (row[0], row[1], row[PSI]);
@@ -650,38 +695,44 @@ impl Model<'_> {
         &self,
         transmitter: usize,
         arrivals: &[(f64, usize, f64, f64)],
-        state: &mut (State, Covariance, f64),
+        track: &mut Track,
     ) -> Result<(usize, usize)> {
-        let (x, p, time) = (&mut state.0, &mut state.1, &mut state.2);
-        let (mut accepted, mut rejected) = (0, 0);
         // Covariance and state move to the first arrival. Each later arrival
         // (at most a few milliseconds after) is fused through the motion
         // model: its range is predicted at its own reception time from
         // f(x, δ), and its row is chained through f's Jacobian, H·(I + E).
         // An arrival earlier than the filter's time (only possible when
         // flights overlap the next firing) is fused at the filter's time.
-        let first = arrivals.first().map_or(*time, |a| a.0);
-        // sin ψ, cos ψ, carried through the updates by small rotations.
-        let mut sin_cos = if first > *time {
-            let sin_cos = TightEkf::predict(x, p, first - *time, self.config);
-            *time = first;
-            sin_cos
-        } else {
-            x[PSI].sin_cos()
-        };
-        for &(received, j, d, variance) in arrivals {
-            let delta = (received - *time).max(0.0);
-            let (row, expected) = self.arrival_row(x, sin_cos, delta, transmitter, j);
-            let heading_before = x[PSI];
+        let first = arrivals.first().map_or(track.time, |a| a.0);
+        if first > track.time {
+            TightEkf::predict(track, first - track.time, self.config);
+            track.time = first;
+        }
+        // Every row is linearised at the predicted state, as in a batch EKF
+        // update (which these sequential updates then equal exactly), and
+        // each range's innovation is carried to the current state through
+        // its row: z − h(x̂⁻) − H (x̂ − x̂⁻). The rows do not wait on one
+        // another's updates, which shortens the step's chain of dependent
+        // arithmetic; relinearising after each update would change a range
+        // by (Δx)²/2d, under a micrometre once the filter has converged.
+        let prior = track.x;
+        let mut rows = [(State::zeros(), 0.0); MAX_RECEIVERS];
+        for (slot, &(received, j, _, _)) in rows.iter_mut().zip(arrivals) {
+            let delta = (received - track.time).max(0.0);
+            *slot = self.arrival_row(&prior, track.sin_cos, delta, transmitter, j);
+        }
+        let (mut accepted, mut rejected) = (0, 0);
+        for (&(row, expected), &(_, _, d, variance)) in rows.iter().zip(arrivals) {
+            let moved = track.x - prior;
             let measurement = ScalarMeasurement {
                 row,
-                innovation: d - expected,
+                innovation: d - expected - super::dot_arrays(&row.data.0[0], &moved.data.0[0]),
                 variance,
                 unit: None,
             };
             match scalar_update(
-                x,
-                p,
+                &mut track.x,
+                &mut track.p,
                 &measurement,
                 self.config.gate,
                 self.config.covariance_update,
@@ -689,10 +740,53 @@ impl Model<'_> {
                 ScalarOutcome::Accepted(_) => accepted += 1,
                 ScalarOutcome::Rejected(_) => rejected += 1,
             }
-            sin_cos = rotate(sin_cos, x[PSI] - heading_before);
-            x[PSI] = wrap_angle(x[PSI]);
         }
+        // ψ is wrapped once, after the firing, so the differences above never
+        // see a jump of 2π.
+        track.heading_changed_by(track.x[PSI] - prior[PSI]);
         Ok((accepted, rejected))
+    }
+}
+
+/// The filter's estimate between firings.
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    x: State,
+    p: Covariance,
+    time: f64,
+    /// `(sin ψ, cos ψ)`, carried through each change of ψ by a small
+    /// rotation: a library `sin_cos` costs as much as a range update.
+    sin_cos: (f64, f64),
+    /// Heading changes since `sin_cos` was last computed from ψ.
+    turns: u32,
+}
+
+impl Track {
+    /// Turns accumulated before `sin_cos` is recomputed from ψ, which bounds
+    /// its rounding drift (each turn adds about 1e-16).
+    const TURNS_PER_RESYNC: u32 = 256;
+
+    fn new(x: State, p: Covariance, time: f64) -> Self {
+        Self {
+            x,
+            p,
+            time,
+            sin_cos: x[PSI].sin_cos(),
+            turns: 0,
+        }
+    }
+
+    /// After an update changed ψ by `theta`: wraps ψ into (−π, π] and
+    /// turns `sin_cos` with it.
+    fn heading_changed_by(&mut self, theta: f64) {
+        self.x[PSI] = wrap_angle(self.x[PSI]);
+        self.turns += 1;
+        if self.turns >= Self::TURNS_PER_RESYNC {
+            self.sin_cos = self.x[PSI].sin_cos();
+            self.turns = 0;
+        } else {
+            self.sin_cos = rotate(self.sin_cos, theta);
+        }
     }
 }
 
@@ -720,14 +814,16 @@ impl Estimator for TightEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        self.state.as_ref().map(|(x, p, time)| PoseEstimate {
-            time: *time,
-            pose: Pose {
-                position: Point3::new(x[0], x[1], x[2]),
-                heading: x[PSI],
-            },
-            covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
-        })
+        self.state
+            .as_ref()
+            .map(|Track { x, p, time, .. }| PoseEstimate {
+                time: *time,
+                pose: Pose {
+                    position: Point3::new(x[0], x[1], x[2]),
+                    heading: x[PSI],
+                },
+                covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
+            })
     }
 }
 
@@ -776,10 +872,10 @@ mod tests {
     /// central differences of the mean step.
     fn assert_process_jacobian(config: &TightEkfConfig, x0: State) {
         let dt = 0.04;
-        let f = |mut x: State| {
-            let mut p = Covariance::identity();
-            TightEkf::predict(&mut x, &mut p, dt, config);
-            x
+        let f = |x: State| {
+            let mut track = Track::new(x, Covariance::identity(), 0.0);
+            TightEkf::predict(&mut track, dt, config);
+            track.x
         };
         let mut numeric = Covariance::zeros();
         for k in 0..7 {
@@ -789,10 +885,11 @@ mod tests {
             down[k] -= step;
             numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
         }
-        let (mut x, mut p_zero, mut p_one) = (x0, Covariance::zeros(), Covariance::identity());
-        TightEkf::predict(&mut x, &mut p_zero, dt, config);
-        let mut x = x0;
-        TightEkf::predict(&mut x, &mut p_one, dt, config);
+        let mut zero = Track::new(x0, Covariance::zeros(), 0.0);
+        TightEkf::predict(&mut zero, dt, config);
+        let mut one = Track::new(x0, Covariance::identity(), 0.0);
+        TightEkf::predict(&mut one, dt, config);
+        let (p_zero, p_one) = (zero.p, one.p);
         // With P = I the propagated covariance is A Aᵀ + Q; with P = 0 it is Q.
         assert_relative_eq!(
             p_one - p_zero,
