@@ -1,11 +1,18 @@
 //! One filter step on the paper's scenario: the paper EKF's predict plus
 //! 9-row update (virtual position, heading, speed and four ranges), and the
-//! tight filter's firing (predict to each of four arrivals plus four scalar
-//! range updates). Filters are initialised and events prepared outside the
-//! timed loop.
+//! tight filter's firing (predict plus four scalar range updates). Filters
+//! are initialised and events prepared outside the timed loop.
+//!
+//! Two ways, both reported:
+//! - `…/joseph`, `…/standard`: each step on a fresh copy of a warmed-up
+//!   filter (its state usually out of the cache, as after other work
+//!   between firings);
+//! - `…_stream/…`: one filter consuming a simulated run firing by firing,
+//!   as on a robot whose filter stays in the cache; the time per firing.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 use usat::sim::{Scenario, SimulatedFiring};
 use usat::{CovarianceUpdate, Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
 
@@ -38,6 +45,29 @@ fn bench_step<E: Estimator + Clone>(c: &mut Criterion, name: &str, filter: E) {
     });
 }
 
+fn bench_stream<E: Estimator + Clone>(c: &mut Criterion, name: &str, filter: E) {
+    let (filter, firings) = prepared(filter, 40);
+    c.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let mut elapsed = Duration::ZERO;
+            let mut remaining = iters;
+            while remaining > 0 {
+                // Restart from the warmed-up filter when the run is used up
+                // (outside the timing).
+                let mut f = filter.clone();
+                let chunk = remaining.min(firings.len() as u64);
+                let start = Instant::now();
+                for firing in &firings[..chunk as usize] {
+                    let _ = black_box(f.update(black_box(&firing.event), Some(&firing.reading)));
+                }
+                elapsed += start.elapsed();
+                remaining -= chunk;
+            }
+            elapsed
+        })
+    });
+}
+
 fn filters(c: &mut Criterion) {
     let s = Scenario::paper(1.0);
     for (form, label) in [
@@ -49,13 +79,23 @@ fn filters(c: &mut Criterion) {
             ..PaperEkfConfig::paper(s.firing_interval)
         };
         let paper = PaperEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
-        bench_step(c, &format!("paper_ekf_step_9_rows/{label}"), paper);
+        bench_step(c, &format!("paper_ekf_step_9_rows/{label}"), paper.clone());
+        bench_stream(c, &format!("paper_ekf_step_9_rows_stream/{label}"), paper);
         let config = TightEkfConfig {
             covariance_update: form,
             ..TightEkfConfig::default()
         };
         let tight = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
-        bench_step(c, &format!("tight_ekf_firing_4_ranges/{label}"), tight);
+        bench_step(
+            c,
+            &format!("tight_ekf_firing_4_ranges/{label}"),
+            tight.clone(),
+        );
+        bench_stream(
+            c,
+            &format!("tight_ekf_firing_4_ranges_stream/{label}"),
+            tight,
+        );
     }
 }
 

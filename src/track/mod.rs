@@ -119,8 +119,9 @@ pub(crate) fn scalar_update<const N: usize>(
             return Ok(ScalarOutcome::Rejected(nis));
         }
     }
+    let step = innovation * inv_s;
     for (xi, bi) in x.iter_mut().zip(&b) {
-        *xi += bi * inv_s * innovation;
+        *xi += bi * step;
     }
     downdate_lower(p, &b, s, inv_s, form);
     mirror_lower(p);

@@ -526,25 +526,27 @@ impl TightEkf {
         // The state before this firing: restored on any failure, and the
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
-        // Arrivals in order of reception time t_emit + d/c.
+        // Arrivals in order of reception time t_emit + d/c, sorted by
+        // insertion as they are read (a handful, usually in order already).
         let mut arrivals = [(0.0, 0usize, 0.0, 0.0); MAX_RECEIVERS];
         let mut n = 0;
+        let flight_per_metre = 1.0 / self.config.speed_of_sound;
         for (j, range) in event.ranges().iter().enumerate() {
             if let Some(d) =
                 range.filter(|d| d.is_finite() && *d > 0.0 && *d <= self.config.max_range)
             {
                 let variance = event.range_sigma(j, self.config.range_sigma).powi(2);
-                arrivals[n] = (
-                    event.emitted_at + d / self.config.speed_of_sound,
-                    j,
-                    d,
-                    variance,
-                );
+                let arrival = (event.emitted_at + d * flight_per_metre, j, d, variance);
+                let mut slot = n;
+                while slot > 0 && arrivals[slot - 1].0 > arrival.0 {
+                    arrivals[slot] = arrivals[slot - 1];
+                    slot -= 1;
+                }
+                arrivals[slot] = arrival;
                 n += 1;
             }
         }
-        let arrivals = &mut arrivals[..n];
-        arrivals.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let arrivals = &arrivals[..n];
         let model = Model {
             config: &self.config,
             transmitters: &self.transmitters,
@@ -712,9 +714,10 @@ impl Model<'_> {
         // update (which these sequential updates then equal exactly), and
         // each range's innovation is carried to the current state through
         // its row: z − h(x̂⁻) − H (x̂ − x̂⁻). The rows do not wait on one
-        // another's updates, which shortens the step's chain of dependent
-        // arithmetic; relinearising after each update would change a range
-        // by (Δx)²/2d, under a micrometre once the filter has converged.
+        // another's updates (the processor computes them alongside), which
+        // shortens the step's chain of dependent arithmetic; relinearising
+        // after each update would change a range by (Δx)²/2d, under a
+        // micrometre once the filter has converged.
         let prior = track.x;
         let mut rows = [(State::zeros(), 0.0); MAX_RECEIVERS];
         for (slot, &(received, j, _, _)) in rows.iter_mut().zip(arrivals) {
