@@ -18,11 +18,11 @@ use std::io::{BufWriter, Write};
 use plotters::prelude::*;
 use usat::replay::read_arrivals_calibrated;
 use usat::replay::{ArrivalLog, read_truth, truth_at};
-use usat::setup::{FilterKind, Medium, Setup};
+use usat::setup::{FilterKind, Setup};
 use usat::sim::ErrorAccumulator;
 use usat::{
     Estimator, Geometric, LeastSquares, PaperEkf, PaperEkfConfig, PoseEstimate, Snapshot, TightEkf,
-    TightEkfConfig, VirtualSensorSource,
+    VirtualSensorSource,
 };
 
 struct Options {
@@ -91,6 +91,8 @@ fn receiver_height(known: Option<f64>, body: &usat::Body) -> Option<f64> {
 }
 
 /// The estimator a run uses, kept concrete so its own counters can be read.
+// One estimator per run: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 enum Chosen {
     Tight(TightEkf),
     Paper(PaperEkf),
@@ -146,19 +148,7 @@ fn run(o: &Options) -> Result<(), String> {
     let sigma = spec.range_sigma_m;
     let mut estimator = match kind {
         FilterKind::Tight => {
-            let config = TightEkfConfig {
-                range_sigma: sigma,
-                motion: spec.motion,
-                covariance_update: spec.covariance_update,
-                gate: (spec.gate > 0.0).then_some(spec.gate),
-                speed_of_sound: model.speed_of_sound,
-                estimate_alpha: setup.medium == Medium::Ultrasound,
-                known_height: spec.known_height_m,
-                heading_noise: spec
-                    .heading_noise_rad
-                    .unwrap_or(TightEkfConfig::default().heading_noise),
-                ..TightEkfConfig::default()
-            };
+            let config = setup.tight_config().map_err(|e| e.to_string())?;
             Chosen::Tight(
                 TightEkf::new(config, &transmitters, body.clone()).map_err(|e| e.to_string())?,
             )

@@ -81,6 +81,6 @@ pub use solver::{
     cramer_rao_covariance,
 };
 pub use track::{
-    CovarianceUpdate, MotionModel, PaperEkf, PaperEkfConfig, PaperMeasurementNoise,
-    PaperProcessNoise, TightEkf, TightEkfConfig, VirtualSensorSource,
+    CovarianceUpdate, MAX_BIASED_PAIRS, MotionModel, PairBiasModel, PaperEkf, PaperEkfConfig,
+    PaperMeasurementNoise, PaperProcessNoise, TightEkf, TightEkfConfig, VirtualSensorSource,
 };

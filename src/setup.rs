@@ -63,7 +63,7 @@ use crate::replay::PairCalibration;
 /// ranging system's calibration).
 pub const SPEED_OF_LIGHT: f64 = 299_792_458.0;
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
-use crate::track::{CovarianceUpdate, MotionModel};
+use crate::track::{CovarianceUpdate, MotionModel, PairBiasModel, TightEkfConfig};
 
 /// A transmitter entry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -155,6 +155,18 @@ pub struct FilterSpec {
     /// Heading random walk of the tight filter, rad/√s (the only heading
     /// change of the holonomic model). Default: the filter's (0.002).
     pub heading_noise_rad: Option<f64>,
+    /// Yaw acceleration noise of the tight filter, rad/s²/√Hz (turn-rate
+    /// models). Default: the filter's (0.2).
+    pub yaw_acceleration_noise: Option<f64>,
+    /// Random walk of the sideslip angle (`motion = "Sideslip"`), rad/√s.
+    /// Default: the filter's (0.01).
+    pub sideslip_noise_rad: Option<f64>,
+    /// Standard deviation of a wandering per-pair range bias, metres: with
+    /// `pair_bias_time_s`, gives the tight filter a bias state per
+    /// transmitter–receiver pair. Default: none (errors white).
+    pub pair_bias_sigma_m: Option<f64>,
+    /// Correlation time of the per-pair bias, seconds. Default 1 s.
+    pub pair_bias_time_s: Option<f64>,
     /// Known height of the body reference point, metres (planar motion on a
     /// level floor), for the tight filter and the least-squares snapshot
     /// (which needs all receivers at one body-frame height). Default: none
@@ -172,6 +184,10 @@ impl Default for FilterSpec {
             covariance_update: CovarianceUpdate::Joseph,
             known_height_m: None,
             heading_noise_rad: None,
+            yaw_acceleration_noise: None,
+            sideslip_noise_rad: None,
+            pair_bias_sigma_m: None,
+            pair_bias_time_s: None,
         }
     }
 }
@@ -466,6 +482,36 @@ impl Setup {
             calibration.set(t, r, c.bias_m, c.scale)?;
         }
         Ok(calibration)
+    }
+
+    /// The tight filter's settings from the `[filter]` section and the
+    /// medium: for radio α is held at 1, and the propagation speed is the
+    /// nominal one either way.
+    ///
+    /// # Errors
+    /// As [`Setup::propagation_speed`].
+    pub fn tight_config(&self) -> Result<TightEkfConfig> {
+        let spec = &self.filter;
+        let defaults = TightEkfConfig::default();
+        Ok(TightEkfConfig {
+            range_sigma: spec.range_sigma_m,
+            motion: spec.motion,
+            covariance_update: spec.covariance_update,
+            gate: (spec.gate > 0.0).then_some(spec.gate),
+            speed_of_sound: self.propagation_speed()?,
+            estimate_alpha: self.medium == Medium::Ultrasound,
+            known_height: spec.known_height_m,
+            heading_noise: spec.heading_noise_rad.unwrap_or(defaults.heading_noise),
+            yaw_acceleration_noise: spec
+                .yaw_acceleration_noise
+                .unwrap_or(defaults.yaw_acceleration_noise),
+            sideslip_noise: spec.sideslip_noise_rad.unwrap_or(defaults.sideslip_noise),
+            pair_bias: spec.pair_bias_sigma_m.map(|sigma| PairBiasModel {
+                sigma,
+                correlation_time: spec.pair_bias_time_s.unwrap_or(1.0),
+            }),
+            ..defaults
+        })
     }
 
     /// The range model `d = c·TOF + d0`.

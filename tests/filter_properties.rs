@@ -7,8 +7,8 @@ use nalgebra::{DMatrix, Point3};
 use proptest::prelude::*;
 use usat::sim::Scenario;
 use usat::{
-    Estimator, MeasurementEvent, PaperEkf, PaperEkfConfig, PoseReading, TightEkf, TightEkfConfig,
-    VirtualSensorSource,
+    Estimator, MeasurementEvent, MotionModel, PaperEkf, PaperEkfConfig, PoseReading, TightEkf,
+    TightEkfConfig, VirtualSensorSource,
 };
 
 #[derive(Debug, Clone)]
@@ -112,9 +112,15 @@ fn drive(
 
 proptest! {
     #[test]
-    fn tight_filter_stays_healthy(steps in stream()) {
+    fn tight_filter_stays_healthy(steps in stream(), motion in prop_oneof![
+        Just(MotionModel::ConstantTurnRate),
+        Just(MotionModel::Straight),
+        Just(MotionModel::Holonomic),
+        Just(MotionModel::Sideslip),
+    ]) {
         let s = Scenario::paper(0.0);
-        let mut filter = TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone()).unwrap();
+        let config = TightEkfConfig { motion, ..TightEkfConfig::default() };
+        let mut filter = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
         let check = |f: &dyn Estimator| -> Result<(), TestCaseError> {
             if let Some(e) = f.estimate() {
                 prop_assert!(e.pose.heading.is_finite());
@@ -125,7 +131,9 @@ proptest! {
         };
         drive(&mut filter, &steps, &check)?;
         if let Some((x, p, _)) = filter.state() {
-            check_covariance(x.as_slice(), DMatrix::from_iterator(7, 7, p.iter().copied()))?;
+            // β's row and column are zero for the models without sideslip.
+            let n = motion.state_len();
+            check_covariance(&x.as_slice()[..n], DMatrix::from_fn(n, n, |i, j| p[(i, j)]))?;
         }
     }
 

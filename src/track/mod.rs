@@ -8,13 +8,15 @@
 //!
 //! Both implement [`Estimator`](crate::Estimator); neither allocates per step.
 
+mod motion;
 mod paper_ekf;
 mod tight;
 
+pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
-pub use tight::{MotionModel, TightEkf, TightEkfConfig};
+pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, TightEkf, TightEkfConfig};
 
 use nalgebra::{SMatrix, SVector, Vector3};
 
@@ -92,6 +94,10 @@ pub(crate) fn scalar_update<const N: usize>(
             // Two interleaved partial sums halve the chain of dependent additions.
             let mut parts = [[0.0; N]; 2];
             for (j, (column, &weight)) in columns.iter().zip(h).enumerate() {
+                // Large states (pair biases) have sparse rows.
+                if N > 16 && weight == 0.0 {
+                    continue;
+                }
                 let part = &mut parts[j % 2];
                 for i in 0..N {
                     part[i] += column[i] * weight;

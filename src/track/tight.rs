@@ -3,6 +3,9 @@
 
 use nalgebra::{Matrix4, Point3, SMatrix, SVector};
 
+use super::motion::{
+    ALPHA, BETA, MotionModel, PSI, SPEED, YAW_RATE, chain_row, propagate, rotate, step_mean,
+};
 use super::{CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, scalar_update};
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
@@ -10,132 +13,8 @@ use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter, wrap_angle};
 use crate::solver::LeastSquares;
 
-type State = SVector<f64, 7>;
-type Covariance = SMatrix<f64, 7, 7>;
-/// The motion Jacobian as the identity plus these `(row, column, value)` entries.
-type SparseJacobian = [(usize, usize, f64); 7];
-
-// State layout: [x, y, z, ψ, α, v, ω].
-const PSI: usize = 3;
-const ALPHA: usize = 4;
-const SPEED: usize = 5;
-const YAW_RATE: usize = 6;
-
-/// `P ← A P Aᵀ` for the motion Jacobian `A = I + E` of [`TightEkf::step_mean_from`],
-/// whose entries sit in rows x, y, ψ and columns ψ, v, ω.
-///
-/// Only rows and columns x, y, ψ change. With `M = A P`, whose rows x, y, ψ
-/// are the rows of P combined by E, entry `(i, j)` of `M Aᵀ` is row j of M
-/// at i when only j is in {x, y, ψ} (P is symmetric), and `M_i · A_j` when
-/// both are. Each entry is computed once and written to both triangles, so
-/// P stays exactly symmetric with no separate pass; about 130 flops instead
-/// of two dense 7×7 products' 700.
-fn propagate_ctrv(p: &mut Covariance, jacobian: &SparseJacobian) {
-    let e = jacobian.map(|(_, _, v)| v);
-    debug_assert!(jacobian.iter().map(|&(r, c, _)| (r, c)).eq([
-        (0, PSI),
-        (0, SPEED),
-        (0, YAW_RATE),
-        (1, PSI),
-        (1, SPEED),
-        (1, YAW_RATE),
-        (PSI, YAW_RATE)
-    ]));
-    let columns = &mut p.data.0;
-    let (c_psi, c_v, c_w) = (columns[PSI], columns[SPEED], columns[YAW_RATE]);
-    // Rows x, y, ψ of M = A P (columns of the symmetric P serve as rows).
-    let mut m = [columns[0], columns[1], c_psi];
-    for i in 0..7 {
-        m[0][i] += e[0] * c_psi[i] + e[1] * c_v[i] + e[2] * c_w[i];
-        m[1][i] += e[3] * c_psi[i] + e[4] * c_v[i] + e[5] * c_w[i];
-        m[2][i] += e[6] * c_w[i];
-    }
-    // Rows of E for x, y, ψ over columns ψ, v, ω.
-    let e_rows = [[e[0], e[1], e[2]], [e[3], e[4], e[5]], [0.0, 0.0, e[6]]];
-    const CHANGED: [usize; 3] = [0, 1, PSI];
-    for (a, &i) in CHANGED.iter().enumerate() {
-        // Both in {x, y, ψ}: the lower triangle, mirrored.
-        for (b, &j) in CHANGED.iter().enumerate().take(a + 1) {
-            let row = &m[a];
-            let value = row[j]
-                + e_rows[b][0] * row[PSI]
-                + e_rows[b][1] * row[SPEED]
-                + e_rows[b][2] * row[YAW_RATE];
-            columns[j][i] = value;
-            columns[i][j] = value;
-        }
-        // One index outside: row i of M, unchanged by Aᵀ there.
-        for k in [2, ALPHA, SPEED, YAW_RATE] {
-            columns[k][i] = m[a][k];
-            columns[i][k] = m[a][k];
-        }
-    }
-}
-
-/// `(sin θ, cos θ)` for the small turns within a firing interval: Taylor
-/// series below 0.1 rad (error below 3e-19, no library call), the library
-/// functions above.
-#[inline(always)]
-fn small_turn(theta: f64) -> (f64, f64) {
-    let t2 = theta * theta;
-    if theta.abs() < 1e-3 {
-        // Error below θ⁵/120 < 1e-17.
-        (
-            theta * (1.0 - t2 * (1.0 / 6.0)),
-            1.0 - t2 * (0.5 - t2 * (1.0 / 24.0)),
-        )
-    } else if theta.abs() < 0.1 {
-        // Taylor to θ⁹ and θ¹⁰: error below θ¹¹/11! < 3e-19. Horner form
-        // with the reciprocals of the factorial ratios (multiplications, not
-        // divisions, which would dominate the filter's step).
-        let sin = theta
-            * (1.0
-                - t2 * (1.0 / 6.0)
-                    * (1.0
-                        - t2 * (1.0 / 20.0)
-                            * (1.0 - t2 * (1.0 / 42.0) * (1.0 - t2 * (1.0 / 72.0)))));
-        let cos = 1.0
-            - t2 * 0.5
-                * (1.0
-                    - t2 * (1.0 / 12.0)
-                        * (1.0
-                            - t2 * (1.0 / 30.0)
-                                * (1.0 - t2 * (1.0 / 56.0) * (1.0 - t2 * (1.0 / 90.0)))));
-        (sin, cos)
-    } else {
-        theta.sin_cos()
-    }
-}
-
-/// `(sin, cos)` of `ψ + θ` from those of `ψ` and of `θ`.
-#[inline(always)]
-fn turn_by((s, c): (f64, f64), (st, ct): (f64, f64)) -> (f64, f64) {
-    (s * ct + c * st, c * ct - s * st)
-}
-
-/// `(sin, cos)` of `ψ + θ` from those of `ψ`.
-#[inline(always)]
-fn rotate(sin_cos: (f64, f64), theta: f64) -> (f64, f64) {
-    turn_by(sin_cos, small_turn(theta))
-}
-
-/// The motion model of [`TightEkf`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub enum MotionModel {
-    /// The paper's model: straight line at constant speed, yaw rate fixed at
-    /// zero (heading changes only through process noise).
-    Straight,
-    /// Constant turn rate and speed (CTRV): the yaw rate is a state.
-    #[default]
-    ConstantTurnRate,
-    /// Velocity not tied to the heading (omnidirectional robots, pushed
-    /// trolleys, sideslip): the speed state is the forward and the yaw-rate
-    /// state the lateral body-frame velocity, m/s; the heading follows its
-    /// random walk (`heading_noise`), and the lateral velocity the
-    /// acceleration noise.
-    Holonomic,
-}
+type State<const N: usize> = SVector<f64, N>;
+type Covariance<const N: usize> = SMatrix<f64, N, N>;
 
 /// Settings of [`TightEkf`]. Process noise is given as continuous-time
 /// densities, so the filter is right for any firing interval.
@@ -164,6 +43,11 @@ pub struct TightEkfConfig {
     pub vertical_noise: f64,
     /// Random walk of α, 1/√s. Default 1e-5.
     pub alpha_noise: f64,
+    /// Random walk of the sideslip angle β ([`MotionModel::Sideslip`]),
+    /// rad/√s. Default 0.01.
+    pub sideslip_noise: f64,
+    /// Prior standard deviation of β, radians. Default 0.35 (20°).
+    pub sideslip_prior_sigma: f64,
     /// Known height of the body reference point, metres (a robot on a
     /// level floor): `Some(z)` pins z there (zero variance, no vertical
     /// process noise). Default `None` (z estimated).
@@ -190,6 +74,11 @@ pub struct TightEkfConfig {
     /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
     /// Default 100 m.
     pub max_range: f64,
+    /// Range errors that wander: `Some` gives every transmitter–receiver
+    /// pair (at most [`MAX_BIASED_PAIRS`]) a bias state that follows this
+    /// first-order Gauss–Markov model, so the filter stops mistaking a slow
+    /// error for motion or heading. Default `None` (errors white).
+    pub pair_bias: Option<PairBiasModel>,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
 }
@@ -206,6 +95,8 @@ impl Default for TightEkfConfig {
             position_noise: 0.001,
             vertical_noise: 0.0001,
             alpha_noise: 1e-5,
+            sideslip_noise: 0.01,
+            sideslip_prior_sigma: 0.35,
             known_height: None,
             estimate_alpha: true,
             alpha_prior_sigma: 0.005,
@@ -213,6 +104,7 @@ impl Default for TightEkfConfig {
             gate: Some(10.83),
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
+            pair_bias: None,
             covariance_update: CovarianceUpdate::Joseph,
         }
     }
@@ -257,6 +149,8 @@ impl TightEkfConfig {
             ("position_noise", self.position_noise),
             ("vertical_noise", self.vertical_noise),
             ("alpha_noise", self.alpha_noise),
+            ("sideslip_noise", self.sideslip_noise),
+            ("sideslip_prior_sigma", self.sideslip_prior_sigma),
             ("alpha_prior_sigma", self.alpha_prior_sigma),
             ("speed_prior_sigma", self.speed_prior_sigma),
             ("manoeuvre_speed_sigma", self.manoeuvre_speed_sigma),
@@ -264,6 +158,16 @@ impl TightEkfConfig {
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        if let Some(bias) = self.pair_bias {
+            for (name, value) in [
+                ("pair_bias.sigma", bias.sigma),
+                ("pair_bias.correlation_time", bias.correlation_time),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(Error::InvalidSetting { name, value });
+                }
             }
         }
         if let Some(gate) = self.gate {
@@ -278,7 +182,30 @@ impl TightEkfConfig {
     }
 }
 
-/// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α, v, ω]`.
+/// The most transmitter–receiver pairs that [`TightEkfConfig::pair_bias`]
+/// gives bias states (the state then has 8 + 32 entries).
+pub const MAX_BIASED_PAIRS: usize = 32;
+
+/// The state length with pair biases: the eight of the sideslip model, then
+/// one bias per pair.
+const BIASED: usize = 8 + MAX_BIASED_PAIRS;
+/// Index of the first pair bias.
+const FIRST_BIAS: usize = 8;
+
+/// A range error that wanders: a first-order Gauss–Markov process with
+/// standard deviation `sigma` and correlation time `correlation_time`
+/// (`b' = −b/τ + w`), one per transmitter–receiver pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PairBiasModel {
+    /// Standard deviation of the bias, metres.
+    pub sigma: f64,
+    /// Correlation time, seconds.
+    pub correlation_time: f64,
+}
+
+/// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α, v, ω]`, and
+/// the sideslip angle β with [`MotionModel::Sideslip`].
 ///
 /// Each arrival is fused at its reception time `t_emit + d/c` with the
 /// receiver's lever arm on the body, so position, heading, speed, yaw rate
@@ -307,8 +234,24 @@ pub struct TightEkf {
     transmitters: Vec<Transmitter>,
     body: Body,
     snapshot: Snapshot<LeastSquares>,
-    state: Option<Track>,
+    track: Tracks,
     last_emission: f64,
+    counts: Counts,
+}
+
+/// The track, sized for the motion model and the pair biases; `Lost`
+/// before the first fix and after a restart.
+#[derive(Debug, Clone)]
+enum Tracks {
+    Lost,
+    Seven(Track<7>),
+    Eight(Track<8>),
+    Biased(Box<Track<BIASED>>),
+}
+
+/// What the filter has done so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
     rejected: usize,
     accepted: usize,
     manoeuvres: usize,
@@ -324,6 +267,13 @@ impl TightEkf {
     /// [`Snapshot::new`].
     pub fn new(config: TightEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
         config.validate()?;
+        let pairs = transmitters.len() * body.receiver_count();
+        if config.pair_bias.is_some() && pairs > MAX_BIASED_PAIRS {
+            return Err(Error::InvalidSetting {
+                name: "pair_bias (more transmitter-receiver pairs than MAX_BIASED_PAIRS)",
+                value: pairs as f64,
+            });
+        }
         // With a known body height and level receivers, the first fixes are
         // planar too (the receivers' height is the body's plus their offset).
         let level_height = body
@@ -344,51 +294,85 @@ impl TightEkf {
             snapshot: Snapshot::new(solver, transmitters, body.clone())?
                 .with_max_residual(3.0 * config.range_sigma),
             body,
-            state: None,
+            track: Tracks::Lost,
             last_emission: f64::NEG_INFINITY,
-            rejected: 0,
-            accepted: 0,
-            manoeuvres: 0,
-            consecutive_manoeuvres: 0,
-            restarts: 0,
+            counts: Counts::default(),
         })
     }
 
     /// Ranges rejected by the χ² gate so far.
     #[must_use]
     pub fn rejected_ranges(&self) -> usize {
-        self.rejected
+        self.counts.rejected
     }
 
     /// Ranges fused so far.
     #[must_use]
     pub fn accepted_ranges(&self) -> usize {
-        self.accepted
+        self.counts.accepted
     }
 
     /// Times the filter lost track (manoeuvres on two full cycles in a row)
     /// and re-initialised from fresh ranges.
     #[must_use]
     pub fn restarts(&self) -> usize {
-        self.restarts
+        self.counts.restarts
     }
 
     /// Firings treated as manoeuvres so far (see
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
     pub fn manoeuvres(&self) -> usize {
-        self.manoeuvres
+        self.counts.manoeuvres
     }
 
-    /// The full state `[x, y, z, ψ, α, v, ω]`, its covariance and its time.
+    /// The full state `[x, y, z, ψ, α, v, ω, β]`, its covariance and its
+    /// time. For the models without sideslip β and its row and column are
+    /// zero.
     #[must_use]
-    pub fn state(&self) -> Option<(SVector<f64, 7>, SMatrix<f64, 7, 7>, f64)> {
-        self.state.map(|t| (t.x, t.p, t.time))
+    pub fn state(&self) -> Option<(SVector<f64, 8>, SMatrix<f64, 8, 8>, f64)> {
+        fn padded<const N: usize>(t: &Track<N>) -> (SVector<f64, 8>, SMatrix<f64, 8, 8>, f64) {
+            let x = SVector::<f64, 8>::from_fn(|i, _| if i < N { t.x[i] } else { 0.0 });
+            let p = SMatrix::<f64, 8, 8>::from_fn(
+                |i, j| {
+                    if i < N && j < N { t.p[(i, j)] } else { 0.0 }
+                },
+            );
+            (x, p, t.time)
+        }
+        match &self.track {
+            Tracks::Lost => None,
+            Tracks::Seven(t) => Some(padded(t)),
+            Tracks::Eight(t) => Some(padded(t)),
+            Tracks::Biased(t) => Some(padded(t)),
+        }
+    }
+
+    /// The estimated bias of the range from `transmitter` to `receiver`
+    /// (indices), metres, and its standard deviation; `None` without
+    /// [`TightEkfConfig::pair_bias`], before the first fix, or for an index
+    /// out of range.
+    #[must_use]
+    pub fn pair_bias(&self, transmitter: usize, receiver: usize) -> Option<(f64, f64)> {
+        let receivers = self.body.receiver_count();
+        if transmitter >= self.transmitters.len() || receiver >= receivers {
+            return None;
+        }
+        let k = FIRST_BIAS + transmitter * receivers + receiver;
+        match &self.track {
+            Tracks::Biased(t) => Some((t.x[k], t.p[(k, k)].sqrt())),
+            _ => None,
+        }
     }
 
     fn initialise(&mut self, pose: &Pose, time: f64) {
         let c = &self.config;
-        let x = State::from_column_slice(&[
+        let yaw_rate_var = match c.motion {
+            MotionModel::Straight => 0.0,
+            MotionModel::ConstantTurnRate | MotionModel::Sideslip => 0.3f64.powi(2),
+            MotionModel::Holonomic => c.speed_prior_sigma.powi(2),
+        };
+        let mean = [
             pose.position.x,
             pose.position.y,
             c.known_height.unwrap_or(pose.position.z),
@@ -396,14 +380,10 @@ impl TightEkf {
             1.0,
             0.0,
             0.0,
-        ]);
-        let yaw_rate_var = match c.motion {
-            MotionModel::Straight => 0.0,
-            MotionModel::ConstantTurnRate => 0.3f64.powi(2),
-            MotionModel::Holonomic => c.speed_prior_sigma.powi(2),
-        };
+            0.0,
+        ];
         // A single cycle's fix: a few centimetres if the robot was moving.
-        let p = Covariance::from_diagonal(&State::from_column_slice(&[
+        let variance: [f64; 8] = [
             0.03f64.powi(2),
             0.03f64.powi(2),
             if c.known_height.is_some() {
@@ -419,113 +399,36 @@ impl TightEkf {
             },
             c.speed_prior_sigma.powi(2),
             yaw_rate_var,
-        ]));
-        self.state = Some(Track::new(x, p, time));
-    }
-
-    /// The motion model's mean step by `dt` seconds from a state whose
-    /// heading has sine and cosine `(s0, c0)`, the Jacobian of the step (the
-    /// identity plus the returned entries), and the sine and cosine of the
-    /// new heading. Midpoint-heading integration: exact for straight
-    /// motion, O(dt³) for turns.
-    #[inline(always)]
-    fn step_mean_from(
-        x: &State,
-        (s0, c0): (f64, f64),
-        dt: f64,
-        motion: MotionModel,
-    ) -> (State, SparseJacobian, (f64, f64)) {
-        if motion == MotionModel::Holonomic {
-            // Body-frame velocity (forward, lateral) turned into the world.
-            let (vf, vl) = (x[SPEED], x[YAW_RATE]);
-            let (s, c) = (s0, c0);
-            let jacobian = [
-                (0, PSI, -(vf * s + vl * c) * dt),
-                (0, SPEED, c * dt),
-                (0, YAW_RATE, -s * dt),
-                (1, PSI, (vf * c - vl * s) * dt),
-                (1, SPEED, s * dt),
-                (1, YAW_RATE, c * dt),
-                (PSI, YAW_RATE, 0.0),
-            ];
-            let mut next = *x;
-            next[0] += (vf * c - vl * s) * dt;
-            next[1] += (vf * s + vl * c) * dt;
-            return (next, jacobian, (s0, c0));
-        }
-        let v = x[SPEED];
-        // The straight model has no turn, whatever the yaw-rate slot holds.
-        let w = if motion == MotionModel::Straight {
-            0.0
-        } else {
-            x[YAW_RATE]
-        };
-        // Midpoint heading, then the same half turn again to the end.
-        let half = small_turn(0.5 * w * dt);
-        let (s, c) = turn_by((s0, c0), half);
-        let psi_from_yaw_rate = if motion == MotionModel::Straight {
-            0.0
-        } else {
-            dt
-        };
-        let jacobian = [
-            (0, PSI, -v * s * dt),
-            (0, SPEED, c * dt),
-            (0, YAW_RATE, -v * s * dt * psi_from_yaw_rate * 0.5),
-            (1, PSI, v * c * dt),
-            (1, SPEED, s * dt),
-            (1, YAW_RATE, v * c * dt * psi_from_yaw_rate * 0.5),
-            (PSI, YAW_RATE, psi_from_yaw_rate),
-        ];
-        let mut next = *x;
-        next[0] += v * c * dt;
-        next[1] += v * s * dt;
-        next[PSI] = wrap_angle(x[PSI] + w * dt);
-        (next, jacobian, turn_by((s, c), half))
-    }
-
-    /// Propagates the track by `dt` seconds.
-    fn predict(track: &mut Track, dt: f64, config: &TightEkfConfig) {
-        let (next, jacobian, sin_cos) =
-            Self::step_mean_from(&track.x, track.sin_cos, dt, config.motion);
-        track.x = next;
-        track.sin_cos = sin_cos;
-        let yaw_noise = match config.motion {
-            MotionModel::Straight => 0.0,
-            MotionModel::ConstantTurnRate => config.yaw_acceleration_noise.powi(2) * dt,
-            // The slot holds the lateral velocity: an acceleration.
-            MotionModel::Holonomic => config.acceleration_noise.powi(2) * dt,
-        };
-        let q = [
-            config.position_noise.powi(2) * dt,
-            config.position_noise.powi(2) * dt,
-            if config.known_height.is_some() {
-                0.0
-            } else {
-                config.vertical_noise.powi(2) * dt
-            },
-            config.heading_noise.powi(2) * dt,
-            if config.estimate_alpha {
-                config.alpha_noise.powi(2) * dt
+            if c.motion == MotionModel::Sideslip {
+                c.sideslip_prior_sigma.powi(2)
             } else {
                 0.0
             },
-            config.acceleration_noise.powi(2) * dt,
-            yaw_noise,
         ];
-        propagate_ctrv(&mut track.p, &jacobian);
-        for (k, qk) in q.iter().enumerate() {
-            track.p[(k, k)] += qk;
+        // Pair biases (if any) start at zero with their stationary spread.
+        let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
+        let biased = |time| -> Track<BIASED> {
+            let x = State::<BIASED>::from_fn(|i, _| mean.get(i).copied().unwrap_or(0.0));
+            let p = Covariance::<BIASED>::from_diagonal(&State::<BIASED>::from_fn(|i, _| {
+                variance.get(i).copied().unwrap_or(bias_variance)
+            }));
+            Track::new(x, p, time)
+        };
+        fn track<const N: usize>(mean: &[f64; 8], variance: &[f64; 8], time: f64) -> Track<N> {
+            let x = State::<N>::from_fn(|i, _| mean[i]);
+            let p = Covariance::<N>::from_diagonal(&State::<N>::from_fn(|i, _| variance[i]));
+            Track::new(x, p, time)
         }
+        self.track = if c.pair_bias.is_some() {
+            Tracks::Biased(Box::new(biased(time)))
+        } else if c.motion.state_len() == 8 {
+            Tracks::Eight(track(&mean, &variance, time))
+        } else {
+            Tracks::Seven(track(&mean, &variance, time))
+        };
     }
 
     fn fuse(&mut self, event: &MeasurementEvent) -> Result<()> {
-        let Some(track) = self.state.as_mut() else {
-            return Ok(());
-        };
-        // The state before this firing: restored on any failure, and the
-        // starting point again if the firing turns out to be a manoeuvre.
-        let saved = *track;
         // Arrivals in order of reception time t_emit + d/c, sorted by
         // insertion as they are read (a handful, usually in order already).
         let mut arrivals = [(0.0, 0usize, 0.0, 0.0); MAX_RECEIVERS];
@@ -546,13 +449,117 @@ impl TightEkf {
                 n += 1;
             }
         }
-        let arrivals = &arrivals[..n];
         let model = Model {
             config: &self.config,
             transmitters: &self.transmitters,
             body: &self.body,
         };
-        let mut outcome = model.fuse_arrivals(event.transmitter, arrivals, track);
+        let lost = match &mut self.track {
+            Tracks::Lost => return Ok(()),
+            Tracks::Seven(track) => {
+                model.fuse_firing(event.transmitter, &arrivals[..n], track, &mut self.counts)?
+            }
+            Tracks::Eight(track) => {
+                model.fuse_firing(event.transmitter, &arrivals[..n], track, &mut self.counts)?
+            }
+            Tracks::Biased(track) => {
+                model.fuse_firing(event.transmitter, &arrivals[..n], track, &mut self.counts)?
+            }
+        };
+        if lost {
+            // Lost: no motion change explains two cycles of misfits. Start
+            // again from the next clean cycle rather than coast on a wrong state.
+            self.track = Tracks::Lost;
+            self.counts.consecutive_manoeuvres = 0;
+            self.counts.restarts += 1;
+        }
+        Ok(())
+    }
+}
+
+/// What the measurement model needs besides the state.
+struct Model<'a> {
+    config: &'a TightEkfConfig,
+    transmitters: &'a [Transmitter],
+    body: &'a Body,
+}
+
+impl Model<'_> {
+    /// Propagates the track by `dt` seconds.
+    fn predict<const N: usize>(&self, track: &mut Track<N>, dt: f64) {
+        let config = self.config;
+        let (next, jacobian, sin_cos) = step_mean(&track.x, track.sin_cos, dt, config.motion);
+        track.x = next;
+        track.sin_cos = sin_cos;
+        let yaw_noise = match config.motion {
+            MotionModel::Straight => 0.0,
+            MotionModel::ConstantTurnRate | MotionModel::Sideslip => {
+                config.yaw_acceleration_noise.powi(2) * dt
+            }
+            // The slot holds the lateral velocity: an acceleration.
+            MotionModel::Holonomic => config.acceleration_noise.powi(2) * dt,
+        };
+        let q = [
+            config.position_noise.powi(2) * dt,
+            config.position_noise.powi(2) * dt,
+            if config.known_height.is_some() {
+                0.0
+            } else {
+                config.vertical_noise.powi(2) * dt
+            },
+            config.heading_noise.powi(2) * dt,
+            if config.estimate_alpha {
+                config.alpha_noise.powi(2) * dt
+            } else {
+                0.0
+            },
+            config.acceleration_noise.powi(2) * dt,
+            yaw_noise,
+            if config.motion == MotionModel::Sideslip {
+                config.sideslip_noise.powi(2) * dt
+            } else {
+                0.0
+            },
+        ];
+        propagate(&mut track.p, &jacobian);
+        for (k, qk) in q.iter().enumerate().take(N) {
+            track.p[(k, k)] += qk;
+        }
+        if let Some(bias) = config.pair_bias.filter(|_| N > FIRST_BIAS) {
+            // Each bias decays by φ = e^(−dt/τ) and gains σ²(1 − φ²): rows
+            // and columns of the biases scale by φ (their block by φ²).
+            let phi = (-dt / bias.correlation_time).exp();
+            let columns = &mut track.p.data.0;
+            for (j, column) in columns.iter_mut().enumerate() {
+                let column_factor = if j >= FIRST_BIAS { phi } else { 1.0 };
+                for (i, pij) in column.iter_mut().enumerate() {
+                    let row_factor = if i >= FIRST_BIAS { phi } else { 1.0 };
+                    *pij *= row_factor * column_factor;
+                }
+            }
+            let gain = bias.sigma * bias.sigma * (1.0 - phi * phi);
+            for k in FIRST_BIAS..N {
+                track.x[k] *= phi;
+                track.p[(k, k)] += gain;
+            }
+        }
+    }
+
+    /// Fuses one firing into `track`, treating a coherent misfit as a
+    /// manoeuvre; returns whether the track is lost. On `Err` the track is
+    /// unchanged.
+    fn fuse_firing<const N: usize>(
+        &self,
+        transmitter: usize,
+        arrivals: &[(f64, usize, f64, f64)],
+        track: &mut Track<N>,
+        counts: &mut Counts,
+    ) -> Result<bool> {
+        // The state before this firing: restored on any failure, and the
+        // starting point again if the firing turns out to be a manoeuvre.
+        let saved = *track;
+        let n = arrivals.len();
+        let mut outcome = self.fuse_arrivals(transmitter, arrivals, track);
         let manoeuvre = matches!(outcome, Ok((_, rejected)) if rejected >= 3.min(n).max(2));
         if manoeuvre {
             // Coherent misfit across receivers: the robot changed its motion.
@@ -570,7 +577,7 @@ impl TightEkf {
                 p[(k, k)] += spread * spread;
             }
             p[(PSI, PSI)] += (5f64.to_radians()).powi(2);
-            outcome = model.fuse_arrivals(event.transmitter, arrivals, track);
+            outcome = self.fuse_arrivals(transmitter, arrivals, track);
         }
         let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
         let (accepted, rejected) = match checked {
@@ -580,93 +587,45 @@ impl TightEkf {
                 return Err(e);
             }
         };
-        self.accepted += accepted;
-        self.rejected += rejected;
+        counts.accepted += accepted;
+        counts.rejected += rejected;
         if manoeuvre {
-            self.manoeuvres += 1;
-            self.consecutive_manoeuvres += 1;
+            counts.manoeuvres += 1;
+            counts.consecutive_manoeuvres += 1;
         } else {
-            self.consecutive_manoeuvres = 0;
+            counts.consecutive_manoeuvres = 0;
         }
-        if self.consecutive_manoeuvres > 2 * self.transmitters.len() {
-            // Lost: no motion change explains two cycles of misfits. Start
-            // again from the next clean cycle rather than coast on a wrong state.
-            self.state = None;
-            self.consecutive_manoeuvres = 0;
-            self.restarts += 1;
-        }
-        Ok(())
+        Ok(counts.consecutive_manoeuvres > 2 * self.transmitters.len())
     }
-}
 
-/// What the measurement model needs besides the state.
-struct Model<'a> {
-    config: &'a TightEkfConfig,
-    transmitters: &'a [Transmitter],
-    body: &'a Body,
-}
-
-impl Model<'_> {
     /// The range row for an arrival `delta` seconds after the state's time:
     /// the range predicted from the state moved by the motion model to the
     /// reception instant, and its row chained through that motion,
     /// `H·∂f/∂x` (usat-math §7.3's motion error, modelled).
     #[inline]
-    fn arrival_row(
+    fn arrival_row<const N: usize>(
         &self,
-        x: &State,
+        x: &State<N>,
         sin_cos: (f64, f64),
         delta: f64,
         transmitter: usize,
         receiver: usize,
-    ) -> (State, f64) {
-        if self.config.motion == MotionModel::Holonomic {
-            // Body-frame velocity turned into the world; heading unchanged.
-            let (vf, vl) = (x[SPEED], x[YAW_RATE]);
-            let (s, c) = sin_cos;
-            let mut moved = *x;
-            moved[0] += (vf * c - vl * s) * delta;
-            moved[1] += (vf * s + vl * c) * delta;
-            let (mut row, expected) = self.range_row(&moved, sin_cos, transmitter, receiver);
-            let (r0, r1) = (row[0], row[1]);
-            row[PSI] += delta * (r1 * (vf * c - vl * s) - r0 * (vf * s + vl * c));
-            row[SPEED] += delta * (r0 * c + r1 * s);
-            row[YAW_RATE] += delta * (r1 * c - r0 * s);
-            return (row, expected);
-        }
-        // The state moved by the motion model to the reception instant: only
-        // x, y and ψ change (midpoint heading, as in `step_mean_from`).
-        let (v, w) = (x[SPEED], x[YAW_RATE]);
-        let turns = self.config.motion == MotionModel::ConstantTurnRate;
-        let w = if turns { w } else { 0.0 };
-        let half = small_turn(0.5 * w * delta);
-        let (sm, cm) = turn_by(sin_cos, half);
-        let mut moved = *x;
-        moved[0] += v * cm * delta;
-        moved[1] += v * sm * delta;
-        moved[PSI] += w * delta;
-        let (mut row, expected) =
-            self.range_row(&moved, turn_by((sm, cm), half), transmitter, receiver);
-        // Chain rule through the motion Jacobian (identity plus the entries
-        // of `step_mean_from`).
-        let (r0, r1, r_psi) = (row[0], row[1], row[PSI]);
-        row[PSI] += v * delta * (r1 * cm - r0 * sm);
-        row[SPEED] += delta * (r0 * cm + r1 * sm);
-        if turns {
-            row[YAW_RATE] += 0.5 * v * delta * delta * (r1 * cm - r0 * sm) + r_psi * delta;
-        }
+    ) -> (State<N>, f64) {
+        let (moved, jacobian, moved_sin_cos) = step_mean(x, sin_cos, delta, self.config.motion);
+        let (mut row, expected) = self.range_row(&moved, moved_sin_cos, transmitter, receiver);
+        chain_row(&mut row, &jacobian);
         (row, expected)
     }
 
     /// Predicted range `α·|R_j − T_i|` and its row of H.
     #[inline(always)]
-    fn range_row(
+    fn range_row<const N: usize>(
         &self,
-        x: &State,
+        x: &State<N>,
         sin_cos: (f64, f64),
         transmitter: usize,
         receiver: usize,
-    ) -> (State, f64) {
+    ) -> (State<N>, f64) {
         let offset = &self.body.offsets()[receiver];
         let (s, c) = sin_cos;
         // Receiver j at the state's pose (eq. 13) and its lever arm ∂R/∂ψ.
@@ -680,24 +639,27 @@ impl Model<'_> {
         let d = line.norm();
         let alpha = x[ALPHA];
         let scale = alpha / d;
-        let row = State::from_column_slice(&[
-            scale * line.x,
-            scale * line.y,
-            scale * line.z,
-            scale * (line.y * lever_x - line.x * lever_y),
-            d,
-            0.0,
-            0.0,
-        ]);
+        let mut row = State::<N>::zeros();
+        row[0] = scale * line.x;
+        row[1] = scale * line.y;
+        row[2] = scale * line.z;
+        row[PSI] = scale * (line.y * lever_x - line.x * lever_y);
+        row[ALPHA] = d;
+        if N > FIRST_BIAS {
+            // The pair's bias adds to the range.
+            let k = FIRST_BIAS + transmitter * self.body.receiver_count() + receiver;
+            row[k] = 1.0;
+            return (row, alpha * d + x[k]);
+        }
         (row, alpha * d)
     }
 
     /// Fuses one firing's arrivals in order; returns (accepted, rejected).
-    fn fuse_arrivals(
+    fn fuse_arrivals<const N: usize>(
         &self,
         transmitter: usize,
         arrivals: &[(f64, usize, f64, f64)],
-        track: &mut Track,
+        track: &mut Track<N>,
     ) -> Result<(usize, usize)> {
         // Covariance and state move to the first arrival. Each later arrival
         // (at most a few milliseconds after) is fused through the motion
@@ -707,7 +669,7 @@ impl Model<'_> {
         // flights overlap the next firing) is fused at the filter's time.
         let first = arrivals.first().map_or(track.time, |a| a.0);
         if first > track.time {
-            TightEkf::predict(track, first - track.time, self.config);
+            self.predict(track, first - track.time);
             track.time = first;
         }
         // Every row is linearised at the predicted state, as in a batch EKF
@@ -719,7 +681,7 @@ impl Model<'_> {
         // after each update would change a range by (Δx)²/2d, under a
         // micrometre once the filter has converged.
         let prior = track.x;
-        let mut rows = [(State::zeros(), 0.0); MAX_RECEIVERS];
+        let mut rows = [(State::<N>::zeros(), 0.0); MAX_RECEIVERS];
         for (slot, &(received, j, _, _)) in rows.iter_mut().zip(arrivals) {
             let delta = (received - track.time).max(0.0);
             *slot = self.arrival_row(&prior, track.sin_cos, delta, transmitter, j);
@@ -745,17 +707,20 @@ impl Model<'_> {
             }
         }
         // ψ is wrapped once, after the firing, so the differences above never
-        // see a jump of 2π.
+        // see a jump of 2π; β likewise.
         track.heading_changed_by(track.x[PSI] - prior[PSI]);
+        if N > BETA {
+            track.x[BETA] = wrap_angle(track.x[BETA]);
+        }
         Ok((accepted, rejected))
     }
 }
 
 /// The filter's estimate between firings.
 #[derive(Debug, Clone, Copy)]
-struct Track {
-    x: State,
-    p: Covariance,
+struct Track<const N: usize> {
+    x: State<N>,
+    p: Covariance<N>,
     time: f64,
     /// `(sin ψ, cos ψ)`, carried through each change of ψ by a small
     /// rotation: a library `sin_cos` costs as much as a range update.
@@ -764,12 +729,12 @@ struct Track {
     turns: u32,
 }
 
-impl Track {
+impl<const N: usize> Track<N> {
     /// Turns accumulated before `sin_cos` is recomputed from ψ, which bounds
     /// its rounding drift (each turn adds about 1e-16).
     const TURNS_PER_RESYNC: u32 = 256;
 
-    fn new(x: State, p: Covariance, time: f64) -> Self {
+    fn new(x: State<N>, p: Covariance<N>, time: f64) -> Self {
         Self {
             x,
             p,
@@ -806,7 +771,7 @@ impl Estimator for TightEkf {
             self.body.receiver_count(),
         )?;
         self.last_emission = event.emitted_at;
-        if self.state.is_none() {
+        if matches!(self.track, Tracks::Lost) {
             if let Some(fix) = self.snapshot.update(event, None)? {
                 self.initialise(&fix.pose, fix.time);
             }
@@ -817,16 +782,23 @@ impl Estimator for TightEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        self.state
-            .as_ref()
-            .map(|Track { x, p, time, .. }| PoseEstimate {
+        fn estimate<const N: usize>(track: &Track<N>) -> PoseEstimate {
+            let Track { x, p, time, .. } = track;
+            PoseEstimate {
                 time: *time,
                 pose: Pose {
                     position: Point3::new(x[0], x[1], x[2]),
                     heading: x[PSI],
                 },
                 covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
-            })
+            }
+        }
+        match &self.track {
+            Tracks::Lost => None,
+            Tracks::Seven(t) => Some(estimate(t)),
+            Tracks::Eight(t) => Some(estimate(t)),
+            Tracks::Biased(t) => Some(estimate(t)),
+        }
     }
 }
 
@@ -848,19 +820,17 @@ mod tests {
         .unwrap()
     }
 
-    #[test]
-    fn range_rows_match_finite_differences() {
-        let f = filter(MotionModel::ConstantTurnRate);
+    fn check_range_rows<const N: usize>(f: &TightEkf, x: State<N>) {
         let model = Model {
             config: &f.config,
             transmitters: &f.transmitters,
             body: &f.body,
         };
-        let range = |x: &State, i, j| model.range_row(x, x[PSI].sin_cos(), i, j);
-        let x = State::from_column_slice(&[1.3, 2.2, 0.1, -2.4, 1.003, 0.7, 0.2]);
+        // At a reception 3 ms after the state's time, through the motion.
+        let range = |x: &State<N>, i, j| model.arrival_row(x, x[PSI].sin_cos(), 0.003, i, j);
         for (i, j) in [(0, 0), (1, 1), (2, 2), (3, 3), (2, 0)] {
             let (row, _) = range(&x, i, j);
-            for k in 0..7 {
+            for k in 0..N {
                 let step = 1e-6;
                 let (mut up, mut down) = (x, x);
                 up[k] += step;
@@ -871,56 +841,18 @@ mod tests {
         }
     }
 
-    /// The process Jacobian (read off the propagated covariance) against
-    /// central differences of the mean step.
-    fn assert_process_jacobian(config: &TightEkfConfig, x0: State) {
-        let dt = 0.04;
-        let f = |x: State| {
-            let mut track = Track::new(x, Covariance::identity(), 0.0);
-            TightEkf::predict(&mut track, dt, config);
-            track.x
-        };
-        let mut numeric = Covariance::zeros();
-        for k in 0..7 {
-            let step = 1e-6;
-            let (mut up, mut down) = (x0, x0);
-            up[k] += step;
-            down[k] -= step;
-            numeric.set_column(k, &((f(up) - f(down)) / (2.0 * step)));
-        }
-        let mut zero = Track::new(x0, Covariance::zeros(), 0.0);
-        TightEkf::predict(&mut zero, dt, config);
-        let mut one = Track::new(x0, Covariance::identity(), 0.0);
-        TightEkf::predict(&mut one, dt, config);
-        let (p_zero, p_one) = (zero.p, one.p);
-        // With P = I the propagated covariance is A Aᵀ + Q; with P = 0 it is Q.
-        assert_relative_eq!(
-            p_one - p_zero,
-            numeric * numeric.transpose(),
-            epsilon = 1e-9
-        );
-    }
-
     #[test]
-    fn process_jacobians_match_finite_differences() {
-        let x0 = State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, 0.5]);
-        assert_process_jacobian(&TightEkfConfig::default(), x0);
-        let holonomic = TightEkfConfig {
-            motion: MotionModel::Holonomic,
-            ..TightEkfConfig::default()
-        };
-        assert_process_jacobian(
-            &holonomic,
-            State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, -0.3]),
-        );
-        let straight = TightEkfConfig {
-            motion: MotionModel::Straight,
-            ..TightEkfConfig::default()
-        };
-        assert_process_jacobian(
-            &straight,
-            State::from_column_slice(&[1.0, 2.0, 0.0, 0.7, 1.0, 0.8, 0.0]),
-        );
+    fn range_rows_match_finite_differences() {
+        let x7 = State::<7>::from_column_slice(&[1.3, 2.2, 0.1, -2.4, 1.003, 0.7, 0.2]);
+        for motion in [
+            MotionModel::ConstantTurnRate,
+            MotionModel::Holonomic,
+            MotionModel::Straight,
+        ] {
+            check_range_rows(&filter(motion), x7);
+        }
+        let x8 = State::<8>::from_column_slice(&[1.3, 2.2, 0.1, -2.4, 1.003, 0.7, 0.2, 0.3]);
+        check_range_rows(&filter(MotionModel::Sideslip), x8);
     }
 
     #[test]
