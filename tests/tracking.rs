@@ -218,6 +218,41 @@ fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency(
 }
 
 #[test]
+fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
+    use usat::PairBiasModel;
+    // As above (measured, 20 runs: inflated σ 10.4 mm RMS, NEES 3.4; a
+    // bias state per pair 9.4 mm, NEES 3.7).
+    let mut scenario = Scenario::paper(1.0);
+    scenario.noise.correlated_sigma = 0.006;
+    scenario.noise.correlation_time = 1.0;
+    let inflated = run(&scenario, |s: &Scenario| {
+        let config = TightEkfConfig {
+            range_sigma: 0.012,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    });
+    let biased = run(&scenario, |s: &Scenario| {
+        let config = TightEkfConfig {
+            pair_bias: Some(PairBiasModel {
+                sigma: 0.006,
+                correlation_time: 1.0,
+            }),
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    });
+    let nees = biased.nees.unwrap();
+    assert!((2.0..6.0).contains(&nees), "NEES {nees}");
+    assert!(
+        biased.position.rms < 0.95 * inflated.position.rms,
+        "{} vs {}",
+        biased.position.rms,
+        inflated.position.rms
+    );
+}
+
+#[test]
 fn epochs_of_simultaneous_ranges_remove_the_motion_error_even_for_snapshots() {
     use usat::SnapshotSchedule;
     // All four transmitters at once every 60 ms: no staleness between
@@ -244,6 +279,62 @@ fn epochs_of_simultaneous_ranges_remove_the_motion_error_even_for_snapshots() {
     );
     let nees = filter.nees.unwrap();
     assert!((2.0..6.0).contains(&nees), "NEES {nees}");
+}
+
+#[test]
+fn sideslip_model_tracks_a_slipping_turn() {
+    // An arc at 0.5 m/s and 0.3 rad/s driven with 12° between course and
+    // heading (measured, 20 runs: sideslip model 7.0 mm RMS, heading 0.39°,
+    // NEES 3.7; holonomic 202 mm; CTRV 58 mm).
+    let mut scenario = Scenario::paper(0.5);
+    let start = Pose {
+        position: nalgebra::Point3::new(1.0, 2.0, 0.0),
+        heading: 0.0,
+    };
+    scenario.trajectory = Trajectory::Slipping {
+        path: Box::new(Trajectory::Arc {
+            start,
+            speed: 0.5,
+            yaw_rate: 0.3,
+        }),
+        sideslip: 12f64.to_radians(),
+    };
+    scenario.end_time = 8.0;
+    let with = |motion| {
+        move |s: &Scenario| {
+            let config = TightEkfConfig {
+                motion,
+                ..TightEkfConfig::default()
+            };
+            TightEkf::new(config, &s.transmitters, s.body.clone())
+        }
+    };
+    let slip = run(&scenario, with(MotionModel::Sideslip));
+    let ctrv = run(&scenario, with(MotionModel::ConstantTurnRate));
+    let holonomic = run(&scenario, with(MotionModel::Holonomic));
+    assert!(
+        slip.position.rms < 0.012,
+        "sideslip RMS {} m",
+        slip.position.rms
+    );
+    assert!(
+        slip.heading.rms.to_degrees() < 1.0,
+        "heading {}°",
+        slip.heading.rms.to_degrees()
+    );
+    assert!(
+        (2.0..6.0).contains(&slip.nees.unwrap()),
+        "NEES {:?}",
+        slip.nees
+    );
+    for other in [ctrv, holonomic] {
+        assert!(
+            other.position.rms > 3.0 * slip.position.rms,
+            "{} vs {}",
+            other.position.rms,
+            slip.position.rms
+        );
+    }
 }
 
 #[test]
