@@ -182,21 +182,15 @@ fn calibrated_radio_logs_round_trip() {
 const TROLLEY: &str = include_str!("../data/rooms/trolley_uwb.toml");
 
 #[test]
-fn trolley_analog_tracks_with_the_planar_holonomic_filter() {
-    // The issue-7 analog over its full 120 s (measured 24.3–25.7 mm
-    // horizontal RMS over seeds 1–3; the acceptance bound is 30 mm).
+fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
+    // The issue-7 analog over its full 120 s with its own filter settings
+    // (sideslip model, pair biases, planar). Measured, seeds 1-3: 24.2,
+    // 23.5, 24.3 mm horizontal RMS (bound 30 mm) and 4.03, 4.56, 3.69°
+    // heading RMS (the issue asks 3°, not reached; this guards the level).
     let setup = Setup::from_toml(TROLLEY).unwrap();
     let scenario = setup.scenario().unwrap().unwrap();
-    let spec = setup.filter;
-    let config = TightEkfConfig {
-        range_sigma: spec.range_sigma_m,
-        motion: spec.motion,
-        known_height: spec.known_height_m,
-        heading_noise: spec.heading_noise_rad.unwrap(),
-        speed_of_sound: setup.range_model().unwrap().speed_of_sound,
-        estimate_alpha: false,
-        ..TightEkfConfig::default()
-    };
+    let config = setup.tight_config().unwrap();
+    assert!(!config.estimate_alpha, "radio holds α");
     let mut filter = TightEkf::new(config, &setup.transmitters(), setup.body().unwrap()).unwrap();
     let mut errors = ErrorAccumulator::default();
     for firing in scenario.simulate(1).unwrap() {
@@ -212,5 +206,10 @@ fn trolley_analog_tracks_with_the_planar_holonomic_filter() {
         m.position.rms < 0.030,
         "horizontal RMS {} m",
         m.position.rms
+    );
+    assert!(
+        m.heading.rms.to_degrees() < 4.5,
+        "heading RMS {}°",
+        m.heading.rms.to_degrees()
     );
 }
