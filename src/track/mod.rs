@@ -88,8 +88,8 @@ pub(crate) fn scalar_update<const N: usize>(
     let columns = &mut p.data.0;
     // b = P hᵀ, a sum of the columns of P; a row that reads one state
     // directly (`unit`, as the virtual sensors do) just picks that column.
-    let b = match unit {
-        Some(k) if k < N => columns[k],
+    let (b, s) = match unit {
+        Some(k) if k < N => (columns[k], columns[k][k] + r),
         _ => {
             // Two interleaved partial sums halve the chain of dependent additions.
             let mut parts = [[0.0; N]; 2];
@@ -107,14 +107,9 @@ pub(crate) fn scalar_update<const N: usize>(
             for i in 0..N {
                 b[i] += parts[1][i];
             }
-            b
+            (b, dot_arrays(h, &b) + r)
         }
     };
-    let mut terms = [0.0; N];
-    for i in 0..N {
-        terms[i] = h[i] * b[i];
-    }
-    let s = tree_sum(terms) + r;
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }

@@ -6,7 +6,6 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::geometry::wrap_angle;
 
 pub(super) const PSI: usize = 3;
 pub(super) const ALPHA: usize = 4;
@@ -105,8 +104,8 @@ pub(super) fn rotate(sin_cos: (f64, f64), theta: f64) -> (f64, f64) {
 
 /// The mean step of `motion` by `dt` seconds from a state whose heading has
 /// sine and cosine `(s0, c0)`: the new state, the step's Jacobian, and the
-/// sine and cosine of the new heading. Midpoint-course integration: exact
-/// for straight motion, O(dt³) for turns.
+/// sine and cosine of the new heading (ψ itself not wrapped). Midpoint-course
+/// integration: exact for straight motion, O(dt³) for turns.
 #[inline(always)]
 pub(super) fn step_mean<const N: usize>(
     x: &SVector<f64, N>,
@@ -161,7 +160,8 @@ pub(super) fn step_mean<const N: usize>(
     ];
     next[0] += v * c * dt;
     next[1] += v * s * dt;
-    next[PSI] = wrap_angle(x[PSI] + w * dt);
+    // Not wrapped: the caller wraps ψ when it keeps the step.
+    next[PSI] = x[PSI] + w * dt;
     (next, e, turn_by(heading_mid, half))
 }
 

@@ -490,6 +490,7 @@ impl Model<'_> {
         let config = self.config;
         let (next, jacobian, sin_cos) = step_mean(&track.x, track.sin_cos, dt, config.motion);
         track.x = next;
+        track.x[PSI] = wrap_angle(track.x[PSI]);
         track.sin_cos = sin_cos;
         let yaw_noise = match config.motion {
             MotionModel::Straight => 0.0,
