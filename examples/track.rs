@@ -3,7 +3,7 @@
 //! ```text
 //! cargo run --release --example track -- --setup data/sample/setup.toml \
 //!     --log data/sample/arrivals.csv [--truth data/sample/truth.csv] \
-//!     [--filter tight|paper|geometric|least-squares] [--out track.csv] [--plot track.svg]
+//!     [--filter tight|paper|geometric|least-squares] [--smooth] [--out track.csv] [--plot track.svg]
 //! ```
 //!
 //! Writes the track as CSV `time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading`
@@ -18,7 +18,7 @@ use std::io::{BufWriter, Write};
 use plotters::prelude::*;
 use usat::replay::read_arrivals_calibrated;
 use usat::replay::{ArrivalLog, read_truth, truth_at};
-use usat::setup::{FilterKind, Setup};
+use usat::setup::{FilterKind, Medium, Setup};
 use usat::sim::ErrorAccumulator;
 use usat::{
     Estimator, Geometric, LeastSquares, PaperEkf, PaperEkfConfig, PoseEstimate, Snapshot, TightEkf,
@@ -32,11 +32,12 @@ struct Options {
     filter: Option<FilterKind>,
     out: Option<String>,
     plot: Option<String>,
+    smooth: bool,
 }
 
 fn usage() -> String {
     "usage: track --setup SETUP.toml --log ARRIVALS.csv [--truth TRUTH.csv] \
-     [--filter tight|paper|geometric|least-squares] [--out TRACK.csv] [--plot TRACK.svg]"
+     [--filter tight|paper|geometric|least-squares] [--smooth] [--out TRACK.csv] [--plot TRACK.svg]"
         .into()
 }
 
@@ -48,6 +49,7 @@ fn parse_options() -> Result<Options, String> {
         filter: None,
         out: None,
         plot: None,
+        smooth: false,
     };
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
@@ -58,6 +60,7 @@ fn parse_options() -> Result<Options, String> {
             "--truth" => o.truth = Some(value()?),
             "--out" => o.out = Some(value()?),
             "--plot" => o.plot = Some(value()?),
+            "--smooth" => o.smooth = true,
             "--filter" => {
                 o.filter = Some(match value()?.as_str() {
                     "tight" => FilterKind::Tight,
@@ -221,6 +224,27 @@ fn run(o: &Options) -> Result<(), String> {
         println!("  refused {r}");
     }
     println!("{kind:?}: {} estimates", estimates.len());
+    let estimates = if o.smooth {
+        // Offline: the forward pass and a time-reversed one, combined.
+        if kind != FilterKind::Tight || setup.medium != Medium::Radio {
+            return Err(
+                "--smooth needs the tight filter and a radio setup (negligible flight times)"
+                    .into(),
+            );
+        }
+        let config = setup.tight_config().map_err(|e| e.to_string())?;
+        let smoothed = usat::track::smooth(&log.events, || {
+            TightEkf::new(config, &transmitters, body.clone())
+        })
+        .map_err(|e| e.to_string())?;
+        println!(
+            "smoothed (forward and time-reversed passes): {} epoch estimates",
+            smoothed.estimates.len()
+        );
+        smoothed.estimates
+    } else {
+        estimates
+    };
 
     if let Some(path) = &o.out {
         let mut out = File::create(path)

@@ -213,3 +213,51 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
         m.heading.rms.to_degrees()
     );
 }
+
+#[test]
+fn smoothing_the_trolley_log_beats_filtering_it() {
+    // The first 40 s of the analog (measured, seed 1, full 120 s: filter
+    // 24.2 mm / 4.03°, smoothed 22.3 mm / 2.92°).
+    let setup = Setup::from_toml(TROLLEY).unwrap();
+    let mut scenario = setup.scenario().unwrap().unwrap();
+    scenario.end_time = 40.0;
+    let config = setup.tight_config().unwrap();
+    let firings: Vec<_> = scenario.simulate(1).unwrap().collect();
+    let events: Vec<_> = firings.iter().map(|f| f.event).collect();
+    let make = || TightEkf::new(config, &setup.transmitters(), setup.body().unwrap());
+    let score = |estimates: &[usat::PoseEstimate]| {
+        let mut errors = ErrorAccumulator::default();
+        for e in estimates.iter().filter(|e| e.time >= 0.0) {
+            errors.add(&e.pose, &scenario.trajectory.state_at(e.time).pose);
+        }
+        errors.metrics()
+    };
+    let mut filter = make().unwrap();
+    let mut filtered = Vec::new();
+    for (k, event) in events.iter().enumerate() {
+        filter.update(event, None).unwrap();
+        // The estimate at the end of each epoch, as the smoother reports.
+        if events
+            .get(k + 1)
+            .is_none_or(|next| next.emitted_at != event.emitted_at)
+        {
+            filtered.extend(filter.estimate());
+        }
+    }
+    let smoothed = usat::track::smooth(&events, make).unwrap();
+    assert_eq!(smoothed.refused, (0, 0));
+    assert_eq!(smoothed.estimates.len(), filtered.len());
+    let (f, s) = (score(&filtered), score(&smoothed.estimates));
+    assert!(
+        s.heading.rms < 0.85 * f.heading.rms,
+        "heading {}° smoothed vs {}° filtered",
+        s.heading.rms.to_degrees(),
+        f.heading.rms.to_degrees()
+    );
+    assert!(
+        s.position.rms < f.position.rms,
+        "{} vs {}",
+        s.position.rms,
+        f.position.rms
+    );
+}

@@ -10,12 +10,14 @@
 
 mod motion;
 mod paper_ekf;
+mod smoother;
 mod tight;
 
 pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
+pub use smoother::{Smoothed, smooth};
 pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, TightEkf, TightEkfConfig};
 
 use nalgebra::{SMatrix, SVector, Vector3};

@@ -6,7 +6,6 @@
 
 use nalgebra::{SMatrix, SVector};
 
-
 pub(super) const PSI: usize = 3;
 pub(super) const ALPHA: usize = 4;
 pub(super) const SPEED: usize = 5;
