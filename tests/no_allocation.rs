@@ -90,10 +90,26 @@ fn filter_steps_do_not_allocate() {
     let scenario = Scenario::paper(1.0);
     let firings: Vec<_> = scenario.simulate(4).unwrap().collect();
     let (warm_up, measured) = firings.split_at(40);
+    let sideslip_with_biases = TightEkfConfig {
+        motion: usat::MotionModel::Sideslip,
+        pair_bias: Some(usat::PairBiasModel {
+            sigma: 0.006,
+            correlation_time: 1.0,
+        }),
+        ..TightEkfConfig::default()
+    };
     let mut filters: Vec<Box<dyn Estimator>> = vec![
         Box::new(
             TightEkf::new(
                 TightEkfConfig::default(),
+                &scenario.transmitters,
+                scenario.body.clone(),
+            )
+            .unwrap(),
+        ),
+        Box::new(
+            TightEkf::new(
+                sideslip_with_biases,
                 &scenario.transmitters,
                 scenario.body.clone(),
             )
