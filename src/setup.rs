@@ -26,6 +26,10 @@
 //! [filter]
 //! kind = "tight"                 # tight | paper | geometric | least-squares
 //! range_sigma_m = 0.006
+//! motion = "ConstantTurnRate"    # | "Straight" | "Holonomic" | "Sideslip"
+//! # known_height_m = 0.0         # planar motion on a level floor
+//! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
+//! # pair_bias_time_s = 1.0       # … with this correlation time
 //!
 //! [simulation]                   # optional; makes the file a scenario too
 //! duration_s = 4.0
