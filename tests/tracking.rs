@@ -43,6 +43,28 @@ fn paper_ekf(sensors: VirtualSensorSource) -> impl Fn(&Scenario) -> usat::Result
     }
 }
 
+/// A tight filter with the default settings but `motion`.
+fn with_motion(motion: MotionModel) -> impl Fn(&Scenario) -> usat::Result<TightEkf> + Sync {
+    move |s| {
+        let config = TightEkfConfig {
+            motion,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    }
+}
+
+/// Position and heading RMS under the bounds, and a consistent filter.
+fn assert_tracks(m: &RunMetrics, max_rms: f64, max_heading_deg: f64) {
+    assert!(m.position.rms < max_rms, "RMS {} m", m.position.rms);
+    assert!(
+        m.heading.rms.to_degrees() < max_heading_deg,
+        "heading {}°",
+        m.heading.rms.to_degrees()
+    );
+    assert!((2.0..6.0).contains(&m.nees.unwrap()), "NEES {:?}", m.nees);
+}
+
 #[test]
 fn paper_ekf_beats_the_geometric_method_in_both_sensor_modes() {
     for speed in [0.2, 0.6, 1.0] {
@@ -300,33 +322,10 @@ fn sideslip_model_tracks_a_slipping_turn() {
         sideslip: 12f64.to_radians(),
     };
     scenario.end_time = 8.0;
-    let with = |motion| {
-        move |s: &Scenario| {
-            let config = TightEkfConfig {
-                motion,
-                ..TightEkfConfig::default()
-            };
-            TightEkf::new(config, &s.transmitters, s.body.clone())
-        }
-    };
-    let slip = run(&scenario, with(MotionModel::Sideslip));
-    let ctrv = run(&scenario, with(MotionModel::ConstantTurnRate));
-    let holonomic = run(&scenario, with(MotionModel::Holonomic));
-    assert!(
-        slip.position.rms < 0.012,
-        "sideslip RMS {} m",
-        slip.position.rms
-    );
-    assert!(
-        slip.heading.rms.to_degrees() < 1.0,
-        "heading {}°",
-        slip.heading.rms.to_degrees()
-    );
-    assert!(
-        (2.0..6.0).contains(&slip.nees.unwrap()),
-        "NEES {:?}",
-        slip.nees
-    );
+    let slip = run(&scenario, with_motion(MotionModel::Sideslip));
+    let ctrv = run(&scenario, with_motion(MotionModel::ConstantTurnRate));
+    let holonomic = run(&scenario, with_motion(MotionModel::Holonomic));
+    assert_tracks(&slip, 0.012, 1.0);
     for other in [ctrv, holonomic] {
         assert!(
             other.position.rms > 3.0 * slip.position.rms,
@@ -349,30 +348,9 @@ fn holonomic_model_tracks_sideslip_that_a_unicycle_model_cannot() {
         sideslip: 12f64.to_radians(),
     };
     scenario.end_time = scenario.trajectory.end_time().unwrap();
-    let holonomic = |s: &Scenario| {
-        let config = TightEkfConfig {
-            motion: MotionModel::Holonomic,
-            ..TightEkfConfig::default()
-        };
-        TightEkf::new(config, &s.transmitters, s.body.clone())
-    };
-    let slip = run(&scenario, holonomic);
+    let slip = run(&scenario, with_motion(MotionModel::Holonomic));
     let unicycle = run(&scenario, tight);
-    assert!(
-        slip.position.rms < 0.010,
-        "holonomic RMS {} m",
-        slip.position.rms
-    );
-    assert!(
-        slip.heading.rms.to_degrees() < 0.5,
-        "heading {}°",
-        slip.heading.rms.to_degrees()
-    );
-    assert!(
-        (2.0..6.0).contains(&slip.nees.unwrap()),
-        "NEES {:?}",
-        slip.nees
-    );
+    assert_tracks(&slip, 0.010, 0.5);
     assert!(
         unicycle.position.rms > 2.0 * slip.position.rms,
         "{} vs {}",
