@@ -4,9 +4,12 @@
 //!   pose sensors plus α times the four ranges of each firing.
 //! - [`TightEkf`]: a tightly coupled filter that fuses every arrival as a
 //!   scalar update at its own reception time, with the receiver's lever arm,
-//!   a constant-turn-rate motion model and χ² gating of echoes.
+//!   a choice of [`MotionModel`], optional per-pair bias states and χ²
+//!   gating of echoes.
+//! - [`smooth`]: offline forward–backward smoothing of a logged run.
 //!
-//! Both implement [`Estimator`](crate::Estimator); neither allocates per step.
+//! Both filters implement [`Estimator`](crate::Estimator); neither allocates
+//! per step.
 
 mod motion;
 mod paper_ekf;

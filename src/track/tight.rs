@@ -204,8 +204,9 @@ pub struct PairBiasModel {
     pub correlation_time: f64,
 }
 
-/// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α, v, ω]`, and
-/// the sideslip angle β with [`MotionModel::Sideslip`].
+/// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α, v, ω]`, the
+/// sideslip angle β with [`MotionModel::Sideslip`], and a bias per
+/// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
 ///
 /// Each arrival is fused at its reception time `t_emit + d/c` with the
 /// receiver's lever arm on the body, so position, heading, speed, yaw rate
@@ -407,24 +408,26 @@ impl TightEkf {
         ];
         // Pair biases (if any) start at zero with their stationary spread.
         let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
-        let biased = |time| -> Track<BIASED> {
-            let x = State::<BIASED>::from_fn(|i, _| mean.get(i).copied().unwrap_or(0.0));
-            let p = Covariance::<BIASED>::from_diagonal(&State::<BIASED>::from_fn(|i, _| {
+        /// A track of N states: the eight above, then the biases.
+        fn track<const N: usize>(
+            mean: &[f64; 8],
+            variance: &[f64; 8],
+            bias_variance: f64,
+            time: f64,
+        ) -> Track<N> {
+            let x = State::<N>::from_fn(|i, _| mean.get(i).copied().unwrap_or(0.0));
+            let p = Covariance::<N>::from_diagonal(&State::<N>::from_fn(|i, _| {
                 variance.get(i).copied().unwrap_or(bias_variance)
             }));
             Track::new(x, p, time)
-        };
-        fn track<const N: usize>(mean: &[f64; 8], variance: &[f64; 8], time: f64) -> Track<N> {
-            let x = State::<N>::from_fn(|i, _| mean[i]);
-            let p = Covariance::<N>::from_diagonal(&State::<N>::from_fn(|i, _| variance[i]));
-            Track::new(x, p, time)
         }
+        let (m, v, b) = (&mean, &variance, bias_variance);
         self.track = if c.pair_bias.is_some() {
-            Tracks::Biased(Box::new(biased(time)))
+            Tracks::Biased(Box::new(track(m, v, b, time)))
         } else if c.motion.state_len() == 8 {
-            Tracks::Eight(track(&mean, &variance, time))
+            Tracks::Eight(track(m, v, b, time))
         } else {
-            Tracks::Seven(track(&mean, &variance, time))
+            Tracks::Seven(track(m, v, b, time))
         };
     }
 
