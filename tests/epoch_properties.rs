@@ -189,6 +189,13 @@ proptest! {
             .unwrap()
             .with_schedule(SnapshotSchedule::PerEpoch);
         consume(&mut geometric, &events)?;
+        // The offline smoother over the same events.
+        if let Ok(smoothed) = usat::track::smooth(&events, || TightEkf::new(config, &transmitters, body.clone())) {
+            for estimate in &smoothed.estimates {
+                assert_finite(estimate)?;
+            }
+            prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
+        }
     }
 
     #[test]
