@@ -148,7 +148,7 @@ pub(crate) fn dot_arrays<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
 /// Sum of `terms` by pairwise halving (a balanced tree of additions); the
 /// loops have constant bounds and unroll completely.
 #[inline(always)]
-pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
+fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
     let mut n = N;
     while n > 1 {
         let half = n.div_ceil(2);
@@ -165,7 +165,7 @@ pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
 /// the lower triangle only (entry i ≥ j of column j): half the work, and
 /// [`mirror_lower`] then makes P exactly symmetric.
 #[inline(always)]
-pub(crate) fn downdate_lower<const N: usize>(
+fn downdate_lower<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     b: &[f64; N],
     s: f64,
@@ -198,7 +198,7 @@ pub(crate) fn downdate_lower<const N: usize>(
 /// Copies the lower triangle of `p` onto the upper.
 // Mirrored access needs both indices; an iterator would hide the symmetry.
 #[allow(clippy::needless_range_loop)]
-pub(crate) fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
     let columns = &mut p.data.0;
     for j in 0..N {
         for i in j + 1..N {
