@@ -120,7 +120,8 @@ fn epoch_estimates<E: Estimator>(
         let epoch_ends = events
             .peek()
             .is_none_or(|next| next.emitted_at != event.emitted_at);
-        if epoch_ends {
+        // An event without a usable time (refused above) keys no epoch.
+        if epoch_ends && event.emitted_at.is_finite() {
             if let Some(estimate) = estimator.estimate() {
                 out.push((event.emitted_at, estimate));
             }
