@@ -112,19 +112,23 @@ fn epoch_estimates<E: Estimator>(
 ) -> (Vec<(f64, PoseEstimate)>, usize) {
     let mut out = Vec::new();
     let mut refused = 0;
+    // Whether the open epoch fused any event: a refused event (bad time,
+    // unknown transmitter, …) keys no epoch, so the keys keep increasing.
+    let mut fused = false;
     let mut events = events.peekable();
     while let Some(event) = events.next() {
-        if estimator.update(&event, None).is_err() {
-            refused += 1;
+        match estimator.update(&event, None) {
+            Ok(_) => fused = true,
+            Err(_) => refused += 1,
         }
         let epoch_ends = events
             .peek()
             .is_none_or(|next| next.emitted_at != event.emitted_at);
-        // An event without a usable time (refused above) keys no epoch.
-        if epoch_ends && event.emitted_at.is_finite() {
-            if let Some(estimate) = estimator.estimate() {
+        if epoch_ends {
+            if let Some(estimate) = estimator.estimate().filter(|_| fused) {
                 out.push((event.emitted_at, estimate));
             }
+            fused = false;
         }
     }
     (out, refused)
