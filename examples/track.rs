@@ -233,7 +233,7 @@ fn run(o: &Options) -> Result<(), String> {
             );
         }
         let config = setup.tight_config().map_err(|e| e.to_string())?;
-        let smoothed = usat::track::smooth(&log.events, || {
+        let smoothed = usat::track::smooth_tight(&log.events, || {
             TightEkf::new(config, &transmitters, body.clone())
         })
         .map_err(|e| e.to_string())?;

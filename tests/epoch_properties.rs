@@ -196,6 +196,12 @@ proptest! {
             }
             prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
         }
+        if let Ok(smoothed) = usat::track::smooth_tight(&events, || TightEkf::new(config, &transmitters, body.clone())) {
+            for estimate in &smoothed.estimates {
+                assert_finite(estimate)?;
+            }
+            prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
+        }
     }
 
     #[test]

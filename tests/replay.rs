@@ -186,7 +186,8 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
     // The issue-7 analog over its full 120 s with its own filter settings
     // (sideslip model, pair biases, planar). Measured, seeds 1-3: 24.2,
     // 23.5, 24.3 mm horizontal RMS (bound 30 mm) and 4.03, 4.56, 3.69°
-    // heading RMS (the issue asks 3°, not reached; this guards the level).
+    // heading RMS (the issue's 3° is reached offline by the smoother, next
+    // test; this guards the causal filter's level).
     let setup = Setup::from_toml(TROLLEY).unwrap();
     let scenario = setup.scenario().unwrap().unwrap();
     let config = setup.tight_config().unwrap();
@@ -216,8 +217,9 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
 
 #[test]
 fn smoothing_the_trolley_log_beats_filtering_it() {
-    // The first 40 s of the analog (measured, seed 1, full 120 s: filter
-    // 24.2 mm / 4.03°, smoothed 22.3 mm / 2.92°).
+    // The first 40 s of the analog, seed 1 (measured: filter 22.7 mm /
+    // 3.74°, pose-level smoother 21.0 mm / 2.73°, full-state smoother
+    // 18.8 mm / 1.94° with heading NEES 0.77).
     let setup = Setup::from_toml(TROLLEY).unwrap();
     let mut scenario = setup.scenario().unwrap().unwrap();
     scenario.end_time = 40.0;
@@ -260,4 +262,43 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
         s.position.rms,
         f.position.rms
     );
+
+    // The full-state smoother weighs the passes' shared bias errors
+    // correctly: better still, and its heading σ matches its error.
+    let full = usat::track::smooth_tight(&events, make).unwrap();
+    assert_eq!(full.refused, (0, 0));
+    assert_eq!(full.estimates.len(), filtered.len());
+    let t = score(&full.estimates);
+    eprintln!(
+        "filter {:.2} mm {:.2}°, pose-level smoother {:.2} mm {:.2}°, full {:.2} mm {:.2}°",
+        f.position.rms * 1e3,
+        f.heading.rms.to_degrees(),
+        s.position.rms * 1e3,
+        s.heading.rms.to_degrees(),
+        t.position.rms * 1e3,
+        t.heading.rms.to_degrees()
+    );
+    assert!(
+        t.heading.rms < 0.85 * s.heading.rms && t.position.rms < s.position.rms,
+        "full {}° {} m vs pose-level {}° {} m",
+        t.heading.rms.to_degrees(),
+        t.position.rms,
+        s.heading.rms.to_degrees(),
+        s.position.rms
+    );
+    // The issue's 3° (measured, 120 s: 2.07, 2.33, 2.41° for seeds 1-3).
+    assert!(t.heading.rms.to_degrees() < 3.0 && t.position.rms < 0.030);
+    let normalised: Vec<f64> = full
+        .estimates
+        .iter()
+        .filter(|e| e.time >= 0.0)
+        .map(|e| {
+            let truth = scenario.trajectory.state_at(e.time).pose;
+            let error = usat::wrap_angle(e.pose.heading - truth.heading);
+            error * error / e.covariance.unwrap()[(3, 3)]
+        })
+        .collect();
+    let nees = normalised.iter().sum::<f64>() / normalised.len() as f64;
+    eprintln!("full smoother heading NEES {nees:.2}");
+    assert!((0.5..2.0).contains(&nees), "heading NEES {nees}");
 }

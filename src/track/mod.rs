@@ -6,7 +6,8 @@
 //!   scalar update at its own reception time, with the receiver's lever arm,
 //!   a choice of [`MotionModel`], optional per-pair bias states and χ²
 //!   gating of echoes.
-//! - [`smooth`]: offline forward–backward smoothing of a logged run.
+//! - [`smooth_tight`] and [`smooth`]: offline forward–backward smoothing of a
+//!   logged run.
 //!
 //! Both filters implement [`Estimator`](crate::Estimator); neither allocates
 //! per step.
@@ -20,7 +21,7 @@ pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
-pub use smoother::{Smoothed, smooth};
+pub use smoother::{Smoothed, smooth, smooth_tight};
 pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, TightEkf, TightEkfConfig};
 
 use nalgebra::{SMatrix, SVector, Vector3};

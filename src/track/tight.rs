@@ -189,6 +189,8 @@ pub const MAX_BIASED_PAIRS: usize = 32;
 /// The state length with pair biases: the eight of the sideslip model, then
 /// one bias per pair.
 const BIASED: usize = 8 + MAX_BIASED_PAIRS;
+/// The length of a [`FullState`]: the largest track's.
+pub(crate) const FULL: usize = BIASED;
 /// Index of the first pair bias.
 const FIRST_BIAS: usize = 8;
 
@@ -248,6 +250,16 @@ enum Tracks {
     Seven(Track<7>),
     Eight(Track<8>),
     Biased(Box<Track<BIASED>>),
+}
+
+/// A track's whole state for the smoother, padded to the largest track:
+/// entries from `len` on are unused.
+#[derive(Debug, Clone)]
+pub(crate) struct FullState {
+    pub(crate) x: SVector<f64, FULL>,
+    pub(crate) p: Box<SMatrix<f64, FULL, FULL>>,
+    pub(crate) len: usize,
+    pub(crate) time: f64,
 }
 
 /// What the filter has done so far.
@@ -364,6 +376,61 @@ impl TightEkf {
             Tracks::Biased(t) => Some((t.x[k], t.p[(k, k)].sqrt())),
             _ => None,
         }
+    }
+
+    /// The whole state (motion states, then the pair biases in use), its
+    /// covariance and time, padded to the largest track; `None` while lost.
+    pub(crate) fn full_state(&self) -> Option<FullState> {
+        self.full_state_at(f64::NEG_INFINITY)
+    }
+
+    /// [`full_state`](Self::full_state) predicted to `time` by the motion
+    /// model, without any measurement (a time before the track's is taken
+    /// as the track's).
+    pub(crate) fn full_state_at(&self, time: f64) -> Option<FullState> {
+        fn full<const N: usize>(
+            track: &Track<N>,
+            len: usize,
+            model: &Model,
+            time: f64,
+        ) -> FullState {
+            let mut track = *track;
+            if time > track.time {
+                let dt = time - track.time;
+                model.predict(&mut track, dt);
+                track.time = time;
+            }
+            let mut state = FullState {
+                x: SVector::zeros(),
+                p: Box::new(SMatrix::zeros()),
+                len,
+                time: track.time,
+            };
+            state.x.fixed_rows_mut::<N>(0).copy_from(&track.x);
+            state.p.fixed_view_mut::<N, N>(0, 0).copy_from(&track.p);
+            state
+        }
+        let model = Model {
+            config: &self.config,
+            transmitters: &self.transmitters,
+            body: &self.body,
+        };
+        let pairs = self.transmitters.len() * self.body.receiver_count();
+        match &self.track {
+            Tracks::Lost => None,
+            Tracks::Seven(t) => Some(full(t, 7, &model, time)),
+            Tracks::Eight(t) => Some(full(t, 8, &model, time)),
+            Tracks::Biased(t) => Some(full(t.as_ref(), FIRST_BIAS + pairs, &model, time)),
+        }
+    }
+
+    /// The pair biases' index range in a [`FullState`] and their stationary
+    /// variance; `None` without [`TightEkfConfig::pair_bias`].
+    pub(crate) fn bias_prior(&self) -> Option<(std::ops::Range<usize>, f64)> {
+        let pairs = self.transmitters.len() * self.body.receiver_count();
+        self.config
+            .pair_bias
+            .map(|b| (FIRST_BIAS..FIRST_BIAS + pairs, b.sigma * b.sigma))
     }
 
     fn initialise(&mut self, pose: &Pose, time: f64) {
