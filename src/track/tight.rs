@@ -682,6 +682,10 @@ impl Model<'_> {
         transmitter: usize,
         receiver: usize,
     ) -> (State<N>, f64) {
+        // The first arrival of a firing is at the state's time: no motion.
+        if delta == 0.0 {
+            return self.range_row(x, sin_cos, transmitter, receiver);
+        }
         let (moved, jacobian, moved_sin_cos) = step_mean(x, sin_cos, delta, self.config.motion);
         let (mut row, expected) = self.range_row(&moved, moved_sin_cos, transmitter, receiver);
         chain_row(&mut row, &jacobian);
