@@ -225,7 +225,8 @@ fn run(o: &Options) -> Result<(), String> {
     }
     println!("{kind:?}: {} estimates", estimates.len());
     let estimates = if o.smooth {
-        // Offline: the forward pass and a time-reversed one, combined.
+        // Offline: the forward pass and a time-reversed one, their whole
+        // states combined at each epoch (track::smooth_tight).
         if kind != FilterKind::Tight || setup.medium != Medium::Radio {
             return Err(
                 "--smooth needs the tight filter and a radio setup (negligible flight times)"
@@ -238,7 +239,7 @@ fn run(o: &Options) -> Result<(), String> {
         })
         .map_err(|e| e.to_string())?;
         println!(
-            "smoothed (forward and time-reversed passes): {} epoch estimates",
+            "smoothed (forward and time-reversed passes, whole state): {} epoch estimates",
             smoothed.estimates.len()
         );
         smoothed.estimates
