@@ -42,15 +42,19 @@ pub(crate) enum ScalarOutcome {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum CovarianceUpdate {
-    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, for one row
-    /// expanded as `P − K bᵀ − b Kᵀ + s K Kᵀ` (`b = P Hᵀ`, `s = H P Hᵀ + R`).
-    /// Valid for any gain, so rounding in K changes P only to second order
-    /// (the standard form's error is first order). About twice the
-    /// arithmetic of the standard form.
+    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, which is right for
+    /// any gain: an error in K changes P only to second order (the standard
+    /// form's error is first order). The filters update one row at a time,
+    /// with the gain `K = κ b` (`b = P Hᵀ`, κ the computed `1/s`, `s = H P
+    /// Hᵀ + R`), and for such a gain the form is exactly `P − γ b bᵀ` with
+    /// `γ = 2κ − sκ² = κ (2 − sκ)`: evaluated so, it keeps that property
+    /// (γ is one Newton step on 1/s, its error the square of κ's), and γ ≤
+    /// 1/s for every κ, so a wrong gain can only remove less variance than
+    /// the optimal one, never more. The cost is the standard form's.
     #[default]
     Joseph,
-    /// The standard form `P − K H P` (here `P − b bᵀ/s`): cheapest, and
-    /// adequate when P is well conditioned.
+    /// The standard form `P − K H P` (here `P − κ b bᵀ`): first order in the
+    /// gain's error.
     Standard,
 }
 
@@ -162,9 +166,10 @@ fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
 }
 
 /// The covariance change of one scalar update with `b = P hᵀ` and
-/// innovation variance `s` (`inv_s = 1/s`, gain `k = b/s`), in `form`, on
-/// the lower triangle only (entry i ≥ j of column j): half the work, and
-/// [`mirror_lower`] then makes P exactly symmetric.
+/// innovation variance `s` (`inv_s` its computed reciprocal κ), in `form`
+/// (see [`CovarianceUpdate`]): `P − γ b bᵀ` with `γ = κ` (standard) or
+/// `κ (2 − sκ)` (Joseph), on the lower triangle only (entry i ≥ j of column
+/// j): half the work, and [`mirror_lower`] then makes P exactly symmetric.
 #[inline(always)]
 fn downdate_lower<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
@@ -173,25 +178,15 @@ fn downdate_lower<const N: usize>(
     inv_s: f64,
     form: CovarianceUpdate,
 ) {
-    let k = b.map(|bi| bi * inv_s);
+    let gamma = match form {
+        CovarianceUpdate::Standard => inv_s,
+        CovarianceUpdate::Joseph => inv_s * (2.0 - s * inv_s),
+    };
     let columns = &mut p.data.0;
-    match form {
-        CovarianceUpdate::Standard => {
-            for (j, column) in columns.iter_mut().enumerate() {
-                let scale = k[j];
-                for (pij, bi) in column[j..].iter_mut().zip(&b[j..]) {
-                    *pij -= bi * scale;
-                }
-            }
-        }
-        CovarianceUpdate::Joseph => {
-            // Entry (i, j) gains s k_i k_j − k_i b_j − b_i k_j = k_i (s k_j − b_j) − b_i k_j.
-            for (j, column) in columns.iter_mut().enumerate() {
-                let (a, c) = (s * k[j] - b[j], k[j]);
-                for ((pij, ki), bi) in column[j..].iter_mut().zip(&k[j..]).zip(&b[j..]) {
-                    *pij += ki * a - bi * c;
-                }
-            }
+    for (j, column) in columns.iter_mut().enumerate() {
+        let scale = b[j] * gamma;
+        for (pij, bi) in column[j..].iter_mut().zip(&b[j..]) {
+            *pij -= bi * scale;
         }
     }
 }
@@ -232,11 +227,17 @@ pub(crate) fn check_health<const N: usize>(
     p: &SMatrix<f64, N, N>,
 ) -> Result<()> {
     // A sum is finite only if every term is (an infinity or NaN anywhere,
-    // or an overflow, makes it infinite or NaN), and it vectorises.
+    // or an overflow, makes it infinite or NaN). Summed column-wise into one
+    // vector, then as a tree: independent additions that vectorise, not one
+    // long chain.
     let columns = &p.data.0;
-    let total: f64 = x.data.0[0].iter().sum::<f64>()
-        + columns.iter().map(|c| c.iter().sum::<f64>()).sum::<f64>();
-    let finite = total.is_finite();
+    let mut sums = x.data.0[0];
+    for column in columns {
+        for (sum, v) in sums.iter_mut().zip(column) {
+            *sum += v;
+        }
+    }
+    let finite = tree_sum(sums).is_finite();
     let diagonal_ok = columns.iter().enumerate().all(|(i, c)| c[i] >= 0.0);
     if finite && diagonal_ok {
         Ok(())
@@ -286,4 +287,88 @@ pub(crate) fn propagate_sparse<const N: usize>(
 pub(crate) fn lever_arm_derivative(offset: &Vector3<f64>, heading: f64) -> (f64, f64) {
     let (s, c) = heading.sin_cos();
     (-s * offset.x - c * offset.y, c * offset.x - s * offset.y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix5, Vector5};
+
+    /// A well-spread covariance and a measurement row.
+    fn example() -> (Matrix5<f64>, Vector5<f64>, f64) {
+        let a = Matrix5::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 0.5 } else { 0.0 }
+        });
+        (
+            a * a.transpose(),
+            Vector5::new(0.3, -1.2, 0.7, 0.05, 2.0),
+            0.04,
+        )
+    }
+
+    /// `(I − K h) P (I − K h)ᵀ + K r Kᵀ` as matrix products.
+    fn joseph_product(
+        p: &Matrix5<f64>,
+        h: &Vector5<f64>,
+        r: f64,
+        k: &Vector5<f64>,
+    ) -> Matrix5<f64> {
+        let a = Matrix5::identity() - k * h.transpose();
+        a * p * a.transpose() + k * k.transpose() * r
+    }
+
+    fn max_difference(a: &Matrix5<f64>, b: &Matrix5<f64>) -> f64 {
+        (a - b).abs().max()
+    }
+
+    #[test]
+    fn joseph_downdate_is_the_joseph_product_for_any_gain_along_b() {
+        let (p, h, r) = example();
+        let b = p * h;
+        let s = h.dot(&b) + r;
+        let optimal = p - b * b.transpose() / s;
+        // The computed 1/s, and gains 20 % too small and too large.
+        for kappa in [1.0 / s, 0.8 / s, 1.2 / s] {
+            let mut q = p;
+            downdate_lower(&mut q, &b.data.0[0], s, kappa, CovarianceUpdate::Joseph);
+            mirror_lower(&mut q);
+            let expected = joseph_product(&p, &h, r, &(b * kappa));
+            assert!(max_difference(&q, &expected) < 1e-12, "κ s = {}", kappa * s);
+            // A wrong gain removes less variance than the optimal one: the
+            // difference from the optimal update is positive semi-definite.
+            let excess = (q - optimal).symmetric_eigenvalues();
+            assert!(excess.min() > -1e-12, "{excess}");
+        }
+        // The standard form with a wrong gain over-corrects, to first order.
+        let mut q = p;
+        downdate_lower(&mut q, &b.data.0[0], s, 1.2 / s, CovarianceUpdate::Standard);
+        mirror_lower(&mut q);
+        assert!((q - optimal).symmetric_eigenvalues().min() < -1e-3);
+    }
+
+    #[test]
+    fn scalar_update_matches_the_kalman_equations() {
+        let (p0, h, r) = example();
+        let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
+        let innovation = 0.1;
+        let b = p0 * h;
+        let s = h.dot(&b) + r;
+        for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
+            let (mut x, mut p) = (x0, p0);
+            let m = ScalarMeasurement {
+                row: h,
+                innovation,
+                variance: r,
+                unit: None,
+            };
+            let outcome = scalar_update(&mut x, &mut p, &m, None, form).unwrap();
+            let ScalarOutcome::Accepted(nis) = outcome else {
+                panic!("no gate, yet {outcome:?}")
+            };
+            assert!((nis - innovation * innovation / s).abs() < 1e-15);
+            assert!((x - (x0 + b * (innovation / s))).abs().max() < 1e-12);
+            assert!(max_difference(&p, &(p0 - b * b.transpose() / s)) < 1e-12);
+            assert_eq!(p, p.transpose(), "exactly symmetric");
+        }
+    }
 }

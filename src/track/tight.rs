@@ -762,11 +762,17 @@ impl Model<'_> {
             *slot = self.arrival_row(&prior, track.sin_cos, delta, transmitter, j);
         }
         let (mut accepted, mut rejected) = (0, 0);
-        for (&(row, expected), &(_, _, d, variance)) in rows.iter().zip(arrivals) {
-            let moved = track.x - prior;
+        for (k, (&(row, expected), &(_, _, d, variance))) in rows.iter().zip(arrivals).enumerate() {
+            // Before the first update the state is still the prior.
+            let carried = if k == 0 {
+                0.0
+            } else {
+                let moved = track.x - prior;
+                super::dot_arrays(&row.data.0[0], &moved.data.0[0])
+            };
             let measurement = ScalarMeasurement {
                 row,
-                innovation: d - expected - super::dot_arrays(&row.data.0[0], &moved.data.0[0]),
+                innovation: d - expected - carried,
                 variance,
                 unit: None,
             };
