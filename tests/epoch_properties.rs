@@ -155,6 +155,7 @@ proptest! {
         ],
         biased in any::<bool>(),
         planar in any::<bool>(),
+        radio in any::<bool>(),
     ) {
         let transmitters = room();
         let truth = Pose { position: Point3::new(2.5, 2.0, 0.0), heading };
@@ -163,6 +164,8 @@ proptest! {
             motion,
             pair_bias: biased.then_some(PairBiasModel { sigma: 0.02, correlation_time: 1.0 }),
             known_height: planar.then_some(0.0),
+            speed_of_sound: if radio { 299_792_458.0 } else { 343.21 },
+            estimate_alpha: !radio,
             ..TightEkfConfig::default()
         };
         let pairs = transmitters.len() * body.receiver_count();
@@ -196,7 +199,9 @@ proptest! {
             }
             prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
         }
-        if let Ok(smoothed) = usat::track::smooth_tight(&events, || TightEkf::new(config, &transmitters, body.clone())) {
+        let full = usat::track::smooth_tight(&events, || TightEkf::new(config, &transmitters, body.clone()));
+        prop_assert_eq!(full.is_err(), !radio || (biased && pairs > usat::MAX_BIASED_PAIRS));
+        if let Ok(smoothed) = full {
             for estimate in &smoothed.estimates {
                 assert_finite(estimate)?;
             }

@@ -21,7 +21,7 @@ pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
-pub use smoother::{Smoothed, smooth, smooth_tight};
+pub use smoother::{MIN_REVERSIBLE_SPEED, Smoothed, smooth, smooth_tight};
 pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, TightEkf, TightEkfConfig};
 
 use nalgebra::{SMatrix, SVector, Vector3};

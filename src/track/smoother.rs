@@ -30,7 +30,7 @@ use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector, Vector4};
 use super::motion::{BETA, PSI, SPEED, YAW_RATE};
 use super::tight::{FULL, FullState, TightEkf};
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate};
 use crate::event::MeasurementEvent;
 use crate::geometry::{Pose, wrap_angle};
@@ -114,6 +114,12 @@ pub fn smooth<E: Estimator>(
     })
 }
 
+/// The slowest propagation speed, m/s, at which [`smooth_tight`] runs: a
+/// million metres a second makes a 10 m flight 10 µs, which at robot speeds
+/// moves the robot by micrometres. Radio ranging (the speed of light)
+/// qualifies; ultrasound (about 343 m/s) does not.
+pub const MIN_REVERSIBLE_SPEED: f64 = 1e6;
+
 /// The events per epoch of the tight smoother's replays: a chunk's backward
 /// predictions are held at once, so memory stays bounded however long the log.
 const CHUNK: usize = 256;
@@ -147,7 +153,9 @@ const CHUNK: usize = 256;
 /// ```
 ///
 /// # Errors
-/// Those of `make`.
+/// Those of `make`; [`Error::InvalidSetting`] when the filter's propagation
+/// speed is below [`MIN_REVERSIBLE_SPEED`] (ultrasound: the backward pass
+/// would be off by twice each flight time).
 pub fn smooth_tight(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<TightEkf>,
@@ -165,6 +173,13 @@ pub fn smooth_tight(
     // The backward pass, leaving a copy of itself before the last epoch of
     // each chunk: checkpoints[c] has fused every epoch after chunk c.
     let mut backward = make()?;
+    let speed = backward.propagation_speed();
+    if speed < MIN_REVERSIBLE_SPEED {
+        return Err(Error::InvalidSetting {
+            name: "speed_of_sound (smooth_tight needs radio ranging, with negligible flight times)",
+            value: speed,
+        });
+    }
     let mut refused_backward = 0;
     let mut checkpoints = Vec::with_capacity(epochs.len().div_ceil(CHUNK));
     for (k, epoch) in epochs.iter().enumerate().rev() {

@@ -424,6 +424,11 @@ impl TightEkf {
         }
     }
 
+    /// The propagation speed the ranges were made with, m/s.
+    pub(crate) fn propagation_speed(&self) -> f64 {
+        self.config.speed_of_sound
+    }
+
     /// The pair biases' index range in a [`FullState`] and their stationary
     /// variance; `None` without [`TightEkfConfig::pair_bias`].
     pub(crate) fn bias_prior(&self) -> Option<(std::ops::Range<usize>, f64)> {
