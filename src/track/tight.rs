@@ -111,6 +111,29 @@ impl Default for TightEkfConfig {
 }
 
 impl TightEkfConfig {
+    /// The process noise densities of the eight motion states (variance per
+    /// second): fixed by the settings, so worked out once, not per step.
+    fn process_noise_densities(&self) -> [f64; 8] {
+        let yaw = match self.motion {
+            MotionModel::Straight => 0.0,
+            MotionModel::ConstantTurnRate | MotionModel::Sideslip => self.yaw_acceleration_noise,
+            // The slot holds the lateral velocity: an acceleration.
+            MotionModel::Holonomic => self.acceleration_noise,
+        };
+        let held = |noise: f64, estimated: bool| if estimated { noise } else { 0.0 };
+        [
+            self.position_noise,
+            self.position_noise,
+            held(self.vertical_noise, self.known_height.is_none()),
+            self.heading_noise,
+            held(self.alpha_noise, self.estimate_alpha),
+            self.acceleration_noise,
+            yaw,
+            held(self.sideslip_noise, self.motion == MotionModel::Sideslip),
+        ]
+        .map(|sigma| sigma * sigma)
+    }
+
     /// The same settings for air whose temperature is known to within
     /// `sigma_kelvin`: sets the nominal speed of sound from
     /// `temperature_celsius` and α's prior to `sigma_kelvin·∂c/∂T / c`.
@@ -234,6 +257,8 @@ pub struct PairBiasModel {
 #[derive(Debug, Clone)]
 pub struct TightEkf {
     config: TightEkfConfig,
+    /// [`TightEkfConfig::process_noise_densities`].
+    process_noise: [f64; 8],
     transmitters: Vec<Transmitter>,
     body: Body,
     snapshot: Snapshot<LeastSquares>,
@@ -301,6 +326,7 @@ impl TightEkf {
         };
         Ok(Self {
             config,
+            process_noise: config.process_noise_densities(),
             transmitters: transmitters.to_vec(),
             // A full set of ranges over-determines each receiver (N ≥ 4), so
             // an echo among them shows as a residual well above the noise.
@@ -414,6 +440,7 @@ impl TightEkf {
             config: &self.config,
             transmitters: &self.transmitters,
             body: &self.body,
+            process_noise: &self.process_noise,
         };
         let pairs = self.transmitters.len() * self.body.receiver_count();
         match &self.track {
@@ -528,6 +555,7 @@ impl TightEkf {
             config: &self.config,
             transmitters: &self.transmitters,
             body: &self.body,
+            process_noise: &self.process_noise,
         };
         let lost = match &mut self.track {
             Tracks::Lost => return Ok(()),
@@ -557,6 +585,8 @@ struct Model<'a> {
     config: &'a TightEkfConfig,
     transmitters: &'a [Transmitter],
     body: &'a Body,
+    /// [`TightEkfConfig::process_noise_densities`].
+    process_noise: &'a [f64; 8],
 }
 
 impl Model<'_> {
@@ -567,36 +597,7 @@ impl Model<'_> {
         track.x = next;
         track.x[PSI] = wrap_angle(track.x[PSI]);
         track.sin_cos = sin_cos;
-        let yaw_noise = match config.motion {
-            MotionModel::Straight => 0.0,
-            MotionModel::ConstantTurnRate | MotionModel::Sideslip => {
-                config.yaw_acceleration_noise.powi(2) * dt
-            }
-            // The slot holds the lateral velocity: an acceleration.
-            MotionModel::Holonomic => config.acceleration_noise.powi(2) * dt,
-        };
-        let q = [
-            config.position_noise.powi(2) * dt,
-            config.position_noise.powi(2) * dt,
-            if config.known_height.is_some() {
-                0.0
-            } else {
-                config.vertical_noise.powi(2) * dt
-            },
-            config.heading_noise.powi(2) * dt,
-            if config.estimate_alpha {
-                config.alpha_noise.powi(2) * dt
-            } else {
-                0.0
-            },
-            config.acceleration_noise.powi(2) * dt,
-            yaw_noise,
-            if config.motion == MotionModel::Sideslip {
-                config.sideslip_noise.powi(2) * dt
-            } else {
-                0.0
-            },
-        ];
+        let q = self.process_noise.map(|density| density * dt);
         propagate(&mut track.p, &jacobian);
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
@@ -911,6 +912,7 @@ mod tests {
             config: &f.config,
             transmitters: &f.transmitters,
             body: &f.body,
+            process_noise: &f.process_noise,
         };
         // At a reception 3 ms after the state's time, through the motion.
         let range = |x: &State<N>, i, j| model.arrival_row(x, x[PSI].sin_cos(), 0.003, i, j);
