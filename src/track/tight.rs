@@ -436,18 +436,23 @@ impl TightEkf {
             state.p.fixed_view_mut::<N, N>(0, 0).copy_from(&track.p);
             state
         }
-        let model = Model {
-            config: &self.config,
-            transmitters: &self.transmitters,
-            body: &self.body,
-            process_noise: &self.process_noise,
-        };
+        let model = self.model();
         let pairs = self.transmitters.len() * self.body.receiver_count();
         match &self.track {
             Tracks::Lost => None,
             Tracks::Seven(t) => Some(full(t, 7, &model, time)),
             Tracks::Eight(t) => Some(full(t, 8, &model, time)),
             Tracks::Biased(t) => Some(full(t.as_ref(), FIRST_BIAS + pairs, &model, time)),
+        }
+    }
+
+    /// The measurement and motion model, borrowed from the filter.
+    fn model(&self) -> Model<'_> {
+        Model {
+            config: &self.config,
+            transmitters: &self.transmitters,
+            body: &self.body,
+            process_noise: &self.process_noise,
         }
     }
 
@@ -551,6 +556,7 @@ impl TightEkf {
                 n += 1;
             }
         }
+        // Field by field, not `self.model()`: the track is borrowed mutably below.
         let model = Model {
             config: &self.config,
             transmitters: &self.transmitters,
