@@ -75,12 +75,9 @@ pub fn smooth<E: Estimator>(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<E>,
 ) -> Result<Smoothed> {
-    let (forward, refused_forward) = epoch_estimates(&mut make()?, events.iter().copied());
-    let reversed = events.iter().rev().map(|e| MeasurementEvent {
-        emitted_at: -e.emitted_at,
-        ..*e
-    });
-    let (mut backward, refused_backward) = epoch_estimates(&mut make()?, reversed);
+    let epochs = epochs(events);
+    let (forward, refused_forward) = epoch_estimates(&mut make()?, events, &epochs, false);
+    let (mut backward, refused_backward) = epoch_estimates(&mut make()?, events, &epochs, true);
     backward.reverse();
     // Both lists are in forward time order now, keyed by epoch time.
     let mut estimates = Vec::with_capacity(forward.len().max(backward.len()));
@@ -161,15 +158,6 @@ pub fn smooth_tight(
     make: impl Fn() -> Result<TightEkf>,
 ) -> Result<Smoothed> {
     let epochs = epochs(events);
-    let backward_events = |epoch: &Range<usize>| {
-        events[epoch.clone()]
-            .iter()
-            .rev()
-            .map(|e| MeasurementEvent {
-                emitted_at: -e.emitted_at,
-                ..*e
-            })
-    };
     // The backward pass, leaving a copy of itself before the last epoch of
     // each chunk: checkpoints[c] has fused every epoch after chunk c.
     let mut backward = make()?;
@@ -186,7 +174,7 @@ pub fn smooth_tight(
         if k % CHUNK == CHUNK - 1 || k + 1 == epochs.len() {
             checkpoints.push(backward.clone());
         }
-        refused_backward += fuse_epoch(&mut backward, backward_events(epoch)).1;
+        refused_backward += fuse_epoch(&mut backward, backward_events(events, epoch)).1;
     }
     checkpoints.reverse();
 
@@ -200,7 +188,7 @@ pub fn smooth_tight(
         for epoch in chunk.iter().rev() {
             let time = events[epoch.start].emitted_at;
             let prediction = backward.full_state_at(-time).map(reversed_state);
-            let (fused, _) = fuse_epoch(&mut backward, backward_events(epoch));
+            let (fused, _) = fuse_epoch(&mut backward, backward_events(events, epoch));
             predictions.push((prediction, fused));
         }
         predictions.reverse();
@@ -350,34 +338,51 @@ fn combine_states(
     smoothed
 }
 
-/// The estimator's estimate after the last event of each epoch, keyed by
-/// the epoch's emission time, and the number of events it refused.
+/// The estimator's estimate after each epoch it fused anything of (a
+/// refused event keys no epoch, so the keys keep increasing), keyed by the
+/// epoch's emission time as the pass sees it, and the events it refused.
+/// The backward pass takes the epochs last first, as [`backward_events`].
 fn epoch_estimates<E: Estimator>(
     estimator: &mut E,
-    events: impl Iterator<Item = MeasurementEvent>,
+    events: &[MeasurementEvent],
+    epochs: &[Range<usize>],
+    backward: bool,
 ) -> (Vec<(f64, PoseEstimate)>, usize) {
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(epochs.len());
     let mut refused = 0;
-    // Whether the open epoch fused any event: a refused event (bad time,
-    // unknown transmitter, …) keys no epoch, so the keys keep increasing.
-    let mut fused = false;
-    let mut events = events.peekable();
-    while let Some(event) = events.next() {
-        match estimator.update(&event, None) {
-            Ok(_) => fused = true,
-            Err(_) => refused += 1,
+    let mut take = |epoch: &Range<usize>| {
+        let time = events[epoch.start].emitted_at;
+        let (fused, refused_here) = if backward {
+            fuse_epoch(estimator, backward_events(events, epoch))
+        } else {
+            fuse_epoch(estimator, events[epoch.clone()].iter().copied())
+        };
+        refused += refused_here;
+        if let Some(estimate) = estimator.estimate().filter(|_| fused) {
+            out.push((if backward { -time } else { time }, estimate));
         }
-        let epoch_ends = events
-            .peek()
-            .is_none_or(|next| next.emitted_at != event.emitted_at);
-        if epoch_ends {
-            if let Some(estimate) = estimator.estimate().filter(|_| fused) {
-                out.push((event.emitted_at, estimate));
-            }
-            fused = false;
-        }
+    };
+    if backward {
+        epochs.iter().rev().for_each(&mut take);
+    } else {
+        epochs.iter().for_each(&mut take);
     }
     (out, refused)
+}
+
+/// The events of `epoch` as a backward pass sees them: last first, with
+/// negated times, so the motion runs backwards.
+fn backward_events<'a>(
+    events: &'a [MeasurementEvent],
+    epoch: &Range<usize>,
+) -> impl Iterator<Item = MeasurementEvent> + 'a {
+    events[epoch.clone()]
+        .iter()
+        .rev()
+        .map(|e| MeasurementEvent {
+            emitted_at: -e.emitted_at,
+            ..*e
+        })
 }
 
 /// A backward-pass estimate in forward time.
