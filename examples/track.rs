@@ -226,7 +226,7 @@ fn run(o: &Options) -> Result<(), String> {
     println!("{kind:?}: {} estimates", estimates.len());
     let estimates = if o.smooth {
         // Offline: the forward pass and a time-reversed one, their whole
-        // states combined at each epoch (track::smooth_tight).
+        // states combined at each epoch (track::smooth_states).
         if kind != FilterKind::Tight || setup.medium != Medium::Radio {
             return Err(
                 "--smooth needs the tight filter and a radio setup (negligible flight times)"
@@ -234,7 +234,7 @@ fn run(o: &Options) -> Result<(), String> {
             );
         }
         let config = setup.tight_config().map_err(|e| e.to_string())?;
-        let smoothed = usat::track::smooth_tight(&log.events, || {
+        let smoothed = usat::track::smooth_states(&log.events, || {
             TightEkf::new(config, &transmitters, body.clone())
         })
         .map_err(|e| e.to_string())?;

@@ -147,12 +147,7 @@ proptest! {
         body in body(),
         epochs in epochs(),
         heading in -3.1..3.1f64,
-        motion in prop_oneof![
-            Just(MotionModel::ConstantTurnRate),
-            Just(MotionModel::Straight),
-            Just(MotionModel::Holonomic),
-            Just(MotionModel::Sideslip),
-        ],
+        motion in proptest::sample::select(MotionModel::ALL),
         biased in any::<bool>(),
         planar in any::<bool>(),
         radio in any::<bool>(),
@@ -173,11 +168,12 @@ proptest! {
             Err(e) => prop_assert!(biased && pairs > usat::MAX_BIASED_PAIRS, "{e}"),
             Ok(mut tight) => {
                 consume(&mut tight, &events)?;
-                if let Some((x, p, _)) = tight.state() {
+                if let Some(state) = tight.state() {
+                    let (x, p) = (&state.mean, &state.covariance);
                     prop_assert!(x.iter().all(|v| v.is_finite()));
                     prop_assert!(p.iter().all(|v| v.is_finite()));
-                    prop_assert_eq!(p, p.transpose());
-                    prop_assert!((0..8).all(|i| p[(i, i)] >= 0.0));
+                    prop_assert_eq!(p, &p.transpose());
+                    prop_assert!((0..x.len()).all(|i| p[(i, i)] >= 0.0));
                 }
             }
         }
@@ -199,7 +195,7 @@ proptest! {
             }
             prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
         }
-        let full = usat::track::smooth_tight(&events, || TightEkf::new(config, &transmitters, body.clone()));
+        let full = usat::track::smooth_states(&events, || TightEkf::new(config, &transmitters, body.clone()));
         prop_assert_eq!(full.is_err(), !radio || (biased && pairs > usat::MAX_BIASED_PAIRS));
         if let Ok(smoothed) = full {
             for estimate in &smoothed.estimates {

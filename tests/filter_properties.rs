@@ -112,12 +112,7 @@ fn drive(
 
 proptest! {
     #[test]
-    fn tight_filter_stays_healthy(steps in stream(), motion in prop_oneof![
-        Just(MotionModel::ConstantTurnRate),
-        Just(MotionModel::Straight),
-        Just(MotionModel::Holonomic),
-        Just(MotionModel::Sideslip),
-    ]) {
+    fn tight_filter_stays_healthy(steps in stream(), motion in proptest::sample::select(MotionModel::ALL)) {
         let s = Scenario::paper(0.0);
         let config = TightEkfConfig { motion, ..TightEkfConfig::default() };
         let mut filter = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
@@ -130,10 +125,9 @@ proptest! {
             Ok(())
         };
         drive(&mut filter, &steps, &check)?;
-        if let Some((x, p, _)) = filter.state() {
-            // β's row and column are zero for the models without sideslip.
-            let n = motion.state_len();
-            check_covariance(&x.as_slice()[..n], DMatrix::from_fn(n, n, |i, j| p[(i, j)]))?;
+        if let Some(state) = filter.state() {
+            prop_assert_eq!(state.mean.len(), motion.state_len());
+            check_covariance(state.mean.as_slice(), state.covariance)?;
         }
     }
 

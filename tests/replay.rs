@@ -265,7 +265,7 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
 
     // The full-state smoother weighs the passes' shared bias errors
     // correctly: better still, and its heading σ matches its error.
-    let full = usat::track::smooth_tight(&events, make).unwrap();
+    let full = usat::track::smooth_states(&events, make).unwrap();
     assert_eq!(full.refused, (0, 0));
     assert_eq!(full.estimates.len(), filtered.len());
     let t = score(&full.estimates);

@@ -45,6 +45,17 @@ pub enum Trajectory {
     },
     /// Straight segments through waypoints, each at its own speed.
     Waypoints(WaypointPath),
+    /// A straight line along the start heading, from `speed` m/s changing
+    /// at a constant `acceleration` (m/s²); a deceleration stops the body
+    /// where its speed reaches zero.
+    Accelerating {
+        /// Start pose.
+        start: Pose,
+        /// Speed at the start of the motion, m/s.
+        speed: f64,
+        /// Longitudinal acceleration, m/s² (negative slows down).
+        acceleration: f64,
+    },
     /// Another trajectory driven with a constant sideslip: the body's
     /// heading is the path's course minus `sideslip` radians (a pushed
     /// trolley or slipping wheels), position and speed unchanged.
@@ -209,6 +220,22 @@ impl Trajectory {
                 }
             }
             Trajectory::Waypoints(_) => Ok(()),
+            Trajectory::Accelerating {
+                start,
+                speed,
+                acceleration,
+            } => {
+                check_pose(start)?;
+                check_speed(*speed)?;
+                if acceleration.is_finite() {
+                    Ok(())
+                } else {
+                    Err(Error::InvalidSetting {
+                        name: "acceleration",
+                        value: *acceleration,
+                    })
+                }
+            }
             Trajectory::Slipping { path, sideslip } => {
                 if !sideslip.is_finite() {
                     return Err(Error::NonFiniteAngle(*sideslip));
@@ -288,6 +315,33 @@ impl Trajectory {
                 }
             }
             Trajectory::Waypoints(path) => path.state_at(t),
+            Trajectory::Accelerating {
+                start,
+                speed,
+                acceleration,
+            } => {
+                // Moving from t = 0 until (for a deceleration) it stops.
+                let stop = if *acceleration < 0.0 {
+                    speed / -acceleration
+                } else {
+                    f64::INFINITY
+                };
+                let moving = t.clamp(0.0, stop);
+                let travelled = speed * moving + 0.5 * acceleration * moving * moving;
+                let (s, c) = start.heading.sin_cos();
+                MotionState {
+                    pose: Pose {
+                        position: start.position + Vector3::new(c, s, 0.0) * travelled,
+                        heading: start.heading,
+                    },
+                    speed: if t > 0.0 && t < stop {
+                        speed + acceleration * t
+                    } else {
+                        0.0
+                    },
+                    yaw_rate: 0.0,
+                }
+            }
             Trajectory::Slipping { path, sideslip } => {
                 let mut state = path.state_at(t);
                 state.pose.heading = wrap_angle(state.pose.heading - sideslip);

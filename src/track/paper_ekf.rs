@@ -2,10 +2,11 @@
 
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
-use super::{
-    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, lever_arm_derivative,
-    propagate_sparse, scalar_update,
+use super::kalman::{
+    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
+    scalar_update,
 };
+use super::range_row::range_row;
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
@@ -321,25 +322,16 @@ impl PaperEkf {
         transmitter: usize,
         receiver: usize,
     ) -> (SVector<f64, 6>, f64) {
-        let pose = Pose {
-            position: Point3::new(x[0], x[1], x[2]),
-            heading: x[3],
-        };
-        let t = self.transmitters[transmitter].position;
-        let r = self.body.receiver_position(&pose, receiver);
-        let line = r - t;
-        let d = line.norm();
-        let alpha = x[4];
-        let (dx_dpsi, dy_dpsi) = lever_arm_derivative(&self.body.offsets()[receiver], x[3]);
-        let row = Vector6::new(
-            alpha * line.x / d,
-            alpha * line.y / d,
-            alpha * line.z / d,
-            alpha * (line.x * dx_dpsi + line.y * dy_dpsi) / d,
-            d,
-            0.0,
+        let shared = range_row(
+            [x[0], x[1], x[2]],
+            x[3].sin_cos(),
+            x[4],
+            &self.body.offsets()[receiver],
+            &self.transmitters[transmitter].position,
         );
-        (row, alpha * d)
+        let [gx, gy, gz, g_heading, g_alpha] = shared.gradient;
+        let row = Vector6::new(gx, gy, gz, g_heading, g_alpha, 0.0);
+        (row, shared.expected)
     }
 
     fn correct(

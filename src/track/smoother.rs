@@ -6,8 +6,8 @@
 //! large: the filter must follow each slow error for as long as it lasts,
 //! while the pass from the other side sees it from its end.
 //!
-//! - [`smooth_tight`] is the two-filter smoother of [`TightEkf`] on its
-//!   whole state: at each epoch the forward estimate and the backward pass's
+//! - [`smooth_states`] is the two-filter smoother of any [`Reversible`]
+//!   filter (such as [`TightEkf`](crate::TightEkf)) on its whole state: at each epoch the forward estimate and the backward pass's
 //!   prediction from the later epochs (disjoint data) are combined in
 //!   information form, with the pair biases' prior, which both passes
 //!   carry, counted once. Up to linearisation, the fixed-interval optimum.
@@ -25,10 +25,10 @@
 
 use std::ops::Range;
 
-use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector, Vector4};
+use nalgebra::{DMatrix, DVector, Matrix4, Point3, Vector4};
 
-use super::motion::{BETA, PSI, SPEED, YAW_RATE};
-use super::tight::{FULL, FullState, TightEkf};
+use super::StateEstimate;
+use super::motion::PSI;
 
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate};
@@ -111,19 +111,55 @@ pub fn smooth<E: Estimator>(
     })
 }
 
-/// The slowest propagation speed, m/s, at which [`smooth_tight`] runs: a
+/// What the whole-state smoother [`smooth_states`] needs of a filter: its
+/// state predicted to any time without a measurement, and what each state
+/// is (an angle, a rate that changes sign when time runs backwards, a state
+/// both passes start from the same prior).
+pub trait Reversible: Estimator + Clone {
+    /// The whole state, its covariance and time, predicted by the motion
+    /// model to `time` without any measurement (a time before the
+    /// filter's is taken as the filter's); `None` before the first fix.
+    fn predicted_state(&self, time: f64) -> Option<StateEstimate>;
+
+    /// What state `slot` is.
+    fn slot_role(&self, slot: usize) -> SlotRole;
+
+    /// The propagation speed the ranges were made with, m/s: a backward
+    /// pass is exact only when flights are instantaneous by comparison.
+    fn propagation_speed(&self) -> f64;
+}
+
+/// What a state is, for combining two passes' estimates of it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SlotRole {
+    /// An angle: differences are taken on the circle.
+    pub angle: bool,
+    /// A rate (a velocity or yaw rate) that changes sign when time runs
+    /// backwards.
+    pub reverses: bool,
+    /// The variance of a zero-mean prior that both passes start from and
+    /// that the combination must count once (a pair bias's stationary
+    /// spread).
+    pub shared_prior: Option<f64>,
+}
+
+/// The slowest propagation speed, m/s, at which [`smooth_states`] runs: a
 /// million metres a second makes a 10 m flight 10 µs, which at robot speeds
 /// moves the robot by micrometres. Radio ranging (the speed of light)
 /// qualifies; ultrasound (about 343 m/s) does not.
 pub const MIN_REVERSIBLE_SPEED: f64 = 1e6;
 
+/// More states than any filter here holds.
+const MAX_STATE_LEN: usize = 64;
+
 /// The events per epoch of the tight smoother's replays: a chunk's backward
 /// predictions are held at once, so memory stays bounded however long the log.
 const CHUNK: usize = 256;
 
-/// The full two-filter smoother of [`TightEkf`]: like [`smooth`], but at
-/// each epoch the forward filter's whole state (pose, speed, yaw rate,
-/// sideslip, pair biases) is combined with the backward pass's *prediction*
+/// The full two-filter smoother of a [`Reversible`] filter such as
+/// [`TightEkf`](crate::TightEkf): like [`smooth`], but at each epoch the
+/// forward filter's whole state (pose, speed, yaw rate, sideslip, pair
+/// biases) is combined with the backward pass's *prediction*
 /// to that epoch from the later ones, so no range enters twice, and the pair
 /// biases' stationary prior, which both passes carry, is counted once. For
 /// a linear model this is the optimal fixed-interval smoother; here it is
@@ -139,12 +175,12 @@ const CHUNK: usize = 256;
 /// ```
 /// use usat::{TightEkf, TightEkfConfig};
 /// use usat::sim::Scenario;
-/// use usat::track::smooth_tight;
+/// use usat::track::smooth_states;
 /// let mut scenario = Scenario::paper(0.5);
 /// scenario.speed_of_sound = 299_792_458.0;
 /// let config = TightEkfConfig { speed_of_sound: scenario.speed_of_sound, estimate_alpha: false, ..TightEkfConfig::default() };
 /// let events: Vec<_> = scenario.simulate(1)?.map(|f| f.event).collect();
-/// let smoothed = smooth_tight(&events, || TightEkf::new(config, &scenario.transmitters, scenario.body.clone()))?;
+/// let smoothed = smooth_states(&events, || TightEkf::new(config, &scenario.transmitters, scenario.body.clone()))?;
 /// assert!(!smoothed.estimates.is_empty());
 /// # Ok::<(), usat::Error>(())
 /// ```
@@ -153,9 +189,9 @@ const CHUNK: usize = 256;
 /// Those of `make`; [`Error::InvalidSetting`] when the filter's propagation
 /// speed is below [`MIN_REVERSIBLE_SPEED`] (ultrasound: the backward pass
 /// would be off by twice each flight time).
-pub fn smooth_tight(
+pub fn smooth_states<F: Reversible>(
     events: &[MeasurementEvent],
-    make: impl Fn() -> Result<TightEkf>,
+    make: impl Fn() -> Result<F>,
 ) -> Result<Smoothed> {
     let epochs = epochs(events);
     // The backward pass, leaving a copy of itself before the last epoch of
@@ -164,10 +200,12 @@ pub fn smooth_tight(
     let speed = backward.propagation_speed();
     if speed < MIN_REVERSIBLE_SPEED {
         return Err(Error::InvalidSetting {
-            name: "speed_of_sound (smooth_tight needs radio ranging, with negligible flight times)",
+            name: "speed_of_sound (smooth_states needs radio ranging, with negligible flight times)",
             value: speed,
         });
     }
+    // Every state's role, up to the longest state the filter holds.
+    let roles: Vec<SlotRole> = (0..MAX_STATE_LEN).map(|k| backward.slot_role(k)).collect();
     let mut refused_backward = 0;
     let mut checkpoints = Vec::with_capacity(epochs.len().div_ceil(CHUNK));
     for (k, epoch) in epochs.iter().enumerate().rev() {
@@ -187,7 +225,9 @@ pub fn smooth_tight(
         predictions.clear();
         for epoch in chunk.iter().rev() {
             let time = events[epoch.start].emitted_at;
-            let prediction = backward.full_state_at(-time).map(reversed_state);
+            let prediction = backward
+                .predicted_state(-time)
+                .map(|b| reversed_state(b, &roles));
             let (fused, _) = fuse_epoch(&mut backward, backward_events(events, epoch));
             predictions.push((prediction, fused));
         }
@@ -195,16 +235,13 @@ pub fn smooth_tight(
         for (epoch, (prediction, fused_backward)) in chunk.iter().zip(predictions.drain(..)) {
             let (fused, refused) = fuse_epoch(&mut forward, events[epoch.clone()].iter().copied());
             refused_forward += refused;
-            let filtered = forward.full_state().filter(|_| fused);
+            let filtered = forward.predicted_state(f64::NEG_INFINITY).filter(|_| fused);
             let estimate = match (filtered, prediction) {
-                (Some(f), Some(b)) => {
-                    let smoothed = combine_states(&f, &b, forward.bias_prior());
-                    pose_estimate(&smoothed.x, &smoothed.p, smoothed.time)
-                }
-                (Some(f), None) => pose_estimate(&f.x, &f.p, f.time),
+                (Some(f), Some(b)) => pose_estimate(&combine_states(&f, &b, &roles)),
+                (Some(f), None) => pose_estimate(&f),
                 // An epoch only the backward pass took (the forward one lost
                 // track): its prediction, which lacks the epoch's own ranges.
-                (None, Some(b)) if fused_backward => pose_estimate(&b.x, &b.p, b.time),
+                (None, Some(b)) if fused_backward => pose_estimate(&b),
                 _ => continue,
             };
             estimates.push(estimate);
@@ -245,26 +282,25 @@ fn fuse_epoch<E: Estimator>(
 }
 
 /// A backward-pass state in forward time: the motion runs the other way, so
-/// the velocity states (speed and yaw rate, or the holonomic model's two
-/// velocities) change sign.
-fn reversed_state(mut state: FullState) -> FullState {
-    for k in [SPEED, YAW_RATE] {
-        state.x[k] = -state.x[k];
-        state.p.row_mut(k).neg_mut();
-        state.p.column_mut(k).neg_mut();
+/// the rates (speed and yaw rate, or the holonomic model's two velocities)
+/// change sign.
+fn reversed_state(mut state: StateEstimate, roles: &[SlotRole]) -> StateEstimate {
+    for k in 0..state.mean.len() {
+        if roles.get(k).is_some_and(|r| r.reverses) {
+            state.mean[k] = -state.mean[k];
+            state.covariance.row_mut(k).neg_mut();
+            state.covariance.column_mut(k).neg_mut();
+        }
     }
     state.time = -state.time;
     state
 }
 
-/// The pose part of a full state.
-fn pose_estimate(
-    x: &SVector<f64, { FULL }>,
-    p: &SMatrix<f64, { FULL }, { FULL }>,
-    time: f64,
-) -> PoseEstimate {
+/// The pose part of a whole state.
+fn pose_estimate(state: &StateEstimate) -> PoseEstimate {
+    let (x, p) = (&state.mean, &state.covariance);
     PoseEstimate {
-        time,
+        time: state.time,
         pose: Pose {
             position: Point3::new(x[0], x[1], x[2]),
             heading: wrap_angle(x[PSI]),
@@ -275,64 +311,56 @@ fn pose_estimate(
 
 /// The smoothed state from the forward filter's `f` and the backward pass's
 /// prediction `b` (in forward time) of one epoch: in information form,
-/// `Y = Y_f + Y_b − Π⁻¹` and `Y x = Y_f x_f + Y_b x_b`, with Π the pair
-/// biases' stationary prior (zero mean), counted by both passes. States
-/// either holds fixed (a known height, an unestimated α) keep the forward
-/// value. Falls back to the forward estimate if a covariance is not
-/// positive definite.
-fn combine_states(
-    f: &FullState,
-    b: &FullState,
-    bias_prior: Option<(Range<usize>, f64)>,
-) -> FullState {
-    let forward = || f.clone();
-    let active: Vec<usize> = (0..f.len)
-        .filter(|&k| f.p[(k, k)] > 0.0 && b.p[(k, k)] > 0.0)
+/// `Y = Y_f + Y_b − Π⁻¹` and `Y x = Y_f x_f + Y_b x_b`, with Π the prior
+/// both passes carry (the pair biases', zero mean: see
+/// [`SlotRole::shared_prior`]), counted once. States either holds fixed (a
+/// known height, an unestimated α) keep the forward value. Falls back to
+/// the forward estimate if a covariance is not positive definite.
+fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> StateEstimate {
+    let len = f.mean.len().min(b.mean.len()).min(roles.len());
+    let active: Vec<usize> = (0..len)
+        .filter(|&k| f.covariance[(k, k)] > 0.0 && b.covariance[(k, k)] > 0.0)
         .collect();
     let m = active.len();
-    let block =
-        |p: &SMatrix<f64, FULL, FULL>| DMatrix::from_fn(m, m, |i, j| p[(active[i], active[j])]);
-    let (Some(pf), Some(pb)) = (block(&f.p).cholesky(), block(&b.p).cholesky()) else {
-        return forward();
+    let block = |p: &DMatrix<f64>| DMatrix::from_fn(m, m, |i, j| p[(active[i], active[j])]);
+    let (Some(pf), Some(pb)) = (
+        block(&f.covariance).cholesky(),
+        block(&b.covariance).cholesky(),
+    ) else {
+        return f.clone();
     };
     let (yf, yb) = (pf.inverse(), pb.inverse());
     let difference = DVector::from_fn(m, |i, _| {
         let k = active[i];
-        let d = b.x[k] - f.x[k];
-        if k == PSI || k == BETA {
-            wrap_angle(d)
-        } else {
-            d
-        }
+        let d = b.mean[k] - f.mean[k];
+        if roles[k].angle { wrap_angle(d) } else { d }
     });
     // Relative to x_f: Y (x − x_f) = Y_b (x_b − x_f) + Π⁻¹ x_f.
     let mut information = &yf + &yb;
     let mut rhs = &yb * &difference;
     let plain = (information.clone(), rhs.clone());
-    if let Some((biases, variance)) = bias_prior {
-        for (i, &k) in active.iter().enumerate() {
-            if biases.contains(&k) {
-                information[(i, i)] -= 1.0 / variance;
-                rhs[i] += f.x[k] / variance;
-            }
+    for (i, &k) in active.iter().enumerate() {
+        if let Some(variance) = roles[k].shared_prior {
+            information[(i, i)] -= 1.0 / variance;
+            rhs[i] += f.mean[k] / variance;
         }
     }
     let Some(solved) = information.cholesky().or_else(|| {
         rhs = plain.1.clone();
         plain.0.cholesky()
     }) else {
-        return forward();
+        return f.clone();
     };
     let delta = solved.solve(&rhs);
     let covariance = solved.inverse();
-    let mut smoothed = FullState {
-        p: Box::new(SMatrix::zeros()),
+    let mut smoothed = StateEstimate {
+        covariance: DMatrix::zeros(f.mean.len(), f.mean.len()),
         ..f.clone()
     };
     for (i, &k) in active.iter().enumerate() {
-        smoothed.x[k] += delta[i];
+        smoothed.mean[k] += delta[i];
         for (j, &l) in active.iter().enumerate() {
-            smoothed.p[(k, l)] = covariance[(i, j)];
+            smoothed.covariance[(k, l)] = covariance[(i, j)];
         }
     }
     smoothed
@@ -435,6 +463,8 @@ mod tests {
 
     /// The bias's index in the nine-state test states.
     const FIRST: usize = 8;
+    const SPEED: usize = 5;
+    const YAW_RATE: usize = 6;
 
     fn estimate(x: f64, heading: f64, variance: f64) -> PoseEstimate {
         PoseEstimate {
@@ -447,17 +477,23 @@ mod tests {
         }
     }
 
-    fn state(len: usize, mean: f64, variance: f64) -> FullState {
-        let mut p = Box::new(SMatrix::zeros());
-        for k in 0..len {
-            p[(k, k)] = variance;
-        }
-        FullState {
-            x: SVector::from_fn(|k, _| if k < len { mean } else { 0.0 }),
-            p,
-            len,
+    fn state(len: usize, mean: f64, variance: f64) -> StateEstimate {
+        StateEstimate {
+            mean: DVector::from_element(len, mean),
+            covariance: DMatrix::identity(len, len) * variance,
             time: 1.0,
         }
+    }
+
+    /// Nine states: x, y, z, ψ, α, speed, yaw rate, an angle, a bias.
+    fn roles(bias_prior: Option<f64>) -> Vec<SlotRole> {
+        (0..9)
+            .map(|k| SlotRole {
+                angle: k == PSI || k == 7,
+                reverses: k == SPEED || k == YAW_RATE,
+                shared_prior: bias_prior.filter(|_| k == FIRST),
+            })
+            .collect()
     }
 
     #[test]
@@ -475,15 +511,17 @@ mod tests {
     #[test]
     fn reversal_turns_the_velocities_round() {
         let mut s = state(8, 0.5, 1.0);
-        s.p[(SPEED, PSI)] = 0.3;
-        s.p[(PSI, SPEED)] = 0.3;
-        s.p[(SPEED, YAW_RATE)] = 0.2;
-        s.p[(YAW_RATE, SPEED)] = 0.2;
-        let r = reversed_state(s.clone());
-        assert_eq!((r.x[SPEED], r.x[YAW_RATE], r.x[PSI]), (-0.5, -0.5, 0.5));
-        assert_eq!(r.p[(SPEED, PSI)], -0.3);
-        assert_eq!(r.p[(SPEED, YAW_RATE)], 0.2, "both signs flip");
-        assert_eq!(r.p[(SPEED, SPEED)], 1.0);
+        let p = &mut s.covariance;
+        p[(SPEED, PSI)] = 0.3;
+        p[(PSI, SPEED)] = 0.3;
+        p[(SPEED, YAW_RATE)] = 0.2;
+        p[(YAW_RATE, SPEED)] = 0.2;
+        let r = reversed_state(s.clone(), &roles(None));
+        let (x, p) = (&r.mean, &r.covariance);
+        assert_eq!((x[SPEED], x[YAW_RATE], x[PSI]), (-0.5, -0.5, 0.5));
+        assert_eq!(p[(SPEED, PSI)], -0.3);
+        assert_eq!(p[(SPEED, YAW_RATE)], 0.2, "both signs flip");
+        assert_eq!(p[(SPEED, SPEED)], 1.0);
         assert_eq!(r.time, -1.0);
     }
 
@@ -494,27 +532,27 @@ mod tests {
         let mut b = state(9, 3.0, 2.0);
         // Neither pass has seen the bias: both hold its prior N(0, 0.25).
         for s in [&mut f, &mut b] {
-            s.x[FIRST] = 0.0;
-            s.p[(FIRST, FIRST)] = 0.25;
+            s.mean[FIRST] = 0.0;
+            s.covariance[(FIRST, FIRST)] = 0.25;
         }
         // A state the forward pass holds fixed keeps its value.
-        f.p[(2, 2)] = 0.0;
-        f.x[2] = 7.0;
-        let c = combine_states(&f, &b, Some((FIRST..FIRST + 1, 0.25)));
-        assert_relative_eq!(c.x[0], 1.0, epsilon = 1e-12);
-        assert_relative_eq!(c.p[(0, 0)], 2.0 / 3.0, epsilon = 1e-12);
-        assert_eq!((c.x[2], c.p[(2, 2)]), (7.0, 0.0));
-        assert_relative_eq!(c.p[(FIRST, FIRST)], 0.25, epsilon = 1e-12);
+        f.covariance[(2, 2)] = 0.0;
+        f.mean[2] = 7.0;
+        let c = combine_states(&f, &b, &roles(Some(0.25)));
+        assert_relative_eq!(c.mean[0], 1.0, epsilon = 1e-12);
+        assert_relative_eq!(c.covariance[(0, 0)], 2.0 / 3.0, epsilon = 1e-12);
+        assert_eq!((c.mean[2], c.covariance[(2, 2)]), (7.0, 0.0));
+        assert_relative_eq!(c.covariance[(FIRST, FIRST)], 0.25, epsilon = 1e-12);
         // Counted twice, the prior would halve the bias's variance.
-        let twice = combine_states(&f, &b, None);
-        assert_relative_eq!(twice.p[(FIRST, FIRST)], 0.125, epsilon = 1e-12);
+        let twice = combine_states(&f, &b, &roles(None));
+        assert_relative_eq!(twice.covariance[(FIRST, FIRST)], 0.125, epsilon = 1e-12);
         // Headings combine on the circle.
-        f.x[PSI] = 3.1;
-        b.x[PSI] = -3.1;
-        let c = combine_states(&f, &b, None);
+        f.mean[PSI] = 3.1;
+        b.mean[PSI] = -3.1;
+        let c = combine_states(&f, &b, &roles(None));
         let gap = wrap_angle(-3.1 - 3.1);
         assert_relative_eq!(
-            wrap_angle(c.x[PSI]),
+            wrap_angle(c.mean[PSI]),
             wrap_angle(3.1 + gap / 3.0),
             epsilon = 1e-9
         );

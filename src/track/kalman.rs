@@ -1,0 +1,345 @@
+//! The numerical kernels both filters share: the scalar Kalman update in
+//! either covariance form, the in-place sparse propagation `A P Aᵀ`, and the
+//! health check.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::error::{Error, Result};
+
+/// Outcome of one scalar measurement update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum ScalarOutcome {
+    /// Applied; normalised innovation squared `ν²/S`.
+    Accepted(f64),
+    /// Rejected by the χ² gate; normalised innovation squared.
+    Rejected(f64),
+}
+
+/// How a measurement update recomputes the covariance. A runtime choice:
+/// it changes results only by rounding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum CovarianceUpdate {
+    /// The Joseph form `(I − K H) P (I − K H)ᵀ + K R Kᵀ`, which is right for
+    /// any gain: an error in K changes P only to second order (the standard
+    /// form's error is first order). The filters update one row at a time,
+    /// with the gain `K = κ b` (`b = P Hᵀ`, κ the computed `1/s`, `s = H P
+    /// Hᵀ + R`), and for such a gain the form is exactly `P − γ b bᵀ` with
+    /// `γ = 2κ − sκ² = κ (2 − sκ)`: evaluated so, it keeps that property
+    /// (γ is one Newton step on 1/s, its error the square of κ's), and γ ≤
+    /// 1/s for every κ, so a wrong gain can only remove less variance than
+    /// the optimal one, never more. The cost is the standard form's.
+    #[default]
+    Joseph,
+    /// The standard form `P − K H P` (here `P − κ b bᵀ`): first order in the
+    /// gain's error.
+    Standard,
+}
+
+/// One scalar measurement for [`scalar_update`].
+pub(crate) struct ScalarMeasurement<const N: usize> {
+    /// ∂h/∂x.
+    pub row: SVector<f64, N>,
+    /// `z − h(x̂)`.
+    pub innovation: f64,
+    /// Noise variance `r`.
+    pub variance: f64,
+    /// `Some(k)` when the row is the unit vector of state `k`.
+    pub unit: Option<usize>,
+}
+
+/// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
+/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
+/// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
+/// normalised innovation squared, or the rejection if it exceeds `gate`.
+/// Only one triangle is computed and then mirrored, so P stays exactly
+/// symmetric.
+// Index loops over fixed bounds: the form the vectoriser handles best here.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+pub(crate) fn scalar_update<const N: usize>(
+    x: &mut SVector<f64, N>,
+    p: &mut SMatrix<f64, N, N>,
+    measurement: &ScalarMeasurement<N>,
+    gate: Option<f64>,
+    form: CovarianceUpdate,
+) -> Result<ScalarOutcome> {
+    let &ScalarMeasurement {
+        ref row,
+        innovation,
+        variance: r,
+        unit,
+    } = measurement;
+    // Plain column-major arrays (nalgebra's storage) with constant loop
+    // bounds, so the compiler unrolls and vectorises these loops over rows.
+    let h = &row.data.0[0];
+    let columns = &mut p.data.0;
+    // b = P hᵀ, a sum of the columns of P; a row that reads one state
+    // directly (`unit`, as the virtual sensors do) just picks that column.
+    let (b, s) = match unit {
+        Some(k) if k < N => (columns[k], columns[k][k] + r),
+        _ => {
+            // Two interleaved partial sums halve the chain of dependent additions.
+            let mut parts = [[0.0; N]; 2];
+            for (j, (column, &weight)) in columns.iter().zip(h).enumerate() {
+                // Large states (pair biases) have sparse rows.
+                if N > 16 && weight == 0.0 {
+                    continue;
+                }
+                let part = &mut parts[j % 2];
+                for i in 0..N {
+                    part[i] += column[i] * weight;
+                }
+            }
+            let mut b = parts[0];
+            for i in 0..N {
+                b[i] += parts[1][i];
+            }
+            (b, dot_arrays(h, &b) + r)
+        }
+    };
+    if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
+        return Err(Error::CovarianceNotPositive);
+    }
+    let inv_s = 1.0 / s;
+    let nis = innovation * innovation * inv_s;
+    if let Some(threshold) = gate {
+        if nis > threshold {
+            return Ok(ScalarOutcome::Rejected(nis));
+        }
+    }
+    let step = innovation * inv_s;
+    for (xi, bi) in x.iter_mut().zip(&b) {
+        *xi += bi * step;
+    }
+    downdate_lower(p, &b, s, inv_s, form);
+    mirror_lower(p);
+    Ok(ScalarOutcome::Accepted(nis))
+}
+
+/// `a · b`, summed as a balanced tree: a shorter dependency chain than a
+/// running sum, which matters on the filters' critical path.
+#[inline(always)]
+pub(crate) fn dot_arrays<const N: usize>(a: &[f64; N], b: &[f64; N]) -> f64 {
+    let mut terms = [0.0; N];
+    for ((t, x), y) in terms.iter_mut().zip(a).zip(b) {
+        *t = x * y;
+    }
+    tree_sum(terms)
+}
+
+/// Sum of `terms` by pairwise halving (a balanced tree of additions); the
+/// loops have constant bounds and unroll completely.
+#[inline(always)]
+pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
+    let mut n = N;
+    while n > 1 {
+        let half = n.div_ceil(2);
+        for i in 0..n / 2 {
+            terms[i] += terms[i + half];
+        }
+        n = half;
+    }
+    if N == 0 { 0.0 } else { terms[0] }
+}
+
+/// The covariance change of one scalar update with `b = P hᵀ` and
+/// innovation variance `s` (`inv_s` its computed reciprocal κ), in `form`
+/// (see [`CovarianceUpdate`]): `P − γ b bᵀ` with `γ = κ` (standard) or
+/// `κ (2 − sκ)` (Joseph), on the lower triangle only (entry i ≥ j of column
+/// j): half the work, and [`mirror_lower`] then makes P exactly symmetric.
+#[inline(always)]
+fn downdate_lower<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    b: &[f64; N],
+    s: f64,
+    inv_s: f64,
+    form: CovarianceUpdate,
+) {
+    let gamma = match form {
+        CovarianceUpdate::Standard => inv_s,
+        CovarianceUpdate::Joseph => inv_s * (2.0 - s * inv_s),
+    };
+    let columns = &mut p.data.0;
+    for (j, column) in columns.iter_mut().enumerate() {
+        let scale = b[j] * gamma;
+        for (pij, bi) in column[j..].iter_mut().zip(&b[j..]) {
+            *pij -= bi * scale;
+        }
+    }
+}
+
+/// Copies the lower triangle of `p` onto the upper.
+// Mirrored access needs both indices; an iterator would hide the symmetry.
+#[allow(clippy::needless_range_loop)]
+fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+    let columns = &mut p.data.0;
+    for j in 0..N {
+        for i in j + 1..N {
+            columns[i][j] = columns[j][i];
+        }
+    }
+}
+
+/// Replaces `p` by `(p + pᵀ)/2`.
+// Mirrored access needs both indices; an iterator would hide the symmetry.
+#[allow(clippy::needless_range_loop)]
+pub(crate) fn symmetrise<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+    let columns = &mut p.data.0;
+    for j in 0..N {
+        for i in j + 1..N {
+            let m = 0.5 * (columns[j][i] + columns[i][j]);
+            columns[j][i] = m;
+            columns[i][j] = m;
+        }
+    }
+}
+
+/// Errors unless the state and covariance are finite and the covariance
+/// diagonal is non-negative: the failures that matter (NaN, blow-up, a
+/// variance driven below zero) show there first. A zero is allowed: a state
+/// held fixed by the model, such as the straight model's yaw rate. The
+/// property tests check the full eigenvalue condition.
+pub(crate) fn check_health<const N: usize>(
+    x: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+) -> Result<()> {
+    // A sum is finite only if every term is (an infinity or NaN anywhere,
+    // or an overflow, makes it infinite or NaN). Summed column-wise into one
+    // vector, then as a tree: independent additions that vectorise, not one
+    // long chain.
+    let columns = &p.data.0;
+    let mut sums = x.data.0[0];
+    for column in columns {
+        for (sum, v) in sums.iter_mut().zip(column) {
+            *sum += v;
+        }
+    }
+    let finite = tree_sum(sums).is_finite();
+    let diagonal_ok = columns.iter().enumerate().all(|(i, c)| c[i] >= 0.0);
+    if finite && diagonal_ok {
+        Ok(())
+    } else {
+        Err(Error::CovarianceNotPositive)
+    }
+}
+
+/// `P ← A P Aᵀ` for `A = I + E`, with `E` given by its few non-zero
+/// entries `(row, column, value)`. The motion models' Jacobians are the
+/// identity plus a handful of entries, so this costs O(n·|E|) instead of the
+/// O(n³) of two dense products, and works in place.
+///
+/// Precondition (checked in debug builds): no entry reads a row (column)
+/// that an earlier entry has already changed, so the in-place passes see
+/// the original values.
+#[inline(always)]
+pub(crate) fn propagate_sparse<const N: usize>(
+    p: &mut SMatrix<f64, N, N>,
+    entries: &[(usize, usize, f64)],
+) {
+    debug_assert!(
+        entries
+            .iter()
+            .enumerate()
+            .all(|(k, &(_, c, _))| entries[..k].iter().all(|&(r, _, _)| r != c))
+    );
+    let columns = &mut p.data.0;
+    // (I + E) P: each entry adds a multiple of one row (entry r of every column).
+    for &(r, c, v) in entries {
+        for column in columns.iter_mut() {
+            column[r] += v * column[c];
+        }
+    }
+    // … (I + E)ᵀ: each entry adds a multiple of one column.
+    for &(r, c, v) in entries {
+        let source = columns[c];
+        for (target, s) in columns[r].iter_mut().zip(&source) {
+            *target += v * s;
+        }
+    }
+    symmetrise(p);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix5, Vector5};
+
+    /// A well-spread covariance and a measurement row.
+    fn example() -> (Matrix5<f64>, Vector5<f64>, f64) {
+        let a = Matrix5::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 5) as f64 * 0.1 + if i == j { 0.5 } else { 0.0 }
+        });
+        (
+            a * a.transpose(),
+            Vector5::new(0.3, -1.2, 0.7, 0.05, 2.0),
+            0.04,
+        )
+    }
+
+    /// `(I − K h) P (I − K h)ᵀ + K r Kᵀ` as matrix products.
+    fn joseph_product(
+        p: &Matrix5<f64>,
+        h: &Vector5<f64>,
+        r: f64,
+        k: &Vector5<f64>,
+    ) -> Matrix5<f64> {
+        let a = Matrix5::identity() - k * h.transpose();
+        a * p * a.transpose() + k * k.transpose() * r
+    }
+
+    fn max_difference(a: &Matrix5<f64>, b: &Matrix5<f64>) -> f64 {
+        (a - b).abs().max()
+    }
+
+    #[test]
+    fn joseph_downdate_is_the_joseph_product_for_any_gain_along_b() {
+        let (p, h, r) = example();
+        let b = p * h;
+        let s = h.dot(&b) + r;
+        let optimal = p - b * b.transpose() / s;
+        // The computed 1/s, and gains 20 % too small and too large.
+        for kappa in [1.0 / s, 0.8 / s, 1.2 / s] {
+            let mut q = p;
+            downdate_lower(&mut q, &b.data.0[0], s, kappa, CovarianceUpdate::Joseph);
+            mirror_lower(&mut q);
+            let expected = joseph_product(&p, &h, r, &(b * kappa));
+            assert!(max_difference(&q, &expected) < 1e-12, "κ s = {}", kappa * s);
+            // A wrong gain removes less variance than the optimal one: the
+            // difference from the optimal update is positive semi-definite.
+            let excess = (q - optimal).symmetric_eigenvalues();
+            assert!(excess.min() > -1e-12, "{excess}");
+        }
+        // The standard form with a wrong gain over-corrects, to first order.
+        let mut q = p;
+        downdate_lower(&mut q, &b.data.0[0], s, 1.2 / s, CovarianceUpdate::Standard);
+        mirror_lower(&mut q);
+        assert!((q - optimal).symmetric_eigenvalues().min() < -1e-3);
+    }
+
+    #[test]
+    fn scalar_update_matches_the_kalman_equations() {
+        let (p0, h, r) = example();
+        let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
+        let innovation = 0.1;
+        let b = p0 * h;
+        let s = h.dot(&b) + r;
+        for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
+            let (mut x, mut p) = (x0, p0);
+            let m = ScalarMeasurement {
+                row: h,
+                innovation,
+                variance: r,
+                unit: None,
+            };
+            let outcome = scalar_update(&mut x, &mut p, &m, None, form).unwrap();
+            let ScalarOutcome::Accepted(nis) = outcome else {
+                panic!("no gate, yet {outcome:?}")
+            };
+            assert!((nis - innovation * innovation / s).abs() < 1e-15);
+            assert!((x - (x0 + b * (innovation / s))).abs().max() < 1e-12);
+            assert!(max_difference(&p, &(p0 - b * b.transpose() / s)) < 1e-12);
+            assert_eq!(p, p.transpose(), "exactly symmetric");
+        }
+    }
+}

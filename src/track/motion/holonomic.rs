@@ -1,0 +1,73 @@
+//! Omnidirectional motion: velocity not tied to the heading.
+
+use nalgebra::SVector;
+
+use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y};
+
+/// The forward body-frame velocity's slot.
+const FORWARD: usize = super::FIRST_OWN;
+/// The lateral (leftward) body-frame velocity's slot.
+const LATERAL: usize = FORWARD + 1;
+
+/// A body-frame velocity (forward, lateral) turned into the world; the
+/// heading follows its random walk, the lateral velocity the acceleration
+/// noise.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Holonomic;
+
+impl Motion for Holonomic {
+    const STATES: &'static [StateSlot] = &[
+        StateSlot::SPEED,
+        StateSlot {
+            name: "lateral_speed",
+            angle: false,
+            reverses: true,
+            // A velocity like the forward one: the same acceleration noise.
+            noise: |c| c.acceleration_noise,
+            prior_sigma: |c| c.speed_prior_sigma,
+            velocity: true,
+        },
+    ];
+    type Jacobian = [JacobianEntry; 6];
+
+    #[inline(always)]
+    fn step<const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        heading: SinCos,
+        dt: f64,
+    ) -> Step<N, Self::Jacobian> {
+        let (vf, vl) = (x[FORWARD], x[LATERAL]);
+        let (s, c) = heading;
+        let mut state = *x;
+        state[X] += (vf * c - vl * s) * dt;
+        state[Y] += (vf * s + vl * c) * dt;
+        Step {
+            state,
+            jacobian: [
+                (X, PSI, -(vf * s + vl * c) * dt),
+                (X, FORWARD, c * dt),
+                (X, LATERAL, -s * dt),
+                (Y, PSI, (vf * c - vl * s) * dt),
+                (Y, FORWARD, s * dt),
+                (Y, LATERAL, c * dt),
+            ],
+            heading,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{MotionModel, tests::state};
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn lateral_velocity_moves_to_the_left_of_the_heading() {
+        let mut x = state::<7>(&[0.0, 1.0]);
+        x[3] = 0.0;
+        let next = MotionModel::Holonomic.step_with(&x, (0.0, 1.0), 1.0, |n, _, _| n);
+        assert_relative_eq!(next[0], x[0]);
+        assert_relative_eq!(next[1], x[1] + 1.0);
+    }
+}

@@ -1,0 +1,317 @@
+//! The tight filter's motion models, one file each, behind one trait.
+//!
+//! Every model's state begins with the five states all of them share,
+//! `[x, y, z, ψ, α]` (slots [`X`] to [`ALPHA`]), followed by the model's own
+//! states from slot [`FIRST_OWN`] on: the speed, and whatever else the model
+//! moves by (yaw rate, lateral speed, sideslip, acceleration). Everything a
+//! model knows lives in its file: its states ([`StateSlot`]: name, whether
+//! it is an angle, whether it changes sign when time runs backwards, its
+//! process noise and prior), its mean step and that step's Jacobian, of any
+//! shape. Filters and smoothers ask the model, never a table kept elsewhere.
+//!
+//! Adding a model is one file implementing [`Motion`] and one line in the
+//! [`models!`] list below, which declares the module and adds the model to
+//! [`MotionModel`], the runtime choice a configuration or setup file makes.
+
+mod turn;
+
+use nalgebra::SVector;
+
+use super::tight::TightEkfConfig;
+pub(crate) use turn::{SinCos, rotate, small_turn, turn_by};
+
+/// Slot of the body reference point's x, metres.
+pub(crate) const X: usize = 0;
+/// Slot of y, metres.
+pub(crate) const Y: usize = 1;
+/// Slot of z, metres.
+pub(crate) const Z: usize = 2;
+/// Slot of the heading ψ, radians.
+pub(crate) const PSI: usize = 3;
+/// Slot of α, the ratio of the true to the nominal propagation speed.
+pub(crate) const ALPHA: usize = 4;
+/// The first slot a model's own states take.
+pub(crate) const FIRST_OWN: usize = 5;
+/// The most states of its own a model may have: the filter's state sizes
+/// are chosen for models of one to three own states.
+pub(crate) const MAX_OWN_STATES: usize = 3;
+/// The longest state without pair biases.
+pub(crate) const MAX_MOTION_STATES: usize = FIRST_OWN + MAX_OWN_STATES;
+
+/// One entry of a motion step's Jacobian `I + E`: `E[row][column] = value`.
+pub(crate) type JacobianEntry = (usize, usize, f64);
+
+/// A state a motion model adds to the shared five, and what filters and
+/// smoothers need to know of it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct StateSlot {
+    /// Its name, as [`TightEkf::state_names`](super::TightEkf::state_names) reports it.
+    pub name: &'static str,
+    /// An angle: differences are taken on the circle, values kept wrapped.
+    pub angle: bool,
+    /// Changes sign when time runs backwards (a rate of change of position
+    /// or heading), so the smoother's backward pass negates it.
+    pub reverses: bool,
+    /// Its random-walk density from the settings, in its unit per √s.
+    pub noise: fn(&TightEkfConfig) -> f64,
+    /// Its prior standard deviation at initialisation, in its unit (the
+    /// prior mean is zero).
+    pub prior_sigma: fn(&TightEkfConfig) -> f64,
+    /// A velocity the manoeuvre handling widens (see
+    /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
+    pub velocity: bool,
+}
+
+impl StateSlot {
+    /// The speed along the course, m/s: every model's first own state.
+    pub const SPEED: Self = Self {
+        name: "speed",
+        angle: false,
+        reverses: true,
+        noise: |c| c.acceleration_noise,
+        prior_sigma: |c| c.speed_prior_sigma,
+        velocity: true,
+    };
+    /// The yaw rate, rad/s.
+    pub const YAW_RATE: Self = Self {
+        name: "yaw_rate",
+        angle: false,
+        reverses: true,
+        noise: |c| c.yaw_acceleration_noise,
+        prior_sigma: |_| 0.3,
+        velocity: false,
+    };
+}
+
+/// The outcome of one mean step.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Step<const N: usize, J> {
+    /// The stepped state (ψ not wrapped: the filter wraps it when it keeps
+    /// the step).
+    pub state: SVector<f64, N>,
+    /// The non-zero entries of `E` in the step's Jacobian `I + E`, in an
+    /// order in which no entry reads a row or column that an earlier one
+    /// changed (so `E` applies in place: see
+    /// [`propagate_sparse`](super::kalman::propagate_sparse)).
+    pub jacobian: J,
+    /// `(sin, cos)` of the new heading.
+    pub heading: SinCos,
+}
+
+/// A motion model of the tight filter: how the state moves in `dt` seconds.
+pub(crate) trait Motion {
+    /// The model's own states, from slot [`FIRST_OWN`] on; the first is
+    /// always [`StateSlot::SPEED`].
+    const STATES: &'static [StateSlot];
+
+    /// The Jacobian's entries: a fixed-size array, so a filter step
+    /// allocates nothing and its loops have constant bounds.
+    type Jacobian: AsRef<[JacobianEntry]> + Copy;
+
+    /// The mean step by `dt` seconds from `x`, whose heading has sine and
+    /// cosine `heading` (carried by the filter, which keeps them in step
+    /// with ψ more cheaply than a library `sin_cos`). `N` is at least
+    /// `FIRST_OWN + STATES.len()`; later entries (pair biases) stay put.
+    fn step<const N: usize>(
+        &self,
+        x: &SVector<f64, N>,
+        heading: SinCos,
+        dt: f64,
+    ) -> Step<N, Self::Jacobian>;
+}
+
+/// Declares each model's module and builds [`MotionModel`] with one variant
+/// per model, dispatching to the model's [`Motion`] implementation.
+macro_rules! models {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident = $module:ident::$model:ident $(, $default:ident)?;
+    )*) => {
+        $(mod $module;)*
+
+        /// The motion model of [`TightEkf`](crate::TightEkf): a runtime
+        /// choice. Every model shares the states `[x, y, z, ψ, α]` and adds
+        /// its own, listed by [`MotionModel::state_names`].
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+        #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+        #[non_exhaustive]
+        pub enum MotionModel {
+            $($(#[$doc])* $(#[$default])? $variant,)*
+        }
+
+        impl MotionModel {
+            /// Every model, in declaration order.
+            pub const ALL: &'static [MotionModel] = &[$(MotionModel::$variant,)*];
+
+            /// The model's own states (after the shared five).
+            pub(crate) fn own_states(self) -> &'static [StateSlot] {
+                match self {
+                    $(MotionModel::$variant => <$module::$model as Motion>::STATES,)*
+                }
+            }
+
+            /// Steps `x` by `dt`, then hands the step to `then`, which sees
+            /// the Jacobian as a slice of constant length for this model
+            /// (after inlining), so loops over it unroll.
+            #[inline(always)]
+            pub(crate) fn step_with<const N: usize, R>(
+                self,
+                x: &SVector<f64, N>,
+                heading: SinCos,
+                dt: f64,
+                then: impl FnOnce(SVector<f64, N>, &[JacobianEntry], SinCos) -> R,
+            ) -> R {
+                match self {
+                    $(MotionModel::$variant => {
+                        let step = $module::$model.step(x, heading, dt);
+                        then(step.state, step.jacobian.as_ref(), step.heading)
+                    })*
+                }
+            }
+        }
+    };
+}
+
+models! {
+    /// The paper's model: a straight line at constant speed. The heading
+    /// changes only through its random walk. Own state: speed.
+    Straight = straight::Straight;
+    /// Constant turn rate and speed (CTRV). Own states: speed, yaw rate.
+    ConstantTurnRate = turn_rate::ConstantTurnRate, default;
+    /// Velocity not tied to the heading (omnidirectional robots): own states
+    /// the forward and the lateral body-frame velocity, m/s; the heading
+    /// follows its random walk (`heading_noise`), the lateral velocity the
+    /// acceleration noise.
+    Holonomic = holonomic::Holonomic;
+    /// Constant turn rate and speed along a course that differs from the
+    /// heading by a slowly wandering sideslip angle β (pushed trolleys,
+    /// skidding, crabbing): course = ψ + β. The heading then follows the
+    /// well-observed direction of travel, and the receivers' geometry only
+    /// has to pin the nearly constant β, which it does over the whole run
+    /// rather than epoch by epoch. Own states: speed, yaw rate, β.
+    Sideslip = sideslip::Sideslip;
+    /// Constant turn rate and constant acceleration along the heading
+    /// (CTRA): robots that speed up and slow down smoothly. Own states:
+    /// speed, yaw rate, longitudinal acceleration (m/s², driven by a jerk
+    /// noise of 1 m/s³/√Hz).
+    ConstantAcceleration = acceleration::ConstantAcceleration;
+}
+
+impl MotionModel {
+    /// The length of the model's state: the shared five plus its own.
+    #[must_use]
+    pub fn state_len(self) -> usize {
+        FIRST_OWN + self.own_states().len()
+    }
+
+    /// The names of the model's states, in slot order: `x`, `y`, `z`,
+    /// `heading`, `alpha`, then the model's own (`speed` first).
+    pub fn state_names(self) -> impl Iterator<Item = &'static str> {
+        SHARED_NAMES
+            .iter()
+            .copied()
+            .chain(self.own_states().iter().map(|s| s.name))
+    }
+
+    /// The slot of the state named `name`, if the model has one.
+    #[must_use]
+    pub fn slot(self, name: &str) -> Option<usize> {
+        self.state_names().position(|n| n == name)
+    }
+}
+
+/// The names of the five shared states.
+const SHARED_NAMES: [&str; FIRST_OWN] = ["x", "y", "z", "heading", "alpha"];
+
+/// `row · (I + E)`: a measurement row taken at the stepped state, chained
+/// back through the step's Jacobian.
+#[inline(always)]
+pub(crate) fn chain_row<const N: usize>(row: &mut SVector<f64, N>, jacobian: &[JacobianEntry]) {
+    let taken = *row;
+    for &(r, c, v) in jacobian {
+        row[c] += taken[r] * v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::kalman::propagate_sparse;
+    use approx::assert_relative_eq;
+    use nalgebra::SMatrix;
+
+    /// The Jacobian of `model`'s step against central differences,
+    /// the in-place propagation against the dense `A P Aᵀ`, and the chained
+    /// row against the chain rule, at `x0` (padded with zeros to N).
+    pub(super) fn check_jacobian<const N: usize>(model: MotionModel, x0: SVector<f64, N>) {
+        let dt = 0.04;
+        let step =
+            |x: &SVector<f64, N>| model.step_with(x, x[PSI].sin_cos(), dt, |next, _, _| next);
+        let mut numeric = SMatrix::<f64, N, N>::zeros();
+        for k in 0..N {
+            let h = 1e-6;
+            let (mut up, mut down) = (x0, x0);
+            up[k] += h;
+            down[k] -= h;
+            numeric.set_column(k, &((step(&up) - step(&down)) / (2.0 * h)));
+        }
+        let entries: Vec<JacobianEntry> =
+            model.step_with(&x0, x0[PSI].sin_cos(), dt, |_, e, _| e.to_vec());
+        let mut a = SMatrix::<f64, N, N>::identity();
+        for &(r, c, v) in &entries {
+            a[(r, c)] += v;
+        }
+        assert_relative_eq!(a, numeric, epsilon = 1e-8);
+        let l = SMatrix::<f64, N, N>::from_fn(|i, j| ((i * 3 + j * 5) % 7) as f64 * 0.1);
+        let p0 = l * l.transpose() + SMatrix::<f64, N, N>::identity();
+        let mut p = p0;
+        propagate_sparse(&mut p, &entries);
+        assert_relative_eq!(p, a * p0 * a.transpose(), epsilon = 1e-12);
+        assert_eq!(p, p.transpose());
+        let row = SVector::<f64, N>::from_fn(|i, _| 0.3 + i as f64 * 0.1);
+        let mut chained = row;
+        chain_row(&mut chained, &entries);
+        assert_relative_eq!(chained, (row.transpose() * a).transpose(), epsilon = 1e-12);
+        // The heading it reports is that of the stepped ψ.
+        let (s, c) = model.step_with(&x0, x0[PSI].sin_cos(), dt, |next, _, h| {
+            assert_relative_eq!(h.0, next[PSI].sin(), epsilon = 1e-14);
+            h
+        });
+        assert_relative_eq!(s * s + c * c, 1.0, epsilon = 1e-14);
+    }
+
+    /// A state of `N` entries for `model`: the shared five, the model's own,
+    /// then zeros.
+    pub(super) fn state<const N: usize>(own: &[f64]) -> SVector<f64, N> {
+        let shared = [1.0, 2.0, 0.3, 0.7, 1.002];
+        SVector::from_fn(|i, _| {
+            shared
+                .get(i)
+                .or_else(|| own.get(i - FIRST_OWN))
+                .copied()
+                .unwrap_or(0.0)
+        })
+    }
+
+    #[test]
+    fn every_model_starts_with_the_speed_and_fits_the_state_sizes() {
+        for &model in MotionModel::ALL {
+            let own = model.own_states();
+            assert_eq!(own[0].name, "speed", "{model:?}");
+            assert!(own.len() <= MAX_OWN_STATES, "{model:?}");
+            assert_eq!(model.slot("speed"), Some(FIRST_OWN));
+            assert_eq!(model.slot("heading"), Some(PSI));
+            let names: Vec<_> = model.state_names().collect();
+            assert_eq!(names.len(), model.state_len());
+        }
+    }
+
+    #[test]
+    fn every_jacobian_matches_its_step_with_biases_after_it() {
+        // Trailing states (pair biases) must be left alone.
+        let own = [0.8, 0.5, 0.2];
+        for &model in MotionModel::ALL {
+            check_jacobian::<10>(model, state(&own[..model.own_states().len()]));
+        }
+    }
+}

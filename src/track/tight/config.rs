@@ -1,0 +1,207 @@
+//! Settings of the tight filter.
+
+use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
+use crate::error::{Error, Result};
+use crate::track::CovarianceUpdate;
+
+/// Settings of [`TightEkf`]. Process noise is given as continuous-time
+/// densities, so the filter is right for any firing interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TightEkfConfig {
+    /// Range noise standard deviation, metres. Default 0.006 m.
+    pub range_sigma: f64,
+    /// Nominal speed of sound used to turn ranges into flight times (and so
+    /// reception times), m/s. Default 343.21 m/s (20 °C). α absorbs its error.
+    pub speed_of_sound: f64,
+    /// Motion model. Default constant turn rate.
+    pub motion: MotionModel,
+    /// Longitudinal acceleration noise density, m/s²/√Hz. Default 0.3
+    /// (smooth robot motion; sudden starts are caught as manoeuvres).
+    pub acceleration_noise: f64,
+    /// Yaw acceleration noise density (CTRV), rad/s²/√Hz. Default 0.2.
+    pub yaw_acceleration_noise: f64,
+    /// Heading random walk, rad/√s (the only heading change of the straight
+    /// model; a small allowance for slip in CTRV). Default 0.002.
+    pub heading_noise: f64,
+    /// Horizontal position random walk (wheel slip, lateral motion), m/√s.
+    /// Default 0.001.
+    pub position_noise: f64,
+    /// Vertical position random walk, m/√s. Default 0.0001 (a floor robot).
+    pub vertical_noise: f64,
+    /// Random walk of α, 1/√s. Default 1e-5.
+    pub alpha_noise: f64,
+    /// Random walk of the sideslip angle β ([`MotionModel::Sideslip`]),
+    /// rad/√s. Default 0.01.
+    pub sideslip_noise: f64,
+    /// Prior standard deviation of β, radians. Default 0.35 (20°).
+    pub sideslip_prior_sigma: f64,
+    /// Known height of the body reference point, metres (a robot on a
+    /// level floor): `Some(z)` pins z there (zero variance, no vertical
+    /// process noise). Default `None` (z estimated).
+    pub known_height: Option<f64>,
+    /// Whether α is estimated. `false` holds it at 1 (radio ranging, or
+    /// ultrasound with a trusted speed of sound). Default true.
+    pub estimate_alpha: bool,
+    /// Prior standard deviation of α: about 0.0018 per kelvin of air
+    /// temperature uncertainty. Default 0.005 (≈3 K); see
+    /// [`with_known_temperature`](Self::with_known_temperature).
+    pub alpha_prior_sigma: f64,
+    /// Prior standard deviation of the speed, m/s. Default 0.5.
+    pub speed_prior_sigma: f64,
+    /// χ² gate on each range's normalised innovation squared; `None`
+    /// accepts everything. Default 10.83 (1 degree of freedom, 0.1 %).
+    pub gate: Option<f64>,
+    /// Speed standard deviation, m/s, added when a firing looks like a
+    /// manoeuvre rather than echoes: when at least three of its arrivals (or
+    /// all, if fewer) fail the gate, the firing is undone, the speed, heading
+    /// and position uncertainty are widened, and the firing is fused again.
+    /// Echoes hit receivers independently, so this rarely mistakes them for
+    /// motion. Default 0.5 m/s.
+    pub manoeuvre_speed_sigma: f64,
+    /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
+    /// Default 100 m.
+    pub max_range: f64,
+    /// Range errors that wander: `Some` gives every transmitter–receiver
+    /// pair (at most [`MAX_BIASED_PAIRS`]) a bias state that follows this
+    /// first-order Gauss–Markov model, so the filter stops mistaking a slow
+    /// error for motion or heading. Default `None` (errors white).
+    pub pair_bias: Option<PairBiasModel>,
+    /// Covariance update form. Default Joseph.
+    pub covariance_update: CovarianceUpdate,
+}
+
+impl Default for TightEkfConfig {
+    fn default() -> Self {
+        Self {
+            range_sigma: 0.006,
+            speed_of_sound: 343.21,
+            motion: MotionModel::ConstantTurnRate,
+            acceleration_noise: 0.3,
+            yaw_acceleration_noise: 0.2,
+            heading_noise: 0.002,
+            position_noise: 0.001,
+            vertical_noise: 0.0001,
+            alpha_noise: 1e-5,
+            sideslip_noise: 0.01,
+            sideslip_prior_sigma: 0.35,
+            known_height: None,
+            estimate_alpha: true,
+            alpha_prior_sigma: 0.005,
+            speed_prior_sigma: 0.5,
+            gate: Some(10.83),
+            manoeuvre_speed_sigma: 0.5,
+            max_range: 100.0,
+            pair_bias: None,
+            covariance_update: CovarianceUpdate::Joseph,
+        }
+    }
+}
+
+impl TightEkfConfig {
+    /// The process noise densities (variance per second) of the motion
+    /// model's states, zero past its last: fixed by the settings, so worked
+    /// out once, not per step.
+    pub(super) fn process_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
+        let held = |noise: f64, estimated: bool| if estimated { noise } else { 0.0 };
+        let shared = [
+            self.position_noise,
+            self.position_noise,
+            held(self.vertical_noise, self.known_height.is_none()),
+            self.heading_noise,
+            held(self.alpha_noise, self.estimate_alpha),
+        ];
+        let own = self.motion.own_states();
+        std::array::from_fn(|k| match k.checked_sub(FIRST_OWN) {
+            None => shared[k],
+            Some(i) => own.get(i).map_or(0.0, |slot| (slot.noise)(self)),
+        })
+        .map(|sigma| sigma * sigma)
+    }
+
+    /// The same settings for air whose temperature is known to within
+    /// `sigma_kelvin`: sets the nominal speed of sound from
+    /// `temperature_celsius` and α's prior to `sigma_kelvin·∂c/∂T / c`.
+    ///
+    /// # Errors
+    /// As [`speed_of_sound`](crate::speed_of_sound);
+    /// [`Error::InvalidSetting`] for a negative or non-finite `sigma_kelvin`.
+    pub fn with_known_temperature(
+        self,
+        temperature_celsius: f64,
+        sigma_kelvin: f64,
+    ) -> Result<Self> {
+        if !(sigma_kelvin.is_finite() && sigma_kelvin >= 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "sigma_kelvin",
+                value: sigma_kelvin,
+            });
+        }
+        let c = crate::ranging::speed_of_sound(temperature_celsius)?;
+        // dc/dT = c / (2 (273.15 + T)); a floor keeps the prior proper.
+        let relative = sigma_kelvin / (2.0 * (273.15 + temperature_celsius));
+        Ok(Self {
+            speed_of_sound: c,
+            alpha_prior_sigma: relative.max(1e-5),
+            ..self
+        })
+    }
+
+    pub(super) fn validate(&self) -> Result<()> {
+        for (name, value) in [
+            ("range_sigma", self.range_sigma),
+            ("speed_of_sound", self.speed_of_sound),
+            ("acceleration_noise", self.acceleration_noise),
+            ("yaw_acceleration_noise", self.yaw_acceleration_noise),
+            ("heading_noise", self.heading_noise),
+            ("position_noise", self.position_noise),
+            ("vertical_noise", self.vertical_noise),
+            ("alpha_noise", self.alpha_noise),
+            ("sideslip_noise", self.sideslip_noise),
+            ("sideslip_prior_sigma", self.sideslip_prior_sigma),
+            ("alpha_prior_sigma", self.alpha_prior_sigma),
+            ("speed_prior_sigma", self.speed_prior_sigma),
+            ("manoeuvre_speed_sigma", self.manoeuvre_speed_sigma),
+            ("max_range", self.max_range),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        if let Some(bias) = self.pair_bias {
+            for (name, value) in [
+                ("pair_bias.sigma", bias.sigma),
+                ("pair_bias.correlation_time", bias.correlation_time),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    return Err(Error::InvalidSetting { name, value });
+                }
+            }
+        }
+        if let Some(gate) = self.gate {
+            if gate.is_nan() || gate <= 0.0 {
+                return Err(Error::InvalidSetting {
+                    name: "gate",
+                    value: gate,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The most transmitter–receiver pairs that [`TightEkfConfig::pair_bias`]
+/// gives bias states (the state then has 8 + 32 entries).
+pub const MAX_BIASED_PAIRS: usize = 32;
+
+/// A range error that wanders: a first-order Gauss–Markov process with
+/// standard deviation `sigma` and correlation time `correlation_time`
+/// (`b' = −b/τ + w`), one per transmitter–receiver pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PairBiasModel {
+    /// Standard deviation of the bias, metres.
+    pub sigma: f64,
+    /// Correlation time, seconds.
+    pub correlation_time: f64,
+}

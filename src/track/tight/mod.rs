@@ -1,0 +1,450 @@
+//! A tightly coupled range filter: every arrival is a scalar update at its
+//! own reception time.
+//!
+//! - `config`: [`TightEkfConfig`] and the pair-bias model;
+//! - `model`: the layout, body and settings, and how a track moves and takes
+//!   a firing (everything but the state);
+//! - `track`: the state and covariance, sized once for the motion model.
+
+mod config;
+mod model;
+mod track;
+
+pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
+
+use crate::error::{Error, Result};
+use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
+use crate::event::{MeasurementEvent, PoseReading};
+use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter};
+use crate::solver::LeastSquares;
+use crate::track::StateEstimate;
+use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, PSI};
+use crate::track::smoother::{Reversible, SlotRole};
+use model::FilterModel;
+use track::Tracks;
+
+/// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α]`, then the
+/// [`MotionModel`]'s own states (speed first; see
+/// [`state_names`](Self::state_names)), then a bias per
+/// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
+///
+/// Each arrival is fused at its reception time `t_emit + d/c` with the
+/// receiver's lever arm on the body, so position, heading, speed, yaw rate
+/// and α are all observed from ranges alone; the motion between firings
+/// (the paper's motion error, usat-math §7.3) is modelled instead of
+/// ignored. Ranges whose χ² statistic exceeds the gate (echoes, multipath)
+/// are rejected and counted; missed arrivals are skipped. Initialisation
+/// uses the first full cycle of ranges ([`LeastSquares`] per receiver).
+///
+/// ```
+/// use usat::{Estimator, TightEkf, TightEkfConfig};
+/// use usat::sim::Scenario;
+/// let scenario = Scenario::paper(1.0);
+/// let mut filter = TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())?;
+/// for firing in scenario.simulate(1)? {
+///     filter.update(&firing.event, None)?;
+/// }
+/// let estimate = filter.estimate().expect("initialised");
+/// let truth = scenario.trajectory.state_at(estimate.time).pose;
+/// assert!((estimate.pose.position - truth.position).norm() < 0.03);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct TightEkf {
+    model: FilterModel,
+    snapshot: Snapshot<LeastSquares>,
+    track: Tracks,
+    last_emission: f64,
+    counts: Counts,
+}
+
+/// One range of a firing, ready to fuse.
+#[derive(Debug, Clone, Copy, Default)]
+struct Arrival {
+    /// Reception time `t_emit + d/c`, seconds.
+    received: f64,
+    /// The receiver's index on the body.
+    receiver: usize,
+    /// The range, metres.
+    range: f64,
+    /// Its noise variance, m².
+    variance: f64,
+}
+
+/// What the filter has done so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Counts {
+    rejected: usize,
+    accepted: usize,
+    manoeuvres: usize,
+    consecutive_manoeuvres: usize,
+    restarts: usize,
+}
+
+impl TightEkf {
+    /// A filter for `transmitters` and `body`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a bad configuration, and the errors of
+    /// [`Snapshot::new`].
+    pub fn new(config: TightEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
+        config.validate()?;
+        let pairs = transmitters.len() * body.receiver_count();
+        if config.pair_bias.is_some() && pairs > MAX_BIASED_PAIRS {
+            return Err(Error::InvalidSetting {
+                name: "pair_bias (more transmitter-receiver pairs than MAX_BIASED_PAIRS)",
+                value: pairs as f64,
+            });
+        }
+        let solver = LeastSquares {
+            range_sigma: config.range_sigma,
+            known_height: receiver_height(&config, &body),
+            ..LeastSquares::default()
+        };
+        Ok(Self {
+            // A full set of ranges over-determines each receiver (N ≥ 4), so
+            // an echo among them shows as a residual well above the noise.
+            snapshot: Snapshot::new(solver, transmitters, body.clone())?
+                .with_max_residual(3.0 * config.range_sigma),
+            model: FilterModel {
+                config,
+                process_noise: config.process_noise_densities(),
+                transmitters: transmitters.to_vec(),
+                body,
+            },
+            track: Tracks::Lost,
+            last_emission: f64::NEG_INFINITY,
+            counts: Counts::default(),
+        })
+    }
+
+    /// Ranges rejected by the χ² gate so far.
+    #[must_use]
+    pub fn rejected_ranges(&self) -> usize {
+        self.counts.rejected
+    }
+
+    /// Ranges fused so far.
+    #[must_use]
+    pub fn accepted_ranges(&self) -> usize {
+        self.counts.accepted
+    }
+
+    /// Times the filter lost track (manoeuvres on two full cycles in a row)
+    /// and re-initialised from fresh ranges.
+    #[must_use]
+    pub fn restarts(&self) -> usize {
+        self.counts.restarts
+    }
+
+    /// Firings treated as manoeuvres so far (see
+    /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
+    #[must_use]
+    pub fn manoeuvres(&self) -> usize {
+        self.counts.manoeuvres
+    }
+
+    /// The names of the state's entries in slot order: the motion model's
+    /// ([`MotionModel::state_names`]), then `bias_T_R` for each
+    /// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
+    pub fn state_names(&self) -> impl Iterator<Item = String> + '_ {
+        let receivers = self.model.body.receiver_count();
+        let biases = self
+            .model
+            .config
+            .pair_bias
+            .map_or(0, |_| self.model.pairs());
+        self.model
+            .config
+            .motion
+            .state_names()
+            .map(str::to_owned)
+            .chain((0..biases).map(move |k| format!("bias_{}_{}", k / receivers, k % receivers)))
+    }
+
+    /// The whole state in use (see [`state_names`](Self::state_names)), its
+    /// covariance and time; `None` before the first fix. Allocates: for
+    /// inspection, not for a control loop (use
+    /// [`estimate`](Estimator::estimate) there).
+    #[must_use]
+    pub fn state(&self) -> Option<StateEstimate> {
+        self.predicted_state(f64::NEG_INFINITY)
+    }
+
+    /// The mean and standard deviation of the state named `name` (as
+    /// [`MotionModel::state_names`]: `"speed"`, `"yaw_rate"`, …); `None`
+    /// before the first fix or if the model has no such state.
+    #[must_use]
+    pub fn state_entry(&self, name: &str) -> Option<(f64, f64)> {
+        let k = self.model.config.motion.slot(name)?;
+        let (mean, variance) = self.track.core()?.entry(k);
+        Some((mean, variance.sqrt()))
+    }
+
+    /// The estimated bias of the range from `transmitter` to `receiver`
+    /// (indices), metres, and its standard deviation; `None` without
+    /// [`TightEkfConfig::pair_bias`], before the first fix, or for an index
+    /// out of range.
+    #[must_use]
+    pub fn pair_bias(&self, transmitter: usize, receiver: usize) -> Option<(f64, f64)> {
+        let receivers = self.model.body.receiver_count();
+        if transmitter >= self.model.transmitters.len() || receiver >= receivers {
+            return None;
+        }
+        self.model.config.pair_bias?;
+        let k = self.model.first_bias() + transmitter * receivers + receiver;
+        let (mean, variance) = self.track.core()?.entry(k);
+        Some((mean, variance.sqrt()))
+    }
+
+    fn initialise(&mut self, pose: &Pose, time: f64) {
+        let c = &self.model.config;
+        let held = |sigma: f64, estimated: bool| if estimated { sigma.powi(2) } else { 0.0 };
+        // A single cycle's fix: a few centimetres if the robot was moving.
+        let shared_variance = [
+            0.03f64.powi(2),
+            0.03f64.powi(2),
+            held(0.01, c.known_height.is_none()),
+            3f64.to_radians().powi(2),
+            held(c.alpha_prior_sigma, c.estimate_alpha),
+        ];
+        // Pair biases (if any) start at zero with their stationary spread.
+        let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
+        let own = self.model.own_states();
+        let mut variance = [bias_variance; MAX_MOTION_STATES + MAX_BIASED_PAIRS];
+        for (k, v) in variance
+            .iter_mut()
+            .enumerate()
+            .take(self.model.first_bias())
+        {
+            *v = match k.checked_sub(FIRST_OWN) {
+                None => shared_variance[k],
+                Some(i) => (own[i].prior_sigma)(c).powi(2),
+            };
+        }
+        let z = c.known_height.unwrap_or(pose.position.z);
+        let mean = [pose.position.x, pose.position.y, z, pose.heading, 1.0];
+        let biased = c.pair_bias.is_some();
+        let len = if biased {
+            variance.len()
+        } else {
+            self.model.first_bias()
+        };
+        self.track = Tracks::start(len, biased, &mean, &variance[..len], time);
+    }
+
+    fn fuse(&mut self, event: &MeasurementEvent) -> Result<()> {
+        let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
+        let n = self.sorted_arrivals(event, &mut arrivals);
+        let Some(track) = self.track.core_mut() else {
+            return Ok(());
+        };
+        let lost = track.fuse_firing(
+            &self.model,
+            event.transmitter,
+            &arrivals[..n],
+            &mut self.counts,
+        )?;
+        if lost {
+            // Lost: no motion change explains two cycles of misfits. Start
+            // again from the next clean cycle rather than coast on a wrong state.
+            self.track = Tracks::Lost;
+            self.counts.consecutive_manoeuvres = 0;
+            self.counts.restarts += 1;
+        }
+        Ok(())
+    }
+
+    /// The event's usable ranges in order of reception time `t_emit + d/c`,
+    /// sorted by insertion as they are read (a handful, usually in order
+    /// already); returns how many.
+    fn sorted_arrivals(&self, event: &MeasurementEvent, arrivals: &mut [Arrival]) -> usize {
+        let config = &self.model.config;
+        let mut n = 0;
+        let flight_per_metre = 1.0 / config.speed_of_sound;
+        for (j, range) in event.ranges().iter().enumerate() {
+            if let Some(d) = range.filter(|d| d.is_finite() && *d > 0.0 && *d <= config.max_range) {
+                let arrival = Arrival {
+                    received: event.emitted_at + d * flight_per_metre,
+                    receiver: j,
+                    range: d,
+                    variance: event.range_sigma(j, config.range_sigma).powi(2),
+                };
+                let mut slot = n;
+                while slot > 0 && arrivals[slot - 1].received > arrival.received {
+                    arrivals[slot] = arrivals[slot - 1];
+                    slot -= 1;
+                }
+                arrivals[slot] = arrival;
+                n += 1;
+            }
+        }
+        n
+    }
+}
+
+/// The receivers' common height when the body's height is known and its
+/// receivers are level (so the first fixes are planar too); `None` else.
+pub(crate) fn receiver_height(config: &TightEkfConfig, body: &Body) -> Option<f64> {
+    let level_height = body
+        .offsets()
+        .first()
+        .map(|o| o.z)
+        .filter(|z0| body.offsets().iter().all(|o| (o.z - z0).abs() < 1e-9));
+    config.known_height.zip(level_height).map(|(h, z0)| h + z0)
+}
+
+impl Estimator for TightEkf {
+    fn update(
+        &mut self,
+        event: &MeasurementEvent,
+        _reading: Option<&PoseReading>,
+    ) -> Result<Option<PoseEstimate>> {
+        check_event(
+            event,
+            self.last_emission,
+            self.model.transmitters.len(),
+            self.model.body.receiver_count(),
+        )?;
+        self.last_emission = event.emitted_at;
+        if matches!(self.track, Tracks::Lost) {
+            if let Some(fix) = self.snapshot.update(event, None)? {
+                self.initialise(&fix.pose, fix.time);
+            }
+            return Ok(self.estimate());
+        }
+        self.fuse(event)?;
+        Ok(self.estimate())
+    }
+
+    fn estimate(&self) -> Option<PoseEstimate> {
+        Some(self.track.core()?.pose())
+    }
+}
+
+impl Reversible for TightEkf {
+    fn predicted_state(&self, time: f64) -> Option<StateEstimate> {
+        let len = self.model.state_len();
+        Some(self.track.core()?.state(&self.model, len, time))
+    }
+
+    fn slot_role(&self, slot: usize) -> SlotRole {
+        let first_bias = self.model.first_bias();
+        match slot.checked_sub(FIRST_OWN) {
+            None => SlotRole {
+                angle: slot == PSI,
+                ..SlotRole::default()
+            },
+            Some(i) if slot < first_bias => {
+                let own = self.model.own_states()[i];
+                SlotRole {
+                    angle: own.angle,
+                    reverses: own.reverses,
+                    shared_prior: None,
+                }
+            }
+            // A pair bias: both passes start from its stationary prior.
+            Some(_) => SlotRole {
+                shared_prior: self.model.config.pair_bias.map(|b| b.sigma * b.sigma),
+                ..SlotRole::default()
+            },
+        }
+    }
+
+    fn propagation_speed(&self) -> f64 {
+        self.model.config.speed_of_sound
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::MotionModel;
+    use approx::assert_relative_eq;
+    use nalgebra::SVector;
+
+    fn filter(motion: MotionModel) -> TightEkf {
+        let config = TightEkfConfig {
+            motion,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(
+            config,
+            &crate::geometry::paper_layout_sloped(),
+            Body::paper(),
+        )
+        .unwrap()
+    }
+
+    fn check_range_rows<const N: usize>(f: &TightEkf, x: SVector<f64, N>) {
+        // At a reception 3 ms after the state's time, through the motion.
+        let range =
+            |x: &SVector<f64, N>, i, j| f.model.arrival_row(x, x[PSI].sin_cos(), 0.003, i, j);
+        for (i, j) in [(0, 0), (1, 1), (2, 2), (3, 3), (2, 0)] {
+            let (row, _) = range(&x, i, j);
+            for k in 0..N {
+                let step = 1e-6;
+                let (mut up, mut down) = (x, x);
+                up[k] += step;
+                down[k] -= step;
+                let numeric = (range(&up, i, j).1 - range(&down, i, j).1) / (2.0 * step);
+                assert_relative_eq!(row[k], numeric, epsilon = 1e-8);
+            }
+        }
+    }
+
+    #[test]
+    fn range_rows_match_finite_differences() {
+        let x = [1.3, 2.2, 0.1, -2.4, 1.003, 0.7, 0.2, 0.3];
+        for &motion in MotionModel::ALL {
+            match motion.state_len() {
+                6 => check_range_rows(&filter(motion), SVector::<f64, 6>::from_fn(|i, _| x[i])),
+                7 => check_range_rows(&filter(motion), SVector::<f64, 7>::from_fn(|i, _| x[i])),
+                _ => check_range_rows(&filter(motion), SVector::<f64, 8>::from_fn(|i, _| x[i])),
+            }
+        }
+    }
+
+    #[test]
+    fn state_names_follow_the_model_and_the_biases() {
+        let f = filter(MotionModel::Sideslip);
+        let names: Vec<String> = f.state_names().collect();
+        assert_eq!(
+            names,
+            [
+                "x", "y", "z", "heading", "alpha", "speed", "yaw_rate", "sideslip"
+            ]
+        );
+        let config = TightEkfConfig {
+            pair_bias: Some(PairBiasModel {
+                sigma: 0.01,
+                correlation_time: 5.0,
+            }),
+            ..TightEkfConfig::default()
+        };
+        let f = TightEkf::new(
+            config,
+            &crate::geometry::paper_layout_sloped(),
+            Body::paper(),
+        )
+        .unwrap();
+        let names: Vec<String> = f.state_names().collect();
+        assert_eq!(names.len(), 7 + 16);
+        assert_eq!(names[7], "bias_0_0");
+        assert_eq!(names[22], "bias_3_3");
+    }
+
+    #[test]
+    fn known_temperature_tightens_the_alpha_prior() {
+        let c = TightEkfConfig::default()
+            .with_known_temperature(25.0, 0.5)
+            .unwrap();
+        assert_relative_eq!(c.speed_of_sound, crate::speed_of_sound(25.0).unwrap());
+        assert!(c.alpha_prior_sigma < 0.001);
+        assert!(
+            TightEkfConfig::default()
+                .with_known_temperature(25.0, f64::NAN)
+                .is_err()
+        );
+    }
+}

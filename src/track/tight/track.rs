@@ -1,0 +1,178 @@
+//! The tight filter's estimate between firings, sized once for its model.
+
+use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
+
+use super::model::FilterModel;
+use super::{Arrival, Counts};
+use crate::error::Result;
+use crate::estimator::PoseEstimate;
+use crate::geometry::{Pose, wrap_angle};
+use crate::track::StateEstimate;
+use crate::track::motion::{MAX_MOTION_STATES, PSI, SinCos, rotate};
+use crate::track::tight::MAX_BIASED_PAIRS;
+
+/// The state length of a track with pair biases: room for the longest
+/// motion state and every pair.
+const BIASED: usize = MAX_MOTION_STATES + MAX_BIASED_PAIRS;
+
+/// The filter's estimate between firings.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Track<const N: usize> {
+    pub x: SVector<f64, N>,
+    pub p: SMatrix<f64, N, N>,
+    pub time: f64,
+    /// `(sin ψ, cos ψ)`, carried through each change of ψ by a small
+    /// rotation: a library `sin_cos` costs as much as a range update.
+    pub sin_cos: SinCos,
+    /// Heading changes since `sin_cos` was last computed from ψ.
+    turns: u32,
+}
+
+impl<const N: usize> Track<N> {
+    /// Turns accumulated before `sin_cos` is recomputed from ψ, which bounds
+    /// its rounding drift (each turn adds about 1e-16).
+    const TURNS_PER_RESYNC: u32 = 256;
+
+    /// A track with independent states of these means and variances (zero
+    /// past the slices' ends).
+    fn new(mean: &[f64], variance: &[f64], time: f64) -> Self {
+        let at = |values: &[f64], i: usize| values.get(i).copied().unwrap_or(0.0);
+        let x = SVector::<f64, N>::from_fn(|i, _| at(mean, i));
+        let p = SMatrix::<f64, N, N>::from_diagonal(&SVector::from_fn(|i, _| at(variance, i)));
+        Self {
+            x,
+            p,
+            time,
+            sin_cos: x[PSI].sin_cos(),
+            turns: 0,
+        }
+    }
+
+    /// After an update changed ψ by `theta`: wraps ψ into (−π, π] and
+    /// turns `sin_cos` with it.
+    pub fn heading_changed_by(&mut self, theta: f64) {
+        self.x[PSI] = wrap_angle(self.x[PSI]);
+        self.turns += 1;
+        if self.turns >= Self::TURNS_PER_RESYNC {
+            self.sin_cos = self.x[PSI].sin_cos();
+            self.turns = 0;
+        } else {
+            self.sin_cos = rotate(self.sin_cos, theta);
+        }
+    }
+}
+
+/// What the filter does with a track of any size: one call per firing or
+/// query, inside which everything is sized at compile time.
+pub(super) trait Core {
+    /// [`FilterModel::fuse_firing`].
+    fn fuse_firing(
+        &mut self,
+        model: &FilterModel,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        counts: &mut Counts,
+    ) -> Result<bool>;
+
+    /// The pose part of the estimate.
+    fn pose(&self) -> PoseEstimate;
+
+    /// The first `len` states, their covariance and time, predicted to
+    /// `time` by the motion model when that is later than the track's.
+    fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate;
+
+    /// State `k`'s mean and variance.
+    fn entry(&self, k: usize) -> (f64, f64);
+}
+
+impl<const N: usize> Core for Track<N> {
+    fn fuse_firing(
+        &mut self,
+        model: &FilterModel,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        counts: &mut Counts,
+    ) -> Result<bool> {
+        model.fuse_firing(transmitter, arrivals, self, counts)
+    }
+
+    fn pose(&self) -> PoseEstimate {
+        let Track { x, p, time, .. } = self;
+        PoseEstimate {
+            time: *time,
+            pose: Pose {
+                position: Point3::new(x[0], x[1], x[2]),
+                heading: x[PSI],
+            },
+            covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
+        }
+    }
+
+    fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate {
+        let mut track = *self;
+        if time > track.time {
+            let dt = time - track.time;
+            model.predict(&mut track, dt);
+            track.time = time;
+        }
+        let len = len.min(N);
+        StateEstimate {
+            time: track.time,
+            mean: DVector::from_fn(len, |i, _| track.x[i]),
+            covariance: DMatrix::from_fn(len, len, |i, j| track.p[(i, j)]),
+        }
+    }
+
+    fn entry(&self, k: usize) -> (f64, f64) {
+        (self.x[k], self.p[(k, k)])
+    }
+}
+
+/// The track, sized for the motion model and the pair biases; `Lost`
+/// before the first fix and after a restart.
+#[derive(Debug, Clone)]
+pub(super) enum Tracks {
+    Lost,
+    Six(Track<6>),
+    Seven(Track<7>),
+    Eight(Track<8>),
+    Biased(Box<Track<BIASED>>),
+}
+
+impl Tracks {
+    /// A track of `len` states (pair biases if `biased`), with independent
+    /// states of these means and variances.
+    pub fn start(len: usize, biased: bool, mean: &[f64], variance: &[f64], time: f64) -> Self {
+        match len {
+            _ if biased => Self::Biased(Box::new(Track::new(mean, variance, time))),
+            6 => Self::Six(Track::new(mean, variance, time)),
+            7 => Self::Seven(Track::new(mean, variance, time)),
+            8 => Self::Eight(Track::new(mean, variance, time)),
+            _ => unreachable!(
+                "motion states are 6 to {MAX_MOTION_STATES}, checked by the models' test"
+            ),
+        }
+    }
+
+    /// The track, whatever its size; `None` while lost.
+    pub fn core(&self) -> Option<&dyn Core> {
+        match self {
+            Self::Lost => None,
+            Self::Six(t) => Some(t),
+            Self::Seven(t) => Some(t),
+            Self::Eight(t) => Some(t),
+            Self::Biased(t) => Some(t.as_ref()),
+        }
+    }
+
+    /// [`core`](Self::core), to change.
+    pub fn core_mut(&mut self) -> Option<&mut dyn Core> {
+        match self {
+            Self::Lost => None,
+            Self::Six(t) => Some(t),
+            Self::Seven(t) => Some(t),
+            Self::Eight(t) => Some(t),
+            Self::Biased(t) => Some(t.as_mut()),
+        }
+    }
+}
