@@ -60,7 +60,7 @@ fn run(options: &Options) -> Result<(), String> {
     let events: Vec<_> = firings.iter().map(|f| f.event).collect();
     let mut truth: Vec<_> = firings
         .iter()
-        .map(|f| (f.event.emitted_at, f.truth.pose))
+        .map(|f| (f.event.emitted_at(), f.truth.pose))
         .collect();
     // Epochs repeat a time once per transmitter: one truth row per time.
     truth.dedup_by(|b, a| b.0 == a.0);

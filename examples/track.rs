@@ -126,7 +126,7 @@ fn run_estimator(
         match estimator.update(event, None) {
             Ok(Some(estimate)) => estimates.push(estimate),
             Ok(None) => {}
-            Err(e) => refused.push(format!("event at {} s: {e}", event.emitted_at)),
+            Err(e) => refused.push(format!("event at {} s: {e}", event.emitted_at())),
         }
     }
     (estimates, refused)
@@ -199,7 +199,7 @@ fn run(o: &Options) -> Result<(), String> {
     let gaps = log
         .events
         .windows(2)
-        .filter(|w| w[1].emitted_at - w[0].emitted_at > 1.5 * setup.firing_interval_s)
+        .filter(|w| w[1].emitted_at() - w[0].emitted_at() > 1.5 * setup.firing_interval_s)
         .count();
     println!(
         "{}: {} firings, {} arrivals used, {} rows skipped",

@@ -55,6 +55,58 @@ pub enum Error {
         /// The offending value, metres.
         value: f64,
     },
+    /// A range's standard deviation is NaN, infinite, zero or negative
+    /// (metres).
+    InvalidRangeSigma {
+        /// Index of the receiver whose range it is.
+        index: usize,
+        /// The offending value, metres.
+        value: f64,
+    },
+    /// An event's emission time is NaN or infinite (seconds).
+    InvalidEventTime(f64),
+    /// More receivers than the crate supports.
+    TooManyReceivers {
+        /// The most supported ([`MAX_RECEIVERS`](crate::geometry::MAX_RECEIVERS)).
+        max: usize,
+        /// How many were given.
+        found: usize,
+    },
+    /// Too few receivers for the operation.
+    TooFewReceivers {
+        /// The minimum it needs.
+        required: usize,
+        /// How many were given.
+        found: usize,
+    },
+    /// An event's receiver count differs from the estimator's body.
+    ReceiverCountMismatch {
+        /// Receivers on the estimator's body.
+        expected: usize,
+        /// Receivers the event has.
+        found: usize,
+    },
+    /// A receiver index past the body's receivers.
+    UnknownReceiver(usize),
+    /// Pair biases asked for more transmitter–receiver pairs than the
+    /// filter has bias states for.
+    TooManyBiasedPairs {
+        /// The pairs of the layout and body.
+        pairs: usize,
+        /// The most supported
+        /// ([`MAX_BIASED_PAIRS`](crate::track::MAX_BIASED_PAIRS)).
+        max: usize,
+    },
+    /// The whole-state smoother was given a filter whose ranges travel too
+    /// slowly for a backward pass (ultrasound): reversing time would
+    /// misplace each arrival by twice its flight time.
+    NotReversible {
+        /// The filter's propagation speed, m/s.
+        speed: f64,
+        /// The slowest speed the smoother accepts
+        /// ([`MIN_REVERSIBLE_SPEED`](crate::track::MIN_REVERSIBLE_SPEED)), m/s.
+        min: f64,
+    },
     /// A range exceeds the configured maximum range.
     RangeTooLong {
         /// Index of the range in the input slice.
@@ -187,6 +239,32 @@ impl fmt::Display for Error {
                     "range {index} is {value} m; a range must be finite and positive"
                 )
             }
+            Error::InvalidRangeSigma { index, value } => write!(
+                f,
+                "range {index} has the standard deviation {value} m; it must be finite and positive"
+            ),
+            Error::InvalidEventTime(t) => write!(f, "event time {t} s must be finite"),
+            Error::TooManyReceivers { max, found } => {
+                write!(f, "{found} receivers given; at most {max} are supported")
+            }
+            Error::TooFewReceivers { required, found } => {
+                write!(f, "{found} receivers given; at least {required} are needed")
+            }
+            Error::ReceiverCountMismatch { expected, found } => write!(
+                f,
+                "the event has {found} receivers, the estimator's body {expected}"
+            ),
+            Error::UnknownReceiver(index) => {
+                write!(f, "receiver index {index} is past the body's receivers")
+            }
+            Error::TooManyBiasedPairs { pairs, max } => write!(
+                f,
+                "pair biases for {pairs} transmitter-receiver pairs; at most {max} are supported"
+            ),
+            Error::NotReversible { speed, min } => write!(
+                f,
+                "ranges at {speed} m/s cannot be smoothed backwards in time (needs at least {min} m/s: radio ranging)"
+            ),
             Error::RangeTooLong { index, value, max } => {
                 write!(
                     f,

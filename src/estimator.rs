@@ -41,31 +41,32 @@ pub trait Estimator {
 }
 
 /// Checks an event against an estimator's layout and its last event time:
-/// time finite and not earlier (equal times are one epoch of simultaneous
-/// ranges), transmitter index known, receiver count matching the body.
+/// time not earlier (equal times are one epoch of simultaneous ranges; the
+/// event's own constructor saw that it is finite), transmitter index known,
+/// receiver count matching the body.
 ///
 /// # Errors
 /// [`Error::NonIncreasingTime`], [`Error::UnknownTransmitter`],
-/// [`Error::LengthMismatch`].
+/// [`Error::ReceiverCountMismatch`].
 pub(crate) fn check_event(
     event: &MeasurementEvent,
     previous_time: f64,
     transmitter_count: usize,
     receiver_count: usize,
 ) -> Result<()> {
-    if !event.emitted_at.is_finite() || event.emitted_at < previous_time {
+    if event.emitted_at() < previous_time {
         return Err(Error::NonIncreasingTime {
             previous: previous_time,
-            current: event.emitted_at,
+            current: event.emitted_at(),
         });
     }
-    if event.transmitter >= transmitter_count {
-        return Err(Error::UnknownTransmitter(event.transmitter));
+    if event.transmitter() >= transmitter_count {
+        return Err(Error::UnknownTransmitter(event.transmitter()));
     }
-    if event.receiver_count != receiver_count {
-        return Err(Error::LengthMismatch {
+    if event.receiver_count() != receiver_count {
+        return Err(Error::ReceiverCountMismatch {
             expected: receiver_count,
-            found: event.receiver_count,
+            found: event.receiver_count(),
         });
     }
     Ok(())
@@ -279,14 +280,14 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
             self.transmitters.len(),
             self.body.receiver_count(),
         )?;
-        self.last_time = event.emitted_at;
+        self.last_time = event.emitted_at();
         let mut closed = None;
         if self.schedule == SnapshotSchedule::PerEpoch
-            && self.epoch.is_some_and(|t| event.emitted_at > t)
+            && self.epoch.is_some_and(|t| event.emitted_at() > t)
         {
             closed = self.finish_epoch();
         }
-        let slot = &mut self.latest[event.transmitter];
+        let slot = &mut self.latest[event.transmitter()];
         for (j, range) in event.ranges().iter().enumerate() {
             // Invalid ranges are dropped here, as the spec's §6.3 drops rows.
             slot[j] = range
@@ -294,13 +295,13 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
                 .map(|d| (self.cycle, d));
         }
         if self.schedule == SnapshotSchedule::PerEpoch {
-            self.epoch = Some(event.emitted_at);
+            self.epoch = Some(event.emitted_at());
             return Ok(closed);
         }
-        let last_of_cycle = event.transmitter + 1 == self.transmitters.len();
+        let last_of_cycle = event.transmitter() + 1 == self.transmitters.len();
         let estimate = match self.schedule {
             SnapshotSchedule::PerCycle if !last_of_cycle => None,
-            _ => self.solve_pose(event.emitted_at),
+            _ => self.solve_pose(event.emitted_at()),
         };
         if last_of_cycle {
             self.cycle += 1;

@@ -281,25 +281,26 @@ pub fn read_arrivals_calibrated(
         let range = model
             .range(tof)
             .map(|raw| calibration.apply(t_index, r_index, raw));
-        let Some(range) = range.ok().filter(|d| d.is_finite() && *d > 0.0) else {
+        let Ok(range) = range else {
             log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
             continue;
         };
         // Same firing as the open event?
         if let Some(event) = &mut current {
-            if event.emitted_at == time && event.transmitter == t_index {
-                if event.ranges[r_index].is_some() {
+            if event.emitted_at() == time && event.transmitter() == t_index {
+                if event.ranges()[r_index].is_some() {
                     log.issues
                         .push(issue(LogProblem::DuplicateArrival(receiver)));
-                } else {
-                    event.ranges[r_index] = Some(range);
+                } else if event.set_range(r_index, range).is_ok() {
                     log.rows_used += 1;
+                } else {
+                    log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
                 }
                 continue;
             }
-            if time < event.emitted_at {
+            if time < event.emitted_at() {
                 log.issues.push(issue(LogProblem::TimeBackwards {
-                    previous: event.emitted_at,
+                    previous: event.emitted_at(),
                     current: time,
                 }));
                 continue;
@@ -308,8 +309,15 @@ pub fn read_arrivals_calibrated(
             // epoch of simultaneous ranges, its own event.
             log.events.push(*event);
         }
-        let mut event = MeasurementEvent::new(time, t_index, receiver_count);
-        event.ranges[r_index] = Some(range);
+        // The time is finite and the receiver known, so only a range that
+        // is not finite and positive is refused here.
+        let event = MeasurementEvent::new(time, t_index, receiver_count)
+            .and_then(|mut event| event.set_range(r_index, range).map(|()| event));
+        let Ok(event) = event else {
+            log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
+            current = None;
+            continue;
+        };
         log.rows_used += 1;
         current = Some(event);
     }
@@ -359,14 +367,17 @@ pub fn write_arrivals_calibrated(
     for event in events {
         for (j, range) in event.ranges().iter().enumerate() {
             let Some(range) = range else { continue };
-            let raw = calibration.raw(event.transmitter, j, *range);
+            let raw = calibration.raw(event.transmitter(), j, *range);
             let Ok(tof) = model.time_of_flight(raw) else {
                 continue;
             };
             writeln!(
                 out,
                 "{:.6},{},{},{:.12e}",
-                event.emitted_at, transmitter_ids[event.transmitter], receiver_ids[j], tof
+                event.emitted_at(),
+                transmitter_ids[event.transmitter()],
+                receiver_ids[j],
+                tof
             )?;
         }
     }
@@ -479,8 +490,8 @@ mod tests {
         let log = read_arrivals(text, &[1, 2, 3], &[1, 2], &model());
         assert_eq!(log.events.len(), 3);
         assert_eq!(log.rows_used, 4);
-        assert!((log.events[0].ranges[1].unwrap() - 3.773).abs() < 1e-9);
-        assert_eq!(log.events[1].ranges[1], None);
+        assert!((log.events[0].ranges()[1].unwrap() - 3.773).abs() < 1e-9);
+        assert_eq!(log.events[1].ranges()[1], None);
         let lines: Vec<usize> = log.issues.iter().map(|i| i.line).collect();
         assert_eq!(lines, vec![5, 6, 7, 8, 9, 10]);
         assert!(matches!(
@@ -496,8 +507,8 @@ mod tests {
 
     #[test]
     fn arrivals_round_trip() {
-        let mut event = MeasurementEvent::new(0.12, 1, 2);
-        event.ranges[0] = Some(3.2);
+        let mut event = MeasurementEvent::new(0.12, 1, 2).unwrap();
+        event.set_range(0, 3.2).unwrap();
         let mut text = Vec::new();
         write_arrivals(&[event], &[5, 6], &[1, 2], &model(), &mut text).unwrap();
         let log = read_arrivals(
@@ -508,7 +519,7 @@ mod tests {
         );
         assert!(log.issues.is_empty());
         assert_eq!(log.events.len(), 1);
-        assert!((log.events[0].ranges[0].unwrap() - 3.2).abs() < 1e-6);
+        assert!((log.events[0].ranges()[0].unwrap() - 3.2).abs() < 1e-6);
     }
 
     #[test]

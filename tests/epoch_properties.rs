@@ -95,12 +95,13 @@ fn events(
     for (step, list) in epochs {
         time += step;
         for (transmitter, kinds) in list {
-            let mut event = MeasurementEvent::new(time, *transmitter, body.receiver_count());
+            let mut event =
+                MeasurementEvent::new(time, *transmitter, body.receiver_count()).unwrap();
             for (j, kind) in kinds.iter().take(body.receiver_count()).enumerate() {
                 let exact = transmitters.get(*transmitter).map_or(2.5, |t| {
                     (body.receiver_position(truth, j) - t.position).norm()
                 });
-                event.ranges[j] = match kind {
+                let value = match kind {
                     Range::Exact => Some(exact),
                     Range::Missing => None,
                     Range::Nan => Some(f64::NAN),
@@ -108,6 +109,10 @@ fn events(
                     Range::Echo(e) => Some(exact + e),
                     Range::Infinite => Some(f64::INFINITY),
                 };
+                // The event takes exactly the finite, positive ranges.
+                if let Some(v) = value {
+                    assert_eq!(event.set_range(j, v).is_ok(), v.is_finite() && v > 0.0);
+                }
             }
             out.push(event);
         }

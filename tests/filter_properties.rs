@@ -78,7 +78,7 @@ fn drive(
     let mut time = 0.0;
     let mut last = PoseReading::default();
     for firing in scenario.simulate(3).unwrap().take(30) {
-        time = firing.event.emitted_at;
+        time = firing.event.emitted_at();
         last = firing.reading;
         let _ = filter.update(&firing.event, Some(&firing.reading));
         check(filter)?;
@@ -86,12 +86,12 @@ fn drive(
     let truth = scenario.trajectory.state_at(0.0).pose;
     for (dt, transmitter, kinds) in steps {
         time += dt;
-        let mut event = MeasurementEvent::new(time, *transmitter, 4);
+        let mut event = MeasurementEvent::new(time, *transmitter, 4).unwrap();
         for (j, kind) in kinds.iter().enumerate() {
             let exact = scenario.transmitters.get(*transmitter).map_or(3.0, |t| {
                 (scenario.body.receiver_position(&truth, j) - t.position).norm()
             });
-            event.ranges[j] = match kind {
+            let value = match kind {
                 RangeKind::Good => Some(exact + 0.004),
                 RangeKind::Missing => None,
                 RangeKind::Nan => Some(f64::NAN),
@@ -99,6 +99,10 @@ fn drive(
                 RangeKind::Echo(e) => Some(exact + e),
                 RangeKind::Huge => Some(1e12),
             };
+            // The event takes exactly the finite, positive ranges.
+            if let Some(v) = value {
+                prop_assert_eq!(event.set_range(j, v).is_ok(), v.is_finite() && v > 0.0);
+            }
         }
         let reading = PoseReading {
             position: Some(Point3::new(f64::NAN, 1.0, 0.0)),

@@ -20,7 +20,7 @@ fn round_trip_rms(setup_text: &str, seed: u64) -> f64 {
     let events: Vec<_> = firings.iter().map(|f| f.event).collect();
     let truth: Vec<_> = firings
         .iter()
-        .map(|f| (f.event.emitted_at, f.truth.pose))
+        .map(|f| (f.event.emitted_at(), f.truth.pose))
         .collect();
     let (mut log_text, mut truth_text) = (Vec::new(), Vec::new());
     write_arrivals(
@@ -86,7 +86,7 @@ proptest! {
         let setup = Setup::from_toml(SAMPLE).unwrap();
         let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_model().unwrap());
         for event in &log.events {
-            prop_assert!(event.emitted_at.is_finite());
+            prop_assert!(event.emitted_at().is_finite());
             prop_assert!(event.ranges().iter().flatten().all(|d| d.is_finite() && *d > 0.0));
         }
         // Every content line is accounted for: used or reported.
@@ -112,7 +112,7 @@ proptest! {
         // Nothing silently dropped: each row is used or reported.
         prop_assert_eq!(log.rows_used + log.issues.len(), rows.len());
         for pair in log.events.windows(2) {
-            prop_assert!(pair[1].emitted_at >= pair[0].emitted_at);
+            prop_assert!(pair[1].emitted_at() >= pair[0].emitted_at());
         }
     }
 
@@ -165,11 +165,11 @@ fn calibrated_radio_logs_round_trip() {
     assert!(back.issues.is_empty());
     let mut differs = false;
     for ((original, raw), back) in events.iter().zip(&raw.events).zip(&back.events) {
-        for j in 0..original.receiver_count {
+        for j in 0..original.receiver_count() {
             let (o, r, b) = (
-                original.ranges[j].unwrap(),
-                raw.ranges[j].unwrap(),
-                back.ranges[j].unwrap(),
+                original.ranges()[j].unwrap(),
+                raw.ranges()[j].unwrap(),
+                back.ranges()[j].unwrap(),
             );
             // … and the calibrated read recovers them to the log's 13 digits.
             assert!((o - b).abs() < 1e-6, "{o} vs {b}");
@@ -241,7 +241,7 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
         // The estimate at the end of each epoch, as the smoother reports.
         if events
             .get(k + 1)
-            .is_none_or(|next| next.emitted_at != event.emitted_at)
+            .is_none_or(|next| next.emitted_at() != event.emitted_at())
         {
             filtered.extend(filter.estimate());
         }

@@ -34,7 +34,7 @@ fn event_bits(scenario: &Scenario, seed: u64) -> Vec<u64> {
         .simulate(seed)
         .unwrap()
         .flat_map(|f| {
-            let mut bits = vec![f.event.emitted_at.to_bits(), f.event.transmitter as u64];
+            let mut bits = vec![f.event.emitted_at().to_bits(), f.event.transmitter() as u64];
             bits.extend(
                 f.event
                     .ranges()
@@ -64,7 +64,7 @@ fn same_seed_gives_bit_identical_events() {
     // and say so in the changelog.
     let firing = scenario.simulate(42).unwrap().next().unwrap();
     assert_eq!(
-        firing.event.ranges[0].map(f64::to_bits),
+        firing.event.ranges()[0].map(f64::to_bits),
         Some(0x4007_f4dc_25bc_221f)
     );
 }
@@ -176,7 +176,7 @@ fn snapshot_survives_missed_arrivals() {
     .unwrap();
     let (mut estimates, mut cycles) = (0, 0);
     for firing in scenario.simulate(5).unwrap() {
-        if firing.event.transmitter == 3 {
+        if firing.event.transmitter() == 3 {
             cycles += 1;
         }
         if let Some(e) = estimator.update(&firing.event, None).unwrap() {

@@ -210,7 +210,7 @@ fn irregular_firings_with_jitter_and_stalls_still_track() {
     let times: Vec<f64> = scenario
         .simulate(2)
         .unwrap()
-        .map(|f| f.event.emitted_at)
+        .map(|f| f.event.emitted_at())
         .collect();
     let gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
     assert!(gaps.iter().all(|g| *g > 0.0));

@@ -363,7 +363,7 @@ impl Scenario {
     /// let scenario = Scenario::paper(1.0);
     /// let firings: Vec<_> = scenario.simulate(7)?.collect();
     /// assert_eq!(firings.len(), scenario.firing_count());
-    /// assert_eq!(firings[1].event.transmitter, 1);
+    /// assert_eq!(firings[1].event.transmitter(), 1);
     /// # Ok::<(), usat::Error>(())
     /// ```
     pub fn simulate(&self, seed: u64) -> Result<Simulation<'_>> {
@@ -492,7 +492,10 @@ impl Iterator for Simulation<'_> {
         let emitted_at = self.slot_time;
         let transmitter = k % n_tx;
         let t = &s.transmitters[transmitter];
-        let mut event = MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count());
+        // A scenario that passed validation has finite times and a body of
+        // at most MAX_RECEIVERS; a time that still overflows ends the run.
+        let mut event =
+            MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count()).ok()?;
         // Advance every pair's wandering error to this firing.
         if s.noise.correlated_sigma > 0.0 {
             let dt = self.last_emission.map_or(0.0, |last| emitted_at - last);
@@ -531,9 +534,12 @@ impl Iterator for Simulation<'_> {
                     front.time_of_flight(delay, range, closing, &mut self.range_rng)
                 {
                     let d = scale * tof + noise.range_bias;
-                    if d > 0.0 {
-                        event.ranges[j] = Some(d);
-                        event.range_sigmas[j] = sigma.map(|t| scale * t);
+                    // A range that is not finite and positive cannot be
+                    // measured: the detector would report nothing, and the
+                    // event refuses it.
+                    let with_sigma = sigma.map(|t| event.set_range_with_sigma(j, d, scale * t));
+                    if !matches!(with_sigma, Some(Ok(()))) {
+                        event.set_range(j, d).ok();
                     }
                 }
             }
@@ -547,13 +553,7 @@ impl Iterator for Simulation<'_> {
             });
         }
         let count = s.body.receiver_count();
-        for ((slot, &true_range), &wander) in event
-            .ranges
-            .iter_mut()
-            .zip(&true_ranges)
-            .zip(&drift)
-            .take(count)
-        {
+        for (j, (&true_range, &wander)) in true_ranges.iter().zip(&drift).enumerate().take(count) {
             // Fixed draw order per receiver (miss, outlier, excess, noise) keeps
             // streams aligned whatever the probabilities are.
             let missed = self.range_rng.random::<f64>() < noise.miss_probability;
@@ -571,8 +571,8 @@ impl Iterator for Simulation<'_> {
                 range += excess;
             }
             // A range at or below zero cannot be measured; the detector would
-            // report nothing.
-            *slot = (range > 0.0).then_some(range);
+            // report nothing, and the event refuses it.
+            event.set_range(j, range).ok();
         }
         let truth = s.trajectory.state_at(emitted_at);
         let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
@@ -602,7 +602,7 @@ mod tests {
         let mut scenario = Scenario::paper(0.0);
         scenario.noise.range_sigma = 0.0;
         for firing in scenario.simulate(1).unwrap() {
-            let t = &scenario.transmitters[firing.event.transmitter];
+            let t = &scenario.transmitters[firing.event.transmitter()];
             for (j, d) in firing.event.ranges().iter().enumerate() {
                 let r = scenario.body.receiver_position(&firing.truth.pose, j);
                 assert_relative_eq!(d.unwrap(), (r - t.position).norm(), epsilon = 1e-12);
@@ -615,9 +615,9 @@ mod tests {
         let mut scenario = Scenario::paper(1.0);
         scenario.noise.range_sigma = 0.0;
         let firing = scenario.simulate(1).unwrap().nth(40).unwrap();
-        let t = &scenario.transmitters[firing.event.transmitter];
-        let d = firing.event.ranges[0].unwrap();
-        let arrival = firing.event.emitted_at + d / scenario.speed_of_sound;
+        let t = &scenario.transmitters[firing.event.transmitter()];
+        let d = firing.event.ranges()[0].unwrap();
+        let arrival = firing.event.emitted_at() + d / scenario.speed_of_sound;
         let r = scenario
             .body
             .receiver_position(&scenario.trajectory.state_at(arrival).pose, 0);
@@ -635,7 +635,7 @@ mod tests {
         scenario.noise.range_sigma = 0.0;
         let (mut total, mut missed, mut long) = (0, 0, 0);
         for firing in scenario.simulate(3).unwrap() {
-            let t = &scenario.transmitters[firing.event.transmitter];
+            let t = &scenario.transmitters[firing.event.transmitter()];
             for (j, d) in firing.event.ranges().iter().enumerate() {
                 total += 1;
                 match d {

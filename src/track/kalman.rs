@@ -181,20 +181,6 @@ fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
     }
 }
 
-/// Replaces `p` by `(p + pᵀ)/2`.
-// Mirrored access needs both indices; an iterator would hide the symmetry.
-#[allow(clippy::needless_range_loop)]
-pub(crate) fn symmetrise<const N: usize>(p: &mut SMatrix<f64, N, N>) {
-    let columns = &mut p.data.0;
-    for j in 0..N {
-        for i in j + 1..N {
-            let m = 0.5 * (columns[j][i] + columns[i][j]);
-            columns[j][i] = m;
-            columns[i][j] = m;
-        }
-    }
-}
-
 /// Errors unless the state and covariance are finite and the covariance
 /// diagonal is non-negative: the failures that matter (NaN, blow-up, a
 /// variance driven below zero) show there first. A zero is allowed: a state
@@ -224,40 +210,69 @@ pub(crate) fn check_health<const N: usize>(
     }
 }
 
+/// The most rows a sparse Jacobian of [`propagate_sparse`] may change.
+const MAX_CHANGED_ROWS: usize = 4;
+
 /// `P ← A P Aᵀ` for `A = I + E`, with `E` given by its few non-zero
-/// entries `(row, column, value)`. The motion models' Jacobians are the
-/// identity plus a handful of entries, so this costs O(n·|E|) instead of the
-/// O(n³) of two dense products, and works in place.
+/// entries: at `slots` (`(row, column)`, grouped by row, at most four rows),
+/// of `values`. The
+/// motion models' Jacobians are the identity plus a handful of entries, so
+/// this costs O(n·|E|) instead of the O(n³) of two dense products, and
+/// works in place.
 ///
-/// Precondition (checked in debug builds): no entry reads a row (column)
-/// that an earlier entry has already changed, so the in-place passes see
-/// the original values.
+/// Only the rows and columns in E's row set R change. With `M = A P`, whose
+/// rows in R are rows of P combined by E (columns of the symmetric P serve
+/// as rows, so the sums run over contiguous memory), entry `(r, k)` of
+/// `M Aᵀ` is `M[r][k]` when only r is in R, and `M[r][s] + Σ E[s][c] M[r][c]`
+/// when both are. Each entry is computed once and written to both
+/// triangles, so P stays exactly symmetric with no separate pass.
+///
+/// # Panics
+/// In debug builds, if the entries are not grouped by row or change more
+/// than four rows (the motion models' test checks every model's).
 #[inline(always)]
 pub(crate) fn propagate_sparse<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
-    entries: &[(usize, usize, f64)],
+    slots: &[(usize, usize)],
+    values: &[f64],
 ) {
-    debug_assert!(
-        entries
-            .iter()
-            .enumerate()
-            .all(|(k, &(_, c, _))| entries[..k].iter().all(|&(r, _, _)| r != c))
-    );
     let columns = &mut p.data.0;
-    // (I + E) P: each entry adds a multiple of one row (entry r of every column).
-    for &(r, c, v) in entries {
-        for column in columns.iter_mut() {
-            column[r] += v * column[c];
+    // The rows of M = A P in R, from the original P.
+    let mut rows = [0usize; MAX_CHANGED_ROWS];
+    let mut m = [[0.0; N]; MAX_CHANGED_ROWS];
+    let mut count = 0;
+    for (&(r, c), &v) in slots.iter().zip(values) {
+        if count == 0 || rows[count - 1] != r {
+            debug_assert!(count < MAX_CHANGED_ROWS && !rows[..count].contains(&r));
+            rows[count] = r;
+            m[count] = columns[r];
+            count += 1;
+        }
+        for (mi, pi) in m[count - 1].iter_mut().zip(&columns[c]) {
+            *mi += v * pi;
         }
     }
-    // … (I + E)ᵀ: each entry adds a multiple of one column.
-    for &(r, c, v) in entries {
-        let source = columns[c];
-        for (target, s) in columns[r].iter_mut().zip(&source) {
-            *target += v * s;
+    let mut changed = [false; N];
+    for &r in &rows[..count] {
+        changed[r] = true;
+    }
+    for (a, &r) in rows[..count].iter().enumerate() {
+        let row = &m[a];
+        // Both in R: the lower triangle, mirrored.
+        for &s in &rows[..=a] {
+            let mut value = row[s];
+            for (&(_, c), v) in slots.iter().zip(values).filter(|e| e.0.0 == s) {
+                value += v * row[c];
+            }
+            columns[s][r] = value;
+            columns[r][s] = value;
+        }
+        // One index outside R: row r of M, unchanged by Aᵀ there.
+        for k in (0..N).filter(|&k| !changed[k]) {
+            columns[k][r] = row[k];
+            columns[r][k] = row[k];
         }
     }
-    symmetrise(p);
 }
 
 #[cfg(test)]

@@ -290,12 +290,7 @@ impl PaperEkf {
         let (s, c) = x[3].sin_cos();
         let v = x[5];
         // Eq. 26 at X̂(k|k), before the state moves: the identity plus these.
-        let jacobian = [
-            (0, 3, -v * s * dt),
-            (0, 5, c * dt),
-            (1, 3, v * c * dt),
-            (1, 5, s * dt),
-        ];
+        let jacobian = [-v * s * dt, c * dt, v * c * dt, s * dt];
         x[0] += v * c * dt;
         x[1] += v * s * dt;
         let q = &config.process;
@@ -308,7 +303,7 @@ impl PaperEkf {
             q.alpha.powi(2),
             q.speed.powi(2),
         ];
-        propagate_sparse(&mut state.p, &jacobian);
+        propagate_sparse(&mut state.p, &[(0, 3), (0, 5), (1, 3), (1, 5)], &jacobian);
         for (k, qk) in q_diag.iter().enumerate() {
             state.p[(k, k)] += qk * scale;
         }
@@ -384,7 +379,7 @@ impl PaperEkf {
             else {
                 continue;
             };
-            let (row, expected) = self.range_row(&predicted, event.transmitter, j);
+            let (row, expected) = self.range_row(&predicted, event.transmitter(), j);
             push(
                 row,
                 d - expected,
@@ -459,11 +454,11 @@ impl Estimator for PaperEkf {
             }
             return Ok(None);
         };
-        let dt = event.emitted_at - state.time;
+        let dt = event.emitted_at() - state.time;
         if dt.is_nan() || dt < 0.0 {
             return Err(Error::NonIncreasingTime {
                 previous: state.time,
-                current: event.emitted_at,
+                current: event.emitted_at(),
             });
         }
         // Equal times are one epoch: its rows apply at the same state time.

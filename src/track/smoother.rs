@@ -199,9 +199,9 @@ pub fn smooth_states<F: Reversible>(
     let mut backward = make()?;
     let speed = backward.propagation_speed();
     if speed < MIN_REVERSIBLE_SPEED {
-        return Err(Error::InvalidSetting {
-            name: "speed_of_sound (smooth_states needs radio ranging, with negligible flight times)",
-            value: speed,
+        return Err(Error::NotReversible {
+            speed,
+            min: MIN_REVERSIBLE_SPEED,
         });
     }
     // Every state's role, up to the longest state the filter holds.
@@ -224,7 +224,7 @@ pub fn smooth_states<F: Reversible>(
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
         predictions.clear();
         for epoch in chunk.iter().rev() {
-            let time = events[epoch.start].emitted_at;
+            let time = events[epoch.start].emitted_at();
             let prediction = backward
                 .predicted_state(-time)
                 .map(|b| reversed_state(b, &roles));
@@ -259,7 +259,7 @@ fn epochs(events: &[MeasurementEvent]) -> Vec<Range<usize>> {
     let mut epochs: Vec<Range<usize>> = Vec::new();
     for (k, event) in events.iter().enumerate() {
         match epochs.last_mut() {
-            Some(last) if events[last.start].emitted_at == event.emitted_at => last.end = k + 1,
+            Some(last) if events[last.start].emitted_at() == event.emitted_at() => last.end = k + 1,
             _ => epochs.push(k..k + 1),
         }
     }
@@ -379,7 +379,7 @@ fn epoch_estimates<E: Estimator>(
     let mut out = Vec::with_capacity(epochs.len());
     let mut refused = 0;
     let mut take = |epoch: &Range<usize>| {
-        let time = events[epoch.start].emitted_at;
+        let time = events[epoch.start].emitted_at();
         let (fused, refused_here) = if backward {
             fuse_epoch(estimator, backward_events(events, epoch))
         } else {
@@ -407,10 +407,7 @@ fn backward_events<'a>(
     events[epoch.clone()]
         .iter()
         .rev()
-        .map(|e| MeasurementEvent {
-            emitted_at: -e.emitted_at,
-            ..*e
-        })
+        .map(MeasurementEvent::time_reversed)
 }
 
 /// A backward-pass estimate in forward time.
@@ -498,13 +495,12 @@ mod tests {
 
     #[test]
     fn epochs_are_runs_of_equal_emission_times() {
-        let times = [0.0, 0.0, 1.0, 1.0, 1.0, 2.0, f64::NAN, f64::NAN, 3.0];
+        let times = [0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 3.0, 3.0];
         let events: Vec<_> = times
             .iter()
-            .map(|&t| MeasurementEvent::new(t, 0, 1))
+            .map(|&t| MeasurementEvent::new(t, 0, 1).unwrap())
             .collect();
-        // NaN equals nothing, so each NaN event is an epoch of its own.
-        assert_eq!(epochs(&events), [0..2, 2..5, 5..6, 6..7, 7..8, 8..9]);
+        assert_eq!(epochs(&events), [0..2, 2..5, 5..6, 6..8]);
         assert!(epochs(&[]).is_empty());
     }
 

@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
+use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -40,7 +40,19 @@ impl Motion for ConstantAcceleration {
             velocity: false,
         },
     ];
-    type Jacobian = [JacobianEntry; 10];
+    const JACOBIAN: &'static [JacobianSlot] = &[
+        (X, PSI),
+        (X, SPEED),
+        (X, YAW_RATE),
+        (X, ACCELERATION),
+        (Y, PSI),
+        (Y, SPEED),
+        (Y, YAW_RATE),
+        (Y, ACCELERATION),
+        (PSI, YAW_RATE),
+        (SPEED, ACCELERATION),
+    ];
+    type Jacobian = [f64; 10];
 
     #[inline(always)]
     fn step<const N: usize>(
@@ -62,17 +74,16 @@ impl Motion for ConstantAcceleration {
         Step {
             state,
             jacobian: [
-                (X, PSI, -mean_speed * s * dt),
-                (X, SPEED, c * dt),
-                (X, YAW_RATE, -mean_speed * s * half_dt2),
-                (X, ACCELERATION, c * half_dt2),
-                (Y, PSI, mean_speed * c * dt),
-                (Y, SPEED, s * dt),
-                (Y, YAW_RATE, mean_speed * c * half_dt2),
-                (Y, ACCELERATION, s * half_dt2),
-                // Last: the rows above read ψ's and the speed's rows first.
-                (PSI, YAW_RATE, dt),
-                (SPEED, ACCELERATION, dt),
+                -mean_speed * s * dt,
+                c * dt,
+                -mean_speed * s * half_dt2,
+                c * half_dt2,
+                mean_speed * c * dt,
+                s * dt,
+                mean_speed * c * half_dt2,
+                s * half_dt2,
+                dt,
+                dt,
             ],
             heading: turn_by((s, c), half),
         }

@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y};
+use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y};
 
 /// The forward body-frame velocity's slot.
 const FORWARD: usize = super::FIRST_OWN;
@@ -28,7 +28,15 @@ impl Motion for Holonomic {
             velocity: true,
         },
     ];
-    type Jacobian = [JacobianEntry; 6];
+    const JACOBIAN: &'static [JacobianSlot] = &[
+        (X, PSI),
+        (X, FORWARD),
+        (X, LATERAL),
+        (Y, PSI),
+        (Y, FORWARD),
+        (Y, LATERAL),
+    ];
+    type Jacobian = [f64; 6];
 
     #[inline(always)]
     fn step<const N: usize>(
@@ -45,12 +53,12 @@ impl Motion for Holonomic {
         Step {
             state,
             jacobian: [
-                (X, PSI, -(vf * s + vl * c) * dt),
-                (X, FORWARD, c * dt),
-                (X, LATERAL, -s * dt),
-                (Y, PSI, (vf * c - vl * s) * dt),
-                (Y, FORWARD, s * dt),
-                (Y, LATERAL, c * dt),
+                -(vf * s + vl * c) * dt,
+                c * dt,
+                -s * dt,
+                (vf * c - vl * s) * dt,
+                s * dt,
+                c * dt,
             ],
             heading,
         }

@@ -38,8 +38,9 @@ pub(crate) const MAX_OWN_STATES: usize = 3;
 /// The longest state without pair biases.
 pub(crate) const MAX_MOTION_STATES: usize = FIRST_OWN + MAX_OWN_STATES;
 
-/// One entry of a motion step's Jacobian `I + E`: `E[row][column] = value`.
-pub(crate) type JacobianEntry = (usize, usize, f64);
+/// Where one non-zero entry of a motion step's Jacobian `I + E` sits:
+/// `(row, column)` of `E`.
+pub(crate) type JacobianSlot = (usize, usize);
 
 /// A state a motion model adds to the shared five, and what filters and
 /// smoothers need to know of it.
@@ -89,24 +90,28 @@ pub(crate) struct Step<const N: usize, J> {
     /// The stepped state (ψ not wrapped: the filter wraps it when it keeps
     /// the step).
     pub state: SVector<f64, N>,
-    /// The non-zero entries of `E` in the step's Jacobian `I + E`, in an
-    /// order in which no entry reads a row or column that an earlier one
-    /// changed (so `E` applies in place: see
-    /// [`propagate_sparse`](super::kalman::propagate_sparse)).
+    /// The values of `E`'s non-zero entries in the step's Jacobian `I + E`,
+    /// in the order of [`Motion::JACOBIAN`].
     pub jacobian: J,
     /// `(sin, cos)` of the new heading.
     pub heading: SinCos,
 }
 
 /// A motion model of the tight filter: how the state moves in `dt` seconds.
-pub(crate) trait Motion {
+pub(crate) trait Motion: Copy {
     /// The model's own states, from slot [`FIRST_OWN`] on; the first is
     /// always [`StateSlot::SPEED`].
     const STATES: &'static [StateSlot];
 
-    /// The Jacobian's entries: a fixed-size array, so a filter step
-    /// allocates nothing and its loops have constant bounds.
-    type Jacobian: AsRef<[JacobianEntry]> + Copy;
+    /// Where the non-zero entries of `E` in each step's Jacobian `I + E`
+    /// sit, grouped by row, at most four rows (as
+    /// [`propagate_sparse`](super::kalman::propagate_sparse) needs). A
+    /// constant, so the filter's loops over it unroll with fixed indices.
+    const JACOBIAN: &'static [JacobianSlot];
+
+    /// The values of those entries: `[f64; JACOBIAN.len()]`, so a step
+    /// allocates nothing.
+    type Jacobian: AsRef<[f64]> + Copy;
 
     /// The mean step by `dt` seconds from `x`, whose heading has sine and
     /// cosine `heading` (carried by the filter, which keeps them in step
@@ -118,6 +123,16 @@ pub(crate) trait Motion {
         heading: SinCos,
         dt: f64,
     ) -> Step<N, Self::Jacobian>;
+}
+
+/// Work generic over the motion model, done by [`MotionModel::visit`] with
+/// the model the runtime choice names: the filter dispatches once per
+/// firing, and everything below is compiled for that model.
+pub(crate) trait MotionVisitor {
+    /// What the work returns.
+    type Output;
+    /// Does the work with `model`.
+    fn visit<M: Motion>(self, model: M) -> Self::Output;
 }
 
 /// Declares each model's module and builds [`MotionModel`] with one variant
@@ -150,21 +165,29 @@ macro_rules! models {
                 }
             }
 
-            /// Steps `x` by `dt`, then hands the step to `then`, which sees
-            /// the Jacobian as a slice of constant length for this model
-            /// (after inlining), so loops over it unroll.
+            /// Does `visitor`'s work with this model.
             #[inline(always)]
+            pub(crate) fn visit<V: MotionVisitor>(self, visitor: V) -> V::Output {
+                match self {
+                    $(MotionModel::$variant => visitor.visit($module::$model),)*
+                }
+            }
+
+            /// Steps `x` by `dt`, then hands the step, its Jacobian's
+            /// slots and values to `then` (for tests).
+            #[cfg(test)]
             pub(crate) fn step_with<const N: usize, R>(
                 self,
                 x: &SVector<f64, N>,
                 heading: SinCos,
                 dt: f64,
-                then: impl FnOnce(SVector<f64, N>, &[JacobianEntry], SinCos) -> R,
+                then: impl FnOnce(SVector<f64, N>, (&[JacobianSlot], &[f64]), SinCos) -> R,
             ) -> R {
                 match self {
                     $(MotionModel::$variant => {
                         let step = $module::$model.step(x, heading, dt);
-                        then(step.state, step.jacobian.as_ref(), step.heading)
+                        let jacobian = (<$module::$model as Motion>::JACOBIAN, step.jacobian.as_ref());
+                        then(step.state, jacobian, step.heading)
                     })*
                 }
             }
@@ -224,11 +247,15 @@ impl MotionModel {
 const SHARED_NAMES: [&str; FIRST_OWN] = ["x", "y", "z", "heading", "alpha"];
 
 /// `row · (I + E)`: a measurement row taken at the stepped state, chained
-/// back through the step's Jacobian.
+/// back through the step's Jacobian (entries at `slots`, of `values`).
 #[inline(always)]
-pub(crate) fn chain_row<const N: usize>(row: &mut SVector<f64, N>, jacobian: &[JacobianEntry]) {
+pub(crate) fn chain_row<const N: usize>(
+    row: &mut SVector<f64, N>,
+    slots: &[JacobianSlot],
+    values: &[f64],
+) {
     let taken = *row;
-    for &(r, c, v) in jacobian {
+    for (&(r, c), v) in slots.iter().zip(values) {
         row[c] += taken[r] * v;
     }
 }
@@ -255,22 +282,25 @@ mod tests {
             down[k] -= h;
             numeric.set_column(k, &((step(&up) - step(&down)) / (2.0 * h)));
         }
-        let entries: Vec<JacobianEntry> =
-            model.step_with(&x0, x0[PSI].sin_cos(), dt, |_, e, _| e.to_vec());
+        let (slots, values): (Vec<JacobianSlot>, Vec<f64>) =
+            model.step_with(&x0, x0[PSI].sin_cos(), dt, |_, (s, v), _| {
+                (s.to_vec(), v.to_vec())
+            });
+        assert_eq!(slots.len(), values.len());
         let mut a = SMatrix::<f64, N, N>::identity();
-        for &(r, c, v) in &entries {
+        for (&(r, c), v) in slots.iter().zip(&values) {
             a[(r, c)] += v;
         }
         assert_relative_eq!(a, numeric, epsilon = 1e-8);
         let l = SMatrix::<f64, N, N>::from_fn(|i, j| ((i * 3 + j * 5) % 7) as f64 * 0.1);
         let p0 = l * l.transpose() + SMatrix::<f64, N, N>::identity();
         let mut p = p0;
-        propagate_sparse(&mut p, &entries);
+        propagate_sparse(&mut p, &slots, &values);
         assert_relative_eq!(p, a * p0 * a.transpose(), epsilon = 1e-12);
         assert_eq!(p, p.transpose());
         let row = SVector::<f64, N>::from_fn(|i, _| 0.3 + i as f64 * 0.1);
         let mut chained = row;
-        chain_row(&mut chained, &entries);
+        chain_row(&mut chained, &slots, &values);
         assert_relative_eq!(chained, (row.transpose() * a).transpose(), epsilon = 1e-12);
         // The heading it reports is that of the stepped ψ.
         let (s, c) = model.step_with(&x0, x0[PSI].sin_cos(), dt, |next, _, h| {

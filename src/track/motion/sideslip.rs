@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
+use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -29,7 +29,18 @@ impl Motion for Sideslip {
             velocity: false,
         },
     ];
-    type Jacobian = [JacobianEntry; 9];
+    const JACOBIAN: &'static [JacobianSlot] = &[
+        (X, PSI),
+        (X, SPEED),
+        (X, YAW_RATE),
+        (X, BETA),
+        (Y, PSI),
+        (Y, SPEED),
+        (Y, YAW_RATE),
+        (Y, BETA),
+        (PSI, YAW_RATE),
+    ];
+    type Jacobian = [f64; 9];
 
     #[inline(always)]
     fn step<const N: usize>(
@@ -50,15 +61,15 @@ impl Motion for Sideslip {
         Step {
             state,
             jacobian: [
-                (X, PSI, -v * s * dt),
-                (X, SPEED, c * dt),
-                (X, YAW_RATE, -v * s * dt * dt * 0.5),
-                (X, BETA, -v * s * dt),
-                (Y, PSI, v * c * dt),
-                (Y, SPEED, s * dt),
-                (Y, YAW_RATE, v * c * dt * dt * 0.5),
-                (Y, BETA, v * c * dt),
-                (PSI, YAW_RATE, dt),
+                -v * s * dt,
+                c * dt,
+                -v * s * dt * dt * 0.5,
+                -v * s * dt,
+                v * c * dt,
+                s * dt,
+                v * c * dt * dt * 0.5,
+                v * c * dt,
+                dt,
             ],
             heading: turn_by(heading_mid, half),
         }

@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y};
+use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y};
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -14,7 +14,13 @@ pub(crate) struct Straight;
 
 impl Motion for Straight {
     const STATES: &'static [StateSlot] = &[StateSlot::SPEED];
-    type Jacobian = [JacobianEntry; 4];
+    const JACOBIAN: &'static [JacobianSlot] = &[
+        (X, PSI),
+        (X, SPEED),
+        (Y, PSI),
+        (Y, SPEED),
+    ];
+    type Jacobian = [f64; 4];
 
     #[inline(always)]
     fn step<const N: usize>(
@@ -31,10 +37,10 @@ impl Motion for Straight {
         Step {
             state,
             jacobian: [
-                (X, PSI, -v * s * dt),
-                (X, SPEED, c * dt),
-                (Y, PSI, v * c * dt),
-                (Y, SPEED, s * dt),
+                -v * s * dt,
+                c * dt,
+                v * c * dt,
+                s * dt,
             ],
             heading,
         }

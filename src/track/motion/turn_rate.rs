@@ -2,7 +2,7 @@
 
 use nalgebra::SVector;
 
-use super::{JacobianEntry, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
+use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -16,7 +16,16 @@ pub(crate) struct ConstantTurnRate;
 
 impl Motion for ConstantTurnRate {
     const STATES: &'static [StateSlot] = &[StateSlot::SPEED, StateSlot::YAW_RATE];
-    type Jacobian = [JacobianEntry; 7];
+    const JACOBIAN: &'static [JacobianSlot] = &[
+        (X, PSI),
+        (X, SPEED),
+        (X, YAW_RATE),
+        (Y, PSI),
+        (Y, SPEED),
+        (Y, YAW_RATE),
+        (PSI, YAW_RATE),
+    ];
+    type Jacobian = [f64; 7];
 
     #[inline(always)]
     fn step<const N: usize>(
@@ -36,14 +45,13 @@ impl Motion for ConstantTurnRate {
         Step {
             state,
             jacobian: [
-                (X, PSI, -v * s * dt),
-                (X, SPEED, c * dt),
-                (X, YAW_RATE, -v * s * dt * dt * 0.5),
-                (Y, PSI, v * c * dt),
-                (Y, SPEED, s * dt),
-                (Y, YAW_RATE, v * c * dt * dt * 0.5),
-                // Last: the rows above read ψ's row before it changes.
-                (PSI, YAW_RATE, dt),
+                -v * s * dt,
+                c * dt,
+                -v * s * dt * dt * 0.5,
+                v * c * dt,
+                s * dt,
+                v * c * dt * dt * 0.5,
+                dt,
             ],
             heading: turn_by((s, c), half),
         }

@@ -85,15 +85,16 @@ impl TightEkf {
     /// A filter for `transmitters` and `body`.
     ///
     /// # Errors
-    /// [`Error::InvalidSetting`] for a bad configuration, and the errors of
-    /// [`Snapshot::new`].
+    /// [`Error::InvalidSetting`] for a bad configuration,
+    /// [`Error::TooManyBiasedPairs`] for pair biases on more than
+    /// [`MAX_BIASED_PAIRS`] pairs, and the errors of [`Snapshot::new`].
     pub fn new(config: TightEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
         config.validate()?;
         let pairs = transmitters.len() * body.receiver_count();
         if config.pair_bias.is_some() && pairs > MAX_BIASED_PAIRS {
-            return Err(Error::InvalidSetting {
-                name: "pair_bias (more transmitter-receiver pairs than MAX_BIASED_PAIRS)",
-                value: pairs as f64,
+            return Err(Error::TooManyBiasedPairs {
+                pairs,
+                max: MAX_BIASED_PAIRS,
             });
         }
         let solver = LeastSquares {
@@ -241,7 +242,7 @@ impl TightEkf {
         };
         let lost = track.fuse_firing(
             &self.model,
-            event.transmitter,
+            event.transmitter(),
             &arrivals[..n],
             &mut self.counts,
         )?;
@@ -265,7 +266,7 @@ impl TightEkf {
         for (j, range) in event.ranges().iter().enumerate() {
             if let Some(d) = range.filter(|d| d.is_finite() && *d > 0.0 && *d <= config.max_range) {
                 let arrival = Arrival {
-                    received: event.emitted_at + d * flight_per_metre,
+                    received: event.emitted_at() + d * flight_per_metre,
                     receiver: j,
                     range: d,
                     variance: event.range_sigma(j, config.range_sigma).powi(2),
@@ -306,7 +307,7 @@ impl Estimator for TightEkf {
             self.model.transmitters.len(),
             self.model.body.receiver_count(),
         )?;
-        self.last_emission = event.emitted_at;
+        self.last_emission = event.emitted_at();
         if matches!(self.track, Tracks::Lost) {
             if let Some(fix) = self.snapshot.update(event, None)? {
                 self.initialise(&fix.pose, fix.time);
@@ -376,10 +377,33 @@ mod tests {
         .unwrap()
     }
 
+    /// [`FilterModel::arrival_row`] with the filter's motion model.
+    struct Row<'a, const N: usize> {
+        filter: &'a TightEkf,
+        x: SVector<f64, N>,
+        pair: (usize, usize),
+    }
+
+    impl<const N: usize> crate::track::motion::MotionVisitor for Row<'_, N> {
+        type Output = (SVector<f64, N>, f64);
+        fn visit<M: crate::track::motion::Motion>(self, motion: M) -> Self::Output {
+            let (i, j) = self.pair;
+            // At a reception 3 ms after the state's time, through the motion.
+            let x = &self.x;
+            self.filter
+                .model
+                .arrival_row(motion, x, x[PSI].sin_cos(), 0.003, i, j)
+        }
+    }
+
     fn check_range_rows<const N: usize>(f: &TightEkf, x: SVector<f64, N>) {
-        // At a reception 3 ms after the state's time, through the motion.
-        let range =
-            |x: &SVector<f64, N>, i, j| f.model.arrival_row(x, x[PSI].sin_cos(), 0.003, i, j);
+        let range = |x: &SVector<f64, N>, i, j| {
+            f.model.config.motion.visit(Row {
+                filter: f,
+                x: *x,
+                pair: (i, j),
+            })
+        };
         for (i, j) in [(0, 0), (1, 1), (2, 2), (3, 3), (2, 0)] {
             let (row, _) = range(&x, i, j);
             for k in 0..N {

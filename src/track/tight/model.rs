@@ -11,7 +11,7 @@ use crate::track::kalman::{
     ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, propagate_sparse, scalar_update,
 };
 use crate::track::motion::{
-    ALPHA, FIRST_OWN, MAX_MOTION_STATES, PSI, SinCos, StateSlot, X, Y, Z, chain_row,
+    ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
 };
 use crate::track::range_row::range_row;
 
@@ -50,31 +50,34 @@ impl FilterModel {
         self.first_bias() + self.config.pair_bias.map_or(0, |_| self.pairs())
     }
 
-    /// Propagates the track by `dt` seconds.
-    pub fn predict<const N: usize>(&self, track: &mut Track<N>, dt: f64) {
-        let x = track.x;
-        self.config
-            .motion
-            .step_with(&x, track.sin_cos, dt, |next, jacobian, sin_cos| {
-                track.x = next;
-                track.x[PSI] = wrap_angle(track.x[PSI]);
-                track.sin_cos = sin_cos;
-                propagate_sparse(&mut track.p, jacobian);
-            });
+    /// Propagates the track by `dt` seconds with `motion` (the model the
+    /// settings name).
+    #[inline]
+    pub fn predict<M: Motion, const N: usize>(&self, motion: M, track: &mut Track<N>, dt: f64) {
+        let Step {
+            state,
+            jacobian,
+            heading,
+        } = motion.step(&track.x, track.sin_cos, dt);
+        track.x = state;
+        track.x[PSI] = wrap_angle(track.x[PSI]);
+        track.sin_cos = heading;
+        propagate_sparse(&mut track.p, M::JACOBIAN, jacobian.as_ref());
         let q = self.process_noise.map(|density| density * dt);
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
         }
         if let Some(bias) = self.config.pair_bias.filter(|_| N > MAX_MOTION_STATES) {
-            decay_biases(track, self.first_bias(), &bias, dt);
+            decay_biases(track, FIRST_OWN + M::STATES.len(), &bias, dt);
         }
     }
 
     /// Fuses one firing into `track`, treating a coherent misfit as a
     /// manoeuvre; returns whether the track is lost. On `Err` the track is
     /// unchanged.
-    pub fn fuse_firing<const N: usize>(
+    pub fn fuse_firing<M: Motion, const N: usize>(
         &self,
+        motion: M,
         transmitter: usize,
         arrivals: &[Arrival],
         track: &mut Track<N>,
@@ -84,13 +87,17 @@ impl FilterModel {
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
         let n = arrivals.len();
-        let mut outcome = self.fuse_arrivals(transmitter, arrivals, track);
+        let mut outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
         let manoeuvre = matches!(outcome, Ok((_, rejected)) if rejected >= 3.min(n).max(2));
         if manoeuvre {
             // Coherent misfit across receivers: the robot changed its motion.
             *track = saved;
-            self.widen_for_manoeuvre(track, arrivals[0].received - saved.time);
-            outcome = self.fuse_arrivals(transmitter, arrivals, track);
+            widen_for_manoeuvre::<M, N>(
+                track,
+                self.config.manoeuvre_speed_sigma,
+                arrivals[0].received - saved.time,
+            );
+            outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
         }
         let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
         let (accepted, rejected) = match checked {
@@ -111,31 +118,14 @@ impl FilterModel {
         Ok(counts.consecutive_manoeuvres > 2 * self.transmitters.len())
     }
 
-    /// Widens the velocities, position and heading for a motion change that
-    /// acted over the `elapsed` seconds since the last fused arrival.
-    fn widen_for_manoeuvre<const N: usize>(&self, track: &mut Track<N>, elapsed: f64) {
-        let v = self.config.manoeuvre_speed_sigma;
-        let p = &mut track.p;
-        for (i, slot) in self.own_states().iter().enumerate() {
-            if slot.velocity {
-                p[(FIRST_OWN + i, FIRST_OWN + i)] += v * v;
-            }
-        }
-        // At least 50 ms, a firing interval.
-        let spread = v * elapsed.max(0.05);
-        for k in [X, Y] {
-            p[(k, k)] += spread * spread;
-        }
-        p[(PSI, PSI)] += (5f64.to_radians()).powi(2);
-    }
-
     /// The range row for an arrival `delta` seconds after the state's time:
     /// the range predicted from the state moved by the motion model to the
     /// reception instant, and its row chained through that motion,
     /// `H·∂f/∂x` (usat-math §7.3's motion error, modelled).
     #[inline]
-    pub fn arrival_row<const N: usize>(
+    pub fn arrival_row<M: Motion, const N: usize>(
         &self,
+        motion: M,
         x: &State<N>,
         sin_cos: SinCos,
         delta: f64,
@@ -146,14 +136,11 @@ impl FilterModel {
         if delta == 0.0 {
             return self.range_row(x, sin_cos, transmitter, receiver);
         }
-        self.config
-            .motion
-            .step_with(x, sin_cos, delta, |moved, jacobian, moved_sin_cos| {
-                let (mut row, expected) =
-                    self.range_row(&moved, moved_sin_cos, transmitter, receiver);
-                chain_row(&mut row, jacobian);
-                (row, expected)
-            })
+        let moved = motion.step(x, sin_cos, delta);
+        let (mut row, expected) =
+            self.range_row(&moved.state, moved.heading, transmitter, receiver);
+        chain_row(&mut row, M::JACOBIAN, moved.jacobian.as_ref());
+        (row, expected)
     }
 
     /// Predicted range `α·|R_j − T_i|` (plus the pair's bias) and its row of H.
@@ -173,7 +160,9 @@ impl FilterModel {
             &self.transmitters[transmitter].position,
         );
         let mut row = State::<N>::zeros();
-        row.fixed_rows_mut::<5>(0).copy_from_slice(&shared.gradient);
+        for (k, g) in shared.gradient.into_iter().enumerate() {
+            row[k] = g;
+        }
         if N > MAX_MOTION_STATES {
             // The pair's bias adds to the range.
             let k = self.first_bias() + transmitter * self.body.receiver_count() + receiver;
@@ -184,8 +173,9 @@ impl FilterModel {
     }
 
     /// Fuses one firing's arrivals in order; returns (accepted, rejected).
-    fn fuse_arrivals<const N: usize>(
+    fn fuse_arrivals<M: Motion, const N: usize>(
         &self,
+        motion: M,
         transmitter: usize,
         arrivals: &[Arrival],
         track: &mut Track<N>,
@@ -198,7 +188,7 @@ impl FilterModel {
         // flights overlap the next firing) is fused at the filter's time.
         let first = arrivals.first().map_or(track.time, |a| a.received);
         if first > track.time {
-            self.predict(track, first - track.time);
+            self.predict(motion, track, first - track.time);
             track.time = first;
         }
         // Every row is linearised at the predicted state, as in a batch EKF
@@ -213,7 +203,14 @@ impl FilterModel {
         let mut rows = [(State::<N>::zeros(), 0.0); MAX_RECEIVERS];
         for (slot, arrival) in rows.iter_mut().zip(arrivals) {
             let delta = (arrival.received - track.time).max(0.0);
-            *slot = self.arrival_row(&prior, track.sin_cos, delta, transmitter, arrival.receiver);
+            *slot = self.arrival_row(
+                motion,
+                &prior,
+                track.sin_cos,
+                delta,
+                transmitter,
+                arrival.receiver,
+            );
         }
         let (mut accepted, mut rejected) = (0, 0);
         for (k, (&(row, expected), arrival)) in rows.iter().zip(arrivals).enumerate() {
@@ -244,13 +241,31 @@ impl FilterModel {
         // Angles are wrapped once, after the firing, so the differences
         // above never see a jump of 2π.
         track.heading_changed_by(track.x[PSI] - prior[PSI]);
-        for (i, slot) in self.own_states().iter().enumerate() {
+        for (i, slot) in M::STATES.iter().enumerate() {
             if slot.angle {
                 track.x[FIRST_OWN + i] = wrap_angle(track.x[FIRST_OWN + i]);
             }
         }
         Ok((accepted, rejected))
     }
+}
+
+/// Widens the velocities, position and heading of `track` for a motion
+/// change (speed standard deviation `v`) that acted over the `elapsed`
+/// seconds since the last fused arrival.
+fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut Track<N>, v: f64, elapsed: f64) {
+    let p = &mut track.p;
+    for (i, slot) in M::STATES.iter().enumerate() {
+        if slot.velocity {
+            p[(FIRST_OWN + i, FIRST_OWN + i)] += v * v;
+        }
+    }
+    // At least 50 ms, a firing interval.
+    let spread = v * elapsed.max(0.05);
+    for k in [X, Y] {
+        p[(k, k)] += spread * spread;
+    }
+    p[(PSI, PSI)] += (5f64.to_radians()).powi(2);
 }
 
 /// Each bias decays by φ = e^(−dt/τ) and gains σ²(1 − φ²): rows and columns

@@ -8,7 +8,7 @@ use crate::error::Result;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
-use crate::track::motion::{MAX_MOTION_STATES, PSI, SinCos, rotate};
+use crate::track::motion::{MAX_MOTION_STATES, Motion, MotionVisitor, PSI, SinCos, rotate};
 use crate::track::tight::MAX_BIASED_PAIRS;
 
 /// The state length of a track with pair biases: room for the longest
@@ -50,6 +50,7 @@ impl<const N: usize> Track<N> {
 
     /// After an update changed ψ by `theta`: wraps ψ into (−π, π] and
     /// turns `sin_cos` with it.
+    #[inline(always)]
     pub fn heading_changed_by(&mut self, theta: f64) {
         self.x[PSI] = wrap_angle(self.x[PSI]);
         self.turns += 1;
@@ -93,7 +94,13 @@ impl<const N: usize> Core for Track<N> {
         arrivals: &[Arrival],
         counts: &mut Counts,
     ) -> Result<bool> {
-        model.fuse_firing(transmitter, arrivals, self, counts)
+        model.config.motion.visit(Fuse {
+            model,
+            track: self,
+            transmitter,
+            arrivals,
+            counts,
+        })
     }
 
     fn pose(&self) -> PoseEstimate {
@@ -112,7 +119,11 @@ impl<const N: usize> Core for Track<N> {
         let mut track = *self;
         if time > track.time {
             let dt = time - track.time;
-            model.predict(&mut track, dt);
+            model.config.motion.visit(Predict {
+                model,
+                track: &mut track,
+                dt,
+            });
             track.time = time;
         }
         let len = len.min(N);
@@ -125,6 +136,45 @@ impl<const N: usize> Core for Track<N> {
 
     fn entry(&self, k: usize) -> (f64, f64) {
         (self.x[k], self.p[(k, k)])
+    }
+}
+
+/// [`FilterModel::fuse_firing`] with the configured motion model.
+struct Fuse<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a mut Track<N>,
+    transmitter: usize,
+    arrivals: &'a [Arrival],
+    counts: &'a mut Counts,
+}
+
+impl<const N: usize> MotionVisitor for Fuse<'_, N> {
+    type Output = Result<bool>;
+
+    #[inline(always)]
+    fn visit<M: Motion>(self, motion: M) -> Result<bool> {
+        self.model.fuse_firing(
+            motion,
+            self.transmitter,
+            self.arrivals,
+            self.track,
+            self.counts,
+        )
+    }
+}
+
+/// [`FilterModel::predict`] with the configured motion model.
+struct Predict<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a mut Track<N>,
+    dt: f64,
+}
+
+impl<const N: usize> MotionVisitor for Predict<'_, N> {
+    type Output = ();
+
+    fn visit<M: Motion>(self, motion: M) {
+        self.model.predict(motion, self.track, self.dt);
     }
 }
 
