@@ -3,7 +3,7 @@
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
 use super::kalman::{
-    CovarianceUpdate, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
+    CovarianceUpdate, RowGroups, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
     scalar_update,
 };
 use super::range_row::range_row;
@@ -12,6 +12,12 @@ use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::solver::Geometric;
+
+/// Where the motion step's Jacobian (eq. 26) differs from the identity:
+/// x and y by heading and speed.
+const JACOBIAN: [(usize, usize); 4] = [(0, 3), (0, 5), (1, 3), (1, 5)];
+/// Its row structure.
+const ROW_GROUPS: RowGroups = RowGroups::of(&JACOBIAN);
 
 /// Measurement noise standard deviations, the paper's R (usat-math §6.5).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -303,7 +309,7 @@ impl PaperEkf {
             q.alpha.powi(2),
             q.speed.powi(2),
         ];
-        propagate_sparse(&mut state.p, &[(0, 3), (0, 5), (1, 3), (1, 5)], &jacobian);
+        propagate_sparse(&mut state.p, &JACOBIAN, &jacobian, &ROW_GROUPS);
         for (k, qk) in q_diag.iter().enumerate() {
             state.p[(k, k)] += qk * scale;
         }

@@ -17,6 +17,7 @@ mod turn;
 
 use nalgebra::SVector;
 
+use super::kalman::RowGroups;
 use super::tight::TightEkfConfig;
 pub(crate) use turn::{SinCos, rotate, small_turn, turn_by};
 
@@ -109,6 +110,10 @@ pub(crate) trait Motion: Copy {
     /// constant, so the filter's loops over it unroll with fixed indices.
     const JACOBIAN: &'static [JacobianSlot];
 
+    /// The row structure of [`JACOBIAN`](Self::JACOBIAN), worked out at
+    /// compile time (which also checks it).
+    const ROW_GROUPS: RowGroups = RowGroups::of(Self::JACOBIAN);
+
     /// The values of those entries: `[f64; JACOBIAN.len()]`, so a step
     /// allocates nothing.
     type Jacobian: AsRef<[f64]> + Copy;
@@ -181,12 +186,16 @@ macro_rules! models {
                 x: &SVector<f64, N>,
                 heading: SinCos,
                 dt: f64,
-                then: impl FnOnce(SVector<f64, N>, (&[JacobianSlot], &[f64]), SinCos) -> R,
+                then: impl FnOnce(SVector<f64, N>, (&[JacobianSlot], &[f64], RowGroups), SinCos) -> R,
             ) -> R {
                 match self {
                     $(MotionModel::$variant => {
                         let step = $module::$model.step(x, heading, dt);
-                        let jacobian = (<$module::$model as Motion>::JACOBIAN, step.jacobian.as_ref());
+                        let jacobian = (
+                            <$module::$model as Motion>::JACOBIAN,
+                            step.jacobian.as_ref(),
+                            <$module::$model as Motion>::ROW_GROUPS,
+                        );
                         then(step.state, jacobian, step.heading)
                     })*
                 }
@@ -282,9 +291,9 @@ mod tests {
             down[k] -= h;
             numeric.set_column(k, &((step(&up) - step(&down)) / (2.0 * h)));
         }
-        let (slots, values): (Vec<JacobianSlot>, Vec<f64>) =
-            model.step_with(&x0, x0[PSI].sin_cos(), dt, |_, (s, v), _| {
-                (s.to_vec(), v.to_vec())
+        let (slots, values, groups) =
+            model.step_with(&x0, x0[PSI].sin_cos(), dt, |_, (s, v, g), _| {
+                (s.to_vec(), v.to_vec(), g)
             });
         assert_eq!(slots.len(), values.len());
         let mut a = SMatrix::<f64, N, N>::identity();
@@ -295,7 +304,7 @@ mod tests {
         let l = SMatrix::<f64, N, N>::from_fn(|i, j| ((i * 3 + j * 5) % 7) as f64 * 0.1);
         let p0 = l * l.transpose() + SMatrix::<f64, N, N>::identity();
         let mut p = p0;
-        propagate_sparse(&mut p, &slots, &values);
+        propagate_sparse(&mut p, &slots, &values, &groups);
         assert_relative_eq!(p, a * p0 * a.transpose(), epsilon = 1e-12);
         assert_eq!(p, p.transpose());
         let row = SVector::<f64, N>::from_fn(|i, _| 0.3 + i as f64 * 0.1);

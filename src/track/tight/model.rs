@@ -62,7 +62,7 @@ impl FilterModel {
         track.x = state;
         track.x[PSI] = wrap_angle(track.x[PSI]);
         track.sin_cos = heading;
-        propagate_sparse(&mut track.p, M::JACOBIAN, jacobian.as_ref());
+        propagate_sparse(&mut track.p, M::JACOBIAN, jacobian.as_ref(), &M::ROW_GROUPS);
         let q = self.process_noise.map(|density| density * dt);
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
