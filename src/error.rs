@@ -107,6 +107,28 @@ pub enum Error {
         /// ([`MIN_REVERSIBLE_SPEED`](crate::track::MIN_REVERSIBLE_SPEED)), m/s.
         min: f64,
     },
+    /// A solver's arithmetic produced a non-finite position (inputs so
+    /// extreme that a square overflowed).
+    NonFiniteSolution,
+    /// Two entries of a setup share an id.
+    DuplicateId {
+        /// What they are: `"transmitter"` or `"receiver"`.
+        kind: &'static str,
+        /// The id.
+        id: u32,
+    },
+    /// A setup refers to an id it does not define.
+    UnknownId {
+        /// What it should name: `"transmitter"` or `"receiver"`.
+        kind: &'static str,
+        /// The id.
+        id: u32,
+    },
+    /// A value could not be written out (a setup as TOML).
+    Serialise {
+        /// What went wrong, from the serialiser.
+        message: String,
+    },
     /// A range exceeds the configured maximum range.
     RangeTooLong {
         /// Index of the range in the input slice.
@@ -265,6 +287,10 @@ impl fmt::Display for Error {
                 f,
                 "ranges at {speed} m/s cannot be smoothed backwards in time (needs at least {min} m/s: radio ranging)"
             ),
+            Error::NonFiniteSolution => f.write_str("the solved position is not finite"),
+            Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
+            Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
+            Error::Serialise { message } => write!(f, "cannot write the value: {message}"),
             Error::RangeTooLong { index, value, max } => {
                 write!(
                     f,

@@ -131,13 +131,19 @@ impl Body {
     /// left, z up; metres).
     ///
     /// # Errors
-    /// [`Error::LengthMismatch`] when the list is empty or longer than
-    /// [`MAX_RECEIVERS`];
+    /// [`Error::TooFewReceivers`] when the list is empty,
+    /// [`Error::TooManyReceivers`] when it is longer than [`MAX_RECEIVERS`];
     /// [`Error::NonFiniteCoordinate`] for a NaN or infinite offset.
     pub fn from_offsets(offsets: &[Vector3<f64>]) -> Result<Self> {
-        if offsets.is_empty() || offsets.len() > MAX_RECEIVERS {
-            return Err(Error::LengthMismatch {
-                expected: MAX_RECEIVERS,
+        if offsets.is_empty() {
+            return Err(Error::TooFewReceivers {
+                required: 1,
+                found: 0,
+            });
+        }
+        if offsets.len() > MAX_RECEIVERS {
+            return Err(Error::TooManyReceivers {
+                max: MAX_RECEIVERS,
                 found: offsets.len(),
             });
         }
@@ -241,7 +247,7 @@ impl Body {
     ///
     /// # Errors
     /// [`Error::LengthMismatch`] when the number of positions differs from
-    /// the receiver count, [`Error::TooFewTransmitters`] for fewer than two
+    /// the receiver count, [`Error::TooFewReceivers`] for fewer than two
     /// receivers, [`Error::NonFiniteCoordinate`] for a NaN/infinite position,
     /// [`Error::HeadingUndetermined`] when the resultant is below `1e-6` per
     /// edge (receivers coincide or the estimates cancel).
@@ -380,7 +386,7 @@ impl Body {
             });
         }
         if self.count < 2 {
-            return Err(Error::TooFewTransmitters {
+            return Err(Error::TooFewReceivers {
                 required: 2,
                 found: self.count,
             });

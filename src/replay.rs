@@ -116,9 +116,6 @@ pub enum LogProblem {
         /// This row's, seconds.
         current: f64,
     },
-    /// A second firing at the same emission time (no longer reported:
-    /// equal times form an epoch).
-    SimultaneousFiring(f64),
     /// The same receiver appears twice in one firing; the first is kept.
     DuplicateArrival(u32),
 }
@@ -148,9 +145,6 @@ impl fmt::Display for LogIssue {
                     f,
                     "emission time {current} s is before the previous firing at {previous} s; skipped"
                 )
-            }
-            LogProblem::SimultaneousFiring(t) => {
-                write!(f, "a second transmitter fires at {t} s; skipped")
             }
             LogProblem::DuplicateArrival(id) => write!(
                 f,

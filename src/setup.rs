@@ -351,10 +351,10 @@ impl Setup {
     /// The setup as TOML.
     ///
     /// # Errors
-    /// [`Error::Parse`] if serialisation fails (it does not for valid setups).
+    /// [`Error::Serialise`] if serialisation fails (it does not for valid
+    /// setups).
     pub fn to_toml(&self) -> Result<String> {
-        toml::to_string_pretty(self).map_err(|e| Error::Parse {
-            line: 0,
+        toml::to_string_pretty(self).map_err(|e| Error::Serialise {
             message: e.to_string(),
         })
     }
@@ -373,9 +373,9 @@ impl Setup {
         }
         for (k, t) in self.transmitters.iter().enumerate() {
             if self.transmitters[..k].iter().any(|o| o.id == t.id) {
-                return Err(Error::InvalidSetting {
-                    name: "transmitter.id (duplicate)",
-                    value: f64::from(t.id),
+                return Err(Error::DuplicateId {
+                    kind: "transmitter",
+                    id: t.id,
                 });
             }
             if !t.position.iter().all(|v| v.is_finite()) {
@@ -384,9 +384,9 @@ impl Setup {
         }
         for (k, r) in self.receivers.iter().enumerate() {
             if self.receivers[..k].iter().any(|o| o.id == r.id) {
-                return Err(Error::InvalidSetting {
-                    name: "receiver.id (duplicate)",
-                    value: f64::from(r.id),
+                return Err(Error::DuplicateId {
+                    kind: "receiver",
+                    id: r.id,
                 });
             }
         }
@@ -463,7 +463,8 @@ impl Setup {
     /// The per-pair calibration, by indices.
     ///
     /// # Errors
-    /// [`Error::InvalidSetting`] for an unknown id or a bad bias or scale.
+    /// [`Error::UnknownId`] for an id the setup lacks,
+    /// [`Error::InvalidSetting`] for a bad bias or scale.
     pub fn calibration(&self) -> Result<PairCalibration> {
         let mut calibration = PairCalibration::none();
         for c in &self.calibrations {
@@ -471,17 +472,17 @@ impl Setup {
                 .transmitters
                 .iter()
                 .position(|t| t.id == c.transmitter)
-                .ok_or(Error::InvalidSetting {
-                    name: "calibration.transmitter (unknown id)",
-                    value: f64::from(c.transmitter),
+                .ok_or(Error::UnknownId {
+                    kind: "transmitter",
+                    id: c.transmitter,
                 })?;
             let r = self
                 .receivers
                 .iter()
                 .position(|r| r.id == c.receiver)
-                .ok_or(Error::InvalidSetting {
-                    name: "calibration.receiver (unknown id)",
-                    value: f64::from(c.receiver),
+                .ok_or(Error::UnknownId {
+                    kind: "receiver",
+                    id: c.receiver,
                 })?;
             calibration.set(t, r, c.bias_m, c.scale)?;
         }
@@ -632,9 +633,12 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let dup = "firing_interval_s = 0.06\n[[transmitter]]\nid = 1\nposition = [0,0,2]\n[[transmitter]]\nid = 1\nposition = [1,0,2]\n[[receiver]]\nid = 1\noffset = [0,0,0]\n";
-        assert!(matches!(
+        assert_eq!(
             Setup::from_toml(dup),
-            Err(Error::InvalidSetting { .. })
-        ));
+            Err(Error::DuplicateId {
+                kind: "transmitter",
+                id: 1
+            })
+        );
     }
 }

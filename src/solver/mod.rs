@@ -351,10 +351,7 @@ pub(crate) fn finish_fix(
     details: FixDetails,
 ) -> Result<Fix> {
     if !position.coords.iter().all(|v| v.is_finite()) {
-        return Err(Error::DegenerateLayout {
-            degeneracy: Degeneracy::SingularGeometry,
-            condition_number: f64::INFINITY,
-        });
+        return Err(Error::NonFiniteSolution);
     }
     let lin = at.unwrap_or_else(|| linearise(transmitters, ranges, &position));
     let inverse = invert_gram(&lin.gram);
