@@ -6,9 +6,10 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::hint::black_box;
 use usat::signal::{
-    ArrivalDetector, ArrivalStream, Channel, EnvelopeDetector, MatchedFilter, PeriodDetector,
+    ArrivalDetector, ArrivalStream, EnvelopeDetector, MatchedFilter, PeriodDetector,
     ThresholdDetector,
 };
+use usat::sim::Channel;
 
 const WINDOW: usize = 30_000;
 

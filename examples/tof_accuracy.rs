@@ -17,9 +17,10 @@
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use usat::signal::{
-    ArrivalDetector, Burst, Channel, EnvelopeDetector, MatchedFilter, PeriodDetector,
-    ThresholdDetector, calibration_offset,
+    ArrivalDetector, Burst, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector,
+    calibration_offset,
 };
+use usat::sim::Channel;
 
 const WINDOW: usize = 10_000;
 const AMPLITUDE: f64 = 0.1;

@@ -5,9 +5,10 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use usat::Error;
 use usat::signal::{
-    ArrivalDetector, ArrivalStream, Burst, Channel, Echo, EnvelopeDetector, MatchedFilter,
-    PeriodDetector, ThresholdDetector, calibration_offset,
+    ArrivalDetector, ArrivalStream, Burst, EnvelopeDetector, MatchedFilter, PeriodDetector,
+    ThresholdDetector, calibration_offset,
 };
+use usat::sim::{Channel, Echo};
 
 const WINDOW: usize = 10_000;
 const AMPLITUDE: f64 = 0.1;

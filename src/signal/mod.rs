@@ -1,15 +1,15 @@
-//! The signal chain: the transmitted burst, the received-signal model, and
-//! arrival detectors (usat-math §1.3–1.4).
+//! The signal chain on the robot: the transmitted burst a detector matches,
+//! and the arrival detectors (usat-math §1.3–1.4), one file each under
+//! `detect/`. The received-signal model that the simulator feeds them lives
+//! in [`sim`](crate::sim) ([`Channel`](crate::sim::Channel)).
 
 mod burst;
-mod channel;
 mod correlator;
 mod detect;
 
 pub use burst::{Burst, BurstWindow};
-pub use channel::{Adc, Channel, Echo};
 pub use detect::{
-    Arrival, ArrivalDetector, ArrivalStream, DetectorSettings, EnvelopeDetector, EnvelopeStream,
+    ArrivalDetector, ArrivalStream, Detection, DetectorSettings, EnvelopeDetector, EnvelopeStream,
     MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector,
     ThresholdStream, calibration_offset,
 };

@@ -4,6 +4,7 @@
 //! Tests, examples and benches use it to run estimators on realistic data;
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
+mod channel;
 mod metrics;
 mod monte_carlo;
 pub mod paper;
@@ -11,6 +12,7 @@ mod scenario;
 mod trajectory;
 mod waveform;
 
+pub use channel::{Adc, Channel, Echo};
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
 pub use scenario::{

@@ -5,11 +5,12 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use super::Channel;
 use crate::error::{Error, Result};
 use crate::signal::{
-    Arrival, ArrivalDetector, ArrivalStream, Channel, EnvelopeDetector, EnvelopeStream,
-    MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector,
-    ThresholdStream,
+    ArrivalDetector, ArrivalStream, Detection, EnvelopeDetector, EnvelopeStream, MatchedFilter,
+    MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector, ThresholdStream,
+    calibration_offset,
 };
 
 /// Which arrival detector the simulated receivers run.
@@ -81,8 +82,8 @@ enum Stream {
 }
 
 impl Stream {
-    fn detect(&mut self, window: &[f64]) -> Result<Arrival> {
-        fn run(stream: &mut impl ArrivalStream, window: &[f64]) -> Result<Arrival> {
+    fn detect(&mut self, window: &[f64]) -> Result<Detection> {
+        fn run(stream: &mut impl ArrivalStream, window: &[f64]) -> Result<Detection> {
             stream.push(window);
             stream.finish()
         }
@@ -103,43 +104,57 @@ pub(crate) struct FrontEnd {
     buffer: Vec<f64>,
     stream: Stream,
     offset: f64,
+    /// [`ArrivalDetector::SIGMA_IS_CALIBRATED`] of the detector.
+    sigma_is_calibrated: bool,
+}
+
+/// `detector`'s stream (wrapped by `wrap`), its constant offset and whether
+/// its σ is usable. The offset is the mean detected-minus-true time at the
+/// calibration range over 64 windows from a fixed seed: the same for every
+/// run, like a lab calibration.
+fn prepared<D: ArrivalDetector>(
+    detector: &D,
+    settings: &WaveformRanging,
+    speed_of_sound: f64,
+    buffer: &mut [f64],
+    wrap: impl FnOnce(D::Stream) -> Stream,
+) -> Result<(Stream, f64, bool)> {
+    let range = settings.calibration_range;
+    let delay = range / speed_of_sound;
+    let channel = settings.channel;
+    let mut rng = ChaCha8Rng::seed_from_u64(0x00ca_11b7);
+    let offset = calibration_offset(detector, buffer, delay, 64, |_, out| {
+        channel.synthesize(delay, range, 0.0, &mut rng, out);
+    })?;
+    Ok((wrap(detector.stream()?), offset, D::SIGMA_IS_CALIBRATED))
 }
 
 impl FrontEnd {
     pub(crate) fn new(settings: &WaveformRanging, speed_of_sound: f64) -> Result<Self> {
         settings.validate()?;
-        let stream = match settings.detector {
-            DetectorChoice::MatchedFilter(d) => Stream::Matched(d.stream()?),
-            DetectorChoice::Envelope(d) => Stream::Envelope(d.stream()?),
-            DetectorChoice::Threshold(d) => Stream::Threshold(d.stream()?),
-            DetectorChoice::Period(d) => Stream::Period(d.stream()?),
-        };
         let samples = (settings.window * settings.channel.burst.sample_rate_hz) as usize;
-        let mut front = Self {
-            settings: *settings,
-            buffer: vec![0.0; samples],
-            stream,
-            offset: 0.0,
+        let mut buffer = vec![0.0; samples];
+        let (stream, offset, sigma_is_calibrated) = match settings.detector {
+            DetectorChoice::MatchedFilter(d) => {
+                prepared(&d, settings, speed_of_sound, &mut buffer, Stream::Matched)?
+            }
+            DetectorChoice::Envelope(d) => {
+                prepared(&d, settings, speed_of_sound, &mut buffer, Stream::Envelope)?
+            }
+            DetectorChoice::Threshold(d) => {
+                prepared(&d, settings, speed_of_sound, &mut buffer, Stream::Threshold)?
+            }
+            DetectorChoice::Period(d) => {
+                prepared(&d, settings, speed_of_sound, &mut buffer, Stream::Period)?
+            }
         };
-        front.offset = front.calibrate(speed_of_sound)?;
-        Ok(front)
-    }
-
-    /// Mean detected-minus-true time at the calibration range, over 64
-    /// windows from a fixed seed: the same for every run, like a lab
-    /// calibration.
-    fn calibrate(&mut self, speed_of_sound: f64) -> Result<f64> {
-        let range = self.settings.calibration_range;
-        let delay = range / speed_of_sound;
-        let channel = self.settings.channel;
-        let mut rng = ChaCha8Rng::seed_from_u64(0x00ca_11b7);
-        let mut sum = 0.0;
-        let trials = 64;
-        for _ in 0..trials {
-            channel.synthesize(delay, range, 0.0, &mut rng, &mut self.buffer);
-            sum += self.stream.detect(&self.buffer)?.time - delay;
-        }
-        Ok(sum / f64::from(trials))
+        Ok(Self {
+            settings: *settings,
+            buffer,
+            stream,
+            offset,
+            sigma_is_calibrated,
+        })
     }
 
     /// Detected time of flight, seconds, for a burst from `range` metres
@@ -159,8 +174,7 @@ impl FrontEnd {
             .channel
             .synthesize(delay, range, radial_speed, rng, &mut self.buffer);
         let arrival = self.stream.detect(&self.buffer).ok()?;
-        let sigma = matches!(self.settings.detector, DetectorChoice::MatchedFilter(_))
-            .then_some(arrival.time_sigma);
+        let sigma = self.sigma_is_calibrated.then_some(arrival.time_sigma);
         Some((arrival.time - self.offset, sigma))
     }
 }

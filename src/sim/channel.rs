@@ -4,8 +4,8 @@
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::burst::Burst;
 use crate::error::{Error, Result};
+use crate::signal::Burst;
 
 /// A second, weaker, later copy of the burst (a floor or wall reflection).
 #[derive(Debug, Clone, Copy, PartialEq)]
