@@ -76,7 +76,7 @@ fn filters(c: &mut Criterion) {
     ] {
         let config = PaperEkfConfig {
             covariance_update: form,
-            ..PaperEkfConfig::paper(s.firing_interval)
+            ..PaperEkfConfig::default().with_firing_interval(s.firing_interval)
         };
         let paper = PaperEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
         bench_step(c, &format!("paper_ekf_step_9_rows/{label}"), paper.clone());

@@ -112,7 +112,7 @@ fn paper_ekf(
     move |s: &Scenario| {
         let config = PaperEkfConfig {
             sensors,
-            ..PaperEkfConfig::paper(s.firing_interval)
+            ..PaperEkfConfig::default().with_firing_interval(s.firing_interval)
         };
         PaperEkf::new(config, &s.transmitters, s.body.clone())
     }

@@ -157,7 +157,8 @@ fn run(o: &Options) -> Result<(), String> {
             )
         }
         FilterKind::Paper => {
-            let mut config = PaperEkfConfig::paper(setup.firing_interval_s);
+            let mut config =
+                PaperEkfConfig::default().with_firing_interval(setup.firing_interval_s);
             config.sensors = VirtualSensorSource::GeometricFixes;
             config.measurement.range = sigma;
             config.covariance_update = spec.covariance_update;

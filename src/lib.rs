@@ -62,6 +62,7 @@ pub mod event;
 pub mod geometry;
 pub mod ranging;
 pub mod replay;
+pub mod settings;
 #[cfg(feature = "setup")]
 pub mod setup;
 pub mod signal;
@@ -76,6 +77,7 @@ pub use geometry::{
     Body, MAX_RECEIVERS, Pose, Transmitter, paper_layout_flat, paper_layout_sloped, wrap_angle,
 };
 pub use ranging::{RangeModel, check_range, speed_of_sound};
+pub use settings::Settings;
 pub use solver::{
     Dop, Fix, FixDetails, Geometric, InverseMatrix, LeastSquares, PositionSolver, Side,
     cramer_rao_covariance,

@@ -139,7 +139,7 @@ proptest! {
     fn paper_ekf_stays_healthy(steps in stream(), real in any::<bool>()) {
         let s = Scenario::paper(0.0);
         let sensors = if real { VirtualSensorSource::GeometricFixes } else { VirtualSensorSource::Readings };
-        let config = PaperEkfConfig { sensors, ..PaperEkfConfig::paper(s.firing_interval) };
+        let config = PaperEkfConfig { sensors, ..PaperEkfConfig::default().with_firing_interval(s.firing_interval) };
         let mut filter = PaperEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
         let check = |f: &dyn Estimator| -> Result<(), TestCaseError> {
             if let Some(e) = f.estimate() {

@@ -117,7 +117,7 @@ fn filter_steps_do_not_allocate() {
         ),
         Box::new(
             PaperEkf::new(
-                PaperEkfConfig::paper(scenario.firing_interval),
+                PaperEkfConfig::default().with_firing_interval(scenario.firing_interval),
                 &scenario.transmitters,
                 scenario.body.clone(),
             )
@@ -127,7 +127,7 @@ fn filter_steps_do_not_allocate() {
             PaperEkf::new(
                 PaperEkfConfig {
                     sensors: VirtualSensorSource::GeometricFixes,
-                    ..PaperEkfConfig::paper(scenario.firing_interval)
+                    ..PaperEkfConfig::default().with_firing_interval(scenario.firing_interval)
                 },
                 &scenario.transmitters,
                 scenario.body.clone(),

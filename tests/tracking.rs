@@ -37,7 +37,7 @@ fn paper_ekf(sensors: VirtualSensorSource) -> impl Fn(&Scenario) -> usat::Result
     move |s| {
         let config = PaperEkfConfig {
             sensors,
-            ..PaperEkfConfig::paper(s.firing_interval)
+            ..PaperEkfConfig::default().with_firing_interval(s.firing_interval)
         };
         PaperEkf::new(config, &s.transmitters, s.body.clone())
     }

@@ -1,6 +1,7 @@
 //! The transmitted ultrasonic burst.
 
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 
 /// Envelope of the transmitted burst.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -41,13 +42,8 @@ impl Default for Burst {
     }
 }
 
-impl Burst {
-    /// Checks the settings: positive finite frequencies, at least one cycle,
-    /// at least four samples per carrier period.
-    ///
-    /// # Errors
-    /// [`Error::InvalidSetting`] naming the bad value.
-    pub fn validate(&self) -> Result<()> {
+impl Settings for Burst {
+    fn validate(&self) -> Result<()> {
         if !(self.carrier_hz.is_finite() && self.carrier_hz > 0.0) {
             return Err(Error::InvalidSetting {
                 name: "carrier_hz",
@@ -68,7 +64,9 @@ impl Burst {
         }
         Ok(())
     }
+}
 
+impl Burst {
     /// Burst duration `T`, seconds.
     #[must_use]
     pub fn duration(&self) -> f64 {

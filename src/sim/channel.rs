@@ -1,6 +1,7 @@
 //! The received signal: the burst after its flight through the air, plus
 //! noise and the A/D converter.
 
+use crate::settings::Settings;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -81,12 +82,8 @@ impl Default for Channel {
     }
 }
 
-impl Channel {
-    /// Checks the settings.
-    ///
-    /// # Errors
-    /// [`Error::InvalidSetting`] naming the bad value.
-    pub fn validate(&self) -> Result<()> {
+impl Settings for Channel {
+    fn validate(&self) -> Result<()> {
         self.burst.validate()?;
         for (name, value, ok) in [
             (
@@ -135,7 +132,9 @@ impl Channel {
         }
         Ok(())
     }
+}
 
+impl Channel {
     /// Peak amplitude of the direct arrival at `range` metres.
     #[must_use]
     pub fn amplitude_at(&self, range: f64) -> f64 {

@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 use crate::estimator::MAX_TRANSMITTERS;
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, paper_layout_sloped};
+use crate::settings::Settings;
 
 /// The firing interval of the paper preset, seconds: 60 ms.
 ///

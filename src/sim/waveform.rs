@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::Channel;
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 use crate::signal::{
     ArrivalDetector, ArrivalStream, Detection, EnvelopeDetector, EnvelopeStream, MatchedFilter,
     MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector, ThresholdStream,
@@ -53,8 +54,10 @@ impl WaveformRanging {
             calibration_range: 3.0,
         }
     }
+}
 
-    pub(crate) fn validate(&self) -> Result<()> {
+impl Settings for WaveformRanging {
+    fn validate(&self) -> Result<()> {
         self.channel.validate()?;
         let samples = self.window * self.channel.burst.sample_rate_hz;
         if !(1024.0..=1e7).contains(&samples) {

@@ -1,5 +1,6 @@
 //! The geometric (plane-intersection) method (usat-math §3, eqs. 7–10).
 
+use crate::settings::Settings;
 use nalgebra::{Point3, Vector3};
 
 use super::{
@@ -54,6 +55,20 @@ impl Default for Geometric {
             side: Side::Below,
             max_range: 100.0,
         }
+    }
+}
+
+impl Settings for Geometric {
+    fn validate(&self) -> Result<()> {
+        check_sigma(self.range_sigma)?;
+        check_max_range(self.max_range)?;
+        if !(self.delta_tolerance >= 0.0 && self.delta_tolerance < 1.0) {
+            return Err(Error::InvalidSetting {
+                name: "delta_tolerance",
+                value: self.delta_tolerance,
+            });
+        }
+        Ok(())
     }
 }
 
@@ -230,14 +245,7 @@ impl Geometric {
         ranges: &[f64],
         max_triples: usize,
     ) -> Result<TripleMean> {
-        check_sigma(self.range_sigma)?;
-        check_max_range(self.max_range)?;
-        if !(self.delta_tolerance >= 0.0 && self.delta_tolerance < 1.0) {
-            return Err(Error::InvalidSetting {
-                name: "delta_tolerance",
-                value: self.delta_tolerance,
-            });
-        }
+        self.validate()?;
         check_inputs(transmitters, ranges, 3, self.max_range)?;
         let n = transmitters.len();
         // Three transmitters form one triangle; its cyclic relabellings add nothing.

@@ -1,5 +1,6 @@
 //! The inverse-matrix method (usat-math §2, eqs. 4–6), generalised to N ≥ 4.
 
+use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
@@ -46,6 +47,18 @@ impl Default for InverseMatrix {
     }
 }
 
+impl Settings for InverseMatrix {
+    fn validate(&self) -> Result<()> {
+        if self.max_condition_number.is_nan() || self.max_condition_number < 1.0 {
+            return Err(Error::InvalidSetting {
+                name: "max_condition_number",
+                value: self.max_condition_number,
+            });
+        }
+        check_max_range(self.max_range)
+    }
+}
+
 /// Transmitters closer than this are the same position, metres.
 const DUPLICATE_DISTANCE: f64 = 1e-6;
 
@@ -58,12 +71,7 @@ impl InverseMatrix {
     /// [`Error::DegenerateLayout`] for duplicate, collinear or coplanar
     /// transmitters; [`Error::TooFewTransmitters`] for fewer than four.
     pub fn condition_number(&self, transmitters: &[Transmitter]) -> Result<f64> {
-        if self.max_condition_number.is_nan() || self.max_condition_number < 1.0 {
-            return Err(Error::InvalidSetting {
-                name: "max_condition_number",
-                value: self.max_condition_number,
-            });
-        }
+        self.validate()?;
         let n = transmitters.len();
         if n < 4 {
             return Err(Error::TooFewTransmitters {
@@ -110,7 +118,7 @@ impl InverseMatrix {
 
 impl PositionSolver for InverseMatrix {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
-        check_max_range(self.max_range)?;
+        self.validate()?;
         check_inputs(transmitters, ranges, 4, self.max_range)?;
         let condition_number = self.condition_number(transmitters)?;
         let n = transmitters.len();

@@ -1,5 +1,6 @@
 //! Nonlinear least squares on the ranges (usat-math §2, refinement).
 
+use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
@@ -64,8 +65,8 @@ impl Default for LeastSquares {
     }
 }
 
-impl LeastSquares {
-    fn check_settings(&self) -> Result<()> {
+impl Settings for LeastSquares {
+    fn validate(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;
         if self.max_iterations == 0 {
@@ -90,7 +91,9 @@ impl LeastSquares {
         }
         Ok(())
     }
+}
 
+impl LeastSquares {
     /// Starting point: the geometric fix if it exists, otherwise the point on
     /// the hinted side of the transmitters' centroid whose mean squared range
     /// matches (exact for a horizontal layout and a receiver under the centroid).
@@ -247,7 +250,7 @@ impl LeastSquares {
 
 impl PositionSolver for LeastSquares {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
-        self.check_settings()?;
+        self.validate()?;
         check_inputs(transmitters, ranges, 3, self.max_range)?;
         if let Some(h) = self.known_height {
             let start = planar_start(transmitters, ranges, h).unwrap_or_else(|| {

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
+use crate::settings::{Settings, gate, positive};
 use crate::solver::Geometric;
 
 /// Where the motion step's Jacobian (eq. 26) differs from the identity:
@@ -78,9 +79,9 @@ pub struct PaperEkfConfig {
     pub init_cycles: usize,
     /// Source of the virtual position and heading rows.
     pub sensors: VirtualSensorSource,
-    /// Optional χ² gate on each range's normalised innovation squared; the
-    /// paper has none (`None`).
-    pub range_gate: Option<f64>,
+    /// χ² gate on each range's normalised innovation squared; `None` (the
+    /// paper's choice, and the default) accepts every range.
+    pub gate: Option<f64>,
     /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
     /// Default 100 m.
     pub max_range: f64,
@@ -88,11 +89,9 @@ pub struct PaperEkfConfig {
     pub covariance_update: CovarianceUpdate,
 }
 
-impl PaperEkfConfig {
-    /// The paper's settings (usat-math §6.5) for firings every
-    /// `firing_interval` seconds.
-    #[must_use]
-    pub fn paper(firing_interval: f64) -> Self {
+impl Default for PaperEkfConfig {
+    /// The paper's settings (usat-math §6.5), for its firings every 60 ms.
+    fn default() -> Self {
         Self {
             measurement: PaperMeasurementNoise {
                 position: 0.05,
@@ -106,15 +105,29 @@ impl PaperEkfConfig {
                 alpha: 1e-4,
                 speed: 0.0007,
             },
-            firing_interval,
+            firing_interval: 0.06,
             init_cycles: 4,
             sensors: VirtualSensorSource::Readings,
-            range_gate: None,
+            gate: None,
             max_range: 100.0,
             covariance_update: CovarianceUpdate::Joseph,
         }
     }
+}
 
+impl PaperEkfConfig {
+    /// The same settings for firings every `firing_interval` seconds (the
+    /// process noise is per firing step).
+    #[must_use]
+    pub fn with_firing_interval(self, firing_interval: f64) -> Self {
+        Self {
+            firing_interval,
+            ..self
+        }
+    }
+}
+
+impl Settings for PaperEkfConfig {
     fn validate(&self) -> Result<()> {
         let m = &self.measurement;
         let q = &self.process;
@@ -130,9 +143,7 @@ impl PaperEkfConfig {
             ("firing_interval", self.firing_interval),
             ("max_range", self.max_range),
         ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(Error::InvalidSetting { name, value });
-            }
+            positive(name, value)?;
         }
         if self.init_cycles == 0 {
             return Err(Error::InvalidSetting {
@@ -140,15 +151,7 @@ impl PaperEkfConfig {
                 value: 0.0,
             });
         }
-        if let Some(gate) = self.range_gate {
-            if gate.is_nan() || gate <= 0.0 {
-                return Err(Error::InvalidSetting {
-                    name: "range_gate",
-                    value: gate,
-                });
-            }
-        }
-        Ok(())
+        gate("gate", self.gate)
     }
 }
 
@@ -203,7 +206,7 @@ struct FilterState {
 /// use usat::{Estimator, PaperEkf, PaperEkfConfig};
 /// use usat::sim::Scenario;
 /// let scenario = Scenario::paper(1.0);
-/// let config = PaperEkfConfig::paper(scenario.firing_interval);
+/// let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
 /// let mut ekf = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone())?;
 /// for firing in scenario.simulate(1)? {
 ///     ekf.update(&firing.event, Some(&firing.reading))?;
@@ -400,7 +403,7 @@ impl PaperEkf {
             moved[3] = wrap_angle(moved[3]);
             let nu = innovation - row.dot(&moved);
             let gate = if unit.is_none() {
-                self.config.range_gate
+                self.config.gate
             } else {
                 None
             };
@@ -512,7 +515,12 @@ mod tests {
 
     fn test_filter() -> PaperEkf {
         let transmitters = [Transmitter::new(1, 0.0, 0.0, 2.8)];
-        PaperEkf::new(PaperEkfConfig::paper(0.06), &transmitters, Body::paper()).unwrap()
+        PaperEkf::new(
+            PaperEkfConfig::default().with_firing_interval(0.06),
+            &transmitters,
+            Body::paper(),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -567,7 +575,7 @@ mod tests {
     #[test]
     fn process_jacobian_matches_finite_differences() {
         // Eq. 26 (corrected sign of A[1,4]) against central differences of f.
-        let config = PaperEkfConfig::paper(0.06);
+        let config = PaperEkfConfig::default().with_firing_interval(0.06);
         let f = |x: Vector6<f64>| {
             let mut s = FilterState {
                 x,

@@ -2,6 +2,7 @@
 
 use super::{ArrivalDetector, ArrivalStream, BLOCK, Detection, DetectorSettings, Intake, arrival};
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 use crate::signal::correlator::{Correlator, Orientation};
 
 /// Matched-filter peak (the cross-correlation method, usat-math §1.4): the

@@ -25,6 +25,7 @@ pub use threshold::{ThresholdDetector, ThresholdStream};
 
 use super::burst::Burst;
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 
 /// A detected arrival.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -117,7 +118,7 @@ impl Default for DetectorSettings {
     }
 }
 
-impl DetectorSettings {
+impl Settings for DetectorSettings {
     fn validate(&self) -> Result<()> {
         self.burst.validate()?;
         if self.noise_samples < 16 {
@@ -136,7 +137,9 @@ impl DetectorSettings {
         }
         Ok(())
     }
+}
 
+impl DetectorSettings {
     fn omega(&self) -> f64 {
         core::f64::consts::TAU * self.burst.carrier_hz
     }

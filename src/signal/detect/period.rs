@@ -2,6 +2,7 @@
 
 use super::{ArrivalDetector, ArrivalStream, BLOCK, Detection, DetectorSettings, Intake, arrival};
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 use crate::signal::correlator::{Correlator, Orientation};
 
 /// The paper's period-detecting method (usat-math §1.3, eqs. 2–3): convolve

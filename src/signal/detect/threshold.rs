@@ -2,6 +2,7 @@
 
 use super::{ArrivalDetector, ArrivalStream, Detection, DetectorSettings, Intake, arrival};
 use crate::error::{Error, Result};
+use crate::settings::Settings;
 use crate::signal::correlator::Correlator;
 
 /// Threshold detector (usat-math §1.4): the first raw sample whose magnitude

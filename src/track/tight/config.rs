@@ -2,6 +2,7 @@
 
 use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use crate::error::{Error, Result};
+use crate::settings::{Settings, gate, positive};
 use crate::track::CovarianceUpdate;
 
 /// Settings of [`TightEkf`]. Process noise is given as continuous-time
@@ -146,8 +147,10 @@ impl TightEkfConfig {
             ..self
         })
     }
+}
 
-    pub(super) fn validate(&self) -> Result<()> {
+impl Settings for TightEkfConfig {
+    fn validate(&self) -> Result<()> {
         for (name, value) in [
             ("range_sigma", self.range_sigma),
             ("speed_of_sound", self.speed_of_sound),
@@ -164,29 +167,13 @@ impl TightEkfConfig {
             ("manoeuvre_speed_sigma", self.manoeuvre_speed_sigma),
             ("max_range", self.max_range),
         ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(Error::InvalidSetting { name, value });
-            }
+            positive(name, value)?;
         }
         if let Some(bias) = self.pair_bias {
-            for (name, value) in [
-                ("pair_bias.sigma", bias.sigma),
-                ("pair_bias.correlation_time", bias.correlation_time),
-            ] {
-                if !(value.is_finite() && value > 0.0) {
-                    return Err(Error::InvalidSetting { name, value });
-                }
-            }
+            positive("pair_bias.sigma", bias.sigma)?;
+            positive("pair_bias.correlation_time", bias.correlation_time)?;
         }
-        if let Some(gate) = self.gate {
-            if gate.is_nan() || gate <= 0.0 {
-                return Err(Error::InvalidSetting {
-                    name: "gate",
-                    value: gate,
-                });
-            }
-        }
-        Ok(())
+        gate("gate", self.gate)
     }
 }
 

@@ -16,6 +16,7 @@ use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter};
+use crate::settings::Settings;
 use crate::solver::LeastSquares;
 use crate::track::StateEstimate;
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, PSI};
