@@ -203,6 +203,18 @@ impl Body {
         self.count
     }
 
+    /// The receivers' common body-frame height, metres, when they are all
+    /// level (within 1 nm); `None` otherwise. With a known body height,
+    /// level receivers let each receiver's fix be solved in the plane.
+    #[must_use]
+    pub fn level_height(&self) -> Option<f64> {
+        let z0 = self.offsets().first()?.z;
+        self.offsets()
+            .iter()
+            .all(|o| (o.z - z0).abs() < 1e-9)
+            .then_some(z0)
+    }
+
     /// Body-frame offsets of the receivers, metres.
     #[must_use]
     pub fn offsets(&self) -> &[Vector3<f64>] {

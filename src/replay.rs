@@ -1,4 +1,5 @@
-//! Measured data on disk: the arrival log and the ground-truth file.
+//! Measured data on disk: the arrival log, the ground-truth file and the
+//! track an estimator wrote.
 //!
 //! # Arrival log (CSV, one row per detected arrival)
 //! ```text
@@ -16,12 +17,17 @@
 //! # Truth (CSV): `time_s,x,y,z,heading_rad`
 //! The body reference point and heading at `time_s`, metres and radians.
 //!
+//! # Track (CSV): `time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading`
+//! One estimate per row; the standard deviations (metres, radians) are
+//! empty for estimators without a covariance.
+//!
 //! Readers never stop at a bad row: each one is reported as a [`LogIssue`]
 //! naming its line, and the rest of the file is used.
 
 use core::fmt;
 use std::io::{self, Write};
 
+use crate::estimator::PoseEstimate;
 use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
 use crate::ranging::RangeModel;
@@ -163,6 +169,18 @@ pub struct ArrivalLog {
     pub rows_used: usize,
     /// Every skipped row and why.
     pub issues: Vec<LogIssue>,
+}
+
+impl ArrivalLog {
+    /// Places where firings are missing: successive events more than 1.5
+    /// firing intervals (`firing_interval`, seconds) apart.
+    #[must_use]
+    pub fn gaps(&self, firing_interval: f64) -> usize {
+        self.events
+            .windows(2)
+            .filter(|w| w[1].emitted_at() - w[0].emitted_at() > 1.5 * firing_interval)
+            .count()
+    }
 }
 
 fn is_skippable(line: &str) -> bool {
@@ -460,6 +478,50 @@ pub fn truth_at(rows: &[(f64, Pose)], time: f64) -> Option<Pose> {
     Some(Pose { position, heading })
 }
 
+/// The header of a track file.
+pub const TRACK_HEADER: &str = "time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading";
+
+/// Writes estimates as a track file (with header): times, positions and
+/// headings to the micrometre and microradian, and each estimate's standard
+/// deviations of x, y, z and heading (empty without a covariance).
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_track(estimates: &[PoseEstimate], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "{TRACK_HEADER}")?;
+    for e in estimates {
+        let p = e.pose.position;
+        write!(
+            out,
+            "{:.6},{:.6},{:.6},{:.6},{:.6}",
+            e.time, p.x, p.y, p.z, e.pose.heading
+        )?;
+        match e.covariance {
+            // A negative variance (rounding) is written as zero spread.
+            Some(c) => (0..4).try_for_each(|k| write!(out, ",{:.6}", c[(k, k)].max(0.0).sqrt()))?,
+            None => write!(out, ",,,,")?,
+        }
+        writeln!(out)?;
+    }
+    Ok(())
+}
+
+/// Reads a track file: its poses by time (as [`read_truth`] reads a truth
+/// file, whose first five columns it shares), ignoring the standard
+/// deviations, and the rows it could not use.
+#[must_use]
+pub fn read_track(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
+    let poses: String = text
+        .lines()
+        .map(|line| {
+            let mut fields = line.splitn(6, ',');
+            let first: Vec<&str> = fields.by_ref().take(5).collect();
+            first.join(",") + "\n"
+        })
+        .collect();
+    read_truth(&poses)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -497,6 +559,43 @@ mod tests {
             LogProblem::TimeBackwards { .. }
         ));
         assert!(log.issues[0].to_string().starts_with("line 5: malformed"));
+    }
+
+    #[test]
+    fn tracks_round_trip_with_and_without_covariance() {
+        let pose = Pose::new(1.25, -2.5, 0.125, 0.5);
+        let estimates = [
+            PoseEstimate {
+                time: 0.5,
+                pose,
+                covariance: Some(nalgebra::Matrix4::from_diagonal(&nalgebra::Vector4::new(
+                    1e-4, 4e-4, 9e-4, 0.01,
+                ))),
+            },
+            PoseEstimate {
+                time: 0.75,
+                pose,
+                covariance: None,
+            },
+        ];
+        let mut text = Vec::new();
+        write_track(&estimates, &mut text).unwrap();
+        let text = String::from_utf8(text).unwrap();
+        let mut lines = text.lines();
+        assert_eq!(lines.next(), Some(TRACK_HEADER));
+        assert_eq!(
+            lines.next(),
+            Some(
+                "0.500000,1.250000,-2.500000,0.125000,0.500000,0.010000,0.020000,0.030000,0.100000"
+            )
+        );
+        assert_eq!(
+            lines.next(),
+            Some("0.750000,1.250000,-2.500000,0.125000,0.500000,,,,")
+        );
+        let (rows, issues) = read_track(&text);
+        assert!(issues.is_empty(), "{issues:?}");
+        assert_eq!(rows, vec![(0.5, pose), (0.75, pose)]);
     }
 
     #[test]

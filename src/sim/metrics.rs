@@ -5,6 +5,7 @@
 //! error is `|wrap(ψ̂ − ψ)|`. RMS is `sqrt(mean(e²))`. Statistics are per run;
 //! a Monte Carlo summary averages them over runs.
 
+use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 
 /// Maximum absolute and RMS value of one error component, in SI units
@@ -74,6 +75,21 @@ pub struct ErrorAccumulator {
 }
 
 impl ErrorAccumulator {
+    /// The errors of the `estimates` from `from` seconds on against a truth
+    /// file's rows, interpolated to each estimate's time
+    /// ([`truth_at`](crate::replay::truth_at)); estimates outside the
+    /// truth's span are left out.
+    #[must_use]
+    pub fn against_truth(estimates: &[PoseEstimate], truth: &[(f64, Pose)], from: f64) -> Self {
+        let mut errors = Self::default();
+        for e in estimates.iter().filter(|e| e.time >= from) {
+            if let Some(pose) = crate::replay::truth_at(truth, e.time) {
+                errors.add(&e.pose, &pose);
+            }
+        }
+        errors
+    }
+
     /// Adds one estimate and the true pose at the same instant.
     pub fn add(&mut self, estimate: &Pose, truth: &Pose) {
         let d = estimate.position - truth.position;

@@ -145,7 +145,7 @@ pub(crate) trait MotionVisitor {
 macro_rules! models {
     ($(
         $(#[$doc:meta])*
-        $variant:ident = $module:ident::$model:ident $(, $default:ident)?;
+        $variant:ident = $module:ident::$model:ident, $name:literal $(, $default:ident)?;
     )*) => {
         $(mod $module;)*
 
@@ -162,6 +162,21 @@ macro_rules! models {
         impl MotionModel {
             /// Every model, in declaration order.
             pub const ALL: &'static [MotionModel] = &[$(MotionModel::$variant,)*];
+
+            /// The model's name in setup files and on the command line
+            /// (kebab-case, e.g. `constant-turn-rate`).
+            #[must_use]
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(MotionModel::$variant => $name,)*
+                }
+            }
+
+            /// The model named `name` (as [`name`](Self::name) gives it).
+            #[must_use]
+            pub fn from_name(name: &str) -> Option<Self> {
+                Self::ALL.iter().copied().find(|m| m.name() == name)
+            }
 
             /// The model's own states (after the shared five).
             pub(crate) fn own_states(self) -> &'static [StateSlot] {
@@ -207,26 +222,26 @@ macro_rules! models {
 models! {
     /// The paper's model: a straight line at constant speed. The heading
     /// changes only through its random walk. Own state: speed.
-    Straight = straight::Straight;
+    Straight = straight::Straight, "straight";
     /// Constant turn rate and speed (CTRV). Own states: speed, yaw rate.
-    ConstantTurnRate = turn_rate::ConstantTurnRate, default;
+    ConstantTurnRate = turn_rate::ConstantTurnRate, "constant-turn-rate", default;
     /// Velocity not tied to the heading (omnidirectional robots): own states
     /// the forward and the lateral body-frame velocity, m/s; the heading
     /// follows its random walk (`heading_noise`), the lateral velocity the
     /// acceleration noise.
-    Holonomic = holonomic::Holonomic;
+    Holonomic = holonomic::Holonomic, "holonomic";
     /// Constant turn rate and speed along a course that differs from the
     /// heading by a slowly wandering sideslip angle β (pushed trolleys,
     /// skidding, crabbing): course = ψ + β. The heading then follows the
     /// well-observed direction of travel, and the receivers' geometry only
     /// has to pin the nearly constant β, which it does over the whole run
     /// rather than epoch by epoch. Own states: speed, yaw rate, β.
-    Sideslip = sideslip::Sideslip;
+    Sideslip = sideslip::Sideslip, "sideslip";
     /// Constant turn rate and constant acceleration along the heading
     /// (CTRA): robots that speed up and slow down smoothly. Own states:
     /// speed, yaw rate, longitudinal acceleration (m/s², driven by a jerk
     /// noise of 1 m/s³/√Hz).
-    ConstantAcceleration = acceleration::ConstantAcceleration;
+    ConstantAcceleration = acceleration::ConstantAcceleration, "constant-acceleration";
 }
 
 impl MotionModel {
@@ -342,6 +357,7 @@ mod tests {
             assert_eq!(model.slot("heading"), Some(PSI));
             let names: Vec<_> = model.state_names().collect();
             assert_eq!(names.len(), model.state_len());
+            assert_eq!(MotionModel::from_name(model.name()), Some(model));
         }
     }
 

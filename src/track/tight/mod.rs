@@ -100,7 +100,12 @@ impl TightEkf {
         }
         let solver = LeastSquares {
             range_sigma: config.range_sigma,
-            known_height: receiver_height(&config, &body),
+            // With a known body height and level receivers, the first
+            // fixes are planar too.
+            known_height: config
+                .known_height
+                .zip(body.level_height())
+                .map(|(h, z0)| h + z0),
             ..LeastSquares::default()
         };
         Ok(Self {
@@ -283,17 +288,6 @@ impl TightEkf {
         }
         n
     }
-}
-
-/// The receivers' common height when the body's height is known and its
-/// receivers are level (so the first fixes are planar too); `None` else.
-pub(crate) fn receiver_height(config: &TightEkfConfig, body: &Body) -> Option<f64> {
-    let level_height = body
-        .offsets()
-        .first()
-        .map(|o| o.z)
-        .filter(|z0| body.offsets().iter().all(|o| (o.z - z0).abs() < 1e-9));
-    config.known_height.zip(level_height).map(|(h, z0)| h + z0)
 }
 
 impl Estimator for TightEkf {

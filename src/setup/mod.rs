@@ -26,7 +26,8 @@
 //! [filter]
 //! kind = "tight"                 # tight | paper | geometric | least-squares
 //! range_sigma_m = 0.006
-//! motion = "ConstantTurnRate"    # | "Straight" | "Holonomic" | "Sideslip"
+//! motion = "constant-turn-rate"  # | "straight" | "holonomic" | "sideslip" | "constant-acceleration"
+//! gate = 10.83                   # χ² threshold per range, or "off"
 //! # known_height_m = 0.0         # planar motion on a level floor
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
@@ -55,6 +56,10 @@
 //! # Ok::<(), usat::Error>(())
 //! ```
 
+mod estimator;
+
+pub use estimator::SetupEstimator;
+
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -62,15 +67,16 @@ use crate::error::{Error, Result};
 use crate::geometry::{Body, Pose, Transmitter};
 use crate::ranging::RangeModel;
 use crate::replay::PairCalibration;
+use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
+use crate::track::{CovarianceUpdate, MotionModel, PairBiasModel, TightEkfConfig};
 
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
 /// ranging system's calibration).
 pub const SPEED_OF_LIGHT: f64 = 299_792_458.0;
-use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
-use crate::track::{CovarianceUpdate, MotionModel, PairBiasModel, TightEkfConfig};
 
 /// A transmitter entry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TransmitterSpec {
     /// Hardware id, as in the log.
     pub id: u32,
@@ -80,6 +86,7 @@ pub struct TransmitterSpec {
 
 /// A receiver entry.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ReceiverSpec {
     /// Hardware id, as in the log.
     pub id: u32,
@@ -142,7 +149,105 @@ pub enum FilterKind {
     LeastSquares,
 }
 
-/// Filter settings.
+/// A motion model by its kebab-case name, as a setup file gives it
+/// (`"straight"`, `"constant-turn-rate"`, `"holonomic"`, `"sideslip"`,
+/// `"constant-acceleration"`: [`MotionModel::name`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct MotionSpec(pub MotionModel);
+
+impl TryFrom<String> for MotionSpec {
+    type Error = String;
+
+    fn try_from(name: String) -> core::result::Result<Self, String> {
+        MotionModel::from_name(&name)
+            .map(MotionSpec)
+            .ok_or_else(|| {
+                let known: Vec<&str> = MotionModel::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown motion model `{name}`; one of {}", known.join(", "))
+            })
+    }
+}
+
+impl From<MotionSpec> for String {
+    fn from(spec: MotionSpec) -> Self {
+        spec.0.name().to_owned()
+    }
+}
+
+/// How the filters update their covariance ([`CovarianceUpdate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CovarianceUpdateSpec {
+    /// [`CovarianceUpdate::Joseph`]. The default.
+    #[default]
+    Joseph,
+    /// [`CovarianceUpdate::Standard`].
+    Standard,
+}
+
+impl From<CovarianceUpdateSpec> for CovarianceUpdate {
+    fn from(spec: CovarianceUpdateSpec) -> Self {
+        match spec {
+            CovarianceUpdateSpec::Joseph => CovarianceUpdate::Joseph,
+            CovarianceUpdateSpec::Standard => CovarianceUpdate::Standard,
+        }
+    }
+}
+
+/// A χ² gate: a threshold on each range's normalised innovation squared,
+/// or `"off"`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum GateSpec {
+    /// The threshold (positive).
+    Threshold(f64),
+    /// No gate: `gate = "off"`.
+    Off(Off),
+}
+
+/// The word `off`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Off {
+    /// `"off"`.
+    Off,
+}
+
+impl GateSpec {
+    /// The gate as the filters take it.
+    #[must_use]
+    pub fn threshold(self) -> Option<f64> {
+        match self {
+            GateSpec::Threshold(t) => Some(t),
+            GateSpec::Off(_) => None,
+        }
+    }
+}
+
+impl std::str::FromStr for FilterKind {
+    type Err = Error;
+
+    /// The kind named as in a setup file: `tight`, `paper`, `geometric`,
+    /// `least-squares`.
+    fn from_str(name: &str) -> Result<Self> {
+        match name {
+            "tight" => Ok(FilterKind::Tight),
+            "paper" => Ok(FilterKind::Paper),
+            "geometric" => Ok(FilterKind::Geometric),
+            "least-squares" => Ok(FilterKind::LeastSquares),
+            _ => Err(Error::Parse {
+                line: 1,
+                message: format!(
+                    "unknown filter `{name}`; one of tight, paper, geometric, least-squares"
+                ),
+            }),
+        }
+    }
+}
+
+/// Filter settings. Every field may be left out; the defaults are the
+/// filters' own.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterSpec {
@@ -150,27 +255,28 @@ pub struct FilterSpec {
     pub kind: FilterKind,
     /// Range noise standard deviation, metres. Default 0.006.
     pub range_sigma_m: f64,
-    /// χ² gate for the tight filter; `0` disables it. Default 10.83.
-    pub gate: f64,
-    /// Motion model of the tight filter. Default constant turn rate.
-    pub motion: MotionModel,
-    /// Covariance update form. Default Joseph.
-    pub covariance_update: CovarianceUpdate,
+    /// χ² gate on each range of the tight filter, or `"off"`.
+    /// Default 10.83 (1 degree of freedom, 0.1 %).
+    pub gate: GateSpec,
+    /// Motion model of the tight filter. Default `"constant-turn-rate"`.
+    pub motion: MotionSpec,
+    /// Covariance update form, `"joseph"` or `"standard"`. Default Joseph.
+    pub covariance_update: CovarianceUpdateSpec,
     /// Heading random walk of the tight filter, rad/√s (the only heading
-    /// change of the holonomic model). Default: the filter's (0.002).
-    pub heading_noise_rad: Option<f64>,
+    /// change of the holonomic model). Default 0.002.
+    pub heading_noise_rad: f64,
     /// Yaw acceleration noise of the tight filter, rad/s²/√Hz (turn-rate
-    /// models). Default: the filter's (0.2).
-    pub yaw_acceleration_noise: Option<f64>,
-    /// Random walk of the sideslip angle (`motion = "Sideslip"`), rad/√s.
-    /// Default: the filter's (0.01).
-    pub sideslip_noise_rad: Option<f64>,
-    /// Standard deviation of a wandering per-pair range bias, metres: with
-    /// `pair_bias_time_s`, gives the tight filter a bias state per
-    /// transmitter–receiver pair. Default: none (errors white).
+    /// models). Default 0.2.
+    pub yaw_acceleration_noise: f64,
+    /// Random walk of the sideslip angle (`motion = "sideslip"`), rad/√s.
+    /// Default 0.01.
+    pub sideslip_noise_rad: f64,
+    /// Standard deviation of a wandering per-pair range bias, metres: gives
+    /// the tight filter a bias state per transmitter–receiver pair. Left
+    /// out: no bias states (errors white).
     pub pair_bias_sigma_m: Option<f64>,
     /// Correlation time of the per-pair bias, seconds. Default 1 s.
-    pub pair_bias_time_s: Option<f64>,
+    pub pair_bias_time_s: f64,
     /// Known height of the body reference point, metres (planar motion on a
     /// level floor), for the tight filter and the least-squares snapshot
     /// (which needs all receivers at one body-frame height). Default: none
@@ -180,18 +286,21 @@ pub struct FilterSpec {
 
 impl Default for FilterSpec {
     fn default() -> Self {
+        let tight = TightEkfConfig::default();
         Self {
             kind: FilterKind::Tight,
-            range_sigma_m: 0.006,
-            gate: 10.83,
-            motion: MotionModel::ConstantTurnRate,
-            covariance_update: CovarianceUpdate::Joseph,
+            range_sigma_m: tight.range_sigma,
+            gate: tight
+                .gate
+                .map_or(GateSpec::Off(Off::Off), GateSpec::Threshold),
+            motion: MotionSpec(tight.motion),
+            covariance_update: CovarianceUpdateSpec::Joseph,
             known_height_m: None,
-            heading_noise_rad: None,
-            yaw_acceleration_noise: None,
-            sideslip_noise_rad: None,
+            heading_noise_rad: tight.heading_noise,
+            yaw_acceleration_noise: tight.yaw_acceleration_noise,
+            sideslip_noise_rad: tight.sideslip_noise,
             pair_bias_sigma_m: None,
-            pair_bias_time_s: None,
+            pair_bias_time_s: 1.0,
         }
     }
 }
@@ -236,60 +345,62 @@ pub enum TrajectorySpec {
     },
 }
 
-/// A simulation: makes a setup a complete scenario.
+/// A simulation: makes a setup a complete scenario. Every field may be
+/// left out (the defaults below: a 10 s stationary run with the paper's
+/// range noise).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SimulationSpec {
-    /// The body's motion (starting at t = 0).
+    /// The body's motion (starting at t = 0). Default: still at the origin.
     pub trajectory: TrajectorySpec,
-    /// Length of the run after the hold, seconds.
+    /// Length of the run after the hold, seconds. Default 10.
     pub duration_s: f64,
     /// Stationary hold before the motion, seconds. Default 1.
-    #[serde(default = "default_hold")]
     pub hold_s: f64,
     /// Gaussian range noise, metres. Default 0.006.
-    #[serde(default = "default_sigma")]
     pub range_sigma_m: f64,
     /// Probability of a missed arrival. Default 0.
-    #[serde(default)]
     pub miss_probability: f64,
     /// Probability of an echo outlier (0.3–3 m too long). Default 0.
-    #[serde(default)]
     pub outlier_probability: f64,
     /// Per-pair slowly wandering range error, metres. Default 0.
-    #[serde(default)]
     pub correlated_sigma_m: f64,
     /// Its correlation time, seconds. Default 1.
-    #[serde(default = "default_correlation_time")]
     pub correlation_time_s: f64,
     /// Constant sideslip (course minus heading), radians. Default 0.
-    #[serde(default)]
     pub sideslip_rad: f64,
     /// All transmitters fire at once each interval (epochs of simultaneous
     /// ranges). Default false.
-    #[serde(default)]
     pub simultaneous: bool,
     /// Firing-interval jitter (uniform ±), seconds. Default 0.
-    #[serde(default)]
     pub jitter_s: f64,
     /// Probability that an interval stalls. Default 0.
-    #[serde(default)]
     pub stall_probability: f64,
     /// Stall length, seconds. Default 0.
-    #[serde(default)]
     pub stall_s: f64,
 }
 
-fn default_hold() -> f64 {
-    1.0
-}
-
-fn default_sigma() -> f64 {
-    0.006
-}
-
-fn default_correlation_time() -> f64 {
-    1.0
+impl Default for SimulationSpec {
+    fn default() -> Self {
+        Self {
+            trajectory: TrajectorySpec::Still {
+                position: [0.0; 3],
+                heading_rad: 0.0,
+            },
+            duration_s: 10.0,
+            hold_s: 1.0,
+            range_sigma_m: 0.006,
+            miss_probability: 0.0,
+            outlier_probability: 0.0,
+            correlated_sigma_m: 0.0,
+            correlation_time_s: 1.0,
+            sideslip_rad: 0.0,
+            simultaneous: false,
+            jitter_s: 0.0,
+            stall_probability: 0.0,
+            stall_s: 0.0,
+        }
+    }
 }
 
 /// A whole setup file.
@@ -500,22 +611,50 @@ impl Setup {
         let defaults = TightEkfConfig::default();
         Ok(TightEkfConfig {
             range_sigma: spec.range_sigma_m,
-            motion: spec.motion,
-            covariance_update: spec.covariance_update,
-            gate: (spec.gate > 0.0).then_some(spec.gate),
+            motion: spec.motion.0,
+            covariance_update: spec.covariance_update.into(),
+            gate: spec.gate.threshold(),
             speed_of_sound: self.propagation_speed()?,
             estimate_alpha: self.medium == Medium::Ultrasound,
             known_height: spec.known_height_m,
-            heading_noise: spec.heading_noise_rad.unwrap_or(defaults.heading_noise),
-            yaw_acceleration_noise: spec
-                .yaw_acceleration_noise
-                .unwrap_or(defaults.yaw_acceleration_noise),
-            sideslip_noise: spec.sideslip_noise_rad.unwrap_or(defaults.sideslip_noise),
+            heading_noise: spec.heading_noise_rad,
+            yaw_acceleration_noise: spec.yaw_acceleration_noise,
+            sideslip_noise: spec.sideslip_noise_rad,
             pair_bias: spec.pair_bias_sigma_m.map(|sigma| PairBiasModel {
                 sigma,
-                correlation_time: spec.pair_bias_time_s.unwrap_or(1.0),
+                correlation_time: spec.pair_bias_time_s,
             }),
             ..defaults
+        })
+    }
+
+    /// Reads an arrival log made with this setup: its ids, range model and
+    /// calibration (see [`read_arrivals_calibrated`](crate::replay::read_arrivals_calibrated)).
+    ///
+    /// # Errors
+    /// As [`Setup::range_model`] and [`Setup::calibration`]; bad rows are
+    /// not errors but the log's issues.
+    pub fn read_arrivals(&self, text: &str) -> Result<crate::replay::ArrivalLog> {
+        Ok(crate::replay::read_arrivals_calibrated(
+            text,
+            &self.transmitter_ids(),
+            &self.receiver_ids(),
+            &self.range_model()?,
+            &self.calibration()?,
+        ))
+    }
+
+    /// The whole-state smoother ([`smooth_states`](crate::track::smooth_states))
+    /// of the setup's tight filter over `events`: radio logs only.
+    ///
+    /// # Errors
+    /// As [`Setup::tight_config`], [`TightEkf::new`](crate::TightEkf::new)
+    /// and the smoother ([`Error::NotReversible`] for ultrasound).
+    pub fn smooth(&self, events: &[crate::MeasurementEvent]) -> Result<crate::track::Smoothed> {
+        let config = self.tight_config()?;
+        let (transmitters, body) = (self.transmitters(), self.body()?);
+        crate::track::smooth_states(events, || {
+            crate::TightEkf::new(config, &transmitters, body.clone())
         })
     }
 
@@ -613,7 +752,7 @@ impl Setup {
 mod tests {
     use super::*;
 
-    const PAPER: &str = include_str!("../data/sample/setup.toml");
+    const PAPER: &str = include_str!("../../data/sample/setup.toml");
 
     #[test]
     fn sample_setup_is_the_paper_scenario() {
