@@ -87,9 +87,9 @@ fn plot(
             .map(|(_, p)| (p.position.x, p.position.y))
             .collect()
     };
-    for (rows, colour, label) in [(truth, BLACK, "truth"), (track, BLUE, "estimate")] {
+    for (rows, colour, width, label) in [(truth, BLACK, 2, "truth"), (track, BLUE, 1, "estimate")] {
         if !rows.is_empty() {
-            room.draw_series(LineSeries::new(path_of(rows), colour.stroke_width(2)))?
+            room.draw_series(LineSeries::new(path_of(rows), colour.stroke_width(width)))?
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         }
