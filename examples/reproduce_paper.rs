@@ -7,21 +7,18 @@
 //! cargo run --release --example reproduce_paper -- --firing-interval 0.05
 //! ```
 //!
-//! Scenario: [`Scenario::paper`] (layout S, the paper's body, the straight run
-//! (1,1,0) → (4,4,0) m at 45°, 60 ms firing interval, 6 mm range noise).
-//! Each method's statistics are per run and averaged over `--runs` seeds
-//! (default 100, seeds `--seed`, `--seed`+1, …).
+//! Scenario: [`usat::sim::Scenario::paper`] (layout S, the paper's body, the
+//! straight run (1,1,0) → (4,4,0) m at 45°, 60 ms firing interval, 6 mm
+//! range noise). Each method's statistics are per run and averaged over
+//! `--runs` seeds (default 100, seeds `--seed`, `--seed`+1, …): see
+//! [`usat::sim::paper::Comparison`].
 //!
 //! CSV rows: `table,method,speed_mps,metric,ours,paper`, metric one of
 //! `x_max_mm,x_rms_mm,y_max_mm,y_rms_mm,z_max_mm,z_rms_mm,p_max_mm,p_rms_mm,psi_max_deg,psi_rms_deg`.
 
 use std::time::Instant;
 
-use usat::sim::{MonteCarlo, RunMetrics, Scenario, paper};
-use usat::{
-    Estimator, Geometric, InverseMatrix, PaperEkf, PaperEkfConfig, PositionSolver, Snapshot,
-    TightEkf, TightEkfConfig, VirtualSensorSource,
-};
+use usat::sim::paper::Comparison;
 
 struct Options {
     csv: bool,
@@ -29,6 +26,9 @@ struct Options {
     seed: u64,
     firing_interval: f64,
 }
+
+const USAGE: &str =
+    "usage: reproduce_paper [--format text|csv] [--runs N] [--seed S] [--firing-interval SECONDS]";
 
 fn parse_options() -> Result<Options, String> {
     let mut options = Options {
@@ -49,16 +49,13 @@ fn parse_options() -> Result<Options, String> {
             "--runs" => options.runs = value()?.parse().map_err(|e| format!("--runs: {e}"))?,
             "--seed" => options.seed = value()?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--firing-interval" => {
-                options.firing_interval = value()?
+                let text = value()?;
+                options.firing_interval = text
                     .parse()
                     .map_err(|e| format!("--firing-interval: {e}"))?;
             }
-            "--help" | "-h" => {
-                return Err(
-                    "usage: reproduce_paper [--format text|csv] [--runs N] [--seed S] [--firing-interval SECONDS]".into(),
-                );
-            }
-            other => return Err(format!("unknown argument {other}")),
+            "--help" | "-h" => return Err(USAGE.into()),
+            other => return Err(format!("unknown argument {other}\n{USAGE}")),
         }
     }
     if options.runs == 0 {
@@ -67,250 +64,27 @@ fn parse_options() -> Result<Options, String> {
     Ok(options)
 }
 
-/// One output cell: which table, method, speed and metric, ours and the paper's.
-struct Cell {
-    table: &'static str,
-    method: &'static str,
-    speed: f64,
-    metric: &'static str,
-    ours: f64,
-    paper: f64,
-}
-
-/// Mean metrics over the runs at each of the paper's speeds, for the
-/// estimator `make` builds for a scenario.
-fn sweep<E: Estimator>(
-    options: &Options,
-    make: impl Fn(&Scenario) -> Result<E, usat::Error> + Sync,
-) -> Result<Vec<RunMetrics>, usat::Error> {
-    paper::SPEEDS
-        .iter()
-        .map(|&speed| {
-            let scenario = Scenario {
-                firing_interval: options.firing_interval,
-                ..Scenario::paper(speed)
-            };
-            let monte_carlo = MonteCarlo {
-                runs: options.runs,
-                first_seed: options.seed,
-                ..MonteCarlo::default()
-            };
-            Ok(monte_carlo.run(&scenario, || make(&scenario))?.mean)
-        })
-        .collect()
-}
-
-fn snapshot<S: PositionSolver + Clone + Sync>(
-    solver: S,
-) -> impl Fn(&Scenario) -> Result<Snapshot<S>, usat::Error> + Sync {
-    move |s: &Scenario| Snapshot::new(solver.clone(), &s.transmitters, s.body.clone())
-}
-
-fn paper_ekf(
-    sensors: VirtualSensorSource,
-) -> impl Fn(&Scenario) -> Result<PaperEkf, usat::Error> + Sync {
-    move |s: &Scenario| {
-        let config = PaperEkfConfig {
-            sensors,
-            ..PaperEkfConfig::default().with_firing_interval(s.firing_interval)
-        };
-        PaperEkf::new(config, &s.transmitters, s.body.clone())
-    }
-}
-
-fn tight_ekf(s: &Scenario) -> Result<TightEkf, usat::Error> {
-    TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone())
-}
-
-fn axis_cells(
-    method: &'static str,
-    ours: &[RunMetrics],
-    paper_rows: &[paper::AxisRow; 6],
-    cells: &mut Vec<Cell>,
-) {
-    for ((speed, m), row) in paper::SPEEDS.iter().zip(ours).zip(paper_rows) {
-        let values = [
-            ("x_max_mm", m.x.max),
-            ("x_rms_mm", m.x.rms),
-            ("y_max_mm", m.y.max),
-            ("y_rms_mm", m.y.rms),
-            ("z_max_mm", m.z.max),
-            ("z_rms_mm", m.z.rms),
-        ];
-        for ((metric, value), paper) in values.iter().zip(row) {
-            cells.push(Cell {
-                table: "1",
-                method,
-                speed: *speed,
-                metric,
-                ours: value * 1e3,
-                paper: *paper,
-            });
-        }
-    }
-}
-
-fn pose_cells(
-    method: &'static str,
-    ours: &[RunMetrics],
-    paper_rows: &[paper::PoseRow; 6],
-    cells: &mut Vec<Cell>,
-) {
-    for ((speed, m), row) in paper::SPEEDS.iter().zip(ours).zip(paper_rows) {
-        let values = [
-            ("p_max_mm", m.position.max * 1e3),
-            ("p_rms_mm", m.position.rms * 1e3),
-            ("psi_max_deg", m.heading.max.to_degrees()),
-            ("psi_rms_deg", m.heading.rms.to_degrees()),
-        ];
-        for ((metric, value), paper) in values.iter().zip(row) {
-            cells.push(Cell {
-                table: "2",
-                method,
-                speed: *speed,
-                metric,
-                ours: *value,
-                paper: *paper,
-            });
-        }
-    }
-}
-
-fn print_table(title: &str, cells: &[Cell], table: &str, metrics: &[&str]) {
-    println!("\n{title}");
-    println!("ours / paper (ratio)");
-    let methods: Vec<&str> = {
-        let mut m: Vec<&str> = cells
-            .iter()
-            .filter(|c| c.table == table)
-            .map(|c| c.method)
-            .collect();
-        m.dedup();
-        m
-    };
-    for method in methods {
-        println!("\n  {method}");
-        print!("  {:>6}", "v m/s");
-        for metric in metrics {
-            print!("{metric:>24}");
-        }
-        println!();
-        for speed in paper::SPEEDS {
-            print!("  {speed:>6.1}");
-            for metric in metrics {
-                let cell = cells.iter().find(|c| {
-                    c.table == table
-                        && c.method == method
-                        && c.speed == speed
-                        && c.metric == *metric
-                });
-                match cell {
-                    Some(c) => print!(
-                        "{:>24}",
-                        format!("{:.2}/{:.2} ({:.2})", c.ours, c.paper, c.ours / c.paper)
-                    ),
-                    None => print!("{:>24}", "-"),
-                }
-            }
-            println!();
-        }
-    }
-}
-
 fn main() {
-    let options = match parse_options() {
-        Ok(o) => o,
-        Err(message) => {
-            eprintln!("{message}");
-            std::process::exit(2);
-        }
-    };
+    let options = parse_options().unwrap_or_else(|message| {
+        eprintln!("{message}");
+        std::process::exit(2);
+    });
     let started = Instant::now();
-    type Consistency = Vec<(&'static str, Vec<Option<f64>>)>;
-    let result = (|| -> Result<(Vec<Cell>, Consistency), usat::Error> {
-        let inverse = sweep(&options, snapshot(InverseMatrix::default()))?;
-        let geometric = sweep(&options, snapshot(Geometric::default()))?;
-        let ekf_readings = sweep(&options, paper_ekf(VirtualSensorSource::Readings))?;
-        let ekf_fixes = sweep(&options, paper_ekf(VirtualSensorSource::GeometricFixes))?;
-        let tight = sweep(&options, tight_ekf)?;
-        let mut cells = Vec::new();
-        let t1 = (&paper::TABLE_1_INVERSE_MATRIX, &paper::TABLE_1_GEOMETRIC);
-        axis_cells("inverse_matrix", &inverse, t1.0, &mut cells);
-        axis_cells("geometric", &geometric, t1.1, &mut cells);
-        pose_cells(
-            "geometric",
-            &geometric,
-            &paper::TABLE_2_GEOMETRIC,
-            &mut cells,
-        );
-        // Every filter row is set beside the paper's EKF column.
-        pose_cells("ekf_paper", &ekf_readings, &paper::TABLE_2_EKF, &mut cells);
-        pose_cells(
-            "ekf_paper_geometric",
-            &ekf_fixes,
-            &paper::TABLE_2_EKF,
-            &mut cells,
-        );
-        pose_cells("ekf_tight", &tight, &paper::TABLE_2_EKF, &mut cells);
-        let consistency = vec![
-            (
-                "ekf_paper",
-                ekf_readings.iter().map(|m| m.nees).collect::<Vec<_>>(),
-            ),
-            (
-                "ekf_paper_geometric",
-                ekf_fixes.iter().map(|m| m.nees).collect(),
-            ),
-            ("ekf_tight", tight.iter().map(|m| m.nees).collect()),
-        ];
-        Ok((cells, consistency))
-    })();
-    let (cells, consistency) = match result {
-        Ok(found) => found,
-        Err(e) => {
+    let comparison = Comparison::run(options.runs, options.seed, options.firing_interval)
+        .unwrap_or_else(|e| {
             eprintln!("simulation failed: {e}");
             std::process::exit(1);
-        }
+        });
+    let mut out = std::io::stdout().lock();
+    let written = if options.csv {
+        comparison.write_csv(&mut out)
+    } else {
+        comparison.write_text(&mut out).map(|()| {
+            println!("\nComputed in {:.2} s", started.elapsed().as_secs_f64());
+        })
     };
-    if options.csv {
-        println!("table,method,speed_mps,metric,ours,paper");
-        for c in &cells {
-            println!(
-                "{},{},{:.1},{},{:.4},{}",
-                c.table, c.method, c.speed, c.metric, c.ours, c.paper
-            );
-        }
-        return;
+    if let Err(e) = written {
+        eprintln!("{e}");
+        std::process::exit(1);
     }
-    println!(
-        "Paper simulation (usat-math §7): layout S, {} ms firing interval, 6 mm range noise, {} runs per speed from seed {}",
-        options.firing_interval * 1e3,
-        options.runs,
-        options.seed
-    );
-    print_table(
-        "Table 1 — error per axis [mm]",
-        &cells,
-        "1",
-        &[
-            "x_max_mm", "x_rms_mm", "y_max_mm", "y_rms_mm", "z_max_mm", "z_rms_mm",
-        ],
-    );
-    print_table(
-        "Table 2 — position [mm] and heading [deg] error",
-        &cells,
-        "2",
-        &["p_max_mm", "p_rms_mm", "psi_max_deg", "psi_rms_deg"],
-    );
-    println!(
-        "\nFilter consistency: mean NEES of (x, y, z, ψ) per speed (4 = consistent, larger = over-confident)"
-    );
-    for (method, values) in &consistency {
-        let cells: Vec<String> = values
-            .iter()
-            .map(|v| v.map_or("-".into(), |n| format!("{n:.1}")))
-            .collect();
-        println!("  {method:<22}{}", cells.join("  "));
-    }
-    println!("\nComputed in {:.2} s", started.elapsed().as_secs_f64());
 }

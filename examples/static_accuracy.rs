@@ -15,9 +15,9 @@
 //! (`p` the 3-D error). A solver that rejects the layout (the inverse-matrix
 //! method on layout F) prints no rows; the reason goes to stderr.
 
+use clap::Parser;
 use nalgebra::{Point3, Vector3};
-use rand::SeedableRng;
-use rand::rngs::StdRng;
+use rand::{SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
 use usat::{
     Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter, cramer_rao_covariance,
@@ -26,56 +26,27 @@ use usat::{
 
 const RANGE_SIGMA: f64 = 0.006;
 
+/// Static accuracy of the three solvers against the Cramér–Rao bound.
+#[derive(Parser)]
 struct Options {
-    csv: bool,
-    point: Point3<f64>,
-    fixes: usize,
+    /// Output format.
+    #[arg(long = "format", value_enum, default_value = "text")]
+    format: Format,
+    /// The receiver's position, metres: x,y,z.
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 1.0, 0.0])]
+    point: Vec<f64>,
+    /// Fixes per solver and layout.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    fixes: u64,
+    /// Seed of the range noise.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
 }
 
-fn parse_options() -> Result<Options, String> {
-    let mut options = Options {
-        csv: false,
-        point: Point3::new(1.0, 1.0, 0.0),
-        fixes: 10_000,
-        seed: 1,
-    };
-    let mut args = std::env::args().skip(1);
-    while let Some(arg) = args.next() {
-        let mut value = || args.next().ok_or(format!("{arg} needs a value"));
-        match arg.as_str() {
-            "--format" => match value()?.as_str() {
-                "csv" => options.csv = true,
-                "text" => options.csv = false,
-                other => return Err(format!("unknown format {other}; use text or csv")),
-            },
-            "--point" => {
-                let text = value()?;
-                let parts: Vec<f64> = text
-                    .split(',')
-                    .map(str::parse)
-                    .collect::<Result<_, _>>()
-                    .map_err(|e| format!("--point {text}: {e}"))?;
-                let [x, y, z] = parts[..] else {
-                    return Err(format!("--point {text}: expected x,y,z"));
-                };
-                options.point = Point3::new(x, y, z);
-            }
-            "--fixes" => options.fixes = value()?.parse().map_err(|e| format!("--fixes: {e}"))?,
-            "--seed" => options.seed = value()?.parse().map_err(|e| format!("--seed: {e}"))?,
-            "--help" | "-h" => {
-                return Err(
-                    "usage: static_accuracy [--format text|csv] [--point x,y,z] [--fixes N] [--seed S]"
-                        .into(),
-                );
-            }
-            other => return Err(format!("unknown argument {other}")),
-        }
-    }
-    if options.fixes == 0 {
-        return Err("--fixes must be positive".into());
-    }
-    Ok(options)
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum Format {
+    Text,
+    Csv,
 }
 
 /// Per-axis and 3-D RMS error of `fixes` noisy fixes, metres, or the first error.
@@ -97,42 +68,62 @@ fn rms_error(
         let error = solver.solve(layout, &ranges)?.position - truth;
         sum_sq += error.component_mul(&error);
     }
-    let mean = sum_sq / options.fixes as f64;
-    Ok([
-        mean.x.sqrt(),
-        mean.y.sqrt(),
-        mean.z.sqrt(),
-        mean.sum().sqrt(),
-    ])
+    Ok(per_axis(sum_sq / options.fixes as f64))
+}
+
+/// Standard deviations of x, y, z and in 3-D from the variances of x, y, z.
+fn per_axis(variances: Vector3<f64>) -> [f64; 4] {
+    let v = variances;
+    [v.x.sqrt(), v.y.sqrt(), v.z.sqrt(), v.sum().sqrt()]
+}
+
+/// One solver's row: RMS beside the bound per axis, or why it has none.
+fn report(
+    options: &Options,
+    layout: &str,
+    solver: &str,
+    rms: Result<[f64; 4], usat::Error>,
+    bound: &[f64; 4],
+) {
+    match (rms, options.format == Format::Csv) {
+        (Ok(rms), true) => {
+            for (axis, (r, b)) in ["x", "y", "z", "p"].iter().zip(rms.iter().zip(bound)) {
+                println!("{layout},{solver},{axis},{:.4},{:.4}", r * 1e3, b * 1e3);
+            }
+        }
+        (Ok(rms), false) => {
+            let cells = rms.iter().zip(bound).map(|(r, b)| {
+                let cell = format!("{:.2}/{:.2} ({:.2}×)", r * 1e3, b * 1e3, r / b);
+                format!("{cell:>22}")
+            });
+            println!("{solver:<16}{}", cells.collect::<String>());
+        }
+        (Err(e), true) => eprintln!("# {layout},{solver}: {e}"),
+        (Err(e), false) => println!("{solver:<16}rejected: {e}"),
+    }
 }
 
 fn main() {
-    let options = match parse_options() {
-        Ok(o) => o,
-        Err(message) => {
-            eprintln!("{message}");
-            std::process::exit(2);
-        }
-    };
-    let layouts: [(&str, [Transmitter; 4]); 2] =
-        [("S", paper_layout_sloped()), ("F", paper_layout_flat())];
+    let options = Options::parse();
+    let layouts = [("S", paper_layout_sloped()), ("F", paper_layout_flat())];
     let solvers: [(&str, &dyn PositionSolver); 3] = [
         ("inverse_matrix", &InverseMatrix::default()),
         ("geometric", &Geometric::default()),
         ("least_squares", &LeastSquares::default()),
     ];
-    let truth = options.point;
-    if options.csv {
+    let [x, y, z] = options.point[..] else {
+        eprintln!("--point needs x,y,z");
+        std::process::exit(2);
+    };
+    let truth = Point3::new(x, y, z);
+    let csv = options.format == Format::Csv;
+    if csv {
         println!("layout,solver,axis,rms_mm,crlb_mm");
     } else {
+        let (fixes, seed) = (options.fixes, options.seed);
         println!(
-            "Static accuracy at ({}, {}, {}) m, {} fixes, σ_d = {} mm, seed {}",
-            truth.x,
-            truth.y,
-            truth.z,
-            options.fixes,
-            RANGE_SIGMA * 1e3,
-            options.seed
+            "Static accuracy at ({x}, {y}, {z}) m, {fixes} fixes, σ_d = {} mm, seed {seed}",
+            RANGE_SIGMA * 1e3
         );
     }
     for (layout_name, layout) in &layouts {
@@ -143,13 +134,8 @@ fn main() {
                 continue;
             }
         };
-        let bound = [
-            crlb[(0, 0)].sqrt(),
-            crlb[(1, 1)].sqrt(),
-            crlb[(2, 2)].sqrt(),
-            crlb.trace().sqrt(),
-        ];
-        if !options.csv {
+        let bound = per_axis(crlb.diagonal());
+        if !csv {
             println!("\nLayout {layout_name}   RMS error / Cramér–Rao bound [mm]");
             println!(
                 "{:<16}{:>22}{:>22}{:>22}{:>22}",
@@ -157,38 +143,8 @@ fn main() {
             );
         }
         for (solver_name, solver) in &solvers {
-            match rms_error(*solver, layout, &truth, &options) {
-                Ok(rms) => {
-                    if options.csv {
-                        for (axis, (r, b)) in
-                            ["x", "y", "z", "p"].iter().zip(rms.iter().zip(&bound))
-                        {
-                            println!(
-                                "{layout_name},{solver_name},{axis},{:.4},{:.4}",
-                                r * 1e3,
-                                b * 1e3
-                            );
-                        }
-                    } else {
-                        let cells: Vec<String> = rms
-                            .iter()
-                            .zip(&bound)
-                            .map(|(r, b)| format!("{:.2}/{:.2} ({:.2}×)", r * 1e3, b * 1e3, r / b))
-                            .collect();
-                        println!(
-                            "{solver_name:<16}{:>22}{:>22}{:>22}{:>22}",
-                            cells[0], cells[1], cells[2], cells[3]
-                        );
-                    }
-                }
-                Err(e) => {
-                    if options.csv {
-                        eprintln!("# {layout_name},{solver_name}: {e}");
-                    } else {
-                        println!("{solver_name:<16}rejected: {e}");
-                    }
-                }
-            }
+            let rms = rms_error(*solver, layout, &truth, &options);
+            report(&options, layout_name, solver_name, rms, &bound);
         }
     }
 }

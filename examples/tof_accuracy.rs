@@ -14,6 +14,7 @@
 //! CSV rows: `detector,snr_db,rms_us,bias_us,detect_rate,crlb_us`. `rms_us`
 //! and `bias_us` are over detected trials, after calibration.
 
+use clap::Parser;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use usat::signal::{
@@ -25,35 +26,15 @@ use usat::sim::Channel;
 const WINDOW: usize = 10_000;
 const AMPLITUDE: f64 = 0.1;
 
+/// Arrival-time accuracy of each detector against the Cramér–Rao bound.
+#[derive(Parser)]
 struct Options {
-    csv: bool,
-    trials: usize,
-}
-
-fn parse_options() -> Result<Options, String> {
-    let mut options = Options {
-        csv: false,
-        trials: 500,
-    };
-    let mut args = std::env::args().skip(1);
-    while let Some(arg) = args.next() {
-        let mut value = || args.next().ok_or(format!("{arg} needs a value"));
-        match arg.as_str() {
-            "--format" => match value()?.as_str() {
-                "csv" => options.csv = true,
-                "text" => options.csv = false,
-                other => return Err(format!("unknown format {other}")),
-            },
-            "--trials" => {
-                options.trials = value()?.parse().map_err(|e| format!("--trials: {e}"))?
-            }
-            _ => return Err("usage: tof_accuracy [--format text|csv] [--trials N]".into()),
-        }
-    }
-    if options.trials == 0 {
-        return Err("--trials must be positive".into());
-    }
-    Ok(options)
+    /// Output format: text or csv.
+    #[arg(long = "format", value_parser = ["text", "csv"], default_value = "text")]
+    format: String,
+    /// Trials per detector and SNR.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    trials: u64,
 }
 
 /// One SNR's statistics for one detector.
@@ -76,7 +57,7 @@ fn measure<D: ArrivalDetector>(
     detector: &D,
     snr_db: f64,
     offset: f64,
-    trials: usize,
+    trials: u64,
     seed: u64,
 ) -> Row {
     let channel = channel_at(snr_db);
@@ -116,7 +97,8 @@ fn calibrate<D: ArrivalDetector>(detector: &D) -> f64 {
 fn run<D: ArrivalDetector>(name: &str, detector: &D, options: &Options) {
     let offset = calibrate(detector);
     let burst = Burst::default();
-    if !options.csv {
+    let csv = options.format == "csv";
+    if !csv {
         println!("\n{name} (calibrated offset {:.3} µs)", offset * 1e6);
         println!(
             "{:>8}{:>12}{:>12}{:>12}{:>12}{:>10}",
@@ -128,7 +110,7 @@ fn run<D: ArrivalDetector>(name: &str, detector: &D, options: &Options) {
         let row = measure(detector, snr_db, offset, options.trials, 1000 + k as u64);
         let sigma = channel_at(snr_db).noise_sigma;
         let crlb = burst.arrival_time_crlb(AMPLITUDE, sigma, 5e-3);
-        if options.csv {
+        if csv {
             println!(
                 "{name},{snr_db},{:.5},{:.5},{:.4},{:.5}",
                 row.rms * 1e6,
@@ -150,14 +132,8 @@ fn run<D: ArrivalDetector>(name: &str, detector: &D, options: &Options) {
 }
 
 fn main() {
-    let options = match parse_options() {
-        Ok(o) => o,
-        Err(message) => {
-            eprintln!("{message}");
-            std::process::exit(2);
-        }
-    };
-    if options.csv {
+    let options = Options::parse();
+    if options.format == "csv" {
         println!("detector,snr_db,rms_us,bias_us,detect_rate,crlb_us");
     } else {
         println!(

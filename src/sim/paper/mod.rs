@@ -52,3 +52,7 @@ pub const TABLE_2_EKF: [PoseRow; 6] = [
     [41.21, 24.82, 1.1995, 0.4459],
     [35.63, 22.82, 1.6093, 0.5348],
 ];
+
+mod comparison;
+
+pub use comparison::{Cell, Comparison};
