@@ -14,7 +14,8 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 use usat::sim::{Scenario, SimulatedFiring};
-use usat::{CovarianceUpdate, Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
+use usat::track::CovarianceUpdate;
+use usat::{Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
 
 /// The filter after `warm_up` firings of a 1 m/s run, and the firings after.
 fn prepared<E: Estimator + Clone>(mut filter: E, warm_up: usize) -> (E, Vec<SimulatedFiring>) {

@@ -7,9 +7,8 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
-use usat::{
-    Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter, paper_layout_sloped,
-};
+use usat::geometry::paper_layout_sloped;
+use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter};
 
 fn eight_transmitters() -> Vec<Transmitter> {
     let mut layout = paper_layout_sloped().to_vec();

@@ -19,10 +19,9 @@ use clap::Parser;
 use nalgebra::{Point3, Vector3};
 use rand::{SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
-use usat::{
-    Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter, cramer_rao_covariance,
-    paper_layout_flat, paper_layout_sloped,
-};
+use usat::geometry::{paper_layout_flat, paper_layout_sloped};
+use usat::solver::cramer_rao_covariance;
+use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter};
 
 const RANGE_SIGMA: f64 = 0.006;
 

@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 ///
 /// ```
 /// use std::f64::consts::PI;
-/// assert!((usat::wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+/// assert!((usat::geometry::wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
 /// ```
 #[must_use]
 pub fn wrap_angle(angle: f64) -> f64 {
@@ -269,7 +269,7 @@ impl Body {
     /// use nalgebra::Point3;
     /// let body = Body::paper();
     /// let pose = Pose::new(1.0, 2.0, 0.0, 3.0);
-    /// let mut buf = [Point3::origin(); usat::MAX_RECEIVERS];
+    /// let mut buf = [Point3::origin(); usat::geometry::MAX_RECEIVERS];
     /// let receivers = body.receiver_positions(&pose, &mut buf);
     /// let heading = body.heading_from_receivers(receivers)?;
     /// assert!((heading - 3.0).abs() < 1e-12);
@@ -354,7 +354,7 @@ impl Body {
     ///     Vector3::new(-0.1, -0.15, 0.0),
     /// ])?;
     /// let pose = Pose::new(2.0, 1.0, 0.0, -1.2);
-    /// let mut buf = [Point3::origin(); usat::MAX_RECEIVERS];
+    /// let mut buf = [Point3::origin(); usat::geometry::MAX_RECEIVERS];
     /// let fit = body.fit_pose(body.receiver_positions(&pose, &mut buf))?;
     /// assert!((fit.heading + 1.2).abs() < 1e-12 && (fit.position - pose.position).norm() < 1e-12);
     /// # Ok::<(), usat::Error>(())

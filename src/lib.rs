@@ -1,21 +1,70 @@
-//! # usat — ultrasonic satellite positioning for mobile robots
+//! # usat — indoor positioning of mobile robots from ranges
 //!
-//! Fixed ultrasonic transmitters on the ceiling fire one after another,
-//! synchronised by radio; receivers on the robot time each burst's flight.
-//! This crate turns those times of flight into ranges, ranges into
-//! positions, four receiver positions into a heading, and (in later
-//! modules) tracks the robot with Kalman filters. It follows Yoon, Kim and
-//! Choi (2011), as corrected in `usat-math.md`.
+//! Fixed transmitters (ultrasonic "satellites" on the ceiling, or radio
+//! anchors) are ranged by receivers on the robot. This crate turns those
+//! ranges into positions, headings and tracks: arrival detectors for the
+//! raw signal, position solvers at the Cramér–Rao bound, the paper's EKF
+//! and a tightly coupled filter that fuses every range at its reception
+//! time, smoothers, setup files, logs and a simulator. It started from
+//! Yoon, Kim and Choi (2011), as corrected in `usat-math.md`.
+//!
+//! # Data flow
+//! ```text
+//! samples ──[signal detector]──► time of flight ──[RangeModel]──► range
+//! ranges of one firing ──► MeasurementEvent ──[Estimator::update]──► PoseEstimate
+//!                              (simulator, log file or hardware)
+//! ```
+//! A [`MeasurementEvent`] is one firing: its emission time, the transmitter,
+//! and each receiver's range. Every estimator ([`TightEkf`], [`PaperEkf`],
+//! [`Snapshot`] over a [`PositionSolver`]) consumes the same events and
+//! returns [`PoseEstimate`]s: position, heading and their covariance.
 //!
 //! # Conventions
 //! SI units everywhere: metres, seconds, radians, m/s. World frame
 //! right-handed with z up and origin on the floor; body frame x forward,
-//! y left, z up. Heading counter-clockwise from world +x.
+//! y left, z up. Heading counter-clockwise from world +x. Settings follow
+//! one convention ([`settings`]). Fixed-size nalgebra types at the boundary;
+//! no heap allocation per fix or per filter step.
 //!
-//! # Example
+//! # Streaming a filter
+//! ```
+//! use usat::{Estimator, MeasurementEvent, TightEkf, TightEkfConfig};
+//! use usat::sim::Scenario;
+//!
+//! // The room and robot (here the paper's; a setup file gives yours).
+//! let scenario = Scenario::paper(0.5);
+//! let mut filter =
+//!     TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())?;
+//! // Each firing's ranges as they arrive (here simulated; on a robot, from
+//! // the ranging front end).
+//! for firing in scenario.simulate(7)? {
+//!     let ranges = firing.event.ranges();
+//!     let mut event = MeasurementEvent::new(
+//!         firing.event.emitted_at(),
+//!         firing.event.transmitter(),
+//!         ranges.len(),
+//!     )?;
+//!     for (receiver, range) in ranges.iter().enumerate() {
+//!         if let Some(range) = range {
+//!             event.set_range(receiver, *range)?;
+//!         }
+//!     }
+//!     if let Some(pose) = filter.update(&event, None)? {
+//!         let sigma_xy = (pose.covariance.unwrap()[(0, 0)]).sqrt();
+//!         assert!(sigma_xy < 0.05, "metres");
+//!     }
+//! }
+//! let last = filter.estimate().expect("initialised");
+//! let truth = scenario.trajectory.state_at(last.time).pose;
+//! assert!((last.pose.position - truth.position).norm() < 0.02);
+//! # Ok::<(), usat::Error>(())
+//! ```
+//!
+//! # Solving one set of ranges
 //! ```
 //! use nalgebra::Point3;
-//! use usat::{Geometric, LeastSquares, PositionSolver, RangeModel, paper_layout_sloped};
+//! use usat::{Geometric, LeastSquares, PositionSolver, RangeModel};
+//! use usat::geometry::paper_layout_sloped;
 //!
 //! let layout = paper_layout_sloped();
 //! let receiver = Point3::new(1.2, 0.9, 0.3);
@@ -39,13 +88,26 @@
 //! ```
 //!
 //! # Modules
-//! - [`geometry`]: transmitters, body and receivers, poses, heading.
-//! - [`ranging`]: speed of sound, the range equation.
-//! - [`solver`]: the [`PositionSolver`] trait and its three solvers.
-//! - [`event`]: [`MeasurementEvent`], one firing's ranges, whatever produced them.
-//! - [`estimator`]: the [`Estimator`] trait and the per-cycle [`Snapshot`] estimator.
-//! - [`track`]: the paper's EKF and the tightly coupled range filter.
-//! - [`sim`]: scenarios, the event simulator, Monte Carlo runs and metrics.
+//! The root re-exports what a robot program needs; everything else lives
+//! in its module.
+//! - [`event`]: [`MeasurementEvent`] and its [`Arrival`]s, one firing's
+//!   ranges whatever produced them; [`PoseReading`], other sensors' readings.
+//! - [`estimator`]: the [`Estimator`] trait and the per-cycle [`Snapshot`].
+//! - [`track`]: the tight filter ([`TightEkf`], its [`MotionModel`]s, pair
+//!   biases), the paper's EKF ([`PaperEkf`]) and the smoothers.
+//! - [`solver`]: the [`PositionSolver`] trait, the inverse-matrix,
+//!   geometric and least-squares solvers, DOP and the Cramér–Rao bound.
+//! - [`geometry`]: transmitters, the body and its receivers, poses, heading
+//!   from receivers, the paper's layouts.
+//! - [`ranging`]: the speed of sound and the range equation ([`RangeModel`]).
+//! - [`signal`]: the burst and the arrival detectors (matched filter,
+//!   envelope, threshold, the paper's period detector).
+//! - [`settings`]: the one configuration convention ([`Settings`]).
+//! - [`setup`] (feature `setup`, on by default): TOML setup files, and any
+//!   estimator a file describes.
+//! - [`replay`]: arrival logs, truth and track files.
+//! - [`sim`]: scenarios, the event simulator, the received-signal channel,
+//!   Monte Carlo runs, metrics and the paper's tables.
 //! - [`error`]: the crate's [`Error`].
 
 #![deny(missing_docs)]
@@ -70,19 +132,13 @@ pub mod sim;
 pub mod solver;
 pub mod track;
 
-pub use error::{Degeneracy, Error, Result};
-pub use estimator::{Estimator, MAX_TRANSMITTERS, PoseEstimate, Snapshot, SnapshotSchedule};
-pub use event::{MeasurementEvent, PoseReading};
-pub use geometry::{
-    Body, MAX_RECEIVERS, Pose, Transmitter, paper_layout_flat, paper_layout_sloped, wrap_angle,
-};
-pub use ranging::{RangeModel, check_range, speed_of_sound};
+// The front door: what a robot program needs. Everything else is in its
+// module.
+pub use error::{Error, Result};
+pub use estimator::{Estimator, PoseEstimate, Snapshot};
+pub use event::{Arrival, MeasurementEvent, PoseReading};
+pub use geometry::{Body, Pose, Transmitter};
+pub use ranging::RangeModel;
 pub use settings::Settings;
-pub use solver::{
-    Dop, Fix, FixDetails, Geometric, InverseMatrix, LeastSquares, PositionSolver, Side,
-    cramer_rao_covariance,
-};
-pub use track::{
-    CovarianceUpdate, MAX_BIASED_PAIRS, MotionModel, PairBiasModel, PaperEkf, PaperEkfConfig,
-    PaperMeasurementNoise, PaperProcessNoise, TightEkf, TightEkfConfig, VirtualSensorSource,
-};
+pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};
+pub use track::{MotionModel, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};

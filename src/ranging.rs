@@ -14,7 +14,7 @@ pub const SPEED_OF_SOUND_0C: f64 = 331.3;
 /// below absolute zero.
 ///
 /// ```
-/// let c = usat::speed_of_sound(20.0)?;
+/// let c = usat::ranging::speed_of_sound(20.0)?;
 /// assert!((c - 343.21).abs() < 0.01);
 /// # Ok::<(), usat::Error>(())
 /// ```

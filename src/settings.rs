@@ -10,7 +10,7 @@
 //! - [`Settings::validate`] checks every value once, when the solver,
 //!   detector or estimator is built (solvers, being plain values themselves,
 //!   check at each solve: a handful of comparisons). A bad value is an
-//!   [`Error::InvalidSetting`](crate::Error::InvalidSetting) naming the
+//!   [`Error::InvalidSetting`] naming the
 //!   setting and carrying the value, never a panic or a NaN later.
 //!
 //! A χ² gate is always an `Option<f64>` field named `gate`: the threshold

@@ -7,10 +7,9 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, Normal};
-use usat::{
-    Geometric, LeastSquares, PositionSolver, Transmitter, cramer_rao_covariance, paper_layout_flat,
-    paper_layout_sloped,
-};
+use usat::geometry::{paper_layout_flat, paper_layout_sloped};
+use usat::solver::cramer_rao_covariance;
+use usat::{Geometric, LeastSquares, PositionSolver, Transmitter};
 
 const SIGMA: f64 = 0.006;
 

@@ -6,9 +6,11 @@
 
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
+use usat::estimator::SnapshotSchedule;
+use usat::track::PairBiasModel;
 use usat::{
-    Body, Estimator, Geometric, LeastSquares, MeasurementEvent, MotionModel, PairBiasModel, Pose,
-    Snapshot, SnapshotSchedule, TightEkf, TightEkfConfig, Transmitter,
+    Body, Estimator, Geometric, LeastSquares, MeasurementEvent, MotionModel, Pose, Snapshot,
+    TightEkf, TightEkfConfig, Transmitter,
 };
 
 /// Six transmitters on a ceiling with some slope, so no four are coplanar.
@@ -170,7 +172,7 @@ proptest! {
         };
         let pairs = transmitters.len() * body.receiver_count();
         match TightEkf::new(config, &transmitters, body.clone()) {
-            Err(e) => prop_assert!(biased && pairs > usat::MAX_BIASED_PAIRS, "{e}"),
+            Err(e) => prop_assert!(biased && pairs > usat::track::MAX_BIASED_PAIRS, "{e}"),
             Ok(mut tight) => {
                 consume(&mut tight, &events)?;
                 if let Some(state) = tight.state() {
@@ -201,7 +203,7 @@ proptest! {
             prop_assert!(smoothed.estimates.windows(2).all(|w| w[0].time <= w[1].time));
         }
         let full = usat::track::smooth_states(&events, || TightEkf::new(config, &transmitters, body.clone()));
-        prop_assert_eq!(full.is_err(), !radio || (biased && pairs > usat::MAX_BIASED_PAIRS));
+        prop_assert_eq!(full.is_err(), !radio || (biased && pairs > usat::track::MAX_BIASED_PAIRS));
         if let Ok(smoothed) = full {
             for estimate in &smoothed.estimates {
                 assert_finite(estimate)?;
@@ -243,7 +245,7 @@ proptest! {
             let fix = fixes.first().expect("a fix for the first epoch");
             prop_assert_eq!(fix.time, 0.0);
             prop_assert!((fix.pose.position - truth.position).norm() < 1e-6, "{:?} vs {:?}", fix.pose, truth);
-            prop_assert!(usat::wrap_angle(fix.pose.heading - truth.heading).abs() < 1e-6);
+            prop_assert!(usat::geometry::wrap_angle(fix.pose.heading - truth.heading).abs() < 1e-6);
         }
     }
 }

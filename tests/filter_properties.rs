@@ -6,9 +6,10 @@
 use nalgebra::{DMatrix, Point3};
 use proptest::prelude::*;
 use usat::sim::Scenario;
+use usat::track::VirtualSensorSource;
 use usat::{
     Estimator, MeasurementEvent, MotionModel, PaperEkf, PaperEkfConfig, PoseReading, TightEkf,
-    TightEkfConfig, VirtualSensorSource,
+    TightEkfConfig,
 };
 
 #[derive(Debug, Clone)]

@@ -8,11 +8,12 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use nalgebra::Point3;
+use usat::geometry::{MAX_RECEIVERS, paper_layout_sloped};
 use usat::sim::Scenario;
+use usat::track::VirtualSensorSource;
 use usat::{
-    Body, Estimator, Geometric, InverseMatrix, LeastSquares, MAX_RECEIVERS, PaperEkf,
-    PaperEkfConfig, Pose, PositionSolver, TightEkf, TightEkfConfig, Transmitter,
-    VirtualSensorSource, paper_layout_sloped,
+    Body, Estimator, Geometric, InverseMatrix, LeastSquares, PaperEkf, PaperEkfConfig, Pose,
+    PositionSolver, TightEkf, TightEkfConfig, Transmitter,
 };
 
 thread_local! {
@@ -92,7 +93,7 @@ fn filter_steps_do_not_allocate() {
     let (warm_up, measured) = firings.split_at(40);
     let sideslip_with_biases = TightEkfConfig {
         motion: usat::MotionModel::Sideslip,
-        pair_bias: Some(usat::PairBiasModel {
+        pair_bias: Some(usat::track::PairBiasModel {
             sigma: 0.006,
             correlation_time: 1.0,
         }),

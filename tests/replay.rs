@@ -294,7 +294,7 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
         .filter(|e| e.time >= 0.0)
         .map(|e| {
             let truth = scenario.trajectory.state_at(e.time).pose;
-            let error = usat::wrap_angle(e.pose.heading - truth.heading);
+            let error = usat::geometry::wrap_angle(e.pose.heading - truth.heading);
             error * error / e.covariance.unwrap()[(3, 3)]
         })
         .collect();

@@ -4,9 +4,10 @@
 
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
+use usat::error::Degeneracy;
+use usat::geometry::MAX_RECEIVERS;
 use usat::{
-    Body, Degeneracy, Error, Geometric, InverseMatrix, LeastSquares, MAX_RECEIVERS, Pose,
-    PositionSolver, Transmitter,
+    Body, Error, Geometric, InverseMatrix, LeastSquares, Pose, PositionSolver, Transmitter,
 };
 
 /// A ceiling layout like the ones usat-math §10 verified: four transmitters
@@ -228,7 +229,7 @@ proptest! {
             match estimate {
                 Ok(est) => {
                     prop_assert!((est.position - pose.position).norm() < 1e-9);
-                    prop_assert!(usat::wrap_angle(est.heading - heading).abs() < 1e-9);
+                    prop_assert!(usat::geometry::wrap_angle(est.heading - heading).abs() < 1e-9);
                 }
                 // Offsets drawn almost on top of each other leave no heading.
                 Err(Error::HeadingUndetermined { .. }) => {}

@@ -4,9 +4,10 @@
 //! scatter (a few per cent) cannot flip a result.
 
 use usat::sim::{MonteCarlo, RunMetrics, Scenario, Trajectory};
+use usat::track::VirtualSensorSource;
 use usat::{
     Estimator, Geometric, MotionModel, PaperEkf, PaperEkfConfig, Pose, Snapshot, TightEkf,
-    TightEkfConfig, VirtualSensorSource,
+    TightEkfConfig,
 };
 
 const RUNS: usize = 20;
@@ -241,7 +242,7 @@ fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency(
 
 #[test]
 fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
-    use usat::PairBiasModel;
+    use usat::track::PairBiasModel;
     // As above (measured, 20 runs: inflated σ 10.4 mm RMS, NEES 3.4; a
     // bias state per pair 9.4 mm, NEES 3.7).
     let mut scenario = Scenario::paper(1.0);
@@ -276,7 +277,7 @@ fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
 
 #[test]
 fn epochs_of_simultaneous_ranges_remove_the_motion_error_even_for_snapshots() {
-    use usat::SnapshotSchedule;
+    use usat::estimator::SnapshotSchedule;
     // All four transmitters at once every 60 ms: no staleness between
     // ranges, so even a per-epoch geometric fix has no motion error.
     let scenario = Scenario {

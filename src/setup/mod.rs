@@ -758,7 +758,10 @@ mod tests {
     fn sample_setup_is_the_paper_scenario() {
         let setup = Setup::from_toml(PAPER).unwrap();
         let scenario = setup.scenario().unwrap().unwrap();
-        assert_eq!(scenario.transmitters, crate::paper_layout_sloped().to_vec());
+        assert_eq!(
+            scenario.transmitters,
+            crate::geometry::paper_layout_sloped().to_vec()
+        );
         assert_eq!(scenario.body, Body::paper());
         let again = Setup::from_toml(&setup.to_toml().unwrap()).unwrap();
         assert_eq!(again, setup);

@@ -140,7 +140,7 @@ impl Burst {
     }
 
     /// Mean power of the unit-amplitude burst over its duration (the signal
-    /// power in the SNR definition of [`Channel`](super::Channel)).
+    /// power in the SNR definition of [`Channel`](crate::sim::Channel)).
     #[must_use]
     pub fn mean_power(&self) -> f64 {
         match self.window {

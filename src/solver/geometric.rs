@@ -23,7 +23,8 @@ use crate::solver::Fix;
 /// transmitters share one height.
 ///
 /// ```
-/// use usat::{Geometric, PositionSolver, paper_layout_flat};
+/// use usat::{Geometric, PositionSolver};
+/// use usat::geometry::paper_layout_flat;
 /// use nalgebra::Point3;
 /// let layout = paper_layout_flat();
 /// let truth = Point3::new(1.2, 0.9, 0.3);

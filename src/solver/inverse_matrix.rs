@@ -19,7 +19,8 @@ use crate::solver::Fix;
 /// whose heights differ little, its z error is large (the paper's Table 1a).
 ///
 /// ```
-/// use usat::{InverseMatrix, PositionSolver, paper_layout_sloped};
+/// use usat::{InverseMatrix, PositionSolver};
+/// use usat::geometry::paper_layout_sloped;
 /// use nalgebra::Point3;
 /// let layout = paper_layout_sloped();
 /// let truth = Point3::new(1.2, 0.9, 0.3);

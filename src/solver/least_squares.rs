@@ -20,7 +20,9 @@ use crate::solver::Fix;
 /// attains it (see the `static_accuracy` example).
 ///
 /// ```
-/// use usat::{FixDetails, LeastSquares, PositionSolver, paper_layout_flat};
+/// use usat::{LeastSquares, PositionSolver};
+/// use usat::geometry::paper_layout_flat;
+/// use usat::solver::FixDetails;
 /// use nalgebra::Point3;
 /// let layout = paper_layout_flat();
 /// let truth = Point3::new(4.0, 1.0, 0.2);

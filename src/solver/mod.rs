@@ -10,7 +10,7 @@
 //! precision of the geometry at the fix, so a caller can judge it. None of the
 //! solvers allocates on the heap.
 //!
-//! [`Degeneracy::Coplanar`]: crate::Degeneracy::Coplanar
+//! [`Degeneracy::Coplanar`]: crate::error::Degeneracy::Coplanar
 
 mod geometric;
 mod inverse_matrix;
@@ -165,7 +165,8 @@ impl Dop {
 /// non-positive `range_sigma`.
 ///
 /// ```
-/// use usat::{paper_layout_sloped, cramer_rao_covariance};
+/// use usat::geometry::paper_layout_sloped;
+/// use usat::solver::cramer_rao_covariance;
 /// use nalgebra::Point3;
 /// let bound = cramer_rao_covariance(&paper_layout_sloped(), &Point3::new(2.5, 2.5, 0.0), 0.006)?;
 /// assert!(bound.trace().sqrt() < 0.02); // under 2 cm 3-D at 6 mm range noise

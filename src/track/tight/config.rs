@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::settings::{Settings, gate, positive};
 use crate::track::CovarianceUpdate;
 
-/// Settings of [`TightEkf`]. Process noise is given as continuous-time
+/// Settings of [`TightEkf`](super::TightEkf). Process noise is given as continuous-time
 /// densities, so the filter is right for any firing interval.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -125,7 +125,7 @@ impl TightEkfConfig {
     /// `temperature_celsius` and α's prior to `sigma_kelvin·∂c/∂T / c`.
     ///
     /// # Errors
-    /// As [`speed_of_sound`](crate::speed_of_sound);
+    /// As [`speed_of_sound`](crate::ranging::speed_of_sound);
     /// [`Error::InvalidSetting`] for a negative or non-finite `sigma_kelvin`.
     pub fn with_known_temperature(
         self,

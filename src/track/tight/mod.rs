@@ -25,7 +25,7 @@ use model::FilterModel;
 use track::Tracks;
 
 /// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α]`, then the
-/// [`MotionModel`]'s own states (speed first; see
+/// [`MotionModel`](crate::MotionModel)'s own states (speed first; see
 /// [`state_names`](Self::state_names)), then a bias per
 /// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
 ///
@@ -152,7 +152,7 @@ impl TightEkf {
     }
 
     /// The names of the state's entries in slot order: the motion model's
-    /// ([`MotionModel::state_names`]), then `bias_T_R` for each
+    /// ([`MotionModel::state_names`](crate::MotionModel::state_names)), then `bias_T_R` for each
     /// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
     pub fn state_names(&self) -> impl Iterator<Item = String> + '_ {
         let receivers = self.model.body.receiver_count();
@@ -179,7 +179,7 @@ impl TightEkf {
     }
 
     /// The mean and standard deviation of the state named `name` (as
-    /// [`MotionModel::state_names`]: `"speed"`, `"yaw_rate"`, …); `None`
+    /// [`MotionModel::state_names`](crate::MotionModel::state_names): `"speed"`, `"yaw_rate"`, …); `None`
     /// before the first fix or if the model has no such state.
     #[must_use]
     pub fn state_entry(&self, name: &str) -> Option<(f64, f64)> {
@@ -458,7 +458,10 @@ mod tests {
         let c = TightEkfConfig::default()
             .with_known_temperature(25.0, 0.5)
             .unwrap();
-        assert_relative_eq!(c.speed_of_sound, crate::speed_of_sound(25.0).unwrap());
+        assert_relative_eq!(
+            c.speed_of_sound,
+            crate::ranging::speed_of_sound(25.0).unwrap()
+        );
         assert!(c.alpha_prior_sigma < 0.001);
         assert!(
             TightEkfConfig::default()
