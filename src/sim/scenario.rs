@@ -458,16 +458,11 @@ pub struct Simulation<'a> {
     front: Option<FrontEnd>,
 }
 
-impl Iterator for Simulation<'_> {
-    type Item = SimulatedFiring;
-
-    fn next(&mut self) -> Option<SimulatedFiring> {
-        if self.index >= self.count {
-            return None;
-        }
+impl Simulation<'_> {
+    /// The emission time of firing `k`, drawing the timing of the next
+    /// slot when this firing opens one.
+    fn emission_time(&mut self, k: usize) -> f64 {
         let s = self.scenario;
-        let k = self.index;
-        self.index += 1;
         let n_tx = s.transmitters.len();
         // In epoch mode all transmitters of epoch k / N share one time.
         let (slot, opens_slot) = if s.simultaneous {
@@ -490,69 +485,61 @@ impl Iterator for Simulation<'_> {
                 + jitter
                 + if stalled { timing.stall } else { 0.0 };
         }
-        let emitted_at = self.slot_time;
-        let transmitter = k % n_tx;
-        let t = &s.transmitters[transmitter];
-        // A scenario that passed validation has finite times and a body of
-        // at most MAX_RECEIVERS; a time that still overflows ends the run.
-        let mut event =
-            MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count()).ok()?;
-        // Advance every pair's wandering error to this firing.
-        if s.noise.correlated_sigma > 0.0 {
+        self.slot_time
+    }
+
+    /// Advances every pair's wandering error to a firing at `emitted_at`.
+    fn advance_drift(&mut self, emitted_at: f64) {
+        let noise = &self.scenario.noise;
+        if noise.correlated_sigma > 0.0 {
             let dt = self.last_emission.map_or(0.0, |last| emitted_at - last);
-            let keep = (-dt / s.noise.correlation_time).exp();
-            let kick = s.noise.correlated_sigma * (1.0 - keep * keep).sqrt();
+            let keep = (-dt / noise.correlation_time).exp();
+            let kick = noise.correlated_sigma * (1.0 - keep * keep).sqrt();
             for e in self.drift.iter_mut().flatten() {
                 let z: f64 = StandardNormal.sample(&mut self.drift_rng);
                 *e = keep * *e + kick * z;
             }
         }
         self.last_emission = Some(emitted_at);
-        let drift = self.drift[transmitter.min(MAX_TRANSMITTERS - 1)];
-        let noise = &s.noise;
-        let mut true_ranges = [0.0; MAX_RECEIVERS];
-        for (j, slot) in true_ranges
-            .iter_mut()
-            .enumerate()
-            .take(s.body.receiver_count())
-        {
-            *slot = s.true_range(t, j, emitted_at);
-        }
-        if let Some(front) = &mut self.front {
-            for (j, &range) in true_ranges.iter().enumerate().take(s.body.receiver_count()) {
-                // Closing speed from the change of distance over ±1 ms.
-                let h = 1e-3;
-                let distance = |time: f64| {
-                    (s.body
-                        .receiver_position(&s.trajectory.state_at(time).pose, j)
-                        - t.position)
-                        .norm()
-                };
-                let closing = (distance(emitted_at - h) - distance(emitted_at + h)) / (2.0 * h);
-                let delay = range / s.speed_of_sound;
-                let scale = noise.alpha * s.speed_of_sound;
-                if let Some((tof, sigma)) =
-                    front.time_of_flight(delay, range, closing, &mut self.range_rng)
-                {
-                    let d = scale * tof + noise.range_bias;
-                    // A range that is not finite and positive cannot be
-                    // measured: the detector would report nothing, and the
-                    // event refuses it.
-                    let with_sigma = sigma.map(|t| event.set_range_with_sigma(j, d, scale * t));
-                    if !matches!(with_sigma, Some(Ok(()))) {
-                        event.set_range(j, d).ok();
-                    }
+    }
+
+    /// Ranges from the detector run on each arrival's synthesised waveform.
+    fn detect_waveforms(&mut self, event: &mut MeasurementEvent, true_ranges: &[f64]) {
+        let s = self.scenario;
+        let Some(front) = &mut self.front else {
+            return;
+        };
+        let (emitted_at, t) = (event.emitted_at(), &s.transmitters[event.transmitter()]);
+        let scale = s.noise.alpha * s.speed_of_sound;
+        for (j, &range) in true_ranges.iter().enumerate().take(s.body.receiver_count()) {
+            // Closing speed from the change of distance over ±1 ms.
+            let h = 1e-3;
+            let distance = |time: f64| {
+                let pose = s.trajectory.state_at(time).pose;
+                (s.body.receiver_position(&pose, j) - t.position).norm()
+            };
+            let closing = (distance(emitted_at - h) - distance(emitted_at + h)) / (2.0 * h);
+            let delay = range / s.speed_of_sound;
+            if let Some((tof, sigma)) =
+                front.time_of_flight(delay, range, closing, &mut self.range_rng)
+            {
+                let d = scale * tof + s.noise.range_bias;
+                // A range that is not finite and positive cannot be measured:
+                // the detector would report nothing, and the event refuses it.
+                let with_sigma = sigma.map(|t| event.set_range_with_sigma(j, d, scale * t));
+                if !matches!(with_sigma, Some(Ok(()))) {
+                    event.set_range(j, d).ok();
                 }
             }
-            let truth = s.trajectory.state_at(emitted_at);
-            let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
-            return Some(SimulatedFiring {
-                event,
-                truth,
-                reading,
-                true_ranges,
-            });
         }
+    }
+
+    /// Ranges from the noise model: misses, echoes, the wandering error and
+    /// Gaussian noise on the true ranges.
+    fn add_range_noise(&mut self, event: &mut MeasurementEvent, true_ranges: &[f64]) {
+        let s = self.scenario;
+        let noise = &s.noise;
+        let drift = self.drift[event.transmitter().min(MAX_TRANSMITTERS - 1)];
         let count = s.body.receiver_count();
         for (j, (&true_range, &wander)) in true_ranges.iter().zip(&drift).enumerate().take(count) {
             // Fixed draw order per receiver (miss, outlier, excess, noise) keeps
@@ -574,6 +561,40 @@ impl Iterator for Simulation<'_> {
             // A range at or below zero cannot be measured; the detector would
             // report nothing, and the event refuses it.
             event.set_range(j, range).ok();
+        }
+    }
+}
+
+impl Iterator for Simulation<'_> {
+    type Item = SimulatedFiring;
+
+    fn next(&mut self) -> Option<SimulatedFiring> {
+        if self.index >= self.count {
+            return None;
+        }
+        let s = self.scenario;
+        let k = self.index;
+        self.index += 1;
+        let emitted_at = self.emission_time(k);
+        let transmitter = k % s.transmitters.len();
+        // A scenario that passed validation has finite times and a body of
+        // at most MAX_RECEIVERS; a time that still overflows ends the run.
+        let mut event =
+            MeasurementEvent::new(emitted_at, transmitter, s.body.receiver_count()).ok()?;
+        self.advance_drift(emitted_at);
+        let t = &s.transmitters[transmitter];
+        let mut true_ranges = [0.0; MAX_RECEIVERS];
+        for (j, slot) in true_ranges
+            .iter_mut()
+            .enumerate()
+            .take(s.body.receiver_count())
+        {
+            *slot = s.true_range(t, j, emitted_at);
+        }
+        if self.front.is_some() {
+            self.detect_waveforms(&mut event, &true_ranges);
+        } else {
+            self.add_range_noise(&mut event, &true_ranges);
         }
         let truth = s.trajectory.state_at(emitted_at);
         let reading = s.virtual_sensors.sample(&truth, &mut self.sensor_rng);
