@@ -242,101 +242,123 @@ pub fn read_arrivals_calibrated(
     model: &RangeModel,
     calibration: &PairCalibration,
 ) -> ArrivalLog {
+    let layout = LogLayout {
+        transmitter_ids,
+        receiver_ids: &receiver_ids[..receiver_ids.len().min(MAX_RECEIVERS)],
+        model,
+        calibration,
+    };
     let mut log = ArrivalLog::default();
-    let receiver_count = receiver_ids.len().min(MAX_RECEIVERS);
     let mut current: Option<MeasurementEvent> = None;
     let mut header_allowed = true;
     for (index, raw) in text.lines().enumerate() {
-        let line = index + 1;
         if is_skippable(raw) {
             continue;
         }
-        let issue = |problem| LogIssue { line, problem };
-        let values = match fields::<4>(raw) {
-            Ok(v) => v,
-            Err(what) => {
-                // The first content line may be the header.
-                if !(header_allowed && raw.trim_start().starts_with("time_s")) {
-                    log.issues.push(issue(LogProblem::Malformed(what)));
-                }
-                header_allowed = false;
-                continue;
-            }
-        };
+        // The first content line may be the header.
+        let header = header_allowed && raw.trim_start().starts_with("time_s");
         header_allowed = false;
-        let [time, transmitter, receiver, tof] = values;
-        let (transmitter, receiver) = match (id_field(transmitter), id_field(receiver)) {
-            (Ok(t), Ok(r)) => (t, r),
-            (Err(what), _) | (_, Err(what)) => {
-                log.issues.push(issue(LogProblem::Malformed(what)));
-                continue;
-            }
-        };
-        if !time.is_finite() {
-            log.issues.push(issue(LogProblem::InvalidTime(time)));
-            continue;
+        let added = layout
+            .row(raw)
+            .and_then(|row| add_row(&mut log, &mut current, &row, layout.receiver_ids.len()));
+        match added {
+            Err(LogProblem::Malformed(_)) if header => {}
+            Err(problem) => log.issues.push(LogIssue {
+                line: index + 1,
+                problem,
+            }),
+            Ok(()) => log.rows_used += 1,
         }
-        let Some(t_index) = transmitter_ids.iter().position(|&id| id == transmitter) else {
-            log.issues
-                .push(issue(LogProblem::UnknownTransmitter(transmitter)));
-            continue;
-        };
-        let Some(r_index) = receiver_ids
-            .iter()
-            .take(receiver_count)
-            .position(|&id| id == receiver)
-        else {
-            log.issues
-                .push(issue(LogProblem::UnknownReceiver(receiver)));
-            continue;
-        };
-        let range = model
-            .range(tof)
-            .map(|raw| calibration.apply(t_index, r_index, raw));
-        let Ok(range) = range else {
-            log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
-            continue;
-        };
-        // Same firing as the open event?
-        if let Some(event) = &mut current {
-            if event.emitted_at() == time && event.transmitter() == t_index {
-                if event.ranges()[r_index].is_some() {
-                    log.issues
-                        .push(issue(LogProblem::DuplicateArrival(receiver)));
-                } else if event.set_range(r_index, range).is_ok() {
-                    log.rows_used += 1;
-                } else {
-                    log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
-                }
-                continue;
-            }
-            if time < event.emitted_at() {
-                log.issues.push(issue(LogProblem::TimeBackwards {
-                    previous: event.emitted_at(),
-                    current: time,
-                }));
-                continue;
-            }
-            // Another transmitter at the same time: the next part of one
-            // epoch of simultaneous ranges, its own event.
-            log.events.push(*event);
-        }
-        // The time is finite and the receiver known, so only a range that
-        // is not finite and positive is refused here.
-        let event = MeasurementEvent::new(time, t_index, receiver_count)
-            .and_then(|mut event| event.set_range(r_index, range).map(|()| event));
-        let Ok(event) = event else {
-            log.issues.push(issue(LogProblem::InvalidTimeOfFlight(tof)));
-            current = None;
-            continue;
-        };
-        log.rows_used += 1;
-        current = Some(event);
     }
-    if let Some(event) = current {
-        log.events.push(event);
-    }
+    log.events.extend(current);
     log
+}
+
+/// What an arrival log's rows are read against.
+struct LogLayout<'a> {
+    transmitter_ids: &'a [u32],
+    receiver_ids: &'a [u32],
+    model: &'a RangeModel,
+    calibration: &'a PairCalibration,
+}
+
+/// One arrival log row, read.
+struct LogRow {
+    time: f64,
+    transmitter: usize,
+    receiver: usize,
+    receiver_id: u32,
+    tof: f64,
+    range: f64,
+}
+
+impl LogLayout<'_> {
+    /// Reads one row: its fields, ids and calibrated range.
+    fn row(&self, raw: &str) -> Result<LogRow, LogProblem> {
+        let [time, transmitter, receiver, tof] = fields::<4>(raw).map_err(LogProblem::Malformed)?;
+        let (transmitter_id, receiver_id) = (
+            id_field(transmitter).map_err(LogProblem::Malformed)?,
+            id_field(receiver).map_err(LogProblem::Malformed)?,
+        );
+        if !time.is_finite() {
+            return Err(LogProblem::InvalidTime(time));
+        }
+        let find = |ids: &[u32], id: u32| ids.iter().position(|&known| known == id);
+        let transmitter = find(self.transmitter_ids, transmitter_id)
+            .ok_or(LogProblem::UnknownTransmitter(transmitter_id))?;
+        let receiver =
+            find(self.receiver_ids, receiver_id).ok_or(LogProblem::UnknownReceiver(receiver_id))?;
+        let range = self
+            .model
+            .range(tof)
+            .map(|raw| self.calibration.apply(transmitter, receiver, raw))
+            .map_err(|_| LogProblem::InvalidTimeOfFlight(tof))?;
+        Ok(LogRow {
+            time,
+            transmitter,
+            receiver,
+            receiver_id,
+            tof,
+            range,
+        })
+    }
+}
+
+/// Adds a row to the open event, or closes that event and opens the row's.
+fn add_row(
+    log: &mut ArrivalLog,
+    current: &mut Option<MeasurementEvent>,
+    row: &LogRow,
+    receivers: usize,
+) -> Result<(), LogProblem> {
+    let refused = || LogProblem::InvalidTimeOfFlight(row.tof);
+    if let Some(event) = current {
+        // Same firing as the open event?
+        if event.emitted_at() == row.time && event.transmitter() == row.transmitter {
+            if event.ranges()[row.receiver].is_some() {
+                return Err(LogProblem::DuplicateArrival(row.receiver_id));
+            }
+            return event
+                .set_range(row.receiver, row.range)
+                .map_err(|_| refused());
+        }
+        if row.time < event.emitted_at() {
+            return Err(LogProblem::TimeBackwards {
+                previous: event.emitted_at(),
+                current: row.time,
+            });
+        }
+        // Another transmitter at the same time: the next part of one epoch
+        // of simultaneous ranges, its own event.
+        log.events.push(*event);
+    }
+    // The time is finite and the receiver known, so only a range that is not
+    // finite and positive is refused here.
+    let event = MeasurementEvent::new(row.time, row.transmitter, receivers)
+        .and_then(|mut event| event.set_range(row.receiver, row.range).map(|()| event));
+    *current = None;
+    *current = Some(event.map_err(|_| refused())?);
+    Ok(())
 }
 
 /// Writes events as an arrival log (with header), converting ranges back to
