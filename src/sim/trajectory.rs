@@ -267,87 +267,97 @@ impl Trajectory {
                 speed: 0.0,
                 yaw_rate: 0.0,
             },
-            Trajectory::Line { start, end, speed } => {
-                let length = (end - start).norm();
-                let direction = (end - start) / length;
-                let travelled = (speed * t.max(0.0)).min(length);
-                let moving = t > 0.0 && travelled < length;
-                MotionState {
-                    pose: Pose {
-                        position: start + direction * travelled,
-                        heading: direction.y.atan2(direction.x),
-                    },
-                    speed: if moving { *speed } else { 0.0 },
-                    yaw_rate: 0.0,
-                }
-            }
+            Trajectory::Line { start, end, speed } => line_state(start, end, *speed, t),
             Trajectory::Arc {
                 start,
                 speed,
                 yaw_rate,
-            } => {
-                if t <= 0.0 {
-                    return MotionState {
-                        pose: *start,
-                        speed: 0.0,
-                        yaw_rate: 0.0,
-                    };
-                }
-                let heading = start.heading + yaw_rate * t;
-                // Exact integration of constant speed and yaw rate.
-                let (dx, dy) = if yaw_rate.abs() < 1e-9 {
-                    let (s, c) = start.heading.sin_cos();
-                    (speed * t * c, speed * t * s)
-                } else {
-                    let r = speed / yaw_rate;
-                    (
-                        r * (heading.sin() - start.heading.sin()),
-                        r * (start.heading.cos() - heading.cos()),
-                    )
-                };
-                MotionState {
-                    pose: Pose {
-                        position: start.position + Vector3::new(dx, dy, 0.0),
-                        heading: wrap_angle(heading),
-                    },
-                    speed: *speed,
-                    yaw_rate: *yaw_rate,
-                }
-            }
+            } => arc_state(start, *speed, *yaw_rate, t),
             Trajectory::Waypoints(path) => path.state_at(t),
             Trajectory::Accelerating {
                 start,
                 speed,
                 acceleration,
-            } => {
-                // Moving from t = 0 until (for a deceleration) it stops.
-                let stop = if *acceleration < 0.0 {
-                    speed / -acceleration
-                } else {
-                    f64::INFINITY
-                };
-                let moving = t.clamp(0.0, stop);
-                let travelled = speed * moving + 0.5 * acceleration * moving * moving;
-                let (s, c) = start.heading.sin_cos();
-                MotionState {
-                    pose: Pose {
-                        position: start.position + Vector3::new(c, s, 0.0) * travelled,
-                        heading: start.heading,
-                    },
-                    speed: if t > 0.0 && t < stop {
-                        speed + acceleration * t
-                    } else {
-                        0.0
-                    },
-                    yaw_rate: 0.0,
-                }
-            }
+            } => accelerating_state(start, *speed, *acceleration, t),
             Trajectory::Slipping { path, sideslip } => {
                 let mut state = path.state_at(t);
                 state.pose.heading = wrap_angle(state.pose.heading - sideslip);
                 state
             }
         }
+    }
+}
+
+/// [`Trajectory::Line`] at `t`.
+fn line_state(start: &Point3<f64>, end: &Point3<f64>, speed: f64, t: f64) -> MotionState {
+    let length = (end - start).norm();
+    let direction = (end - start) / length;
+    let travelled = (speed * t.max(0.0)).min(length);
+    let moving = t > 0.0 && travelled < length;
+    MotionState {
+        pose: Pose {
+            position: start + direction * travelled,
+            heading: direction.y.atan2(direction.x),
+        },
+        speed: if moving { speed } else { 0.0 },
+        yaw_rate: 0.0,
+    }
+}
+
+/// [`Trajectory::Arc`] at `t`: exact integration of constant speed and yaw
+/// rate.
+fn arc_state(start: &Pose, speed: f64, yaw_rate: f64, t: f64) -> MotionState {
+    if t <= 0.0 {
+        return MotionState {
+            pose: *start,
+            speed: 0.0,
+            yaw_rate: 0.0,
+        };
+    }
+    let heading = start.heading + yaw_rate * t;
+    // Exact integration of constant speed and yaw rate.
+    let (dx, dy) = if yaw_rate.abs() < 1e-9 {
+        let (s, c) = start.heading.sin_cos();
+        (speed * t * c, speed * t * s)
+    } else {
+        let r = speed / yaw_rate;
+        (
+            r * (heading.sin() - start.heading.sin()),
+            r * (start.heading.cos() - heading.cos()),
+        )
+    };
+    MotionState {
+        pose: Pose {
+            position: start.position + Vector3::new(dx, dy, 0.0),
+            heading: wrap_angle(heading),
+        },
+        speed: speed,
+        yaw_rate: yaw_rate,
+    }
+}
+
+/// [`Trajectory::Accelerating`] at `t`.
+fn accelerating_state(start: &Pose, speed: f64, acceleration: f64, t: f64) -> MotionState {
+    // Moving from t = 0 until (for a deceleration) it stops.
+    let stop = if acceleration < 0.0 {
+        speed / -acceleration
+    } else {
+        f64::INFINITY
+    };
+    let moving = t.clamp(0.0, stop);
+    let travelled = speed * moving + 0.5 * acceleration * moving * moving;
+    let (s, c) = start.heading.sin_cos();
+    MotionState {
+        pose: Pose {
+            position: start.position + Vector3::new(c, s, 0.0) * travelled,
+            heading: start.heading,
+        },
+        speed: if t > 0.0 && t < stop {
+            speed + acceleration * t
+        } else {
+            0.0
+        },
+        yaw_rate: 0.0,
     }
 }
 
