@@ -289,10 +289,8 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
         }
         let slot = &mut self.latest[event.transmitter()];
         for (j, range) in event.ranges().iter().enumerate() {
-            // Invalid ranges are dropped here, as the spec's §6.3 drops rows.
-            slot[j] = range
-                .filter(|d| d.is_finite() && *d > 0.0)
-                .map(|d| (self.cycle, d));
+            // The event holds only finite, positive ranges.
+            slot[j] = range.map(|d| (self.cycle, d));
         }
         if self.schedule == SnapshotSchedule::PerEpoch {
             self.epoch = Some(event.emitted_at());

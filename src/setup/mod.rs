@@ -345,6 +345,49 @@ pub enum TrajectorySpec {
     },
 }
 
+impl TrajectorySpec {
+    /// The simulator's trajectory.
+    ///
+    /// # Errors
+    /// As [`WaypointPath::new`].
+    pub fn trajectory(&self) -> Result<Trajectory> {
+        Ok(match self {
+            TrajectorySpec::Still {
+                position,
+                heading_rad,
+            } => Trajectory::Still(Pose {
+                position: point(position),
+                heading: *heading_rad,
+            }),
+            TrajectorySpec::Line {
+                start,
+                end,
+                speed_mps,
+            } => Trajectory::Line {
+                start: point(start),
+                end: point(end),
+                speed: *speed_mps,
+            },
+            TrajectorySpec::Arc {
+                start,
+                heading_rad,
+                speed_mps,
+                yaw_rate_radps,
+            } => Trajectory::Arc {
+                start: Pose {
+                    position: point(start),
+                    heading: *heading_rad,
+                },
+                speed: *speed_mps,
+                yaw_rate: *yaw_rate_radps,
+            },
+            TrajectorySpec::Waypoints { points, speeds_mps } => Trajectory::Waypoints(
+                WaypointPath::new(points.iter().map(point).collect(), speeds_mps.clone())?,
+            ),
+        })
+    }
+}
+
 /// A simulation: makes a setup a complete scenario. Every field may be
 /// left out (the defaults below: a 10 s stationary run with the paper's
 /// range noise).
@@ -678,40 +721,7 @@ impl Setup {
     }
 
     fn scenario_from(&self, sim: &SimulationSpec) -> Result<Scenario> {
-        let trajectory = match &sim.trajectory {
-            TrajectorySpec::Still {
-                position,
-                heading_rad,
-            } => Trajectory::Still(Pose {
-                position: point(position),
-                heading: *heading_rad,
-            }),
-            TrajectorySpec::Line {
-                start,
-                end,
-                speed_mps,
-            } => Trajectory::Line {
-                start: point(start),
-                end: point(end),
-                speed: *speed_mps,
-            },
-            TrajectorySpec::Arc {
-                start,
-                heading_rad,
-                speed_mps,
-                yaw_rate_radps,
-            } => Trajectory::Arc {
-                start: Pose {
-                    position: point(start),
-                    heading: *heading_rad,
-                },
-                speed: *speed_mps,
-                yaw_rate: *yaw_rate_radps,
-            },
-            TrajectorySpec::Waypoints { points, speeds_mps } => Trajectory::Waypoints(
-                WaypointPath::new(points.iter().map(point).collect(), speeds_mps.clone())?,
-            ),
-        };
+        let trajectory = sim.trajectory.trajectory()?;
         let trajectory = if sim.sideslip_rad == 0.0 {
             trajectory
         } else {

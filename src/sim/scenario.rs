@@ -313,24 +313,7 @@ impl Scenario {
             }
         }
         self.noise.validate()?;
-        let t = &self.timing;
-        for (name, value, ok) in [
-            (
-                "timing.jitter",
-                t.jitter,
-                t.jitter >= 0.0 && t.jitter < 0.5 * self.firing_interval,
-            ),
-            (
-                "timing.stall_probability",
-                t.stall_probability,
-                (0.0..=1.0).contains(&t.stall_probability),
-            ),
-            ("timing.stall", t.stall, t.stall >= 0.0),
-        ] {
-            if !(ok && value.is_finite()) {
-                return Err(Error::InvalidSetting { name, value });
-            }
-        }
+        self.timing.validate(self.firing_interval)?;
         if let Some(waveform) = &self.waveform {
             waveform.validate()?;
         }
@@ -436,6 +419,31 @@ pub struct SimulatedFiring {
     /// True range per receiver (at reception, or emission, per
     /// [`RangeGeometry`]), metres; zero beyond the receiver count.
     pub true_ranges: [f64; MAX_RECEIVERS],
+}
+
+impl FiringTiming {
+    /// Checks the timing against firings every `firing_interval` seconds:
+    /// jitter below half an interval, a probability, a non-negative stall.
+    fn validate(&self, firing_interval: f64) -> Result<()> {
+        for (name, value, ok) in [
+            (
+                "timing.jitter",
+                self.jitter,
+                self.jitter >= 0.0 && self.jitter < 0.5 * firing_interval,
+            ),
+            (
+                "timing.stall_probability",
+                self.stall_probability,
+                (0.0..=1.0).contains(&self.stall_probability),
+            ),
+            ("timing.stall", self.stall, self.stall >= 0.0),
+        ] {
+            if !(ok && value.is_finite()) {
+                return Err(Error::InvalidSetting { name, value });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Iterator over a scenario's firings, from [`Scenario::simulate`]. Does not

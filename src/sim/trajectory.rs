@@ -178,20 +178,17 @@ impl Trajectory {
     /// rate, or a zero-length line; [`Error::NonFiniteCoordinate`] /
     /// [`Error::NonFiniteAngle`] for bad poses.
     pub fn validate(&self) -> Result<()> {
-        let finite_point = |p: &Point3<f64>| p.coords.iter().all(|v| v.is_finite());
-        let check_speed = |speed: f64| {
-            if speed.is_finite() && speed >= 0.0 {
+        let finite = |name: &'static str, value: f64| {
+            if value.is_finite() {
                 Ok(())
             } else {
-                Err(Error::InvalidSetting {
-                    name: "speed",
-                    value: speed,
-                })
+                Err(Error::InvalidSetting { name, value })
             }
         };
         match self {
             Trajectory::Still(pose) => check_pose(pose),
             Trajectory::Line { start, end, speed } => {
+                let finite_point = |p: &Point3<f64>| p.coords.iter().all(|v| v.is_finite());
                 if !(finite_point(start) && finite_point(end)) {
                     return Err(Error::NonFiniteCoordinate { index: 0 });
                 }
@@ -207,35 +204,17 @@ impl Trajectory {
                 start,
                 speed,
                 yaw_rate,
-            } => {
-                check_pose(start)?;
-                check_speed(*speed)?;
-                if yaw_rate.is_finite() {
-                    Ok(())
-                } else {
-                    Err(Error::InvalidSetting {
-                        name: "yaw_rate",
-                        value: *yaw_rate,
-                    })
-                }
-            }
+            } => check_pose(start)
+                .and(check_speed(*speed))
+                .and(finite("yaw_rate", *yaw_rate)),
             Trajectory::Waypoints(_) => Ok(()),
             Trajectory::Accelerating {
                 start,
                 speed,
                 acceleration,
-            } => {
-                check_pose(start)?;
-                check_speed(*speed)?;
-                if acceleration.is_finite() {
-                    Ok(())
-                } else {
-                    Err(Error::InvalidSetting {
-                        name: "acceleration",
-                        value: *acceleration,
-                    })
-                }
-            }
+            } => check_pose(start)
+                .and(check_speed(*speed))
+                .and(finite("acceleration", *acceleration)),
             Trajectory::Slipping { path, sideslip } => {
                 if !sideslip.is_finite() {
                     return Err(Error::NonFiniteAngle(*sideslip));
@@ -331,8 +310,8 @@ fn arc_state(start: &Pose, speed: f64, yaw_rate: f64, t: f64) -> MotionState {
             position: start.position + Vector3::new(dx, dy, 0.0),
             heading: wrap_angle(heading),
         },
-        speed: speed,
-        yaw_rate: yaw_rate,
+        speed,
+        yaw_rate,
     }
 }
 
@@ -358,6 +337,18 @@ fn accelerating_state(start: &Pose, speed: f64, acceleration: f64, t: f64) -> Mo
             0.0
         },
         yaw_rate: 0.0,
+    }
+}
+
+/// `Ok` for a finite, non-negative speed, m/s.
+fn check_speed(speed: f64) -> Result<()> {
+    if speed.is_finite() && speed >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting {
+            name: "speed",
+            value: speed,
+        })
     }
 }
 

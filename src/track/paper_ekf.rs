@@ -14,6 +14,10 @@ use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::settings::{Settings, gate, positive};
 use crate::solver::Geometric;
 
+/// Measurement rows: (row, innovation, variance, the state a unit row
+/// reads, if it is one).
+type Rows = [(Vector6<f64>, f64, f64, Option<usize>); MAX_ROWS];
+
 /// Where the motion step's Jacobian (eq. 26) differs from the identity:
 /// x and y by heading and speed.
 const JACOBIAN: [(usize, usize); 4] = [(0, 3), (0, 5), (1, 3), (1, 5)];
@@ -319,37 +323,16 @@ impl PaperEkf {
         state.time += dt;
     }
 
-    /// The range row of H (eq. 24) and the predicted range `α·d_ij`.
-    fn range_row(
+    /// Every measurement row of this step, linearised at the predicted
+    /// state (eq. 24): the virtual sensors', then each usable range's.
+    fn rows(
         &self,
-        x: &Vector6<f64>,
-        transmitter: usize,
-        receiver: usize,
-    ) -> (SVector<f64, 6>, f64) {
-        let shared = range_row(
-            [x[0], x[1], x[2]],
-            x[3].sin_cos(),
-            x[4],
-            &self.body.offsets()[receiver],
-            &self.transmitters[transmitter].position,
-        );
-        let [gx, gy, gz, g_heading, g_alpha] = shared.gradient;
-        let row = Vector6::new(gx, gy, gz, g_heading, g_alpha, 0.0);
-        (row, shared.expected)
-    }
-
-    fn correct(
-        &mut self,
         event: &MeasurementEvent,
+        predicted: &Vector6<f64>,
         virtual_pose: Option<Pose>,
         speed: Option<f64>,
-    ) -> Result<()> {
-        let Some(mut state) = self.state else {
-            return Ok(());
-        };
-        let predicted = state.x;
+    ) -> (Rows, usize) {
         let m = self.config.measurement;
-        // Linearise every row at the predicted state (eq. 24).
         // (row, innovation, variance, the state a unit row reads, if it is one)
         let mut rows = [(Vector6::zeros(), 0.0, 0.0, None); MAX_ROWS];
         let mut n = 0;
@@ -382,13 +365,12 @@ impl PaperEkf {
             );
         }
         for (j, range) in event.ranges().iter().enumerate() {
-            // Ranges that fail the §1 checks are dropped (usat-math §6.3).
-            let Some(d) =
-                range.filter(|d| d.is_finite() && *d > 0.0 && *d <= self.config.max_range)
-            else {
+            // Ranges beyond the maximum are dropped (usat-math §6.3); the
+            // event holds only finite, positive ones.
+            let Some(d) = range.filter(|d| *d <= self.config.max_range) else {
                 continue;
             };
-            let (row, expected) = self.range_row(&predicted, event.transmitter(), j);
+            let (row, expected) = self.range_row(predicted, event.transmitter(), j);
             push(
                 row,
                 d - expected,
@@ -396,6 +378,62 @@ impl PaperEkf {
                 None,
             );
         }
+        (rows, n)
+    }
+
+    /// The virtual pose and speed readings of this step (finite ones
+    /// only): from the pose reading, or the pose from the geometric `fix`
+    /// in the real-robot mode (speed from the reading either way).
+    fn virtual_sensors(
+        &self,
+        reading: Option<&PoseReading>,
+        fix: Option<Pose>,
+    ) -> (Option<Pose>, Option<f64>) {
+        let pose = match self.config.sensors {
+            VirtualSensorSource::Readings => reading.and_then(|r| {
+                Some(Pose {
+                    position: r.position?,
+                    heading: r.heading?,
+                })
+            }),
+            VirtualSensorSource::GeometricFixes => fix,
+        };
+        let finite_pose = pose
+            .filter(|p| p.heading.is_finite() && p.position.coords.iter().all(|v| v.is_finite()));
+        let speed = reading.and_then(|r| r.speed).filter(|v| v.is_finite());
+        (finite_pose, speed)
+    }
+
+    /// The range row of H (eq. 24) and the predicted range `α·d_ij`.
+    fn range_row(
+        &self,
+        x: &Vector6<f64>,
+        transmitter: usize,
+        receiver: usize,
+    ) -> (SVector<f64, 6>, f64) {
+        let shared = range_row(
+            [x[0], x[1], x[2]],
+            x[3].sin_cos(),
+            x[4],
+            &self.body.offsets()[receiver],
+            &self.transmitters[transmitter].position,
+        );
+        let [gx, gy, gz, g_heading, g_alpha] = shared.gradient;
+        let row = Vector6::new(gx, gy, gz, g_heading, g_alpha, 0.0);
+        (row, shared.expected)
+    }
+
+    fn correct(
+        &mut self,
+        event: &MeasurementEvent,
+        virtual_pose: Option<Pose>,
+        speed: Option<f64>,
+    ) -> Result<()> {
+        let Some(mut state) = self.state else {
+            return Ok(());
+        };
+        let predicted = state.x;
+        let (rows, n) = self.rows(event, &predicted, virtual_pose, speed);
         for &(row, innovation, variance, unit) in &rows[..n] {
             // Sequential form of the batch update: the innovation is taken
             // about the predicted state, less what earlier rows already moved.
@@ -475,23 +513,8 @@ impl Estimator for PaperEkf {
             Self::predict(&mut state, dt, &self.config);
         }
         self.state = Some(state);
-        let (virtual_pose, speed) = match self.config.sensors {
-            VirtualSensorSource::Readings => {
-                let pose = reading.and_then(|r| {
-                    Some(Pose {
-                        position: r.position?,
-                        heading: r.heading?,
-                    })
-                });
-                (pose, reading.and_then(|r| r.speed))
-            }
-            VirtualSensorSource::GeometricFixes => {
-                (fix.map(|f| f.pose), reading.and_then(|r| r.speed))
-            }
-        };
-        let finite_pose = virtual_pose
-            .filter(|p| p.heading.is_finite() && p.position.coords.iter().all(|v| v.is_finite()));
-        self.correct(event, finite_pose, speed.filter(|v| v.is_finite()))?;
+        let (virtual_pose, speed) = self.virtual_sensors(reading, fix.map(|f| f.pose));
+        self.correct(event, virtual_pose, speed)?;
         Ok(self.estimate())
     }
 

@@ -194,9 +194,7 @@ pub fn smooth_states<F: Reversible>(
     make: impl Fn() -> Result<F>,
 ) -> Result<Smoothed> {
     let epochs = epochs(events);
-    // The backward pass, leaving a copy of itself before the last epoch of
-    // each chunk: checkpoints[c] has fused every epoch after chunk c.
-    let mut backward = make()?;
+    let backward = make()?;
     let speed = backward.propagation_speed();
     if speed < MIN_REVERSIBLE_SPEED {
         return Err(Error::NotReversible {
@@ -206,15 +204,7 @@ pub fn smooth_states<F: Reversible>(
     }
     // Every state's role, up to the longest state the filter holds.
     let roles: Vec<SlotRole> = (0..MAX_STATE_LEN).map(|k| backward.slot_role(k)).collect();
-    let mut refused_backward = 0;
-    let mut checkpoints = Vec::with_capacity(epochs.len().div_ceil(CHUNK));
-    for (k, epoch) in epochs.iter().enumerate().rev() {
-        if k % CHUNK == CHUNK - 1 || k + 1 == epochs.len() {
-            checkpoints.push(backward.clone());
-        }
-        refused_backward += fuse_epoch(&mut backward, backward_events(events, epoch)).1;
-    }
-    checkpoints.reverse();
+    let (checkpoints, refused_backward) = backward_checkpoints(backward, events, &epochs);
 
     let mut forward = make()?;
     let mut refused_forward = 0;
@@ -251,6 +241,26 @@ pub fn smooth_states<F: Reversible>(
         estimates,
         refused: (refused_forward, refused_backward),
     })
+}
+
+/// Runs the backward pass over every epoch, leaving a copy of itself
+/// before the last epoch of each chunk (`checkpoints[c]` has fused every
+/// epoch after chunk c), and counts the events it refused.
+fn backward_checkpoints<F: Reversible>(
+    mut backward: F,
+    events: &[MeasurementEvent],
+    epochs: &[Range<usize>],
+) -> (Vec<F>, usize) {
+    let mut refused = 0;
+    let mut checkpoints = Vec::with_capacity(epochs.len().div_ceil(CHUNK));
+    for (k, epoch) in epochs.iter().enumerate().rev() {
+        if k % CHUNK == CHUNK - 1 || k + 1 == epochs.len() {
+            checkpoints.push(backward.clone());
+        }
+        refused += fuse_epoch(&mut backward, backward_events(events, epoch)).1;
+    }
+    checkpoints.reverse();
+    (checkpoints, refused)
 }
 
 /// The index ranges of `events`' epochs: runs of events sharing an emission

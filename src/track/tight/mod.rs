@@ -270,7 +270,8 @@ impl TightEkf {
         let mut n = 0;
         let flight_per_metre = 1.0 / config.speed_of_sound;
         for (j, range) in event.ranges().iter().enumerate() {
-            if let Some(d) = range.filter(|d| d.is_finite() && *d > 0.0 && *d <= config.max_range) {
+            // Finite and positive already (the event's invariant).
+            if let Some(d) = range.filter(|d| *d <= config.max_range) {
                 let arrival = Arrival {
                     received: event.emitted_at() + d * flight_per_metre,
                     receiver: j,
