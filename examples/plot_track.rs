@@ -98,27 +98,38 @@ fn plot(
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()?;
+    plot_errors(&bottom, track, truth)?;
+    root.present()?;
+    Ok(())
+}
+
+/// The position error over time, where the truth covers the track.
+fn plot_errors(
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    track: &Rows,
+    truth: &Rows,
+) -> Result<(), Box<dyn std::error::Error>> {
     let errors: Vec<(f64, f64)> = track
         .iter()
         .filter_map(|(t, p)| {
             truth_at(truth, *t).map(|q| (*t, (p.position - q.position).norm() * 1e3))
         })
         .collect();
-    if let (Some(first), Some(last)) = (errors.first(), errors.last()) {
-        let top_error = errors.iter().map(|e| e.1).fold(1.0, f64::max) * 1.1;
-        let mut chart = ChartBuilder::on(&bottom)
-            .caption("Position error", ("sans-serif", 20))
-            .margin(15)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
-            .build_cartesian_2d(first.0..last.0.max(first.0 + 1e-3), 0.0..top_error)?;
-        chart
-            .configure_mesh()
-            .x_desc("time [s]")
-            .y_desc("|error| [mm]")
-            .draw()?;
-        chart.draw_series(LineSeries::new(errors, &BLUE))?;
-    }
-    root.present()?;
+    let (Some(first), Some(last)) = (errors.first(), errors.last()) else {
+        return Ok(());
+    };
+    let top_error = errors.iter().map(|e| e.1).fold(1.0, f64::max) * 1.1;
+    let mut chart = ChartBuilder::on(area)
+        .caption("Position error", ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(first.0..last.0.max(first.0 + 1e-3), 0.0..top_error)?;
+    chart
+        .configure_mesh()
+        .x_desc("time [s]")
+        .y_desc("|error| [mm]")
+        .draw()?;
+    chart.draw_series(LineSeries::new(errors, &BLUE))?;
     Ok(())
 }

@@ -13,46 +13,36 @@
 //! t = 0 on (the motion; earlier estimates are the stationary start).
 //! `plot_track` draws a track file.
 
+use clap::Parser;
 use std::fs::File;
 use std::io::BufWriter;
 
-use usat::replay::{read_truth, write_track};
-use usat::setup::{FilterKind, Setup};
+use usat::replay::{ArrivalLog, read_truth, write_track};
+use usat::setup::{FilterKind, Setup, SetupEstimator};
 use usat::sim::ErrorAccumulator;
 use usat::{Estimator, PoseEstimate};
 
-#[derive(Default)]
+/// Tracks a robot from a logged arrival file.
+#[derive(Parser)]
 struct Options {
+    /// The setup file (TOML).
+    #[arg(long)]
     setup: String,
+    /// The arrival log (CSV).
+    #[arg(long)]
     log: String,
+    /// Ground truth to score the track against (CSV).
+    #[arg(long)]
     truth: Option<String>,
+    /// The estimator, instead of the setup's: tight, paper, geometric, least-squares.
+    #[arg(long)]
     filter: Option<FilterKind>,
+    /// Where to write the track (CSV).
+    #[arg(long)]
     out: Option<String>,
+    /// Smooth the whole log offline (radio logs).
+    #[arg(long)]
     smooth: bool,
-}
-
-const USAGE: &str = "usage: track --setup SETUP.toml --log ARRIVALS.csv [--truth TRUTH.csv] \
-     [--filter tight|paper|geometric|least-squares] [--smooth] [--out TRACK.csv]";
-
-fn parse_options() -> Result<Options, String> {
-    let mut o = Options::default();
-    let mut args = std::env::args().skip(1);
-    while let Some(arg) = args.next() {
-        let mut value = || args.next().ok_or(format!("{arg} needs a value"));
-        match arg.as_str() {
-            "--setup" => o.setup = value()?,
-            "--log" => o.log = value()?,
-            "--truth" => o.truth = Some(value()?),
-            "--out" => o.out = Some(value()?),
-            "--smooth" => o.smooth = true,
-            "--filter" => o.filter = Some(value()?.parse().map_err(|e| format!("{e}\n{USAGE}"))?),
-            _ => return Err(USAGE.into()),
-        }
-    }
-    if o.setup.is_empty() || o.log.is_empty() {
-        return Err(USAGE.into());
-    }
-    Ok(o)
 }
 
 fn run(o: &Options) -> Result<(), String> {
@@ -72,34 +62,8 @@ fn run(o: &Options) -> Result<(), String> {
         }
     }
 
-    println!(
-        "{}: {} firings, {} arrivals used, {} rows skipped",
-        o.log,
-        log.events.len(),
-        log.rows_used,
-        log.issues.len()
-    );
-    log.issues
-        .iter()
-        .take(20)
-        .for_each(|i| println!("  {}: {i}", o.log));
-    println!(
-        "  gaps (missing firings): {}",
-        log.gaps(setup.firing_interval_s)
-    );
-    if let Some(f) = estimator.as_tight() {
-        let (outliers, manoeuvres) = (f.rejected_ranges(), f.manoeuvres());
-        println!(
-            "  ranges rejected as outliers: {outliers}; manoeuvres: {manoeuvres}; restarts: {}",
-            f.restarts()
-        );
-    }
-    refused
-        .iter()
-        .take(10)
-        .for_each(|r| println!("  refused {r}"));
+    print_summary(&o.log, &log, &setup, &estimator, &refused);
     println!("{kind:?}: {} estimates", estimates.len());
-
     if o.smooth {
         // Offline: a forward and a time-reversed pass, their whole states
         // combined at each epoch (radio logs only).
@@ -125,6 +89,42 @@ fn run(o: &Options) -> Result<(), String> {
     Ok(())
 }
 
+/// What the log held and what the estimator made of it.
+fn print_summary(
+    path: &str,
+    log: &ArrivalLog,
+    setup: &Setup,
+    estimator: &SetupEstimator,
+    refused: &[String],
+) {
+    println!(
+        "{}: {} firings, {} arrivals used, {} rows skipped",
+        path,
+        log.events.len(),
+        log.rows_used,
+        log.issues.len()
+    );
+    log.issues
+        .iter()
+        .take(20)
+        .for_each(|i| println!("  {}: {i}", path));
+    println!(
+        "  gaps (missing firings): {}",
+        log.gaps(setup.firing_interval_s)
+    );
+    if let Some(f) = estimator.as_tight() {
+        let (outliers, manoeuvres) = (f.rejected_ranges(), f.manoeuvres());
+        println!(
+            "  ranges rejected as outliers: {outliers}; manoeuvres: {manoeuvres}; restarts: {}",
+            f.restarts()
+        );
+    }
+    refused
+        .iter()
+        .take(10)
+        .for_each(|r| println!("  refused {r}"));
+}
+
 /// The position and heading errors of the estimates from t = 0 on.
 fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pose)]) {
     let m = ErrorAccumulator::against_truth(estimates, truth, 0.0).metrics();
@@ -139,7 +139,7 @@ fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pos
 }
 
 fn main() {
-    if let Err(message) = parse_options().and_then(|o| run(&o)) {
+    if let Err(message) = run(&Options::parse()) {
         eprintln!("{message}");
         std::process::exit(1);
     }

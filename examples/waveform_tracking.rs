@@ -57,6 +57,33 @@ fn range_errors(scenario: &Scenario) -> (f64, f64, f64) {
     )
 }
 
+/// Position RMS, mm, of the geometric snapshot and of the tight filter
+/// told the range noise `range_rms` (m) that the detector delivers; or why
+/// there is none.
+fn position_errors(scenario: &Scenario, runs: usize, range_rms: f64) -> (String, String) {
+    let monte_carlo = MonteCarlo {
+        runs,
+        ..MonteCarlo::default()
+    };
+    let show = |summary: usat::Result<usat::sim::MonteCarloSummary>| {
+        summary
+            .map(|s| format!("{:.2}", s.mean.position.rms * 1e3))
+            .unwrap_or_else(|e| format!("{e}"))
+    };
+    let (transmitters, body) = (&scenario.transmitters, &scenario.body);
+    let geometric = monte_carlo.run(scenario, || {
+        Snapshot::new(Geometric::default(), transmitters, body.clone())
+    });
+    let config = TightEkfConfig {
+        range_sigma: range_rms.max(1e-4),
+        ..TightEkfConfig::default()
+    };
+    let tight = monte_carlo.run(scenario, || {
+        TightEkf::new(config, transmitters, body.clone())
+    });
+    (show(geometric), show(tight))
+}
+
 fn main() {
     let runs = match runs_from_args() {
         Ok(r) => r,
@@ -90,31 +117,7 @@ fn main() {
                 ..Scenario::paper(speed)
             };
             let (rms, bias, missed) = range_errors(&scenario);
-            let monte_carlo = MonteCarlo {
-                runs,
-                ..MonteCarlo::default()
-            };
-            let geometric = monte_carlo
-                .run(&scenario, || {
-                    Snapshot::new(
-                        Geometric::default(),
-                        &scenario.transmitters,
-                        scenario.body.clone(),
-                    )
-                })
-                .map(|s| format!("{:.2}", s.mean.position.rms * 1e3))
-                .unwrap_or_else(|e| format!("{e}"));
-            // The filter is told the range noise the detector actually delivers.
-            let config = TightEkfConfig {
-                range_sigma: rms.max(1e-4),
-                ..TightEkfConfig::default()
-            };
-            let tight = monte_carlo
-                .run(&scenario, || {
-                    TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
-                })
-                .map(|s| format!("{:.2}", s.mean.position.rms * 1e3))
-                .unwrap_or_else(|e| format!("{e}"));
+            let (geometric, tight) = position_errors(&scenario, runs, rms);
             println!(
                 "{name:<16}{speed:>8.1}{:>14.2}{:>14.2}{:>9.1}%{geometric:>18}{tight:>18}",
                 rms * 1e3,

@@ -124,6 +124,15 @@ pub enum Error {
         /// The id.
         id: u32,
     },
+    /// A name that names nothing of its kind (a filter on the command line).
+    UnknownName {
+        /// What it should name: `"filter"`, …
+        kind: &'static str,
+        /// The name given.
+        name: String,
+        /// The names there are, comma-separated.
+        known: &'static str,
+    },
     /// A value could not be written out (a setup as TOML).
     Serialise {
         /// What went wrong, from the serialiser.
@@ -290,6 +299,9 @@ impl fmt::Display for Error {
             Error::NonFiniteSolution => f.write_str("the solved position is not finite"),
             Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
             Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
+            Error::UnknownName { kind, name, known } => {
+                write!(f, "unknown {kind} `{name}`; one of {known}")
+            }
             Error::Serialise { message } => write!(f, "cannot write the value: {message}"),
             Error::RangeTooLong { index, value, max } => {
                 write!(

@@ -236,11 +236,10 @@ impl std::str::FromStr for FilterKind {
             "paper" => Ok(FilterKind::Paper),
             "geometric" => Ok(FilterKind::Geometric),
             "least-squares" => Ok(FilterKind::LeastSquares),
-            _ => Err(Error::Parse {
-                line: 1,
-                message: format!(
-                    "unknown filter `{name}`; one of tight, paper, geometric, least-squares"
-                ),
+            _ => Err(Error::UnknownName {
+                kind: "filter",
+                name: name.to_owned(),
+                known: "tight, paper, geometric, least-squares",
             }),
         }
     }
