@@ -126,12 +126,11 @@ pub enum Error {
     },
     /// A name that names nothing of its kind (a filter on the command line).
     UnknownName {
-        /// What it should name: `"filter"`, …
+        /// What it should name, and the names there are (`"filter (tight,
+        /// paper, geometric, least-squares)"`).
         kind: &'static str,
-        /// The name given.
-        name: String,
-        /// The names there are, comma-separated.
-        known: &'static str,
+        /// The name given (boxed: it keeps every `Result` of the crate small).
+        name: Box<str>,
     },
     /// A value could not be written out (a setup as TOML).
     Serialise {
@@ -299,9 +298,7 @@ impl fmt::Display for Error {
             Error::NonFiniteSolution => f.write_str("the solved position is not finite"),
             Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
             Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
-            Error::UnknownName { kind, name, known } => {
-                write!(f, "unknown {kind} `{name}`; one of {known}")
-            }
+            Error::UnknownName { kind, name } => write!(f, "`{name}` is no {kind}"),
             Error::Serialise { message } => write!(f, "cannot write the value: {message}"),
             Error::RangeTooLong { index, value, max } => {
                 write!(
@@ -398,3 +395,20 @@ impl std::error::Error for Error {}
 
 /// Shorthand for `Result<T, usat::Error>`.
 pub type Result<T> = core::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_stay_small() {
+        // Every Result of the crate carries an Error on its hot paths (a
+        // solver's checks): no variant may make it bigger than a String
+        // and a word.
+        assert!(
+            core::mem::size_of::<Error>() <= 40,
+            "{}",
+            core::mem::size_of::<Error>()
+        );
+    }
+}

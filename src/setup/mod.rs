@@ -237,9 +237,8 @@ impl std::str::FromStr for FilterKind {
             "geometric" => Ok(FilterKind::Geometric),
             "least-squares" => Ok(FilterKind::LeastSquares),
             _ => Err(Error::UnknownName {
-                kind: "filter",
-                name: name.to_owned(),
-                known: "tight, paper, geometric, least-squares",
+                kind: "filter (tight, paper, geometric, least-squares)",
+                name: name.into(),
             }),
         }
     }

@@ -60,6 +60,7 @@ impl Default for Geometric {
 }
 
 impl Settings for Geometric {
+    #[inline]
     fn validate(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;

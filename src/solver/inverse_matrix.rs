@@ -49,6 +49,7 @@ impl Default for InverseMatrix {
 }
 
 impl Settings for InverseMatrix {
+    #[inline]
     fn validate(&self) -> Result<()> {
         if self.max_condition_number.is_nan() || self.max_condition_number < 1.0 {
             return Err(Error::InvalidSetting {
@@ -73,6 +74,12 @@ impl InverseMatrix {
     /// transmitters; [`Error::TooFewTransmitters`] for fewer than four.
     pub fn condition_number(&self, transmitters: &[Transmitter]) -> Result<f64> {
         self.validate()?;
+        self.layout_condition(transmitters)
+    }
+
+    /// [`condition_number`](Self::condition_number) with the settings
+    /// already checked.
+    fn layout_condition(&self, transmitters: &[Transmitter]) -> Result<f64> {
         let n = transmitters.len();
         if n < 4 {
             return Err(Error::TooFewTransmitters {
@@ -121,7 +128,7 @@ impl PositionSolver for InverseMatrix {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
         self.validate()?;
         check_inputs(transmitters, ranges, 4, self.max_range)?;
-        let condition_number = self.condition_number(transmitters)?;
+        let condition_number = self.layout_condition(transmitters)?;
         let n = transmitters.len();
         // Coordinates relative to T_N keep the normal equations well scaled:
         // with p = R − T_N, row r reads (T_r − T_N)·p = ½(|T_r − T_N|² − d_r² + d_N²).

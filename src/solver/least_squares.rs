@@ -68,6 +68,7 @@ impl Default for LeastSquares {
 }
 
 impl Settings for LeastSquares {
+    #[inline]
     fn validate(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;

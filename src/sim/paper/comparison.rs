@@ -245,23 +245,17 @@ fn paper_ekf(sensors: VirtualSensorSource) -> impl Fn(&Scenario) -> Result<Paper
     }
 }
 
-fn axis_cells(
-    method: &'static str,
-    ours: &[RunMetrics],
-    paper: &[AxisRow; 6],
+/// The figures of one method in table `table`: per speed, each metric's
+/// value (`values` of a run's metrics) beside the paper's row.
+fn push_cells<const M: usize>(
     cells: &mut Vec<Cell>,
+    (table, method): (&'static str, &'static str),
+    ours: &[RunMetrics],
+    paper: &[[f64; M]; 6],
+    values: impl Fn(&RunMetrics) -> [(&'static str, f64); M],
 ) {
-    for ((speed, m), row) in SPEEDS.iter().zip(ours).zip(paper) {
-        let values = [
-            ("x_max_mm", m.x.max),
-            ("x_rms_mm", m.x.rms),
-            ("y_max_mm", m.y.max),
-            ("y_rms_mm", m.y.rms),
-            ("z_max_mm", m.z.max),
-            ("z_rms_mm", m.z.rms),
-        ];
-        for ((metric, value), paper) in values.iter().zip(row) {
-            let (table, speed, ours, paper) = ("1", *speed, value * 1e3, *paper);
+    for ((&speed, m), row) in SPEEDS.iter().zip(ours).zip(paper) {
+        for ((metric, ours), &paper) in values(m).into_iter().zip(row) {
             cells.push(Cell {
                 table,
                 method,
@@ -274,29 +268,38 @@ fn axis_cells(
     }
 }
 
+/// Table 1's figures of a method: per-axis error, mm.
+fn axis_cells(
+    method: &'static str,
+    ours: &[RunMetrics],
+    paper: &[AxisRow; 6],
+    cells: &mut Vec<Cell>,
+) {
+    push_cells(cells, ("1", method), ours, paper, |m| {
+        [
+            ("x_max_mm", m.x.max * 1e3),
+            ("x_rms_mm", m.x.rms * 1e3),
+            ("y_max_mm", m.y.max * 1e3),
+            ("y_rms_mm", m.y.rms * 1e3),
+            ("z_max_mm", m.z.max * 1e3),
+            ("z_rms_mm", m.z.rms * 1e3),
+        ]
+    });
+}
+
+/// Table 2's figures of a method: position (mm) and heading (°) error.
 fn pose_cells(
     method: &'static str,
     ours: &[RunMetrics],
     paper: &[PoseRow; 6],
     cells: &mut Vec<Cell>,
 ) {
-    for ((speed, m), row) in SPEEDS.iter().zip(ours).zip(paper) {
-        let values = [
+    push_cells(cells, ("2", method), ours, paper, |m| {
+        [
             ("p_max_mm", m.position.max * 1e3),
             ("p_rms_mm", m.position.rms * 1e3),
             ("psi_max_deg", m.heading.max.to_degrees()),
             ("psi_rms_deg", m.heading.rms.to_degrees()),
-        ];
-        for ((metric, value), paper) in values.iter().zip(row) {
-            let (table, speed, ours, paper) = ("2", *speed, *value, *paper);
-            cells.push(Cell {
-                table,
-                method,
-                speed,
-                metric,
-                ours,
-                paper,
-            });
-        }
-    }
+        ]
+    });
 }
