@@ -26,6 +26,11 @@
 
 use crate::error::{Error, Result};
 
+/// The longest length any setting may give, metres (a range noise, a known
+/// height, a bias spread): 1000 km, beyond any ranging system, and far
+/// enough from overflow that squares and sums of such lengths stay finite.
+pub const MAX_LENGTH: f64 = 1e6;
+
 /// Settings that can say whether they are usable.
 pub trait Settings {
     /// Checks every value.
@@ -38,6 +43,15 @@ pub trait Settings {
 /// `Ok` when `value` is finite and positive, else the setting `name`'s error.
 pub(crate) fn positive(name: &'static str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting { name, value })
+    }
+}
+
+/// `Ok` when `value` is a length in (0, [`MAX_LENGTH`]] metres.
+pub(crate) fn length(name: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 && value <= MAX_LENGTH {
         Ok(())
     } else {
         Err(Error::InvalidSetting { name, value })

@@ -181,15 +181,10 @@ pub fn cramer_rao_covariance(
     Ok(dop_matrix(transmitters, position)? * (range_sigma * range_sigma))
 }
 
+/// A range noise in (0, [`MAX_LENGTH`](crate::settings::MAX_LENGTH)]
+/// metres, so that its square (the covariance's scale) stays finite.
 pub(crate) fn check_sigma(range_sigma: f64) -> Result<()> {
-    if range_sigma.is_finite() && range_sigma > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::InvalidSetting {
-            name: "range_sigma",
-            value: range_sigma,
-        })
-    }
+    crate::settings::length("range_sigma", range_sigma)
 }
 
 /// `(GᵀG)⁻¹` for the unit lines of sight from the transmitters to `position`.
@@ -360,9 +355,15 @@ pub(crate) fn finish_fix(
         Some(sigma) => Some(inverse.clone()? * (sigma * sigma)),
         None => None,
     };
+    let residual_rms = (lin.cost / ranges.len() as f64).sqrt();
+    // Coordinates near the overflow limit square to infinity: an `Ok` fix
+    // must fit its ranges by a finite residual.
+    if !residual_rms.is_finite() {
+        return Err(Error::NonFiniteSolution);
+    }
     Ok(Fix {
         position,
-        residual_rms: (lin.cost / ranges.len() as f64).sqrt(),
+        residual_rms,
         dop: inverse.ok().map(|q| Dop {
             x: q[(0, 0)].sqrt(),
             y: q[(1, 1)].sqrt(),

@@ -423,15 +423,14 @@ impl PaperEkf {
         (row, shared.expected)
     }
 
+    /// The predicted `state` updated with this step's rows, if healthy.
     fn correct(
         &mut self,
+        mut state: FilterState,
         event: &MeasurementEvent,
         virtual_pose: Option<Pose>,
         speed: Option<f64>,
-    ) -> Result<()> {
-        let Some(mut state) = self.state else {
-            return Ok(());
-        };
+    ) -> Result<FilterState> {
         let predicted = state.x;
         let (rows, n) = self.rows(event, &predicted, virtual_pose, speed);
         for &(row, innovation, variance, unit) in &rows[..n] {
@@ -463,8 +462,7 @@ impl PaperEkf {
         }
         state.x[3] = wrap_angle(state.x[3]);
         check_health(&state.x, &state.p)?;
-        self.state = Some(state);
-        Ok(())
+        Ok(state)
     }
 }
 
@@ -512,9 +510,10 @@ impl Estimator for PaperEkf {
         if dt > 0.0 {
             Self::predict(&mut state, dt, &self.config);
         }
-        self.state = Some(state);
         let (virtual_pose, speed) = self.virtual_sensors(reading, fix.map(|f| f.pose));
-        self.correct(event, virtual_pose, speed)?;
+        // Committed only once the update has passed its health check: a
+        // failed step leaves the filter as it was.
+        self.state = Some(self.correct(state, event, virtual_pose, speed)?);
         Ok(self.estimate())
     }
 

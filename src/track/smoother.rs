@@ -70,11 +70,13 @@ pub struct Smoothed {
 /// ```
 ///
 /// # Errors
-/// Those of `make`.
+/// [`Error::NonIncreasingTime`] for events out of time order; those of
+/// `make`.
 pub fn smooth<E: Estimator>(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<E>,
 ) -> Result<Smoothed> {
+    check_order(events)?;
     let epochs = epochs(events);
     let (forward, refused_forward) = epoch_estimates(&mut make()?, events, &epochs, false);
     let (mut backward, refused_backward) = epoch_estimates(&mut make()?, events, &epochs, true);
@@ -186,13 +188,15 @@ const CHUNK: usize = 256;
 /// ```
 ///
 /// # Errors
-/// Those of `make`; [`Error::InvalidSetting`] when the filter's propagation
+/// [`Error::NonIncreasingTime`] for events out of time order; those of
+/// `make`; [`Error::NotReversible`] when the filter's propagation
 /// speed is below [`MIN_REVERSIBLE_SPEED`] (ultrasound: the backward pass
 /// would be off by twice each flight time).
 pub fn smooth_states<F: Reversible>(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<F>,
 ) -> Result<Smoothed> {
+    check_order(events)?;
     let epochs = epochs(events);
     let backward = make()?;
     let speed = backward.propagation_speed();
@@ -261,6 +265,21 @@ fn backward_checkpoints<F: Reversible>(
     }
     checkpoints.reverse();
     (checkpoints, refused)
+}
+
+/// `Ok` when the events' times never decrease: each pass must see its
+/// events in order, and every estimate is keyed by its epoch's time.
+fn check_order(events: &[MeasurementEvent]) -> Result<()> {
+    match events
+        .windows(2)
+        .find(|w| w[1].emitted_at() < w[0].emitted_at())
+    {
+        Some(w) => Err(Error::NonIncreasingTime {
+            previous: w[0].emitted_at(),
+            current: w[1].emitted_at(),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// The index ranges of `events`' epochs: runs of events sharing an emission

@@ -2,7 +2,7 @@
 
 use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use crate::error::{Error, Result};
-use crate::settings::{Settings, gate, positive};
+use crate::settings::{MAX_LENGTH, Settings, gate, length, positive};
 use crate::track::CovarianceUpdate;
 
 /// Settings of [`TightEkf`](super::TightEkf). Process noise is given as continuous-time
@@ -151,8 +151,17 @@ impl TightEkfConfig {
 
 impl Settings for TightEkfConfig {
     fn validate(&self) -> Result<()> {
+        length("range_sigma", self.range_sigma)?;
+        if let Some(h) = self.known_height {
+            // A height is a length from the floor, of either sign.
+            if !(h.is_finite() && h.abs() <= MAX_LENGTH) {
+                return Err(Error::InvalidSetting {
+                    name: "known_height",
+                    value: h,
+                });
+            }
+        }
         for (name, value) in [
-            ("range_sigma", self.range_sigma),
             ("speed_of_sound", self.speed_of_sound),
             ("acceleration_noise", self.acceleration_noise),
             ("yaw_acceleration_noise", self.yaw_acceleration_noise),
@@ -170,7 +179,7 @@ impl Settings for TightEkfConfig {
             positive(name, value)?;
         }
         if let Some(bias) = self.pair_bias {
-            positive("pair_bias.sigma", bias.sigma)?;
+            length("pair_bias.sigma", bias.sigma)?;
             positive("pair_bias.correlation_time", bias.correlation_time)?;
         }
         gate("gate", self.gate)

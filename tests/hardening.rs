@@ -1,0 +1,139 @@
+//! Root causes of broken promises (issue 16), each held by a property: bad
+//! settings are refused up front, an `Ok` fix fits its ranges, a failed
+//! filter step leaves the filter as it was, and the smoothers refuse
+//! unsorted logs.
+//!
+//! Case counts follow proptest's default (256) and `PROPTEST_CASES`.
+
+use nalgebra::Point3;
+use proptest::prelude::*;
+use usat::settings::MAX_LENGTH;
+use usat::sim::Scenario;
+use usat::track::{PairBiasModel, smooth, smooth_states};
+use usat::{
+    Body, Error, Estimator, Geometric, InverseMatrix, LeastSquares, MeasurementEvent, PaperEkf,
+    PaperEkfConfig, PoseReading, PositionSolver, Settings, TightEkf, TightEkfConfig, Transmitter,
+};
+
+/// Lengths past the physical bound, up to overflow.
+fn oversized_length() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        (MAX_LENGTH * 1.0001..1e300f64),
+        Just(f64::INFINITY),
+        Just(f64::NAN),
+        Just(f64::MAX),
+    ]
+}
+
+proptest! {
+    /// σ settings whose square would overflow are refused when built.
+    #[test]
+    fn oversized_sigmas_are_refused(sigma in oversized_length()) {
+        let config = TightEkfConfig { range_sigma: sigma, ..TightEkfConfig::default() };
+        prop_assert!(config.validate().is_err());
+        let biased = TightEkfConfig {
+            pair_bias: Some(PairBiasModel { sigma, correlation_time: 1.0 }),
+            ..TightEkfConfig::default()
+        };
+        prop_assert!(biased.validate().is_err());
+        let solver = LeastSquares { range_sigma: sigma, ..LeastSquares::default() };
+        prop_assert!(solver.validate().is_err());
+        let geometric = Geometric { range_sigma: sigma, ..Geometric::default() };
+        prop_assert!(geometric.validate().is_err());
+    }
+
+    /// A known height that is not a finite length is refused: it would
+    /// leave the filter never initialised, or at z = inf.
+    #[test]
+    fn non_finite_known_heights_are_refused(height in oversized_length(), negative in any::<bool>()) {
+        let height = if negative { -height } else { height };
+        let config = TightEkfConfig { known_height: Some(height), ..TightEkfConfig::default() };
+        let scenario = Scenario::paper(0.0);
+        let built = TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+        let refused = matches!(built, Err(Error::InvalidSetting { name: "known_height", .. }));
+        prop_assert!(refused, "{:?}", built.err());
+    }
+
+    /// An `Ok` fix carries a finite residual, even with a transmitter so far
+    /// away that its squared residual overflows (from about 1e155 m on, the
+    /// solvers used to return `Ok` with `residual_rms = inf`).
+    #[test]
+    fn ok_fixes_have_finite_residuals(far in 1e150..1e300f64, far_range in 1.0..99.0f64) {
+        let layout = [
+            Transmitter { id: 1, position: Point3::new(0.0, 0.0, 2.8) },
+            Transmitter { id: 2, position: Point3::new(5.0, 0.0, 2.5) },
+            Transmitter { id: 3, position: Point3::new(0.0, 5.0, 2.6) },
+            Transmitter { id: 4, position: Point3::new(far, 5.0, 2.9) },
+        ];
+        let truth = Point3::new(1.2, 0.9, 0.3);
+        let mut ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+        ranges[3] = far_range;
+        let solvers: [&dyn PositionSolver; 3] =
+            [&InverseMatrix::default(), &Geometric::default(), &LeastSquares::default()];
+        for solver in solvers {
+            if let Ok(fix) = solver.solve(&layout, &ranges) {
+                prop_assert!(fix.residual_rms.is_finite(), "{fix:?}");
+                prop_assert!(fix.position.coords.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
+    /// A paper-EKF step that fails (an absurd gap or reading) leaves the
+    /// filter exactly as it was: no inf or NaN stays behind.
+    #[test]
+    fn a_failed_paper_ekf_step_changes_nothing(gap in 1e150..1e300f64, speed in 1e150..1e300f64) {
+        let scenario = Scenario::paper(0.5);
+        let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
+        let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let firings: Vec<_> = scenario.simulate(3).unwrap().take(40).collect();
+        for firing in &firings {
+            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+        }
+        let before = filter.state().expect("initialised");
+        let last = firings.last().unwrap();
+        let mut far = MeasurementEvent::new(last.event.emitted_at() + gap, 0, 4).unwrap();
+        for (j, range) in last.event.ranges().iter().enumerate() {
+            if let Some(d) = range {
+                far.set_range(j, *d).unwrap();
+            }
+        }
+        let wild = PoseReading { speed: Some(speed), ..last.reading };
+        if filter.update(&far, Some(&wild)).is_err() {
+            prop_assert_eq!(filter.state(), Some(before));
+        } else {
+            let (x, p) = filter.state().unwrap();
+            prop_assert!(x.iter().chain(p.iter()).all(|v| v.is_finite()));
+        }
+    }
+
+    /// Both smoothers refuse events out of time order rather than return
+    /// estimates out of order.
+    #[test]
+    fn smoothers_refuse_unsorted_logs(swap in 1usize..30) {
+        let mut scenario = Scenario::paper(0.5);
+        scenario.speed_of_sound = 299_792_458.0;
+        let config = TightEkfConfig {
+            speed_of_sound: scenario.speed_of_sound,
+            estimate_alpha: false,
+            ..TightEkfConfig::default()
+        };
+        let mut events: Vec<_> = scenario.simulate(1).unwrap().map(|f| f.event).take(40).collect();
+        events.swap(swap, swap + 5);
+        let body = scenario.body.clone();
+        let make = || TightEkf::new(config, &scenario.transmitters, body.clone());
+        let pose_level = matches!(smooth(&events, make), Err(Error::NonIncreasingTime { .. }));
+        let whole_state = matches!(smooth_states(&events, make), Err(Error::NonIncreasingTime { .. }));
+        prop_assert!(pose_level && whole_state);
+    }
+}
+
+#[test]
+fn settings_within_the_bounds_are_accepted() {
+    let config = TightEkfConfig {
+        range_sigma: MAX_LENGTH,
+        known_height: Some(-MAX_LENGTH),
+        ..TightEkfConfig::default()
+    };
+    assert!(config.validate().is_ok());
+    assert!(Body::paper().level_height().is_some());
+}
