@@ -388,7 +388,10 @@ pub fn write_arrivals(
 /// applied, so that [`read_arrivals_calibrated`] recovers the events.
 ///
 /// # Errors
-/// I/O errors from `out`.
+/// I/O errors from `out`; [`io::ErrorKind::InvalidInput`] for an event
+/// whose transmitter or receivers have no id in the lists, or a range that
+/// has no time of flight (shorter than the range offset): the writer
+/// refuses rather than drop it. Rows before the refused one are written.
 pub fn write_arrivals_calibrated(
     events: &[MeasurementEvent],
     transmitter_ids: &[u32],
@@ -401,18 +404,24 @@ pub fn write_arrivals_calibrated(
     for event in events {
         for (j, range) in event.ranges().iter().enumerate() {
             let Some(range) = range else { continue };
-            let raw = calibration.raw(event.transmitter(), j, *range);
-            let Ok(tof) = model.time_of_flight(raw) else {
-                continue;
+            let refuse = |what: String| io::Error::new(io::ErrorKind::InvalidInput, what);
+            let time = event.emitted_at();
+            let (Some(transmitter), Some(receiver)) = (
+                transmitter_ids.get(event.transmitter()),
+                receiver_ids.get(j),
+            ) else {
+                return Err(refuse(format!(
+                    "event at {time} s: transmitter {} or receiver {j} has no id",
+                    event.transmitter()
+                )));
             };
-            writeln!(
-                out,
-                "{:.6},{},{},{:.12e}",
-                event.emitted_at(),
-                transmitter_ids[event.transmitter()],
-                receiver_ids[j],
-                tof
-            )?;
+            let raw = calibration.raw(event.transmitter(), j, *range);
+            let tof = model.time_of_flight(raw).map_err(|e| {
+                refuse(format!(
+                    "event at {time} s, receiver {receiver}: range {range} m: {e}"
+                ))
+            })?;
+            writeln!(out, "{time:.6},{transmitter},{receiver},{tof:.12e}")?;
         }
     }
     Ok(())

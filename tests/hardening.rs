@@ -137,3 +137,73 @@ fn settings_within_the_bounds_are_accepted() {
     assert!(config.validate().is_ok());
     assert!(Body::paper().level_height().is_some());
 }
+
+proptest! {
+    /// No detector reports an arrival at a time that is not finite, for
+    /// windows of vanishing or enormous (finite) samples.
+    #[test]
+    fn detectors_never_report_a_non_finite_time(
+        magnitude in prop_oneof![Just(f64::MIN_POSITIVE), Just(1e-300), 1e150..1e300f64],
+        at in 300usize..9000,
+        width in 1usize..40,
+    ) {
+        use usat::signal::{
+            ArrivalDetector, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector,
+        };
+        let mut window = vec![0.0; 10_000];
+        for (k, sample) in window[at..(at + width).min(10_000)].iter_mut().enumerate() {
+            *sample = if k % 2 == 0 { magnitude } else { -magnitude };
+        }
+        let outcomes = [
+            MatchedFilter::default().detect(&window),
+            EnvelopeDetector::default().detect(&window),
+            ThresholdDetector::default().detect(&window),
+            PeriodDetector::default().detect(&window),
+        ];
+        for detection in outcomes.into_iter().flatten() {
+            prop_assert!(detection.time.is_finite(), "{detection:?}");
+        }
+    }
+
+    /// A firing interval so short that the run's count of firings would
+    /// overflow is refused, not simulated as an empty run.
+    #[test]
+    fn runs_with_too_many_firings_are_refused(interval in 1e-300..1e-9f64) {
+        let scenario = Scenario { firing_interval: interval, ..Scenario::paper(0.5) };
+        prop_assert!(scenario.simulate(1).is_err());
+    }
+
+    /// The arrival writer refuses a range it cannot write (shorter than the
+    /// range offset) instead of dropping it.
+    #[test]
+    fn writers_refuse_rather_than_drop(range in 0.001..0.099f64) {
+        let model = usat::RangeModel::new(343.0, 0.1).unwrap();
+        let mut event = MeasurementEvent::new(0.5, 0, 1).unwrap();
+        event.set_range(0, range).unwrap();
+        let mut out = Vec::new();
+        let written = usat::replay::write_arrivals(&[event], &[1], &[1], &model, &mut out);
+        prop_assert_eq!(written.map_err(|e| e.kind()), Err(std::io::ErrorKind::InvalidInput));
+    }
+}
+
+#[test]
+fn detector_settings_refuse_overflowing_sample_counts() {
+    let settings = usat::signal::DetectorSettings {
+        noise_samples: usize::MAX,
+        ..usat::signal::DetectorSettings::default()
+    };
+    assert!(settings.validate().is_err());
+}
+
+#[test]
+fn writers_refuse_events_without_ids() {
+    let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+    let mut event = MeasurementEvent::new(0.5, 3, 1).unwrap();
+    event.set_range(0, 2.0).unwrap();
+    let mut out = Vec::new();
+    let written = usat::replay::write_arrivals(&[event], &[1], &[1], &model, &mut out);
+    assert_eq!(
+        written.map_err(|e| e.kind()),
+        Err(std::io::ErrorKind::InvalidInput)
+    );
+}

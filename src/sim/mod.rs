@@ -16,8 +16,8 @@ pub use channel::{Adc, Channel, Echo};
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
 pub use scenario::{
-    FiringTiming, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario, SimulatedFiring,
-    Simulation, VirtualSensors,
+    FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
+    SimulatedFiring, Simulation, VirtualSensors,
 };
 pub use trajectory::{MotionState, Trajectory, WaypointPath};
 pub use waveform::{DetectorChoice, WaveformRanging};

@@ -263,7 +263,8 @@ impl Scenario {
     /// # Errors
     /// [`Error::TooFewTransmitters`] for an empty layout,
     /// [`Error::NonFiniteCoordinate`] for a bad transmitter, and
-    /// [`Error::InvalidSetting`] for any out-of-range number.
+    /// [`Error::InvalidSetting`] for any out-of-range number (a firing
+    /// interval too short for the run gives more than [`MAX_FIRINGS`]).
     pub fn validate(&self) -> Result<()> {
         if self.transmitters.is_empty() {
             return Err(Error::TooFewTransmitters {
@@ -311,6 +312,15 @@ impl Scenario {
             if !(ok && value.is_finite()) {
                 return Err(Error::InvalidSetting { name, value });
             }
+        }
+        // A run's firings are counted in a usize: bound them well inside it
+        // (a billion firings is 2 years at 60 ms).
+        let slots = (self.end_time - self.start_time) / self.firing_interval;
+        if slots.is_nan() || slots > MAX_FIRINGS as f64 {
+            return Err(Error::InvalidSetting {
+                name: "firing_interval",
+                value: self.firing_interval,
+            });
         }
         self.noise.validate()?;
         self.timing.validate(self.firing_interval)?;
@@ -445,6 +455,9 @@ impl FiringTiming {
         Ok(())
     }
 }
+
+/// The most firings (slots) a simulated run may have.
+pub const MAX_FIRINGS: usize = 1_000_000_000;
 
 /// Iterator over a scenario's firings, from [`Scenario::simulate`]. Does not
 /// allocate per firing.

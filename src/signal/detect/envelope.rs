@@ -205,10 +205,10 @@ impl EnvelopeStream {
         let fraction = (level - below) / (above - below);
         let lag = base as f64 + (k - 1) as f64 + fraction;
         let settings = &self.detector.settings;
-        Ok(arrival(
+        arrival(
             lag * settings.burst.sample_interval(),
             snr,
             settings.omega(),
-        ))
+        )
     }
 }

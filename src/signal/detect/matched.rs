@@ -181,6 +181,6 @@ impl MatchedFilterStream {
         let mut delay = lag as f64 + phase / omega_per_sample;
         let period = core::f64::consts::TAU / omega_per_sample;
         delay += ((envelope_lag - delay) / period).round() * period;
-        Ok(arrival(delay * ts, snr, settings.omega()))
+        arrival(delay * ts, snr, settings.omega())
     }
 }

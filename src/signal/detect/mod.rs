@@ -101,7 +101,8 @@ const BLOCK: usize = 256;
 pub struct DetectorSettings {
     /// The transmitted burst (and sample rate).
     pub burst: Burst,
-    /// Leading signal-free samples used to estimate the noise. Default 256.
+    /// Leading signal-free samples used to estimate the noise: 16 to
+    /// 10,000,000. Default 256.
     pub noise_samples: usize,
     /// A/D full scale, if known: more than 5 % of a template length of
     /// samples at or beyond it is [`Error::Saturated`]. Default `None`.
@@ -121,7 +122,9 @@ impl Default for DetectorSettings {
 impl Settings for DetectorSettings {
     fn validate(&self) -> Result<()> {
         self.burst.validate()?;
-        if self.noise_samples < 16 {
+        // At most ten million samples (10 s at 1 MHz) of noise before the
+        // arrival: counts and sums over them stay far from overflow.
+        if !(16..=10_000_000).contains(&self.noise_samples) {
             return Err(Error::InvalidSetting {
                 name: "noise_samples",
                 value: self.noise_samples as f64,
@@ -246,12 +249,19 @@ impl Intake {
     }
 }
 
-fn arrival(time: f64, snr: f64, omega: f64) -> Detection {
-    Detection {
+/// The detection at `time` seconds with output SNR `snr`, or no arrival
+/// when the arithmetic that found it failed (a time that is not finite: an
+/// interpolation of 0/0 between vanishing samples, an overflowed envelope).
+fn arrival(time: f64, snr: f64, omega: f64) -> Result<Detection> {
+    if !time.is_finite() {
+        let snr = if snr.is_finite() { snr } else { 0.0 };
+        return Err(Error::NoArrival { snr });
+    }
+    Ok(Detection {
         time,
         snr,
         time_sigma: 1.0 / (omega * snr.max(f64::MIN_POSITIVE).sqrt()),
-    }
+    })
 }
 
 /// The constant offset between `detector`'s arrival time and the true time

@@ -169,7 +169,7 @@ impl ArrivalStream for PeriodStream {
         let result = self.intake.check(required).and_then(|()| {
             let snr = self.intake.output_snr(self.peak, self.energy);
             let time = self.arrival.ok_or(Error::NoArrival { snr: 0.0 })?;
-            Ok(arrival(time * s.burst.sample_interval(), snr, s.omega()))
+            arrival(time * s.burst.sample_interval(), snr, s.omega())
         });
         self.intake.reset();
         self.correlator.reset();

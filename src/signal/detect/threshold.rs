@@ -100,11 +100,7 @@ impl ArrivalStream for ThresholdStream {
             // a matched correlation would peak at amplitude × Σs².
             let energy = Correlator::template_energy(&s.burst);
             let snr = self.intake.output_snr((self.peak * energy).powi(2), energy);
-            Ok(arrival(
-                crossing * s.burst.sample_interval(),
-                snr,
-                s.omega(),
-            ))
+            arrival(crossing * s.burst.sample_interval(), snr, s.omega())
         });
         self.intake.reset();
         self.threshold = f64::INFINITY;
