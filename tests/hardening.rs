@@ -15,10 +15,16 @@ use usat::{
     PaperEkfConfig, PoseReading, PositionSolver, Settings, TightEkf, TightEkfConfig, Transmitter,
 };
 
+/// `10^e` for a uniform exponent in `exponents`: every decade as likely.
+fn decades(exponents: std::ops::Range<i32>) -> impl Strategy<Value = f64> {
+    (exponents, 1.0..10.0f64).prop_map(|(e, m)| m * 10f64.powi(e))
+}
+
 /// Lengths past the physical bound, up to overflow.
 fn oversized_length() -> impl Strategy<Value = f64> {
     prop_oneof![
-        (MAX_LENGTH * 1.0001..1e300f64),
+        decades(7..300),
+        Just(MAX_LENGTH * 1.0001),
         Just(f64::INFINITY),
         Just(f64::NAN),
         Just(f64::MAX),
@@ -58,7 +64,7 @@ proptest! {
     /// away that its squared residual overflows (from about 1e155 m on, the
     /// solvers used to return `Ok` with `residual_rms = inf`).
     #[test]
-    fn ok_fixes_have_finite_residuals(far in 1e150..1e300f64, far_range in 1.0..99.0f64) {
+    fn ok_fixes_have_finite_residuals(far in decades(150..300), far_range in 1.0..99.0f64) {
         let layout = [
             Transmitter { id: 1, position: Point3::new(0.0, 0.0, 2.8) },
             Transmitter { id: 2, position: Point3::new(5.0, 0.0, 2.5) },
@@ -81,7 +87,7 @@ proptest! {
     /// A paper-EKF step that fails (an absurd gap or reading) leaves the
     /// filter exactly as it was: no inf or NaN stays behind.
     #[test]
-    fn a_failed_paper_ekf_step_changes_nothing(gap in 1e150..1e300f64, speed in 1e150..1e300f64) {
+    fn a_failed_paper_ekf_step_changes_nothing(gap in decades(150..300), speed in decades(150..300)) {
         let scenario = Scenario::paper(0.5);
         let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
         let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
@@ -143,7 +149,7 @@ proptest! {
     /// windows of vanishing or enormous (finite) samples.
     #[test]
     fn detectors_never_report_a_non_finite_time(
-        magnitude in prop_oneof![Just(f64::MIN_POSITIVE), Just(1e-300), 1e150..1e300f64],
+        magnitude in prop_oneof![Just(f64::MIN_POSITIVE), Just(1e-300), decades(150..300)],
         at in 300usize..9000,
         width in 1usize..40,
     ) {
@@ -168,7 +174,7 @@ proptest! {
     /// A firing interval so short that the run's count of firings would
     /// overflow is refused, not simulated as an empty run.
     #[test]
-    fn runs_with_too_many_firings_are_refused(interval in 1e-300..1e-9f64) {
+    fn runs_with_too_many_firings_are_refused(interval in decades(-300..-9)) {
         let scenario = Scenario { firing_interval: interval, ..Scenario::paper(0.5) };
         prop_assert!(scenario.simulate(1).is_err());
     }

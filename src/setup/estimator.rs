@@ -54,6 +54,15 @@ impl SetupEstimator {
             SetupEstimator::LeastSquares(e) => e,
         }
     }
+
+    fn inner_ref(&self) -> &dyn Estimator {
+        match self {
+            SetupEstimator::Tight(e) => e,
+            SetupEstimator::Paper(e) => e,
+            SetupEstimator::Geometric(e) => e,
+            SetupEstimator::LeastSquares(e) => e,
+        }
+    }
 }
 
 impl Estimator for SetupEstimator {
@@ -66,12 +75,7 @@ impl Estimator for SetupEstimator {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        match self {
-            SetupEstimator::Tight(e) => e.estimate(),
-            SetupEstimator::Paper(e) => e.estimate(),
-            SetupEstimator::Geometric(e) => e.estimate(),
-            SetupEstimator::LeastSquares(e) => e.estimate(),
-        }
+        self.inner_ref().estimate()
     }
 }
 

@@ -134,18 +134,18 @@ impl FilterModel {
     ) -> (State<N>, f64) {
         // The first arrival of a firing is at the state's time: no motion.
         if delta == 0.0 {
-            return self.range_row(x, sin_cos, transmitter, receiver);
+            return self.range_row::<M, N>(x, sin_cos, transmitter, receiver);
         }
         let moved = motion.step(x, sin_cos, delta);
         let (mut row, expected) =
-            self.range_row(&moved.state, moved.heading, transmitter, receiver);
+            self.range_row::<M, N>(&moved.state, moved.heading, transmitter, receiver);
         chain_row(&mut row, M::JACOBIAN, moved.jacobian.as_ref());
         (row, expected)
     }
 
     /// Predicted range `α·|R_j − T_i|` (plus the pair's bias) and its row of H.
     #[inline(always)]
-    fn range_row<const N: usize>(
+    fn range_row<M: Motion, const N: usize>(
         &self,
         x: &State<N>,
         sin_cos: SinCos,
@@ -165,7 +165,9 @@ impl FilterModel {
         }
         if N > MAX_MOTION_STATES {
             // The pair's bias adds to the range.
-            let k = self.first_bias() + transmitter * self.body.receiver_count() + receiver;
+            // The biases follow the model's states: a constant per model.
+            let first_bias = FIRST_OWN + M::STATES.len();
+            let k = first_bias + transmitter * self.body.receiver_count() + receiver;
             row[k] = 1.0;
             return (row, shared.expected + x[k]);
         }
