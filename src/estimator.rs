@@ -72,6 +72,35 @@ pub(crate) fn check_event(
     Ok(())
 }
 
+/// Checks a layout an estimator is built for: one to [`MAX_TRANSMITTERS`]
+/// transmitters at finite positions.
+///
+/// # Errors
+/// [`Error::TooFewTransmitters`] for none, [`Error::InvalidSetting`] for
+/// too many, [`Error::NonFiniteCoordinate`] for a position that is not
+/// finite.
+pub(crate) fn check_layout(transmitters: &[Transmitter]) -> Result<()> {
+    if transmitters.is_empty() {
+        return Err(Error::TooFewTransmitters {
+            required: 1,
+            found: 0,
+        });
+    }
+    if transmitters.len() > MAX_TRANSMITTERS {
+        return Err(Error::InvalidSetting {
+            name: "transmitter_count",
+            value: transmitters.len() as f64,
+        });
+    }
+    match transmitters
+        .iter()
+        .position(|t| !t.position.coords.iter().all(|v| v.is_finite()))
+    {
+        Some(index) => Err(Error::NonFiniteCoordinate { index }),
+        None => Ok(()),
+    }
+}
+
 /// When a [`Snapshot`] estimator solves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SnapshotSchedule {
@@ -135,20 +164,11 @@ impl<S: PositionSolver> Snapshot<S> {
     ///
     /// # Errors
     /// [`Error::TooFewTransmitters`] for an empty layout;
-    /// [`Error::InvalidSetting`] for more than [`MAX_TRANSMITTERS`].
+    /// [`Error::InvalidSetting`] for more than [`MAX_TRANSMITTERS`];
+    /// [`Error::NonFiniteCoordinate`] for a transmitter not at a finite
+    /// position.
     pub fn new(solver: S, transmitters: &[Transmitter], body: Body) -> Result<Self> {
-        if transmitters.is_empty() {
-            return Err(Error::TooFewTransmitters {
-                required: 1,
-                found: 0,
-            });
-        }
-        if transmitters.len() > MAX_TRANSMITTERS {
-            return Err(Error::InvalidSetting {
-                name: "transmitter_count",
-                value: transmitters.len() as f64,
-            });
-        }
+        check_layout(transmitters)?;
         Ok(Self {
             solver,
             transmitters: transmitters.to_vec(),

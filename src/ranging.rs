@@ -26,6 +26,20 @@ pub fn speed_of_sound(temperature_celsius: f64) -> Result<f64> {
     Ok(SPEED_OF_SOUND_0C * ratio.sqrt())
 }
 
+/// The absolute temperature, kelvin, of dry air in which sound travels at
+/// `speed_of_sound` m/s: the inverse of [`speed_of_sound`],
+/// `273.15·(c/331.3)²`.
+///
+/// ```
+/// let c = usat::ranging::speed_of_sound(20.0)?;
+/// assert!((usat::ranging::temperature_kelvin(c) - 293.15).abs() < 1e-9);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[must_use]
+pub fn temperature_kelvin(speed_of_sound: f64) -> f64 {
+    273.15 * (speed_of_sound / SPEED_OF_SOUND_0C).powi(2)
+}
+
 /// The range equation `d = c·TOF + d0` (usat-math eq. 1) for one
 /// transmitter/receiver pair.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,6 +4,7 @@
 //! Tests, examples and benches use it to run estimators on realistic data;
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
+pub mod cases;
 mod channel;
 mod metrics;
 mod monte_carlo;
@@ -16,7 +17,7 @@ pub use channel::{Adc, Channel, Echo};
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
 pub use scenario::{
-    FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
+    Dropout, FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
     SimulatedFiring, Simulation, VirtualSensors,
 };
 pub use trajectory::{MotionState, Trajectory, WaypointPath};

@@ -82,6 +82,33 @@ pub struct NoiseModel {
     pub correlated_sigma: f64,
     /// Correlation time of that error, seconds. Default 1.
     pub correlation_time: f64,
+    /// Change of `alpha` per second (changing air: a temperature ramp; see
+    /// [`Scenario::with_temperature_ramp`]): the factor at time `t` is
+    /// `alpha + alpha_rate·t`. Default 0.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub alpha_rate: f64,
+    /// A span with no arrivals at all (the robot behind an obstacle, a
+    /// front end restarting). Default `None`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub dropout: Option<Dropout>,
+}
+
+/// A span of time in which every arrival is missed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Dropout {
+    /// Start, seconds.
+    pub start: f64,
+    /// Length, seconds.
+    pub duration: f64,
+}
+
+impl Dropout {
+    /// Whether `t` falls in the span.
+    #[must_use]
+    pub fn covers(&self, t: f64) -> bool {
+        t >= self.start && t < self.start + self.duration
+    }
 }
 
 impl NoiseModel {
@@ -98,7 +125,15 @@ impl NoiseModel {
             outlier_max_excess: 3.0,
             correlated_sigma: 0.0,
             correlation_time: 1.0,
+            alpha_rate: 0.0,
+            dropout: None,
         }
+    }
+
+    /// The factor `α` at time `t`.
+    #[must_use]
+    pub fn alpha_at(&self, t: f64) -> f64 {
+        self.alpha + self.alpha_rate * t
     }
 
     fn validate(&self) -> Result<()> {
@@ -135,6 +170,13 @@ impl NoiseModel {
                 "outlier_max_excess",
                 self.outlier_max_excess,
                 self.outlier_max_excess >= self.outlier_min_excess,
+            ),
+            ("alpha_rate", self.alpha_rate, true),
+            ("dropout.start", self.dropout.map_or(0.0, |d| d.start), true),
+            (
+                "dropout.duration",
+                self.dropout.map_or(0.0, |d| d.duration),
+                self.dropout.is_none_or(|d| d.duration >= 0.0),
             ),
         ];
         for (name, value, ok) in checks {
@@ -258,6 +300,34 @@ impl Scenario {
         }
     }
 
+    /// The same scenario in air at `air_celsius`, ranged by a system that
+    /// assumes `assumed_celsius` (a setup's temperature): the true speed of
+    /// sound is the air's, and every range is scaled by
+    /// `α = c(assumed) / c(air)`.
+    ///
+    /// # Errors
+    /// As [`speed_of_sound`](crate::ranging::speed_of_sound), for either.
+    pub fn with_air_temperature(mut self, air_celsius: f64, assumed_celsius: f64) -> Result<Self> {
+        let air = crate::ranging::speed_of_sound(air_celsius)?;
+        let assumed = crate::ranging::speed_of_sound(assumed_celsius)?;
+        self.speed_of_sound = air;
+        self.noise.alpha = assumed / air;
+        Ok(self)
+    }
+
+    /// The same scenario with the air warming by `kelvin_per_second` (a
+    /// cooling ramp if negative) from its temperature at `t = 0`, which
+    /// `speed_of_sound` gives: `α` changes at
+    /// `−α·(dc/dT)/c·dT/dt`, with `(dc/dT)/c = 1 / (2·(273.15 + T))`. The
+    /// flight times keep the speed of sound at `t = 0` (a 5 K/min ramp moves
+    /// a 10 ms flight by about 0.2 µs a second, a few micrometres of motion).
+    #[must_use]
+    pub fn with_temperature_ramp(mut self, kelvin_per_second: f64) -> Self {
+        let kelvin = crate::ranging::temperature_kelvin(self.speed_of_sound);
+        self.noise.alpha_rate = -self.noise.alpha * kelvin_per_second / (2.0 * kelvin);
+        self
+    }
+
     /// Checks every setting.
     ///
     /// # Errors
@@ -323,6 +393,16 @@ impl Scenario {
             });
         }
         self.noise.validate()?;
+        // α is linear in time: positive at both ends means positive throughout.
+        for t in [self.start_time, self.end_time] {
+            let alpha = self.noise.alpha_at(t);
+            if !(alpha.is_finite() && alpha > 0.0) {
+                return Err(Error::InvalidSetting {
+                    name: "alpha_rate",
+                    value: self.noise.alpha_rate,
+                });
+            }
+        }
         self.timing.validate(self.firing_interval)?;
         if let Some(waveform) = &self.waveform {
             waveform.validate()?;
@@ -531,7 +611,10 @@ impl Simulation<'_> {
             return;
         };
         let (emitted_at, t) = (event.emitted_at(), &s.transmitters[event.transmitter()]);
-        let scale = s.noise.alpha * s.speed_of_sound;
+        if s.noise.dropout.is_some_and(|d| d.covers(emitted_at)) {
+            return;
+        }
+        let scale = s.noise.alpha_at(emitted_at) * s.speed_of_sound;
         for (j, &range) in true_ranges.iter().enumerate().take(s.body.receiver_count()) {
             // Closing speed from the change of distance over ±1 ms.
             let h = 1e-3;
@@ -571,11 +654,12 @@ impl Simulation<'_> {
                 + self.range_rng.random::<f64>()
                     * (noise.outlier_max_excess - noise.outlier_min_excess);
             let gaussian: f64 = StandardNormal.sample(&mut self.range_rng);
-            if missed {
+            if missed || noise.dropout.is_some_and(|d| d.covers(event.emitted_at())) {
                 continue;
             }
+            let alpha = noise.alpha_at(event.emitted_at());
             let mut range =
-                noise.alpha * true_range + noise.range_bias + wander + noise.range_sigma * gaussian;
+                alpha * true_range + noise.range_bias + wander + noise.range_sigma * gaussian;
             if outlier {
                 range += excess;
             }

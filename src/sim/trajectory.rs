@@ -65,6 +65,17 @@ pub enum Trajectory {
         /// Course minus heading, radians.
         sideslip: f64,
     },
+    /// Another trajectory, with the body lifted and put down elsewhere at
+    /// time `at` (a kidnapped robot): from then on every position is moved
+    /// by `offset`.
+    Kidnapped {
+        /// The motion before and (displaced) after the kidnap.
+        path: Box<Trajectory>,
+        /// When the body is moved, seconds.
+        at: f64,
+        /// Displacement, metres.
+        offset: Vector3<f64>,
+    },
 }
 
 /// A path through waypoints with one speed per segment. Built by
@@ -221,6 +232,13 @@ impl Trajectory {
                 }
                 path.validate()
             }
+            Trajectory::Kidnapped { path, at, offset } => {
+                finite("kidnap_time", *at)?;
+                if !offset.iter().all(|v| v.is_finite()) {
+                    return Err(Error::NonFiniteCoordinate { index: 0 });
+                }
+                path.validate()
+            }
         }
     }
 
@@ -232,7 +250,9 @@ impl Trajectory {
                 Some((end - start).norm() / speed)
             }
             Trajectory::Waypoints(path) => path.arrival.last().copied(),
-            Trajectory::Slipping { path, .. } => path.end_time(),
+            Trajectory::Slipping { path, .. } | Trajectory::Kidnapped { path, .. } => {
+                path.end_time()
+            }
             _ => None,
         }
     }
@@ -261,6 +281,13 @@ impl Trajectory {
             Trajectory::Slipping { path, sideslip } => {
                 let mut state = path.state_at(t);
                 state.pose.heading = wrap_angle(state.pose.heading - sideslip);
+                state
+            }
+            Trajectory::Kidnapped { path, at, offset } => {
+                let mut state = path.state_at(t);
+                if t >= *at {
+                    state.pose.position += offset;
+                }
                 state
             }
         }

@@ -52,6 +52,8 @@ pub(crate) struct ScalarMeasurement<const N: usize> {
 /// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
 /// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
 /// normalised innovation squared, or the rejection if it exceeds `gate`.
+/// With `huber = Some(k)`, an innovation beyond `k` of its standard
+/// deviation is down-weighted by Huber's rule (see the body).
 /// Only one triangle is computed and then mirrored, so P stays exactly
 /// symmetric.
 // Index loops over fixed bounds: the form the vectoriser handles best here.
@@ -62,6 +64,7 @@ pub(crate) fn scalar_update<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     measurement: &ScalarMeasurement<N>,
     gate: Option<f64>,
+    huber: Option<f64>,
     form: CovarianceUpdate,
 ) -> Result<ScalarOutcome> {
     let &ScalarMeasurement {
@@ -101,12 +104,21 @@ pub(crate) fn scalar_update<const N: usize>(
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }
-    let inv_s = 1.0 / s;
+    let mut inv_s = 1.0 / s;
     let nis = innovation * innovation * inv_s;
     if let Some(threshold) = gate {
         if nis > threshold {
             return Ok(ScalarOutcome::Rejected(nis));
         }
+    }
+    let mut s = s;
+    if let Some(k) = huber.filter(|k| nis > k * k) {
+        // Huber's weight k/|e| on a large normalised innovation e: the range
+        // counts as if its noise variance were r·|e|/k, so one that is off by
+        // more than the noise (multipath inside the gate) pulls linearly in
+        // |e|, not quadratically.
+        s += r * (nis.sqrt() / k - 1.0);
+        inv_s = 1.0 / s;
     }
     let step = innovation * inv_s;
     for (xi, bi) in x.iter_mut().zip(&b) {
@@ -389,7 +401,7 @@ mod tests {
                 variance: r,
                 unit: None,
             };
-            let outcome = scalar_update(&mut x, &mut p, &m, None, form).unwrap();
+            let outcome = scalar_update(&mut x, &mut p, &m, None, None, form).unwrap();
             let ScalarOutcome::Accepted(nis) = outcome else {
                 panic!("no gate, yet {outcome:?}")
             };

@@ -455,6 +455,7 @@ impl PaperEkf {
                 &mut state.p,
                 &measurement,
                 gate,
+                None,
                 self.config.covariance_update,
             )? {
                 self.rejected_ranges += 1;

@@ -44,6 +44,34 @@ pub struct Smoothed {
     /// Events refused by the forward and by the backward pass (as the
     /// estimator's `update` reported an error for them).
     pub refused: (usize, usize),
+    /// Epochs at which the two passes disagreed beyond their covariances
+    /// (the χ² of their difference above the value chance exceeds once in
+    /// a thousand) and the forward estimate was kept: a few in a thousand
+    /// by chance; many say the model does not fit the log (a wrong motion
+    /// model, range errors that wander unmodelled). A smoother that kept
+    /// such combinations could be worse than the filter.
+    pub disagreements: usize,
+}
+
+/// Whether the difference `d` between two independent estimates agrees
+/// with the covariance `s` of that difference: `dᵀ s⁻¹ d` below the χ²
+/// quantile that chance exceeds once in a thousand for `d`'s length (the
+/// Wilson–Hilferty approximation: 3 % high at one degree of freedom, 1.4 %
+/// at four, less beyond). A singular `s` agrees: nothing to test against.
+fn agree(d: &DVector<f64>, s: &DMatrix<f64>) -> bool {
+    let k = d.len();
+    if k == 0 {
+        return true;
+    }
+    let Some(cholesky) = s.clone().cholesky() else {
+        return true;
+    };
+    let statistic = d.dot(&cholesky.solve(d));
+    // z of the upper 0.1 % tail of the standard normal.
+    let z = 3.090_232;
+    let a = 2.0 / (9.0 * k as f64);
+    let quantile = k as f64 * (1.0 - a + z * a.sqrt()).powi(3);
+    statistic <= quantile
 }
 
 /// Smooths `events` (in time order) with estimators made by `make`: one
@@ -83,33 +111,40 @@ pub fn smooth<E: Estimator>(
     backward.reverse();
     // Both lists are in forward time order now, keyed by epoch time.
     let mut estimates = Vec::with_capacity(forward.len().max(backward.len()));
+    let mut disagreements = 0;
     let (mut f, mut b) = (
         forward.into_iter().peekable(),
         backward.into_iter().peekable(),
     );
     loop {
+        // Each estimate is labelled with its epoch's emission time: the two
+        // passes' own times differ by the flights (the forward pass is at
+        // the epoch's last reception, the backward one before its emission).
         let next = match (f.peek(), b.peek()) {
             (None, None) => break,
-            (Some(_), None) => f.next().map(|(_, e)| e),
-            (None, Some(_)) => b.next().map(|(_, e)| reversed_back(&e)),
+            (Some(_), None) => f.next(),
+            (None, Some(_)) => b.next().map(|(t, e)| (-t, e)),
             (Some((tf, _)), Some((tb, _))) => {
                 let (tf, tb) = (*tf, -*tb);
                 if tf < tb {
-                    f.next().map(|(_, e)| e)
+                    f.next()
                 } else if tb < tf {
-                    b.next().map(|(_, e)| reversed_back(&e))
+                    b.next().map(|(t, e)| (-t, e))
                 } else {
                     let (_, ef) = f.next().expect("peeked");
                     let (_, eb) = b.next().expect("peeked");
-                    Some(combine(&ef, &reversed_back(&eb)))
+                    let (combined, agreed) = combine(&ef, &eb);
+                    disagreements += usize::from(!agreed);
+                    Some((tf, combined))
                 }
             }
         };
-        estimates.extend(next);
+        estimates.extend(next.map(|(time, e)| PoseEstimate { time, ..e }));
     }
     Ok(Smoothed {
         estimates,
         refused: (refused_forward, refused_backward),
+        disagreements,
     })
 }
 
@@ -213,6 +248,7 @@ pub fn smooth_states<F: Reversible>(
     let mut forward = make()?;
     let mut refused_forward = 0;
     let mut estimates = Vec::with_capacity(epochs.len());
+    let mut disagreements = 0;
     let mut predictions = Vec::with_capacity(CHUNK);
     for (c, mut backward) in checkpoints.into_iter().enumerate() {
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
@@ -231,7 +267,11 @@ pub fn smooth_states<F: Reversible>(
             refused_forward += refused;
             let filtered = forward.predicted_state(f64::NEG_INFINITY).filter(|_| fused);
             let estimate = match (filtered, prediction) {
-                (Some(f), Some(b)) => pose_estimate(&combine_states(&f, &b, &roles)),
+                (Some(f), Some(b)) => {
+                    let (combined, agreed) = combine_states(&f, &b, &roles);
+                    disagreements += usize::from(!agreed);
+                    pose_estimate(&combined)
+                }
                 (Some(f), None) => pose_estimate(&f),
                 // An epoch only the backward pass took (the forward one lost
                 // track): its prediction, which lacks the epoch's own ranges.
@@ -244,6 +284,7 @@ pub fn smooth_states<F: Reversible>(
     Ok(Smoothed {
         estimates,
         refused: (refused_forward, refused_backward),
+        disagreements,
     })
 }
 
@@ -345,7 +386,11 @@ fn pose_estimate(state: &StateEstimate) -> PoseEstimate {
 /// [`SlotRole::shared_prior`]), counted once. States either holds fixed (a
 /// known height, an unestimated α) keep the forward value. Falls back to
 /// the forward estimate if a covariance is not positive definite.
-fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> StateEstimate {
+fn combine_states(
+    f: &StateEstimate,
+    b: &StateEstimate,
+    roles: &[SlotRole],
+) -> (StateEstimate, bool) {
     let len = f.mean.len().min(b.mean.len()).min(roles.len());
     let active: Vec<usize> = (0..len)
         .filter(|&k| f.covariance[(k, k)] > 0.0 && b.covariance[(k, k)] > 0.0)
@@ -356,7 +401,7 @@ fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> S
         block(&f.covariance).cholesky(),
         block(&b.covariance).cholesky(),
     ) else {
-        return f.clone();
+        return (f.clone(), true);
     };
     let (yf, yb) = (pf.inverse(), pb.inverse());
     let difference = DVector::from_fn(m, |i, _| {
@@ -364,6 +409,19 @@ fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> S
         let d = b.mean[k] - f.mean[k];
         if roles[k].angle { wrap_angle(d) } else { d }
     });
+    // The passes must agree on the states whose errors they do not share
+    // (a pair bias's prior is in both): else keep the forward estimate.
+    let own: Vec<usize> = (0..m)
+        .filter(|&i| roles[active[i]].shared_prior.is_none())
+        .collect();
+    let d_own = DVector::from_fn(own.len(), |i, _| difference[own[i]]);
+    let s_own = DMatrix::from_fn(own.len(), own.len(), |i, j| {
+        let (k, l) = (active[own[i]], active[own[j]]);
+        f.covariance[(k, l)] + b.covariance[(k, l)]
+    });
+    if !agree(&d_own, &s_own) {
+        return (f.clone(), false);
+    }
     // Relative to x_f: Y (x − x_f) = Y_b (x_b − x_f) + Π⁻¹ x_f.
     let mut information = &yf + &yb;
     let mut rhs = &yb * &difference;
@@ -378,7 +436,7 @@ fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> S
         rhs = plain.1.clone();
         plain.0.cholesky()
     }) else {
-        return f.clone();
+        return (f.clone(), true);
     };
     let delta = solved.solve(&rhs);
     let covariance = solved.inverse();
@@ -392,7 +450,7 @@ fn combine_states(f: &StateEstimate, b: &StateEstimate, roles: &[SlotRole]) -> S
             smoothed.covariance[(k, l)] = covariance[(i, j)];
         }
     }
-    smoothed
+    (smoothed, true)
 }
 
 /// The estimator's estimate after each epoch it fused anything of (a
@@ -439,17 +497,9 @@ fn backward_events<'a>(
         .map(MeasurementEvent::time_reversed)
 }
 
-/// A backward-pass estimate in forward time.
-fn reversed_back(estimate: &PoseEstimate) -> PoseEstimate {
-    PoseEstimate {
-        time: -estimate.time,
-        ..*estimate
-    }
-}
-
 /// The covariance-weighted combination of two independent estimates of one
 /// pose (headings combined on the circle).
-fn combine(a: &PoseEstimate, b: &PoseEstimate) -> PoseEstimate {
+fn combine(a: &PoseEstimate, b: &PoseEstimate) -> (PoseEstimate, bool) {
     let mean = |e: &PoseEstimate| {
         let p = e.pose.position;
         Vector4::new(p.x, p.y, p.z, e.pose.heading)
@@ -459,27 +509,41 @@ fn combine(a: &PoseEstimate, b: &PoseEstimate) -> PoseEstimate {
     difference[3] = wrap_angle(difference[3]);
     let equal = Matrix4::identity();
     let (pa, pb) = (a.covariance.unwrap_or(equal), b.covariance.unwrap_or(equal));
+    if let (Some(ca), Some(cb)) = (a.covariance, b.covariance) {
+        // The passes share the epoch's own ranges, so `Pa + Pb` overstates
+        // the spread of their difference: the test errs toward agreeing.
+        let tested: Vec<usize> = (0..4).filter(|&k| ca[(k, k)] + cb[(k, k)] > 0.0).collect();
+        let d = DVector::from_fn(tested.len(), |i, _| difference[tested[i]]);
+        let s = DMatrix::from_fn(tested.len(), tested.len(), |i, j| {
+            let (k, l) = (tested[i], tested[j]);
+            ca[(k, l)] + cb[(k, l)]
+        });
+        if !agree(&d, &s) {
+            return (*a, false);
+        }
+    }
     // x = xa + Pa (Pa + Pb)⁻¹ (xb − xa), P = Pa − Pa (Pa + Pb)⁻¹ Pa. A state
     // both hold fixed (a known height) has zero variance in the sum: a tiny
     // ridge keeps the inverse, and its difference is zero anyway.
     let sum = pa + pb;
     let ridge = 1e-12 * sum.trace().max(f64::MIN_POSITIVE);
     let Some(inverse) = (sum + Matrix4::identity() * ridge).try_inverse() else {
-        return *a;
+        return (*a, true);
     };
     let gain = pa * inverse;
     let x = xa + gain * difference;
     let p = pa - gain * pa;
     let covariance =
         (a.covariance.is_some() || b.covariance.is_some()).then(|| 0.5 * (p + p.transpose()));
-    PoseEstimate {
+    let combined = PoseEstimate {
         time: a.time,
         pose: Pose {
             position: Point3::new(x[0], x[1], x[2]),
             heading: wrap_angle(x[3]),
         },
         covariance,
-    }
+    };
+    (combined, true)
 }
 
 #[cfg(test)]
@@ -563,18 +627,18 @@ mod tests {
         // A state the forward pass holds fixed keeps its value.
         f.covariance[(2, 2)] = 0.0;
         f.mean[2] = 7.0;
-        let c = combine_states(&f, &b, &roles(Some(0.25)));
+        let c = combine_states(&f, &b, &roles(Some(0.25))).0;
         assert_relative_eq!(c.mean[0], 1.0, epsilon = 1e-12);
         assert_relative_eq!(c.covariance[(0, 0)], 2.0 / 3.0, epsilon = 1e-12);
         assert_eq!((c.mean[2], c.covariance[(2, 2)]), (7.0, 0.0));
         assert_relative_eq!(c.covariance[(FIRST, FIRST)], 0.25, epsilon = 1e-12);
         // Counted twice, the prior would halve the bias's variance.
-        let twice = combine_states(&f, &b, &roles(None));
+        let twice = combine_states(&f, &b, &roles(None)).0;
         assert_relative_eq!(twice.covariance[(FIRST, FIRST)], 0.125, epsilon = 1e-12);
         // Headings combine on the circle.
         f.mean[PSI] = 3.1;
         b.mean[PSI] = -3.1;
-        let c = combine_states(&f, &b, &roles(None));
+        let c = combine_states(&f, &b, &roles(None)).0;
         let gap = wrap_angle(-3.1 - 3.1);
         assert_relative_eq!(
             wrap_angle(c.mean[PSI]),
@@ -584,10 +648,36 @@ mod tests {
     }
 
     #[test]
+    fn passes_that_disagree_keep_the_forward_estimate() {
+        let f = state(8, 0.0, 1.0);
+        let b = state(8, 3.0, 2.0);
+        assert!(
+            combine_states(&f, &b, &roles(None)).1,
+            "χ² 24 on 8 states agrees"
+        );
+        // Ten standard deviations apart: keep the forward estimate.
+        let far = state(8, 17.4, 2.0);
+        let (kept, agreed) = combine_states(&f, &far, &roles(None));
+        assert!(!agreed);
+        assert_eq!(kept, f);
+        let (a, b) = (estimate(0.0, 0.0, 1.0), estimate(10.0, 0.0, 1.0));
+        assert_eq!(combine(&a, &b), (a, false));
+        // χ² quantiles of one in a thousand: 10.83 (1), 18.47 (4); the
+        // approximation's 11.16 and 18.72.
+        let unit = |k: usize, v: f64| (DVector::from_element(k, v), DMatrix::identity(k, k));
+        for (k, inside, outside) in [(1, 10.7f64, 11.5f64), (4, 18.3, 19.0)] {
+            let (d, s) = unit(k, (inside / k as f64).sqrt());
+            assert!(agree(&d, &s));
+            let (d, s) = unit(k, (outside / k as f64).sqrt());
+            assert!(!agree(&d, &s));
+        }
+    }
+
+    #[test]
     fn combination_weights_by_covariance_and_wraps_heading() {
         let a = estimate(0.0, 3.1, 1.0);
         let b = estimate(3.0, -3.1, 2.0);
-        let c = combine(&a, &b);
+        let c = combine(&a, &b).0;
         // Weights 2/3 and 1/3.
         assert_relative_eq!(c.pose.position.x, 1.0, epsilon = 1e-9);
         // Across ±π: 3.1 and −3.1 are 0.083 rad apart, not 6.2.

@@ -30,7 +30,9 @@ pub struct TightEkfConfig {
     pub position_noise: f64,
     /// Vertical position random walk, m/√s. Default 0.0001 (a floor robot).
     pub vertical_noise: f64,
-    /// Random walk of α, 1/√s. Default 1e-5.
+    /// Random walk of α, 1/√s. Default 1e-4: enough to follow air warming
+    /// by 5 K a minute (α changing by 1.4e-4 a second) with a lag of a few
+    /// seconds, and below the ranges' resolution of α in still air.
     pub alpha_noise: f64,
     /// Random walk of the sideslip angle β ([`MotionModel::Sideslip`]),
     /// rad/√s. Default 0.01.
@@ -45,7 +47,9 @@ pub struct TightEkfConfig {
     /// ultrasound with a trusted speed of sound). Default true.
     pub estimate_alpha: bool,
     /// Prior standard deviation of α: about 0.0018 per kelvin of air
-    /// temperature uncertainty. Default 0.005 (≈3 K); see
+    /// temperature uncertainty. Default 0.005 (≈3 K). The start counts it
+    /// robustly (fully within one σ of 1, linearly beyond), so a setup
+    /// temperature 10 K off costs little more than a right one; see
     /// [`with_known_temperature`](Self::with_known_temperature).
     pub alpha_prior_sigma: f64,
     /// Prior standard deviation of the speed, m/s. Default 0.5.
@@ -53,6 +57,16 @@ pub struct TightEkfConfig {
     /// χ² gate on each range's normalised innovation squared; `None`
     /// accepts everything. Default 10.83 (1 degree of freedom, 0.1 %).
     pub gate: Option<f64>,
+    /// Huber threshold on each range's normalised innovation (in standard
+    /// deviations): a range inside the gate but beyond this counts as if its
+    /// noise variance were larger in proportion, so multipath of a few
+    /// centimetres pulls the state linearly, not quadratically. `None`
+    /// treats every gated range as Gaussian. Default `None`: on the paper's
+    /// run at 1 m/s a threshold of 2.5 costs 1.2 % of accuracy with Gaussian
+    /// ranges and gains 1.5 % with 10 % multipath of 1–5 cm (echoes of
+    /// 0.3 m and more the gate rejects either way); 2.5 suits logs with
+    /// heavy-tailed errors inside the gate.
+    pub huber: Option<f64>,
     /// Speed standard deviation, m/s, added when a firing looks like a
     /// manoeuvre rather than echoes: when at least three of its arrivals (or
     /// all, if fewer) fail the gate, the firing is undone, the speed, heading
@@ -83,7 +97,7 @@ impl Default for TightEkfConfig {
             heading_noise: 0.002,
             position_noise: 0.001,
             vertical_noise: 0.0001,
-            alpha_noise: 1e-5,
+            alpha_noise: 1e-4,
             sideslip_noise: 0.01,
             sideslip_prior_sigma: 0.35,
             known_height: None,
@@ -91,6 +105,7 @@ impl Default for TightEkfConfig {
             alpha_prior_sigma: 0.005,
             speed_prior_sigma: 0.5,
             gate: Some(10.83),
+            huber: None,
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
             pair_bias: None,
@@ -181,6 +196,9 @@ impl Settings for TightEkfConfig {
         if let Some(bias) = self.pair_bias {
             length("pair_bias.sigma", bias.sigma)?;
             positive("pair_bias.correlation_time", bias.correlation_time)?;
+        }
+        if let Some(k) = self.huber {
+            positive("huber", k)?;
         }
         gate("gate", self.gate)
     }

@@ -7,21 +7,24 @@
 //! - `track`: the state and covariance, sized once for the motion model.
 
 mod config;
+mod divergence;
 mod model;
+mod start;
 mod track;
 
 pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
 
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
+use crate::estimator::{Estimator, PoseEstimate, check_event, check_layout};
 use crate::event::{MeasurementEvent, PoseReading};
-use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter};
+use crate::geometry::{Body, MAX_RECEIVERS, Transmitter};
 use crate::settings::Settings;
-use crate::solver::LeastSquares;
 use crate::track::StateEstimate;
-use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, PSI};
+use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
+use divergence::Divergence;
 use model::FilterModel;
+use start::{Carried, RecentFirings, Start};
 use track::Tracks;
 
 /// Tightly coupled EKF on raw ranges. State `[x, y, z, ψ, α]`, then the
@@ -34,8 +37,11 @@ use track::Tracks;
 /// and α are all observed from ranges alone; the motion between firings
 /// (the paper's motion error, usat-math §7.3) is modelled instead of
 /// ignored. Ranges whose χ² statistic exceeds the gate (echoes, multipath)
-/// are rejected and counted; missed arrivals are skipped. Initialisation
-/// uses the first full cycle of ranges ([`LeastSquares`] per receiver).
+/// are rejected and counted; missed arrivals are skipped. The filter
+/// starts from a batch fit of its whole motion state to the first cycle of
+/// ranges (each at its reception time, with its own covariance), and starts
+/// again the same way when a cycle of ranges mostly misfits (a robot lifted
+/// and put down elsewhere).
 ///
 /// ```
 /// use usat::{Estimator, TightEkf, TightEkfConfig};
@@ -53,10 +59,17 @@ use track::Tracks;
 #[derive(Debug, Clone)]
 pub struct TightEkf {
     model: FilterModel,
-    snapshot: Snapshot<LeastSquares>,
     track: Tracks,
+    /// The latest firings, for a start or a restart.
+    recent: RecentFirings,
+    /// What a lost track knew that a restart keeps.
+    carried: Option<Carried>,
+    divergence: Divergence,
     last_emission: f64,
     counts: Counts,
+    /// Whether the track knows its heading: always with two receivers or
+    /// more; with one, once it has moved far enough for its course to show.
+    heading_known: bool,
 }
 
 /// One range of a firing, ready to fuse.
@@ -80,7 +93,13 @@ struct Counts {
     manoeuvres: usize,
     consecutive_manoeuvres: usize,
     restarts: usize,
+    /// Firings since the last try to fit a heading the track lacks.
+    since_heading_fit: usize,
 }
+
+/// The heading standard deviation a fit must reach for a body of one
+/// receiver to know its heading, radians: 10°.
+const HEADING_FOUND: f64 = 0.175;
 
 impl TightEkf {
     /// A filter for `transmitters` and `body`.
@@ -88,9 +107,13 @@ impl TightEkf {
     /// # Errors
     /// [`Error::InvalidSetting`] for a bad configuration,
     /// [`Error::TooManyBiasedPairs`] for pair biases on more than
-    /// [`MAX_BIASED_PAIRS`] pairs, and the errors of [`Snapshot::new`].
+    /// [`MAX_BIASED_PAIRS`] pairs, [`Error::TooFewTransmitters`] for an
+    /// empty layout, [`Error::InvalidSetting`] for more than
+    /// [`MAX_TRANSMITTERS`](crate::estimator::MAX_TRANSMITTERS) transmitters and
+    /// [`Error::NonFiniteCoordinate`] for one not at a finite position.
     pub fn new(config: TightEkfConfig, transmitters: &[Transmitter], body: Body) -> Result<Self> {
         config.validate()?;
+        check_layout(transmitters)?;
         let pairs = transmitters.len() * body.receiver_count();
         if config.pair_bias.is_some() && pairs > MAX_BIASED_PAIRS {
             return Err(Error::TooManyBiasedPairs {
@@ -98,21 +121,10 @@ impl TightEkf {
                 max: MAX_BIASED_PAIRS,
             });
         }
-        let solver = LeastSquares {
-            range_sigma: config.range_sigma,
-            // With a known body height and level receivers, the first
-            // fixes are planar too.
-            known_height: config
-                .known_height
-                .zip(body.level_height())
-                .map(|(h, z0)| h + z0),
-            ..LeastSquares::default()
-        };
+        // Two cycles of every transmitter: a start needs one, and a restart
+        // keeps the one in which the track was lost.
+        let cycle = transmitters.len();
         Ok(Self {
-            // A full set of ranges over-determines each receiver (N ≥ 4), so
-            // an echo among them shows as a residual well above the noise.
-            snapshot: Snapshot::new(solver, transmitters, body.clone())?
-                .with_max_residual(3.0 * config.range_sigma),
             model: FilterModel {
                 config,
                 process_noise: config.process_noise_densities(),
@@ -120,8 +132,12 @@ impl TightEkf {
                 body,
             },
             track: Tracks::Lost,
+            recent: RecentFirings::new(2 * cycle),
+            carried: None,
+            divergence: Divergence::new(cycle),
             last_emission: f64::NEG_INFINITY,
             counts: Counts::default(),
+            heading_known: false,
         })
     }
 
@@ -204,62 +220,86 @@ impl TightEkf {
         Some((mean, variance.sqrt()))
     }
 
-    fn initialise(&mut self, pose: &Pose, time: f64) {
+    /// Starts the track from `start`, pair biases (if any) at zero with
+    /// their stationary spread.
+    fn initialise(&mut self, start: &Start) {
         let c = &self.model.config;
-        let held = |sigma: f64, estimated: bool| if estimated { sigma.powi(2) } else { 0.0 };
-        // A single cycle's fix: a few centimetres if the robot was moving.
-        let shared_variance = [
-            0.03f64.powi(2),
-            0.03f64.powi(2),
-            held(0.01, c.known_height.is_none()),
-            3f64.to_radians().powi(2),
-            held(c.alpha_prior_sigma, c.estimate_alpha),
-        ];
-        // Pair biases (if any) start at zero with their stationary spread.
         let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
-        let own = self.model.own_states();
-        let mut variance = [bias_variance; MAX_MOTION_STATES + MAX_BIASED_PAIRS];
-        for (k, v) in variance
-            .iter_mut()
-            .enumerate()
-            .take(self.model.first_bias())
-        {
-            *v = match k.checked_sub(FIRST_OWN) {
-                None => shared_variance[k],
-                Some(i) => (own[i].prior_sigma)(c).powi(2),
-            };
-        }
-        let z = c.known_height.unwrap_or(pose.position.z);
-        let mean = [pose.position.x, pose.position.y, z, pose.heading, 1.0];
-        let biased = c.pair_bias.is_some();
-        let len = if biased {
-            variance.len()
-        } else {
-            self.model.first_bias()
-        };
-        self.track = Tracks::start(len, biased, &mean, &variance[..len], time);
+        let len = self.model.state_len();
+        self.track = Tracks::from_start(len, c.pair_bias.is_some(), start, bias_variance);
+        self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
+        self.divergence.clear();
+        self.counts.consecutive_manoeuvres = 0;
+        self.counts.since_heading_fit = 0;
     }
 
-    fn fuse(&mut self, event: &MeasurementEvent) -> Result<()> {
-        let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
-        let n = self.sorted_arrivals(event, &mut arrivals);
+    /// Tries to start from the recent firings, once they hold a cycle of
+    /// every transmitter.
+    fn try_start(&mut self) {
+        let (heard, _) = self.recent.coverage();
+        if heard < self.model.transmitters.len() {
+            return;
+        }
+        if let Some(start) = start::fit(&self.model, &self.recent, self.carried) {
+            self.initialise(&start);
+        }
+    }
+
+    /// Fuses a firing's arrivals into the track; a window of misfits (or
+    /// two cycles of manoeuvres) loses it, to be started again from the
+    /// firings of that window.
+    fn fuse(&mut self, transmitter: usize, arrivals: &[Arrival]) -> Result<()> {
         let Some(track) = self.track.core_mut() else {
             return Ok(());
         };
-        let lost = track.fuse_firing(
-            &self.model,
-            event.transmitter(),
-            &arrivals[..n],
-            &mut self.counts,
-        )?;
-        if lost {
-            // Lost: no motion change explains two cycles of misfits. Start
-            // again from the next clean cycle rather than coast on a wrong state.
+        let (accepted, rejected) =
+            track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
+        let manoeuvring = self.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
+        if self.divergence.record(accepted + rejected, rejected) || manoeuvring {
+            // No motion change explains a cycle of misfits: start again from
+            // that cycle rather than coast on a wrong state.
+            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.track = Tracks::Lost;
-            self.counts.consecutive_manoeuvres = 0;
+            self.recent.keep_last(self.divergence.firings());
             self.counts.restarts += 1;
+            self.try_start();
+        } else {
+            self.find_heading();
         }
         Ok(())
+    }
+
+    /// A track of one receiver: before its heading is known, the heading
+    /// stays unknown (the linearised update would otherwise claim one from
+    /// noise in a speed near zero) and is refitted from the recent firings
+    /// once a cycle, until a fit knows it; after, a speed clearly negative
+    /// is the same course driven forward with the heading turned by π.
+    fn find_heading(&mut self) {
+        if self.model.body.receiver_count() > 1 {
+            return;
+        }
+        let Some(track) = self.track.core_mut() else {
+            return;
+        };
+        if self.heading_known {
+            let (speed, variance) = track.entry(FIRST_OWN);
+            if speed < -3.0 * variance.sqrt() {
+                track.reverse_course();
+            }
+            return;
+        }
+        track.forget_heading(start::UNKNOWN_HEADING_VARIANCE);
+        self.counts.since_heading_fit += 1;
+        if self.counts.since_heading_fit < self.model.transmitters.len() {
+            return;
+        }
+        self.counts.since_heading_fit = 0;
+        let carried = Carried::from_track(track.entry(ALPHA), track.entry(Z));
+        if let Some(start) = start::fit(&self.model, &self.recent, Some(carried))
+            .filter(|s| s.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND)
+        {
+            self.initialise(&start);
+        }
     }
 
     /// The event's usable ranges in order of reception time `t_emit + d/c`,
@@ -304,13 +344,14 @@ impl Estimator for TightEkf {
             self.model.body.receiver_count(),
         )?;
         self.last_emission = event.emitted_at();
+        let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
+        let n = self.sorted_arrivals(event, &mut arrivals);
+        self.recent.push(event.transmitter(), &arrivals[..n]);
         if matches!(self.track, Tracks::Lost) {
-            if let Some(fix) = self.snapshot.update(event, None)? {
-                self.initialise(&fix.pose, fix.time);
-            }
-            return Ok(self.estimate());
+            self.try_start();
+        } else {
+            self.fuse(event.transmitter(), &arrivals[..n])?;
         }
-        self.fuse(event)?;
         Ok(self.estimate())
     }
 

@@ -73,8 +73,8 @@ impl FilterModel {
     }
 
     /// Fuses one firing into `track`, treating a coherent misfit as a
-    /// manoeuvre; returns whether the track is lost. On `Err` the track is
-    /// unchanged.
+    /// manoeuvre; returns the ranges fused and rejected. On `Err` the
+    /// track is unchanged.
     pub fn fuse_firing<M: Motion, const N: usize>(
         &self,
         motion: M,
@@ -82,15 +82,23 @@ impl FilterModel {
         arrivals: &[Arrival],
         track: &mut Track<N>,
         counts: &mut Counts,
-    ) -> Result<bool> {
+    ) -> Result<(usize, usize)> {
         // The state before this firing: restored on any failure, and the
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
         let n = arrivals.len();
         let mut outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
-        let manoeuvre = matches!(outcome, Ok((_, rejected)) if rejected >= 3.min(n).max(2));
-        if manoeuvre {
-            // Coherent misfit across receivers: the robot changed its motion.
+        let misfit = match outcome {
+            Ok((_, rejected)) if rejected >= 3.min(n).max(2) => Some(rejected),
+            _ => None,
+        };
+        let mut manoeuvre = false;
+        if let Some(rejected) = misfit {
+            // A misfit across receivers: if the robot changed its motion, a
+            // wider speed, heading and position explain most of it. Echoes
+            // (always too long, by far more than any motion change) do not
+            // fit either way: then the firing stays as first fused.
+            let unwidened = (*track, outcome);
             *track = saved;
             widen_for_manoeuvre::<M, N>(
                 track,
@@ -98,6 +106,10 @@ impl FilterModel {
                 arrivals[0].received - saved.time,
             );
             outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
+            manoeuvre = matches!(outcome, Ok((_, again)) if again + 2 <= rejected);
+            if !manoeuvre {
+                (*track, outcome) = unwidened;
+            }
         }
         let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
         let (accepted, rejected) = match checked {
@@ -115,7 +127,7 @@ impl FilterModel {
         } else {
             counts.consecutive_manoeuvres = 0;
         }
-        Ok(counts.consecutive_manoeuvres > 2 * self.transmitters.len())
+        Ok((accepted, rejected))
     }
 
     /// The range row for an arrival `delta` seconds after the state's time:
@@ -234,6 +246,7 @@ impl FilterModel {
                 &mut track.p,
                 &measurement,
                 self.config.gate,
+                self.config.huber,
                 self.config.covariance_update,
             )? {
                 ScalarOutcome::Accepted(_) => accepted += 1,

@@ -3,12 +3,18 @@
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
 
 use super::model::FilterModel;
+use super::start::Start;
 use super::{Arrival, Counts};
 use crate::error::Result;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
-use crate::track::motion::{MAX_MOTION_STATES, Motion, MotionVisitor, PSI, SinCos, rotate};
+use crate::track::motion::{
+    FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, SinCos, rotate,
+};
+
+/// The speed's slot: every model's first own state.
+const SPEED: usize = FIRST_OWN;
 use crate::track::tight::MAX_BIASED_PAIRS;
 
 /// The state length of a track with pair biases: room for the longest
@@ -33,16 +39,21 @@ impl<const N: usize> Track<N> {
     /// its rounding drift (each turn adds about 1e-16).
     const TURNS_PER_RESYNC: u32 = 256;
 
-    /// A track with independent states of these means and variances (zero
-    /// past the slices' ends).
-    fn new(mean: &[f64], variance: &[f64], time: f64) -> Self {
-        let at = |values: &[f64], i: usize| values.get(i).copied().unwrap_or(0.0);
-        let x = SVector::<f64, N>::from_fn(|i, _| at(mean, i));
-        let p = SMatrix::<f64, N, N>::from_diagonal(&SVector::from_fn(|i, _| at(variance, i)));
+    /// A track from a fitted start: its state and covariance in the motion
+    /// slots, and independent pair biases (if `N` has room for them) of
+    /// variance `bias_variance` at zero.
+    fn from_start(start: &Start, bias_variance: f64) -> Self {
+        let m = MAX_MOTION_STATES.min(N);
+        let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
+        let p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
+            (true, true) => start.p[(i, j)],
+            _ if i == j => bias_variance,
+            _ => 0.0,
+        });
         Self {
             x,
             p,
-            time,
+            time: start.time,
             sin_cos: x[PSI].sin_cos(),
             turns: 0,
         }
@@ -73,7 +84,7 @@ pub(super) trait Core {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
-    ) -> Result<bool>;
+    ) -> Result<(usize, usize)>;
 
     /// The pose part of the estimate.
     fn pose(&self) -> PoseEstimate;
@@ -84,6 +95,14 @@ pub(super) trait Core {
 
     /// State `k`'s mean and variance.
     fn entry(&self, k: usize) -> (f64, f64);
+
+    /// Makes the heading unknown: variance `variance`, uncorrelated with
+    /// the rest (what one receiver's ranges say of it before it moves).
+    fn forget_heading(&mut self, variance: f64);
+
+    /// Turns the heading by π and negates the speed: the same course, and
+    /// the same ranges for a body of one receiver at its reference point.
+    fn reverse_course(&mut self);
 }
 
 impl<const N: usize> Core for Track<N> {
@@ -93,7 +112,7 @@ impl<const N: usize> Core for Track<N> {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
-    ) -> Result<bool> {
+    ) -> Result<(usize, usize)> {
         model.config.motion.visit(Fuse {
             model,
             track: self,
@@ -137,6 +156,21 @@ impl<const N: usize> Core for Track<N> {
     fn entry(&self, k: usize) -> (f64, f64) {
         (self.x[k], self.p[(k, k)])
     }
+
+    fn forget_heading(&mut self, variance: f64) {
+        self.p.row_mut(PSI).fill(0.0);
+        self.p.column_mut(PSI).fill(0.0);
+        self.p[(PSI, PSI)] = variance;
+    }
+
+    fn reverse_course(&mut self) {
+        self.x[PSI] = wrap_angle(self.x[PSI] + std::f64::consts::PI);
+        self.sin_cos = (-self.sin_cos.0, -self.sin_cos.1);
+        self.x[SPEED] = -self.x[SPEED];
+        // The speed's sign flips: so do its covariances with the rest.
+        self.p.row_mut(SPEED).neg_mut();
+        self.p.column_mut(SPEED).neg_mut();
+    }
 }
 
 /// [`FilterModel::fuse_firing`] with the configured motion model.
@@ -149,10 +183,10 @@ struct Fuse<'a, const N: usize> {
 }
 
 impl<const N: usize> MotionVisitor for Fuse<'_, N> {
-    type Output = Result<bool>;
+    type Output = Result<(usize, usize)>;
 
     #[inline(always)]
-    fn visit<M: Motion>(self, motion: M) -> Result<bool> {
+    fn visit<M: Motion>(self, motion: M) -> Result<(usize, usize)> {
         self.model.fuse_firing(
             motion,
             self.transmitter,
@@ -190,14 +224,14 @@ pub(super) enum Tracks {
 }
 
 impl Tracks {
-    /// A track of `len` states (pair biases if `biased`), with independent
-    /// states of these means and variances.
-    pub fn start(len: usize, biased: bool, mean: &[f64], variance: &[f64], time: f64) -> Self {
+    /// A track of `len` states (pair biases, of variance `bias_variance`,
+    /// if `biased`) from a fitted start.
+    pub fn from_start(len: usize, biased: bool, start: &Start, bias_variance: f64) -> Self {
         match len {
-            _ if biased => Self::Biased(Box::new(Track::new(mean, variance, time))),
-            6 => Self::Six(Track::new(mean, variance, time)),
-            7 => Self::Seven(Track::new(mean, variance, time)),
-            8 => Self::Eight(Track::new(mean, variance, time)),
+            _ if biased => Self::Biased(Box::new(Track::from_start(start, bias_variance))),
+            6 => Self::Six(Track::from_start(start, 0.0)),
+            7 => Self::Seven(Track::from_start(start, 0.0)),
+            8 => Self::Eight(Track::from_start(start, 0.0)),
             _ => unreachable!(
                 "motion states are 6 to {MAX_MOTION_STATES}, checked by the models' test"
             ),

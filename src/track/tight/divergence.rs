@@ -1,0 +1,79 @@
+//! Telling a lost track from a run of bad ranges.
+//!
+//! One echo, or one firing whose ranges all miss (a manoeuvre the widening
+//! did not cover), is not divergence: the gate handles those. A track is
+//! lost when the ranges of a whole window of firings, one cycle of every
+//! transmitter, mostly fail the gate: the robot was lifted and put down
+//! elsewhere, or the state drifted beyond what the ranges can pull back.
+
+/// Fewest ranges in the window before it can declare the track lost.
+const MIN_RANGES: usize = 6;
+
+/// The gate outcomes of the latest firings.
+#[derive(Debug, Clone)]
+pub(super) struct Divergence {
+    /// `(ranges, rejected)` per firing, a ring of `len` entries from `next`.
+    window: Vec<(u16, u16)>,
+    next: usize,
+    len: usize,
+}
+
+impl Divergence {
+    /// A window of `firings` firings (at least one).
+    pub fn new(firings: usize) -> Self {
+        Self {
+            window: vec![(0, 0); firings.max(1)],
+            next: 0,
+            len: 0,
+        }
+    }
+
+    /// Records a firing's ranges and rejections; returns whether the window
+    /// now says the track is lost: more than half its ranges rejected, with
+    /// at least [`MIN_RANGES`] in it.
+    pub fn record(&mut self, ranges: usize, rejected: usize) -> bool {
+        let capacity = self.window.len();
+        let clamp = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
+        self.window[self.next] = (clamp(ranges), clamp(rejected));
+        self.next = (self.next + 1) % capacity;
+        self.len = (self.len + 1).min(capacity);
+        let (total, bad) = self
+            .window
+            .iter()
+            .fold((0usize, 0usize), |(t, b), &(n, r)| {
+                (t + n as usize, b + r as usize)
+            });
+        self.len == capacity && total >= MIN_RANGES && 2 * bad > total
+    }
+
+    /// Forgets every firing (after a restart).
+    pub fn clear(&mut self) {
+        self.window.fill((0, 0));
+        self.len = 0;
+    }
+
+    /// Firings in a full window.
+    pub fn firings(&self) -> usize {
+        self.window.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn echoes_do_not_lose_the_track_but_a_cycle_of_misfits_does() {
+        let mut d = Divergence::new(4);
+        // One firing in four entirely rejected: a quarter of the ranges.
+        for k in 0..40 {
+            assert!(!d.record(4, if k % 4 == 0 { 4 } else { 0 }));
+        }
+        // Then every range: lost once more than half the window misfits
+        // (the window still holds one fully rejected firing of the echoes).
+        let lost: Vec<bool> = (0..4).map(|_| d.record(4, 4)).collect();
+        assert_eq!(lost, [false, false, true, true]);
+        d.clear();
+        assert!(!d.record(4, 4), "a cleared window needs a full cycle again");
+    }
+}

@@ -1,0 +1,533 @@
+//! Starting the tight filter from a batch of recent ranges, and the window
+//! of recent firings that a start (or a restart after the track is lost)
+//! is fitted to.
+//!
+//! A filter started from one snapshot fix inherits that fix's errors with
+//! a covariance that does not describe them: a fix of one cycle takes an
+//! error of the speed of sound into its height, and the filter, sure of
+//! that height, then learns α only slowly. The batch fit here instead
+//! solves for the whole motion state at once (position, heading, α, speed,
+//! yaw rate, …) from every range of the window, each at its own reception
+//! time through the motion model, by Gauss–Newton with a robust (Huber)
+//! weight, and starts the filter with the fit's own covariance, so the
+//! filter is consistent from its first estimate.
+
+use nalgebra::{Point3, SMatrix, SVector};
+
+use super::Arrival;
+use super::model::FilterModel;
+use crate::estimator::MAX_TRANSMITTERS;
+use crate::geometry::{MAX_RECEIVERS, Transmitter, wrap_angle};
+use crate::solver::{LeastSquares, PositionSolver};
+use crate::track::motion::{
+    ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, X, Y, Z,
+};
+
+/// The fit's state: the longest motion state; slots past the model's are
+/// held at zero.
+pub(super) type FitState = SVector<f64, MAX_MOTION_STATES>;
+/// Its covariance.
+pub(super) type FitCovariance = SMatrix<f64, MAX_MOTION_STATES, MAX_MOTION_STATES>;
+
+/// One firing's usable arrivals, kept for a start.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Firing {
+    transmitter: usize,
+    arrivals: [Arrival; MAX_RECEIVERS],
+    count: usize,
+}
+
+impl Firing {
+    fn arrivals(&self) -> &[Arrival] {
+        &self.arrivals[..self.count]
+    }
+}
+
+/// The latest firings, oldest first, in a ring sized once.
+#[derive(Debug, Clone)]
+pub(super) struct RecentFirings {
+    ring: Vec<Firing>,
+    /// Index of the oldest firing.
+    first: usize,
+    len: usize,
+}
+
+impl RecentFirings {
+    /// Room for `capacity` firings (at least one).
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            ring: vec![Firing::default(); capacity.max(1)],
+            first: 0,
+            len: 0,
+        }
+    }
+
+    /// Adds a firing, dropping the oldest when full.
+    pub fn push(&mut self, transmitter: usize, arrivals: &[Arrival]) {
+        let capacity = self.ring.len();
+        let slot = (self.first + self.len) % capacity;
+        let firing = &mut self.ring[slot];
+        firing.transmitter = transmitter;
+        firing.count = arrivals.len().min(MAX_RECEIVERS);
+        firing.arrivals[..firing.count].copy_from_slice(&arrivals[..firing.count]);
+        if self.len == capacity {
+            self.first = (self.first + 1) % capacity;
+        } else {
+            self.len += 1;
+        }
+    }
+
+    /// Keeps only the latest `n` firings.
+    pub fn keep_last(&mut self, n: usize) {
+        let drop = self.len.saturating_sub(n);
+        self.first = (self.first + drop) % self.ring.len();
+        self.len -= drop;
+    }
+
+    /// The firings, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &Firing> + '_ {
+        (0..self.len).map(move |k| &self.ring[(self.first + k) % self.ring.len()])
+    }
+
+    /// How many transmitters the window has heard, and how many ranges it
+    /// holds.
+    pub fn coverage(&self) -> (usize, usize) {
+        let mut heard = 0u64;
+        let mut ranges = 0;
+        for firing in self.iter().filter(|f| f.count > 0) {
+            heard |= 1 << firing.transmitter.min(63);
+            ranges += firing.count;
+        }
+        (heard.count_ones() as usize, ranges)
+    }
+}
+
+/// A fitted start: the motion state at `time`, its covariance, and the fit's
+/// normalised residual.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Start {
+    pub x: FitState,
+    pub p: FitCovariance,
+    pub time: f64,
+}
+
+/// What a lost track still knows and a restart keeps: the air (α) and the
+/// floor (z) do not change when a robot is lifted and put down. Means and
+/// variances.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Carried {
+    pub alpha: (f64, f64),
+    pub z: (f64, f64),
+}
+
+impl Carried {
+    /// The lost track's α and z, their variances doubled and floored (the
+    /// loss may have come from either).
+    pub fn from_track(alpha: (f64, f64), z: (f64, f64)) -> Self {
+        let widen =
+            |(mean, variance): (f64, f64), floor: f64| (mean, 2.0 * variance + floor * floor);
+        Self {
+            alpha: widen(alpha, 2e-4),
+            z: widen(z, 0.002),
+        }
+    }
+}
+
+/// The variance of a heading nothing is known of: uniform on the circle,
+/// π²/3.
+pub(super) const UNKNOWN_HEADING_VARIANCE: f64 = std::f64::consts::PI * std::f64::consts::PI / 3.0;
+
+/// Huber's tuning constant: residuals beyond 2 σ count linearly, so one
+/// echo cannot drag the fit.
+const HUBER: f64 = 2.0;
+/// Huber's constant for the prior on α, in its σ.
+const PRIOR_HUBER: f64 = 1.0;
+/// Residuals beyond this many σ after the first fit are dropped as echoes.
+const OUTLIER: f64 = 5.0;
+/// The largest χ² per degree of freedom of an accepted fit.
+const MAX_MISFIT: f64 = 25.0;
+/// Gauss–Newton iterations per fit.
+const ITERATIONS: usize = 12;
+/// The heading prior of the fit, radians: none to speak of, only enough to
+/// keep the normal equations solvable while the heading is unobservable (one
+/// receiver at rest).
+const HEADING_PRIOR_SIGMA: f64 = std::f64::consts::PI;
+/// Prior of the position and the other unbounded states: a regulariser.
+const WIDE_PRIOR_SIGMA: f64 = 100.0;
+
+/// The free states among position and heading, which have no prior to
+/// speak of: the ones the ranges alone must determine.
+fn unconstrained(free: &[bool; MAX_MOTION_STATES]) -> usize {
+    [X, Y, Z, PSI].iter().filter(|&&k| free[k]).count()
+}
+
+/// Fits the motion state at the latest reception time to every range of
+/// `recent`; `None` when the window does not determine it (too few ranges
+/// for the states, an inconsistent fit, a failed solve). A restart passes
+/// what the lost track `carried`.
+pub(super) fn fit(
+    model: &FilterModel,
+    recent: &RecentFirings,
+    carried: Option<Carried>,
+) -> Option<Start> {
+    model.config.motion.visit(Fit {
+        model,
+        recent,
+        carried,
+    })
+}
+
+/// [`fit`] with the configured motion model.
+struct Fit<'a> {
+    model: &'a FilterModel,
+    recent: &'a RecentFirings,
+    carried: Option<Carried>,
+}
+
+impl MotionVisitor for Fit<'_> {
+    type Output = Option<Start>;
+
+    fn visit<M: Motion>(self, motion: M) -> Option<Start> {
+        let problem = Problem::new(self.model, motion, self.recent, self.carried)?;
+        let guesses = problem.guesses()?;
+        // Every starting point, then the best by its robust cost.
+        let mut best: Option<(f64, FitState)> = None;
+        for guess in guesses.iter().flatten() {
+            let Some((x, cost)) = problem.solve(*guess, None) else {
+                continue;
+            };
+            if best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, x));
+            }
+        }
+        let (_, x) = best?;
+        let x = problem.forward(x);
+        // Refit without the ranges the first fit could not explain.
+        let (x, _) = problem.solve(x, Some(&x))?;
+        let x = problem.forward(x);
+        problem.finish(x)
+    }
+}
+
+/// The normal equations' pieces that stay fixed over a fit.
+struct Problem<'a, M> {
+    model: &'a FilterModel,
+    motion: M,
+    recent: &'a RecentFirings,
+    /// The reference time: the latest reception.
+    time: f64,
+    /// Which states the fit estimates.
+    free: [bool; MAX_MOTION_STATES],
+    /// Prior mean and information of each state.
+    prior: [(f64, f64); MAX_MOTION_STATES],
+    /// Ranges in the window.
+    ranges: usize,
+    /// Whether α's prior is the settings' (robust) or a lost track's.
+    robust_alpha: bool,
+    /// The variance a range has beyond its noise: the pair biases' spread,
+    /// which the fit does not estimate.
+    extra_variance: f64,
+    /// Earliest reception, seconds.
+    earliest: f64,
+}
+
+impl<'a, M: Motion> Problem<'a, M> {
+    fn new(
+        model: &'a FilterModel,
+        motion: M,
+        recent: &'a RecentFirings,
+        carried: Option<Carried>,
+    ) -> Option<Self> {
+        let c = &model.config;
+        let len = FIRST_OWN + M::STATES.len();
+        let mut free = [false; MAX_MOTION_STATES];
+        for (k, f) in free.iter_mut().enumerate().take(len) {
+            *f = match k {
+                Z => c.known_height.is_none(),
+                ALPHA => c.estimate_alpha,
+                _ => true,
+            };
+        }
+        let wide = WIDE_PRIOR_SIGMA.powi(-2);
+        let mut prior = [(0.0, wide); MAX_MOTION_STATES];
+        prior[PSI].1 = HEADING_PRIOR_SIGMA.powi(-2);
+        prior[ALPHA] = (1.0, c.alpha_prior_sigma.powi(-2));
+        for (i, slot) in M::STATES.iter().enumerate() {
+            prior[FIRST_OWN + i] = (0.0, (slot.prior_sigma)(c).powi(-2));
+        }
+        if let Some(Carried { alpha, z }) = carried {
+            prior[ALPHA] = (alpha.0, 1.0 / alpha.1);
+            prior[Z] = (z.0, 1.0 / z.1);
+        }
+        let (time, earliest, ranges) = recent.iter().flat_map(Firing::arrivals).fold(
+            (f64::NEG_INFINITY, f64::INFINITY, 0),
+            |(latest, earliest, n), a| (latest.max(a.received), earliest.min(a.received), n + 1),
+        );
+        // Enough ranges to over-determine the states without a prior of
+        // their own.
+        let unknowns = unconstrained(&free);
+        (ranges >= unknowns + 2).then_some(Self {
+            model,
+            motion,
+            recent,
+            time,
+            free,
+            prior,
+            ranges,
+            robust_alpha: carried.is_none(),
+            extra_variance: c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma),
+            earliest,
+        })
+    }
+
+    /// Starting points: the pose from the latest range of every transmitter
+    /// per receiver (a least-squares fix each, the body fitted to them),
+    /// at rest; with a single receiver, whose ranges say nothing of the
+    /// heading, four headings a quarter turn apart.
+    fn guesses(&self) -> Option<[Option<FitState>; 4]> {
+        let body = &self.model.body;
+        let receivers = body.receiver_count();
+        let mut fixes = [Point3::origin(); MAX_RECEIVERS];
+        for (j, fix) in fixes.iter_mut().enumerate().take(receivers) {
+            *fix = self.receiver_fix(j)?;
+        }
+        let mut x = FitState::zeros();
+        x[ALPHA] = 1.0;
+        let c = &self.model.config;
+        let headings: [Option<f64>; 4] = if receivers >= 2 {
+            let pose = body.fit_pose(&fixes[..receivers]).ok()?;
+            x[X] = pose.position.x;
+            x[Y] = pose.position.y;
+            x[Z] = pose.position.z;
+            [Some(pose.heading), None, None, None]
+        } else {
+            let offset = body.offsets()[0];
+            x[X] = fixes[0].x - offset.x;
+            x[Y] = fixes[0].y - offset.y;
+            x[Z] = fixes[0].z - offset.z;
+            let quarter = std::f64::consts::FRAC_PI_2;
+            [0.0, quarter, 2.0 * quarter, -quarter].map(Some)
+        };
+        if let Some(h) = c.known_height {
+            x[Z] = h;
+        }
+        Some(headings.map(|heading| {
+            heading.map(|psi| {
+                let mut guess = x;
+                guess[PSI] = psi;
+                guess
+            })
+        }))
+    }
+
+    /// Receiver `j`'s position from the latest range of each transmitter in
+    /// the window.
+    fn receiver_fix(&self, j: usize) -> Option<Point3<f64>> {
+        let transmitters = &self.model.transmitters;
+        let mut latest = [None; MAX_TRANSMITTERS];
+        for firing in self.recent.iter() {
+            if let Some(a) = firing.arrivals().iter().find(|a| a.receiver == j) {
+                latest[firing.transmitter] = Some(a.range);
+            }
+        }
+        let mut used = [Transmitter::new(0, 0.0, 0.0, 0.0); MAX_TRANSMITTERS];
+        let mut ranges = [0.0; MAX_TRANSMITTERS];
+        let mut n = 0;
+        for (t, d) in transmitters.iter().zip(latest) {
+            if let Some(d) = d {
+                used[n] = *t;
+                ranges[n] = d;
+                n += 1;
+            }
+        }
+        let c = &self.model.config;
+        let solver = LeastSquares {
+            range_sigma: c.range_sigma,
+            known_height: c.known_height.map(|h| h + self.model.body.offsets()[j].z),
+            ..LeastSquares::default()
+        };
+        solver
+            .solve(&used[..n], &ranges[..n])
+            .ok()
+            .map(|f| f.position)
+    }
+
+    /// Gauss–Newton from `x` with Huber weights; with `inliers_of`, only
+    /// the ranges within [`OUTLIER`] σ of that state count. Returns the
+    /// state and its robust cost.
+    fn solve(&self, mut x: FitState, inliers_of: Option<&FitState>) -> Option<(FitState, f64)> {
+        let mut cost = f64::INFINITY;
+        for _ in 0..ITERATIONS {
+            let (a, b, c) = self.normal_equations(&x, inliers_of, true)?;
+            cost = c;
+            let step = a.cholesky()?.solve(&b);
+            x += step;
+            x[PSI] = wrap_angle(x[PSI]);
+            if !x.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            if step.norm() < 1e-9 {
+                break;
+            }
+        }
+        Some((x, cost))
+    }
+
+    /// A single receiver cannot tell driving forward from reversing with
+    /// the opposite heading; the fit takes the forward one.
+    fn forward(&self, mut x: FitState) -> FitState {
+        if self.model.body.receiver_count() == 1 && x[FIRST_OWN] < 0.0 {
+            x[PSI] = wrap_angle(x[PSI] + std::f64::consts::PI);
+            x[FIRST_OWN] = -x[FIRST_OWN];
+        }
+        x
+    }
+
+    /// `(A, b, cost)` of one Gauss–Newton step at `x`: `A = Σ w hᵀh/r` plus
+    /// the prior information, `b` the matching gradient; held states get a
+    /// unit diagonal and no step.
+    fn normal_equations(
+        &self,
+        x: &FitState,
+        inliers_of: Option<&FitState>,
+        robust: bool,
+    ) -> Option<(FitCovariance, FitState, f64)> {
+        let mut a = FitCovariance::zeros();
+        let mut b = FitState::zeros();
+        let mut cost = 0.0;
+        let sin_cos = x[PSI].sin_cos();
+        let reference = inliers_of.map(|r| (r, r[PSI].sin_cos()));
+        for firing in self.recent.iter() {
+            for arrival in firing.arrivals() {
+                let delta = arrival.received - self.time;
+                let sigma = (arrival.variance + self.extra_variance).sqrt();
+                if let Some((r, r_sin_cos)) = reference {
+                    let (_, expected) = self.model.arrival_row(
+                        self.motion,
+                        r,
+                        r_sin_cos,
+                        delta,
+                        firing.transmitter,
+                        arrival.receiver,
+                    );
+                    if (arrival.range - expected).abs() > OUTLIER * sigma {
+                        continue;
+                    }
+                }
+                let (row, expected) = self.model.arrival_row(
+                    self.motion,
+                    x,
+                    sin_cos,
+                    delta,
+                    firing.transmitter,
+                    arrival.receiver,
+                );
+                let e = (arrival.range - expected) / sigma;
+                let weight = if robust && e.abs() > HUBER {
+                    HUBER / e.abs()
+                } else {
+                    1.0
+                };
+                cost += if robust && e.abs() > HUBER {
+                    HUBER * (2.0 * e.abs() - HUBER)
+                } else {
+                    e * e
+                };
+                let mut h = row / sigma;
+                for (k, free) in self.free.iter().enumerate() {
+                    if !free {
+                        h[k] = 0.0;
+                    }
+                }
+                a += weight * h * h.transpose();
+                b += weight * e * h;
+            }
+        }
+        for (k, &(mean, information)) in self.prior.iter().enumerate() {
+            if self.free[k] {
+                let d = if k == PSI { 0.0 } else { mean - x[k] };
+                // The speed of sound a setup names can be off by more than
+                // its stated spread (a thermometer in the wrong place): the
+                // prior on α counts fully near its mean and linearly beyond
+                // PRIOR_HUBER of its σ, so the ranges correct a bad one.
+                let e = d * information.sqrt();
+                let weight = if k == ALPHA && self.robust_alpha && e.abs() > PRIOR_HUBER {
+                    PRIOR_HUBER / e.abs()
+                } else {
+                    1.0
+                };
+                a[(k, k)] += weight * information;
+                b[k] += weight * information * d;
+                cost += weight * information * d * d;
+            } else {
+                a[(k, k)] = 1.0;
+            }
+        }
+        cost.is_finite().then_some((a, b, cost))
+    }
+
+    /// The fitted start: the state, the inverse of the information at it
+    /// (from the inliers, unweighted) widened by the process noise over
+    /// half the window, and a check that the ranges fit as their noise says.
+    fn finish(&self, x: FitState) -> Option<Start> {
+        let (a, _, cost) = self.normal_equations(&x, Some(&x), false)?;
+        let inliers = self.inliers(&x);
+        let unknowns = unconstrained(&self.free);
+        // Most ranges explained, and the rest fitting as their noise says.
+        if inliers * 10 < self.ranges * 7 || inliers < unknowns + 2 {
+            return None;
+        }
+        // A misfit far beyond the noise is a wrong solution (a mirror image,
+        // a local minimum); a moderate one is noise larger than the settings
+        // say, and widens the covariance by as much.
+        let misfit = cost / (inliers - unknowns) as f64;
+        if misfit > MAX_MISFIT {
+            return None;
+        }
+        let mut p = a.cholesky()?.inverse() * misfit.max(1.0);
+        let half_window = 0.5 * (self.time - self.earliest);
+        for (k, free) in self.free.iter().enumerate() {
+            if *free {
+                p[(k, k)] += self.model.process_noise[k] * half_window;
+            } else {
+                p.row_mut(k).fill(0.0);
+                p.column_mut(k).fill(0.0);
+            }
+        }
+        let mut p = 0.5 * (p + p.transpose());
+        // One receiver's ranges give the heading only as the course of a
+        // speed clearly away from zero; linearised at a speed within its noise
+        // of zero, the information would claim a heading from that noise.
+        let (speed, speed_variance) = (x[FIRST_OWN], p[(FIRST_OWN, FIRST_OWN)]);
+        if self.model.body.receiver_count() == 1 && speed < 3.0 * speed_variance.sqrt() {
+            p.row_mut(PSI).fill(0.0);
+            p.column_mut(PSI).fill(0.0);
+            p[(PSI, PSI)] = UNKNOWN_HEADING_VARIANCE;
+        }
+        Some(Start {
+            x,
+            p,
+            time: self.time,
+        })
+    }
+
+    /// Ranges within [`OUTLIER`] σ of `x`.
+    fn inliers(&self, x: &FitState) -> usize {
+        let sin_cos = x[PSI].sin_cos();
+        self.recent
+            .iter()
+            .flat_map(|f| f.arrivals().iter().map(move |a| (f.transmitter, a)))
+            .filter(|(i, a)| {
+                let (_, expected) = self.model.arrival_row(
+                    self.motion,
+                    x,
+                    sin_cos,
+                    a.received - self.time,
+                    *i,
+                    a.receiver,
+                );
+                (a.range - expected).abs() <= OUTLIER * (a.variance + self.extra_variance).sqrt()
+            })
+            .count()
+    }
+}
