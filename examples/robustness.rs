@@ -79,7 +79,7 @@ fn air_table(runs: u64) -> usat::Result<()> {
             let scenario = Scenario::paper(speed).with_air_temperature(air_celsius, assumed)?;
             let t = traces(&scenario, air, runs)?;
             let rms = mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY));
-            let first = mean(&t, |t| t.error_at(0.0));
+            let first = mean(&t, |t| t.position_rms(-0.25, 0.0));
             print!("  {:5.2} {:6.2}  ", rms * 1e3, first * 1e3);
         }
         println!();

@@ -64,14 +64,24 @@ fn run(o: &Options) -> Result<(), String> {
 
     print_summary(&o.log, &log, &setup, &estimator, &refused);
     println!("{kind:?}: {} estimates", estimates.len());
+    if let Some(reason) = estimator.no_estimate() {
+        println!("  no estimate at the end of the log: {reason}");
+    }
     if o.smooth {
         // Offline: a forward and a time-reversed pass, their whole states
         // combined at each epoch (radio logs only).
         let smoothed = setup.smooth(&log.events).map_err(in_setup)?;
         println!(
-            "smoothed (whole state): {} epoch estimates",
-            smoothed.estimates.len()
+            "smoothed (whole state): {} epoch estimates; the passes disagreed at {} of {} epochs",
+            smoothed.estimates.len(),
+            smoothed.disagreements,
+            smoothed.combined
         );
+        if smoothed.fell_back {
+            println!(
+                "  warning: too many disagreements; the filter's own estimates are given there (the setup's model does not fit this log)"
+            );
+        }
         estimates = smoothed.estimates;
     }
     if let Some(path) = &o.out {

@@ -21,6 +21,60 @@ pub struct PoseEstimate {
     pub covariance: Option<Matrix4<f64>>,
 }
 
+/// Why an estimator has no estimate (see [`Estimator::no_estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NoEstimate {
+    /// No event has been fed yet.
+    NoEvents,
+    /// Still collecting ranges for a first estimate: `heard` of the
+    /// layout's `transmitters` so far.
+    Starting {
+        /// Transmitters heard since the (re)start.
+        heard: usize,
+        /// Transmitters in the layout.
+        transmitters: usize,
+    },
+    /// A start was tried on the ranges so far and failed, for this reason;
+    /// the estimator tries again as ranges come.
+    StartFailed(crate::track::StartProblem),
+    /// The body cannot give a pose this way: a snapshot's heading needs at
+    /// least `required` receivers, the body has `found`.
+    TooFewReceivers {
+        /// Receivers the estimator needs.
+        required: usize,
+        /// Receivers on the body.
+        found: usize,
+    },
+    /// The latest cycle of ranges gave no fix (too few ranges, a receiver's
+    /// ranges did not fit, a degenerate geometry).
+    NoFix,
+    /// The estimator has no estimate and does not say why.
+    Unknown,
+}
+
+impl std::fmt::Display for NoEstimate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NoEvents => write!(f, "no events yet"),
+            Self::Starting {
+                heard,
+                transmitters,
+            } => write!(
+                f,
+                "starting: heard {heard} of {transmitters} transmitters so far"
+            ),
+            Self::StartFailed(problem) => write!(f, "not started: {problem}"),
+            Self::TooFewReceivers { required, found } => write!(
+                f,
+                "a pose needs {required} receivers on the body, it has {found}"
+            ),
+            Self::NoFix => write!(f, "the latest cycle of ranges gave no fix"),
+            Self::Unknown => write!(f, "no estimate"),
+        }
+    }
+}
+
 /// Turns a stream of measurement events into pose estimates.
 pub trait Estimator {
     /// Consumes one firing's event, with any pose-level reading taken at the
@@ -38,6 +92,13 @@ pub trait Estimator {
 
     /// The current estimate, if the estimator has one yet.
     fn estimate(&self) -> Option<PoseEstimate>;
+
+    /// Why there is no [`estimate`](Self::estimate); `None` when there is
+    /// one. Estimators here say why; the default only knows that there is
+    /// none.
+    fn no_estimate(&self) -> Option<NoEstimate> {
+        self.estimate().is_none().then_some(NoEstimate::Unknown)
+    }
 }
 
 /// Checks an event against an estimator's layout and its last event time:
@@ -332,5 +393,28 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         self.last_estimate
+    }
+
+    fn no_estimate(&self) -> Option<NoEstimate> {
+        if self.last_estimate.is_some() {
+            return None;
+        }
+        let found = self.body.receiver_count();
+        Some(if found < 2 {
+            NoEstimate::TooFewReceivers { required: 2, found }
+        } else if self.last_time == f64::NEG_INFINITY {
+            NoEstimate::NoEvents
+        } else if self.cycle == 0 && self.schedule == SnapshotSchedule::PerCycle {
+            NoEstimate::Starting {
+                heard: self
+                    .latest
+                    .iter()
+                    .filter(|l| l.iter().any(Option::is_some))
+                    .count(),
+                transmitters: self.transmitters.len(),
+            }
+        } else {
+            NoEstimate::NoFix
+        })
     }
 }

@@ -135,7 +135,7 @@ pub mod track;
 // The front door: what a robot program needs. Everything else is in its
 // module.
 pub use error::{Error, Result};
-pub use estimator::{Estimator, PoseEstimate, Snapshot};
+pub use estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
 pub use event::{Arrival, MeasurementEvent, PoseReading};
 pub use geometry::{Body, Pose, Transmitter};
 pub use ranging::RangeModel;

@@ -2,7 +2,7 @@
 
 use super::{FilterKind, Setup};
 use crate::error::Result;
-use crate::estimator::{Estimator, PoseEstimate, Snapshot};
+use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::solver::{Geometric, LeastSquares};
 use crate::track::{PaperEkf, PaperEkfConfig, TightEkf, VirtualSensorSource};
@@ -76,6 +76,10 @@ impl Estimator for SetupEstimator {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         self.inner_ref().estimate()
+    }
+
+    fn no_estimate(&self) -> Option<NoEstimate> {
+        self.inner_ref().no_estimate()
     }
 }
 

@@ -7,7 +7,8 @@
 //! medium = "ultrasound"          # or "radio": speed of light, α fixed
 //!
 //! [air]
-//! temperature_c = 20.0          # or: speed_of_sound_mps = 343.2
+//! temperature_c = 20.0          # or: speed_of_sound_mps = 343.2; neither: 20 °C ± 15 K
+//! # temperature_sigma_k = 3.0   # how far the path's air may be from it (default 3 K)
 //!
 //! [[calibration]]               # optional, per pair: (raw − bias_m)/(1 + scale)
 //! transmitter = 1
@@ -102,7 +103,19 @@ pub struct AirSpec {
     pub temperature_c: Option<f64>,
     /// Speed of sound, m/s (takes precedence over the temperature).
     pub speed_of_sound_mps: Option<f64>,
+    /// How far the air on the robot's path may be from that temperature
+    /// (or speed of sound), kelvin: the tight filter's prior on α. Default
+    /// 3 K when either is given, 15 K when neither is (then 20 °C is
+    /// assumed); the filter's start counts it robustly, so a temperature
+    /// several of these off costs little.
+    pub temperature_sigma_k: Option<f64>,
 }
+
+/// The temperature spread the tight filter assumes when the setup gives a
+/// temperature or speed of sound without one, kelvin.
+pub const GIVEN_TEMPERATURE_SIGMA_K: f64 = 3.0;
+/// The spread it assumes about 20 °C when the setup gives neither, kelvin.
+pub const UNKNOWN_TEMPERATURE_SIGMA_K: f64 = 15.0;
 
 /// What carries the ranging signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -280,6 +293,9 @@ pub struct FilterSpec {
     /// (which needs all receivers at one body-frame height). Default: none
     /// (height estimated).
     pub known_height_m: Option<f64>,
+    /// Huber threshold of the tight filter's range update, in standard
+    /// deviations (see [`TightEkfConfig::huber`]). Default: none.
+    pub huber: Option<f64>,
 }
 
 impl Default for FilterSpec {
@@ -299,6 +315,7 @@ impl Default for FilterSpec {
             sideslip_noise_rad: tight.sideslip_noise,
             pair_bias_sigma_m: None,
             pair_bias_time_s: 1.0,
+            huber: tight.huber,
         }
     }
 }
@@ -419,6 +436,13 @@ pub struct SimulationSpec {
     pub stall_probability: f64,
     /// Stall length, seconds. Default 0.
     pub stall_s: f64,
+    /// The simulated air's temperature at t = 0, °C, when it differs from
+    /// the `[air]` section's (which the ranging then assumes): ranges are
+    /// scaled by the ratio of the two speeds of sound. Default: as `[air]`.
+    pub air_temperature_c: Option<f64>,
+    /// The simulated air warming (cooling if negative), kelvin per minute.
+    /// Default 0.
+    pub temperature_ramp_k_per_min: f64,
 }
 
 impl Default for SimulationSpec {
@@ -440,6 +464,8 @@ impl Default for SimulationSpec {
             jitter_s: 0.0,
             stall_probability: 0.0,
             stall_s: 0.0,
+            air_temperature_c: None,
+            temperature_ramp_k_per_min: 0.0,
         }
     }
 }
@@ -657,6 +683,12 @@ impl Setup {
             gate: spec.gate.threshold(),
             speed_of_sound: self.propagation_speed()?,
             estimate_alpha: self.medium == Medium::Ultrasound,
+            alpha_prior_sigma: if self.medium == Medium::Ultrasound {
+                self.alpha_prior_sigma()?
+            } else {
+                defaults.alpha_prior_sigma
+            },
+            huber: spec.huber,
             known_height: spec.known_height_m,
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,
@@ -736,14 +768,15 @@ impl Setup {
             correlation_time: sim.correlation_time_s,
             ..NoiseModel::paper()
         };
-        Ok(Scenario {
+        let assumed = self.propagation_speed()?;
+        let mut scenario = Scenario {
             transmitters: self.transmitters(),
             body: self.body()?,
             trajectory,
             firing_interval: self.firing_interval_s,
             start_time: -sim.hold_s,
             end_time: sim.duration_s,
-            speed_of_sound: self.propagation_speed()?,
+            speed_of_sound: assumed,
             noise,
             simultaneous: sim.simultaneous,
             timing: FiringTiming {
@@ -752,7 +785,37 @@ impl Setup {
                 stall: sim.stall_s,
             },
             ..Scenario::paper(0.0)
-        })
+        };
+        if self.medium == Medium::Ultrasound {
+            if let Some(air) = sim.air_temperature_c {
+                let true_speed = crate::ranging::speed_of_sound(air)?;
+                scenario.speed_of_sound = true_speed;
+                scenario.noise.alpha = assumed / true_speed;
+            }
+            scenario = scenario.with_temperature_ramp(sim.temperature_ramp_k_per_min / 60.0);
+        }
+        Ok(scenario)
+    }
+
+    /// The tight filter's prior on α from the `[air]` section: the spread
+    /// of the temperature, as a fraction of the speed of sound.
+    fn alpha_prior_sigma(&self) -> Result<f64> {
+        let air = &self.air;
+        let given = air.temperature_c.is_some() || air.speed_of_sound_mps.is_some();
+        let sigma_k = air.temperature_sigma_k.unwrap_or(if given {
+            GIVEN_TEMPERATURE_SIGMA_K
+        } else {
+            UNKNOWN_TEMPERATURE_SIGMA_K
+        });
+        if !(sigma_k.is_finite() && sigma_k > 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "temperature_sigma_k",
+                value: sigma_k,
+            });
+        }
+        // dc/dT = c / (2T): the relative spread is σ_T / (2T).
+        let kelvin = crate::ranging::temperature_kelvin(self.propagation_speed()?);
+        Ok(sigma_k / (2.0 * kelvin))
     }
 }
 

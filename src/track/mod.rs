@@ -29,7 +29,7 @@ pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
 pub use smoother::{MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_states};
-pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, TightEkf, TightEkfConfig};
+pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, StartProblem, TightEkf, TightEkfConfig};
 
 use nalgebra::{DMatrix, DVector};
 

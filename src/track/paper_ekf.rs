@@ -8,7 +8,7 @@ use super::kalman::{
 };
 use super::range_row::range_row;
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, PoseEstimate, Snapshot, check_event};
+use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot, check_event};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::settings::{Settings, gate, positive};
@@ -526,6 +526,20 @@ impl Estimator for PaperEkf {
                 heading: s.x[3],
             },
             covariance: Some(Matrix4::from(s.p.fixed_view::<4, 4>(0, 0))),
+        })
+    }
+
+    fn no_estimate(&self) -> Option<NoEstimate> {
+        if self.state.is_some() {
+            return None;
+        }
+        // It starts from the snapshot's fixes over its stationary cycles.
+        Some(match self.snapshot.no_estimate() {
+            None => NoEstimate::Starting {
+                heard: self.transmitters.len(),
+                transmitters: self.transmitters.len(),
+            },
+            Some(reason) => reason,
         })
     }
 }

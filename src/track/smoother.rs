@@ -51,6 +51,59 @@ pub struct Smoothed {
     /// model, range errors that wander unmodelled). A smoother that kept
     /// such combinations could be worse than the filter.
     pub disagreements: usize,
+    /// Epochs both passes estimated.
+    pub combined: usize,
+    /// Whether the passes disagreed at more than [`MAX_DISAGREEMENT`] of
+    /// the combined epochs, so that the smoother gave the forward pass's
+    /// estimates there instead: the passes' covariances do not describe
+    /// their errors, and no combination of them can be trusted.
+    pub fell_back: bool,
+}
+
+/// The largest fraction of combined epochs at which the passes may
+/// disagree before the smoother falls back to the forward pass: 5 %, fifty
+/// times what chance gives.
+pub const MAX_DISAGREEMENT: f64 = 0.05;
+
+/// The smoothed estimates as they are merged, with the forward pass's own
+/// where both passes estimated (for a fall-back).
+#[derive(Default)]
+struct Merge {
+    estimates: Vec<PoseEstimate>,
+    forward: Vec<(usize, PoseEstimate)>,
+    disagreements: usize,
+}
+
+impl Merge {
+    /// An epoch only one pass estimated.
+    fn single(&mut self, estimate: PoseEstimate) {
+        self.estimates.push(estimate);
+    }
+
+    /// An epoch both estimated: the combination (the forward estimate when
+    /// they disagreed) and the forward estimate.
+    fn both(&mut self, combined: PoseEstimate, forward: PoseEstimate, agreed: bool) {
+        self.forward.push((self.estimates.len(), forward));
+        self.estimates.push(combined);
+        self.disagreements += usize::from(!agreed);
+    }
+
+    fn finish(mut self, refused: (usize, usize)) -> Smoothed {
+        let combined = self.forward.len();
+        let fell_back = self.disagreements as f64 > MAX_DISAGREEMENT * combined as f64;
+        if fell_back {
+            for (k, forward) in self.forward {
+                self.estimates[k] = forward;
+            }
+        }
+        Smoothed {
+            estimates: self.estimates,
+            refused,
+            disagreements: self.disagreements,
+            combined,
+            fell_back,
+        }
+    }
 }
 
 /// Whether the difference `d` between two independent estimates agrees
@@ -110,42 +163,44 @@ pub fn smooth<E: Estimator>(
     let (mut backward, refused_backward) = epoch_estimates(&mut make()?, events, &epochs, true);
     backward.reverse();
     // Both lists are in forward time order now, keyed by epoch time.
-    let mut estimates = Vec::with_capacity(forward.len().max(backward.len()));
-    let mut disagreements = 0;
+    let mut merge = Merge::default();
     let (mut f, mut b) = (
         forward.into_iter().peekable(),
         backward.into_iter().peekable(),
     );
+    // Each estimate is labelled with its epoch's emission time: the two
+    // passes' own times differ by the flights (the forward pass is at the
+    // epoch's last reception, the backward one before its emission).
+    let at = |time: f64, e: PoseEstimate| PoseEstimate { time, ..e };
     loop {
-        // Each estimate is labelled with its epoch's emission time: the two
-        // passes' own times differ by the flights (the forward pass is at
-        // the epoch's last reception, the backward one before its emission).
-        let next = match (f.peek(), b.peek()) {
+        match (f.peek(), b.peek()) {
             (None, None) => break,
-            (Some(_), None) => f.next(),
-            (None, Some(_)) => b.next().map(|(t, e)| (-t, e)),
-            (Some((tf, _)), Some((tb, _))) => {
-                let (tf, tb) = (*tf, -*tb);
+            (Some(&(tf, ef)), None) => {
+                merge.single(at(tf, ef));
+                f.next();
+            }
+            (None, Some(&(tb, eb))) => {
+                merge.single(at(-tb, eb));
+                b.next();
+            }
+            (Some(&(tf, ef)), Some(&(tb, eb))) => {
+                let tb = -tb;
                 if tf < tb {
-                    f.next()
+                    merge.single(at(tf, ef));
+                    f.next();
                 } else if tb < tf {
-                    b.next().map(|(t, e)| (-t, e))
+                    merge.single(at(tb, eb));
+                    b.next();
                 } else {
-                    let (_, ef) = f.next().expect("peeked");
-                    let (_, eb) = b.next().expect("peeked");
                     let (combined, agreed) = combine(&ef, &eb);
-                    disagreements += usize::from(!agreed);
-                    Some((tf, combined))
+                    merge.both(at(tf, combined), at(tf, ef), agreed);
+                    f.next();
+                    b.next();
                 }
             }
-        };
-        estimates.extend(next.map(|(time, e)| PoseEstimate { time, ..e }));
+        }
     }
-    Ok(Smoothed {
-        estimates,
-        refused: (refused_forward, refused_backward),
-        disagreements,
-    })
+    Ok(merge.finish((refused_forward, refused_backward)))
 }
 
 /// What the whole-state smoother [`smooth_states`] needs of a filter: its
@@ -247,8 +302,7 @@ pub fn smooth_states<F: Reversible>(
 
     let mut forward = make()?;
     let mut refused_forward = 0;
-    let mut estimates = Vec::with_capacity(epochs.len());
-    let mut disagreements = 0;
+    let mut merge = Merge::default();
     let mut predictions = Vec::with_capacity(CHUNK);
     for (c, mut backward) in checkpoints.into_iter().enumerate() {
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
@@ -266,26 +320,20 @@ pub fn smooth_states<F: Reversible>(
             let (fused, refused) = fuse_epoch(&mut forward, events[epoch.clone()].iter().copied());
             refused_forward += refused;
             let filtered = forward.predicted_state(f64::NEG_INFINITY).filter(|_| fused);
-            let estimate = match (filtered, prediction) {
+            match (filtered, prediction) {
                 (Some(f), Some(b)) => {
                     let (combined, agreed) = combine_states(&f, &b, &roles);
-                    disagreements += usize::from(!agreed);
-                    pose_estimate(&combined)
+                    merge.both(pose_estimate(&combined), pose_estimate(&f), agreed);
                 }
-                (Some(f), None) => pose_estimate(&f),
+                (Some(f), None) => merge.single(pose_estimate(&f)),
                 // An epoch only the backward pass took (the forward one lost
                 // track): its prediction, which lacks the epoch's own ranges.
-                (None, Some(b)) if fused_backward => pose_estimate(&b),
-                _ => continue,
-            };
-            estimates.push(estimate);
+                (None, Some(b)) if fused_backward => merge.single(pose_estimate(&b)),
+                _ => {}
+            }
         }
     }
-    Ok(Smoothed {
-        estimates,
-        refused: (refused_forward, refused_backward),
-        disagreements,
-    })
+    Ok(merge.finish((refused_forward, refused_backward)))
 }
 
 /// Runs the backward pass over every epoch, leaving a copy of itself

@@ -67,6 +67,16 @@ pub struct TightEkfConfig {
     /// 0.3 m and more the gate rejects either way); 2.5 suits logs with
     /// heavy-tailed errors inside the gate.
     pub huber: Option<f64>,
+    /// Hold a body the start finds at rest there (a zero-velocity update:
+    /// speeds and rates zero, no process noise on the motion) until its
+    /// ranges show it moving: the stationary hold's ranges then add up as
+    /// in one static fit. Default false. On the paper's runs (100 seeds,
+    /// `reproduce_paper`) it takes the RMS at rest from 6.23 to 5.74 mm and
+    /// the heading from 0.35° to 0.29°, but costs 1–2 % when moving, and
+    /// in the firing or two before a sudden start is seen the estimate is
+    /// over-confident (NEES 58 in the first 0.1 s of a 1 m/s start): for
+    /// robots that stand still for long, not for stop-and-go.
+    pub stationary_start: bool,
     /// Speed standard deviation, m/s, added when a firing looks like a
     /// manoeuvre rather than echoes: when at least three of its arrivals (or
     /// all, if fewer) fail the gate, the firing is undone, the speed, heading
@@ -106,6 +116,7 @@ impl Default for TightEkfConfig {
             speed_prior_sigma: 0.5,
             gate: Some(10.83),
             huber: None,
+            stationary_start: false,
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
             pair_bias: None,
@@ -133,6 +144,23 @@ impl TightEkfConfig {
             Some(i) => own.get(i).map_or(0.0, |slot| (slot.noise)(self)),
         })
         .map(|sigma| sigma * sigma)
+    }
+
+    /// [`process_noise_densities`](Self::process_noise_densities) for a
+    /// body held at rest: the height and α still change, nothing else.
+    pub(super) fn rest_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
+        let mut noise = self.process_noise_densities();
+        for k in [
+            super::super::motion::X,
+            super::super::motion::Y,
+            super::super::motion::PSI,
+        ]
+        .into_iter()
+        .chain(FIRST_OWN..MAX_MOTION_STATES)
+        {
+            noise[k] = 0.0;
+        }
+        noise
     }
 
     /// The same settings for air whose temperature is known to within

@@ -12,8 +12,9 @@ const MIN_RANGES: usize = 6;
 /// The gate outcomes of the latest firings.
 #[derive(Debug, Clone)]
 pub(super) struct Divergence {
-    /// `(ranges, rejected)` per firing, a ring of `len` entries from `next`.
-    window: Vec<(u16, u16)>,
+    /// `(ranges, rejected, NIS sum of the fused)` per firing, a ring of
+    /// `len` entries from `next`.
+    window: Vec<(u16, u16, f64)>,
     next: usize,
     len: usize,
 }
@@ -22,7 +23,7 @@ impl Divergence {
     /// A window of `firings` firings (at least one).
     pub fn new(firings: usize) -> Self {
         Self {
-            window: vec![(0, 0); firings.max(1)],
+            window: vec![(0, 0, 0.0); firings.max(1)],
             next: 0,
             len: 0,
         }
@@ -31,24 +32,39 @@ impl Divergence {
     /// Records a firing's ranges and rejections; returns whether the window
     /// now says the track is lost: more than half its ranges rejected, with
     /// at least [`MIN_RANGES`] in it.
-    pub fn record(&mut self, ranges: usize, rejected: usize) -> bool {
+    pub fn record(&mut self, ranges: usize, rejected: usize, nis: f64) -> bool {
         let capacity = self.window.len();
         let clamp = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
-        self.window[self.next] = (clamp(ranges), clamp(rejected));
+        self.window[self.next] = (clamp(ranges), clamp(rejected), nis);
         self.next = (self.next + 1) % capacity;
         self.len = (self.len + 1).min(capacity);
         let (total, bad) = self
             .window
             .iter()
-            .fold((0usize, 0usize), |(t, b), &(n, r)| {
+            .fold((0usize, 0usize), |(t, b), &(n, r, _)| {
                 (t + n as usize, b + r as usize)
             });
         self.len == capacity && total >= MIN_RANGES && 2 * bad > total
     }
 
+    /// Whether a full window's fused ranges fit worse than their noise
+    /// says, by a χ² test at about 0.1 % (mean NIS above `1 + 3.1·√(2/k)`
+    /// for `k` ranges): what a body held at rest sees when it starts to
+    /// creep away, before any single range misfits.
+    pub fn misfits(&self) -> bool {
+        let (k, sum) = self
+            .window
+            .iter()
+            .fold((0usize, 0.0), |(k, s), &(n, r, nis)| {
+                (k + n as usize - r as usize, s + nis)
+            });
+        let k = k as f64;
+        self.len == self.window.len() && k >= MIN_RANGES as f64 && sum > k + 3.1 * (2.0 * k).sqrt()
+    }
+
     /// Forgets every firing (after a restart).
     pub fn clear(&mut self) {
-        self.window.fill((0, 0));
+        self.window.fill((0, 0, 0.0));
         self.len = 0;
     }
 
@@ -67,13 +83,30 @@ mod tests {
         let mut d = Divergence::new(4);
         // One firing in four entirely rejected: a quarter of the ranges.
         for k in 0..40 {
-            assert!(!d.record(4, if k % 4 == 0 { 4 } else { 0 }));
+            assert!(!d.record(4, if k % 4 == 0 { 4 } else { 0 }, 1.0));
         }
         // Then every range: lost once more than half the window misfits
         // (the window still holds one fully rejected firing of the echoes).
-        let lost: Vec<bool> = (0..4).map(|_| d.record(4, 4)).collect();
+        let lost: Vec<bool> = (0..4).map(|_| d.record(4, 4, 0.0)).collect();
         assert_eq!(lost, [false, false, true, true]);
         d.clear();
-        assert!(!d.record(4, 4), "a cleared window needs a full cycle again");
+        assert!(
+            !d.record(4, 4, 0.0),
+            "a cleared window needs a full cycle again"
+        );
+    }
+
+    #[test]
+    fn a_cycle_of_long_innovations_misfits() {
+        let mut d = Divergence::new(4);
+        // 16 ranges, NIS 1 each: as the noise says.
+        (0..4).for_each(|_| _ = d.record(4, 0, 4.0));
+        assert!(!d.misfits());
+        // Each twice its noise's variance: χ² 32 on 16 ranges, p ≈ 1 %…
+        (0..4).for_each(|_| _ = d.record(4, 0, 8.0));
+        assert!(!d.misfits(), "below the 0.1 % threshold of 33.5");
+        // …three times: χ² 48, p < 0.01 %.
+        (0..4).for_each(|_| _ = d.record(4, 0, 12.0));
+        assert!(d.misfits());
     }
 }

@@ -15,7 +15,7 @@ mod track;
 pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
 
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, PoseEstimate, check_event, check_layout};
+use crate::estimator::{Estimator, NoEstimate, PoseEstimate, check_event, check_layout};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter};
 use crate::settings::Settings;
@@ -24,6 +24,7 @@ use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use divergence::Divergence;
 use model::FilterModel;
+pub use start::StartProblem;
 use start::{Carried, RecentFirings, Start};
 use track::Tracks;
 
@@ -64,6 +65,8 @@ pub struct TightEkf {
     recent: RecentFirings,
     /// What a lost track knew that a restart keeps.
     carried: Option<Carried>,
+    /// Why the latest try to start failed.
+    start_problem: Option<StartProblem>,
     divergence: Divergence,
     last_emission: f64,
     counts: Counts,
@@ -128,12 +131,14 @@ impl TightEkf {
             model: FilterModel {
                 config,
                 process_noise: config.process_noise_densities(),
+                rest_noise: config.rest_noise_densities(),
                 transmitters: transmitters.to_vec(),
                 body,
             },
             track: Tracks::Lost,
             recent: RecentFirings::new(2 * cycle),
             carried: None,
+            start_problem: None,
             divergence: Divergence::new(cycle),
             last_emission: f64::NEG_INFINITY,
             counts: Counts::default(),
@@ -226,11 +231,40 @@ impl TightEkf {
         let c = &self.model.config;
         let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
         let len = self.model.state_len();
-        self.track = Tracks::from_start(len, c.pair_bias.is_some(), start, bias_variance);
+        let at_rest = self.at_rest(start);
+        let mut start = *start;
+        if at_rest {
+            // Held from the first estimate: speeds and rates zero and certain.
+            for (i, slot) in self.model.own_states().iter().enumerate() {
+                if !slot.angle {
+                    let k = FIRST_OWN + i;
+                    start.x[k] = 0.0;
+                    start.p.row_mut(k).fill(0.0);
+                    start.p.column_mut(k).fill(0.0);
+                }
+            }
+        }
+        self.track = Tracks::from_start(len, c.pair_bias.is_some(), &start, bias_variance, at_rest);
         self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
         self.divergence.clear();
+        self.start_problem = None;
         self.counts.consecutive_manoeuvres = 0;
         self.counts.since_heading_fit = 0;
+    }
+
+    /// Whether a start finds the body at rest, to hold it there (with
+    /// [`TightEkfConfig::stationary_start`]): its speeds and rates within
+    /// two standard deviations of zero, and the speed below 5 cm/s.
+    fn at_rest(&self, start: &Start) -> bool {
+        if !self.model.config.stationary_start {
+            return false;
+        }
+        let own = self.model.own_states();
+        let still = own.iter().enumerate().all(|(i, slot)| {
+            let k = FIRST_OWN + i;
+            slot.angle || start.x[k].abs() <= 2.0 * start.p[(k, k)].sqrt()
+        });
+        still && start.x[FIRST_OWN].abs() < 0.05
     }
 
     /// Tries to start from the recent firings, once they hold a cycle of
@@ -240,8 +274,9 @@ impl TightEkf {
         if heard < self.model.transmitters.len() {
             return;
         }
-        if let Some(start) = start::fit(&self.model, &self.recent, self.carried) {
-            self.initialise(&start);
+        match start::fit(&self.model, &self.recent, self.carried) {
+            Ok(start) => self.initialise(&start),
+            Err(problem) => self.start_problem = Some(problem),
         }
     }
 
@@ -252,10 +287,15 @@ impl TightEkf {
         let Some(track) = self.track.core_mut() else {
             return Ok(());
         };
-        let (accepted, rejected) =
-            track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
+        let fused = track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
         let manoeuvring = self.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
-        if self.divergence.record(accepted + rejected, rejected) || manoeuvring {
+        let ranges = fused.accepted + fused.rejected;
+        let diverged = self.divergence.record(ranges, fused.rejected, fused.nis);
+        if track.at_rest() && self.divergence.misfits() {
+            // A cycle of ranges a little off: the body creeps away.
+            track.leave_rest(&self.model);
+        }
+        if diverged || manoeuvring {
             // No motion change explains a cycle of misfits: start again from
             // that cycle rather than coast on a wrong state.
             self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
@@ -296,6 +336,7 @@ impl TightEkf {
         self.counts.since_heading_fit = 0;
         let carried = Carried::from_track(track.entry(ALPHA), track.entry(Z));
         if let Some(start) = start::fit(&self.model, &self.recent, Some(carried))
+            .ok()
             .filter(|s| s.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND)
         {
             self.initialise(&start);
@@ -357,6 +398,24 @@ impl Estimator for TightEkf {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         Some(self.track.core()?.pose())
+    }
+
+    fn no_estimate(&self) -> Option<NoEstimate> {
+        if self.track.core().is_some() {
+            return None;
+        }
+        if self.last_emission == f64::NEG_INFINITY {
+            return Some(NoEstimate::NoEvents);
+        }
+        let transmitters = self.model.transmitters.len();
+        let (heard, _) = self.recent.coverage();
+        Some(match self.start_problem {
+            Some(problem) if heard >= transmitters => NoEstimate::StartFailed(problem),
+            _ => NoEstimate::Starting {
+                heard,
+                transmitters,
+            },
+        })
     }
 }
 

@@ -26,7 +26,16 @@ pub(super) struct FilterModel {
     pub body: Body,
     /// [`TightEkfConfig::process_noise_densities`].
     pub process_noise: [f64; MAX_MOTION_STATES],
+    /// The same while the body is held at rest: only the air and the
+    /// height still change.
+    pub rest_noise: [f64; MAX_MOTION_STATES],
 }
+
+/// The mean normalised innovation squared of a firing (of three ranges or
+/// more) that ends a stationary hold at once: a robot setting off. Four
+/// ranges at rest exceed it once in ten thousand firings; a slow start is
+/// caught over a cycle instead (see `TightEkf`).
+const REST_EXIT_NIS: f64 = 6.0;
 
 impl FilterModel {
     /// The motion model's own states.
@@ -63,7 +72,12 @@ impl FilterModel {
         track.x[PSI] = wrap_angle(track.x[PSI]);
         track.sin_cos = heading;
         propagate_sparse(&mut track.p, M::JACOBIAN, jacobian.as_ref(), &M::ROW_GROUPS);
-        let q = self.process_noise.map(|density| density * dt);
+        let noise = if track.at_rest {
+            &self.rest_noise
+        } else {
+            &self.process_noise
+        };
+        let q = noise.map(|density| density * dt);
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
         }
@@ -73,8 +87,7 @@ impl FilterModel {
     }
 
     /// Fuses one firing into `track`, treating a coherent misfit as a
-    /// manoeuvre; returns the ranges fused and rejected. On `Err` the
-    /// track is unchanged.
+    /// manoeuvre. On `Err` the track is unchanged.
     pub fn fuse_firing<M: Motion, const N: usize>(
         &self,
         motion: M,
@@ -82,43 +95,64 @@ impl FilterModel {
         arrivals: &[Arrival],
         track: &mut Track<N>,
         counts: &mut Counts,
-    ) -> Result<(usize, usize)> {
+    ) -> Result<Fused> {
         // The state before this firing: restored on any failure, and the
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
         let n = arrivals.len();
         let mut outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
-        let misfit = match outcome {
-            Ok((_, rejected)) if rejected >= 3.min(n).max(2) => Some(rejected),
-            _ => None,
+        let (misfit, creeping) = match outcome {
+            Ok(Fused {
+                accepted,
+                rejected,
+                nis,
+            }) => (
+                rejected >= 3.min(n).max(2),
+                // Held at rest, ranges that fit but all a little long or
+                // short: the body has started to move, slowly.
+                saved.at_rest && accepted >= 3 && nis > REST_EXIT_NIS * accepted as f64,
+            ),
+            Err(_) => (false, false),
         };
         let mut manoeuvre = false;
-        if let Some(rejected) = misfit {
+        if misfit || creeping {
             // A misfit across receivers: if the robot changed its motion, a
             // wider speed, heading and position explain most of it. Echoes
             // (always too long, by far more than any motion change) do not
             // fit either way: then the firing stays as first fused.
+            let rejected = outcome.as_ref().map_or(0, |f| f.rejected);
             let unwidened = (*track, outcome);
             *track = saved;
+            // A body held at rest that starts to move ends its hold here.
+            if track.at_rest {
+                leave_rest::<M, N>(track, &self.config);
+            }
             widen_for_manoeuvre::<M, N>(
                 track,
                 self.config.manoeuvre_speed_sigma,
                 arrivals[0].received - saved.time,
             );
             outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
-            manoeuvre = matches!(outcome, Ok((_, again)) if again + 2 <= rejected);
+            manoeuvre = creeping
+                || matches!(outcome, Ok(Fused { rejected: again, .. }) if again + 2 <= rejected);
             if !manoeuvre {
                 (*track, outcome) = unwidened;
             }
         }
         let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
-        let (accepted, rejected) = match checked {
-            Ok(counts) => counts,
+        let fused = match checked {
+            Ok(fused) => fused,
             Err(e) => {
                 *track = saved;
                 return Err(e);
             }
         };
+        if track.at_rest {
+            hold_at_rest::<M, N>(track);
+        }
+        let Fused {
+            accepted, rejected, ..
+        } = fused;
         counts.accepted += accepted;
         counts.rejected += rejected;
         if manoeuvre {
@@ -127,7 +161,7 @@ impl FilterModel {
         } else {
             counts.consecutive_manoeuvres = 0;
         }
-        Ok((accepted, rejected))
+        Ok(fused)
     }
 
     /// The range row for an arrival `delta` seconds after the state's time:
@@ -186,14 +220,14 @@ impl FilterModel {
         (row, shared.expected)
     }
 
-    /// Fuses one firing's arrivals in order; returns (accepted, rejected).
+    /// Fuses one firing's arrivals in order.
     fn fuse_arrivals<M: Motion, const N: usize>(
         &self,
         motion: M,
         transmitter: usize,
         arrivals: &[Arrival],
         track: &mut Track<N>,
-    ) -> Result<(usize, usize)> {
+    ) -> Result<Fused> {
         // Covariance and state move to the first arrival. Each later arrival
         // (at most a few milliseconds after) is fused through the motion
         // model: its range is predicted at its own reception time from
@@ -226,7 +260,7 @@ impl FilterModel {
                 arrival.receiver,
             );
         }
-        let (mut accepted, mut rejected) = (0, 0);
+        let mut fused = Fused::default();
         for (k, (&(row, expected), arrival)) in rows.iter().zip(arrivals).enumerate() {
             // Before the first update the state is still the prior.
             let carried = if k == 0 {
@@ -249,8 +283,11 @@ impl FilterModel {
                 self.config.huber,
                 self.config.covariance_update,
             )? {
-                ScalarOutcome::Accepted(_) => accepted += 1,
-                ScalarOutcome::Rejected(_) => rejected += 1,
+                ScalarOutcome::Accepted(nis) => {
+                    fused.accepted += 1;
+                    fused.nis += nis;
+                }
+                ScalarOutcome::Rejected(_) => fused.rejected += 1,
             }
         }
         // Angles are wrapped once, after the firing, so the differences
@@ -261,7 +298,56 @@ impl FilterModel {
                 track.x[FIRST_OWN + i] = wrap_angle(track.x[FIRST_OWN + i]);
             }
         }
-        Ok((accepted, rejected))
+        Ok(fused)
+    }
+}
+
+/// What one firing's arrivals did.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Fused {
+    /// Ranges fused.
+    pub accepted: usize,
+    /// Ranges the gate rejected.
+    pub rejected: usize,
+    /// Sum of the fused ranges' normalised innovations squared.
+    pub nis: f64,
+}
+
+/// Which of a model's own states a body at rest holds at zero: all but
+/// angles (a sideslip has no meaning at rest, and is left as it is).
+fn held_at_rest(slot: &StateSlot) -> bool {
+    !slot.angle
+}
+
+/// Holds the body at rest: its speeds and rates zero and certain (a
+/// zero-velocity update), so the ranges of the hold add up as in one
+/// static fit.
+fn hold_at_rest<M: Motion, const N: usize>(track: &mut Track<N>) {
+    for (i, slot) in M::STATES.iter().enumerate() {
+        if held_at_rest(slot) {
+            let k = FIRST_OWN + i;
+            track.x[k] = 0.0;
+            track.p.row_mut(k).fill(0.0);
+            track.p.column_mut(k).fill(0.0);
+        }
+    }
+}
+
+/// Ends the hold: the speeds and rates get their priors back.
+pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config: &TightEkfConfig) {
+    track.at_rest = false;
+    // The hold held the position and heading exactly: they get back the
+    // process noise of the moments before the ranges showed the motion (a
+    // firing interval or two, 0.1 s).
+    let held = 0.1;
+    for k in [X, Y, PSI] {
+        track.p[(k, k)] += config.process_noise_densities()[k] * held;
+    }
+    for (i, slot) in M::STATES.iter().enumerate() {
+        if held_at_rest(slot) {
+            let k = FIRST_OWN + i;
+            track.p[(k, k)] = track.p[(k, k)].max((slot.prior_sigma)(config).powi(2));
+        }
     }
 }
 

@@ -102,6 +102,45 @@ impl RecentFirings {
     }
 }
 
+/// Why a start could not be fitted to the recent firings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum StartProblem {
+    /// Fewer ranges than the position and heading need: `ranges` of at
+    /// least `needed`.
+    TooFewRanges {
+        /// Ranges in the window.
+        ranges: usize,
+        /// The fewest that over-determine the unknown position and heading.
+        needed: usize,
+    },
+    /// No first position for some receiver: it heard too few
+    /// transmitters, or the layout cannot fix a point (collinear, or
+    /// fewer than three transmitters without a known height).
+    NoFirstFix,
+    /// The fit did not converge.
+    NoConvergence,
+    /// The fit converged but does not explain the ranges: too many misfits
+    /// (echoes), or a misfit far beyond the noise (a wrong solution).
+    Misfit,
+}
+
+impl std::fmt::Display for StartProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::TooFewRanges { ranges, needed } => {
+                write!(f, "{ranges} ranges, {needed} needed to start")
+            }
+            Self::NoFirstFix => write!(
+                f,
+                "no first position: a receiver heard too few transmitters, or the layout cannot fix a point"
+            ),
+            Self::NoConvergence => write!(f, "the start fit did not converge"),
+            Self::Misfit => write!(f, "the start fit does not explain the ranges"),
+        }
+    }
+}
+
 /// A fitted start: the motion state at `time`, its covariance, and the fit's
 /// normalised residual.
 #[derive(Debug, Clone, Copy)]
@@ -141,7 +180,7 @@ pub(super) const UNKNOWN_HEADING_VARIANCE: f64 = std::f64::consts::PI * std::f64
 /// echo cannot drag the fit.
 const HUBER: f64 = 2.0;
 /// Huber's constant for the prior on α, in its σ.
-const PRIOR_HUBER: f64 = 1.0;
+const PRIOR_HUBER: f64 = 0.5;
 /// Residuals beyond this many σ after the first fit are dropped as echoes.
 const OUTLIER: f64 = 5.0;
 /// The largest χ² per degree of freedom of an accepted fit.
@@ -169,7 +208,7 @@ pub(super) fn fit(
     model: &FilterModel,
     recent: &RecentFirings,
     carried: Option<Carried>,
-) -> Option<Start> {
+) -> Result<Start, StartProblem> {
     model.config.motion.visit(Fit {
         model,
         recent,
@@ -185,11 +224,11 @@ struct Fit<'a> {
 }
 
 impl MotionVisitor for Fit<'_> {
-    type Output = Option<Start>;
+    type Output = Result<Start, StartProblem>;
 
-    fn visit<M: Motion>(self, motion: M) -> Option<Start> {
+    fn visit<M: Motion>(self, motion: M) -> Result<Start, StartProblem> {
         let problem = Problem::new(self.model, motion, self.recent, self.carried)?;
-        let guesses = problem.guesses()?;
+        let guesses = problem.guesses().ok_or(StartProblem::NoFirstFix)?;
         // Every starting point, then the best by its robust cost.
         let mut best: Option<(f64, FitState)> = None;
         for guess in guesses.iter().flatten() {
@@ -200,12 +239,14 @@ impl MotionVisitor for Fit<'_> {
                 best = Some((cost, x));
             }
         }
-        let (_, x) = best?;
+        let (_, x) = best.ok_or(StartProblem::NoConvergence)?;
         let x = problem.forward(x);
         // Refit without the ranges the first fit could not explain.
-        let (x, _) = problem.solve(x, Some(&x))?;
+        let (x, _) = problem
+            .solve(x, Some(&x))
+            .ok_or(StartProblem::NoConvergence)?;
         let x = problem.forward(x);
-        problem.finish(x)
+        problem.finish(x).ok_or(StartProblem::Misfit)
     }
 }
 
@@ -237,7 +278,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         motion: M,
         recent: &'a RecentFirings,
         carried: Option<Carried>,
-    ) -> Option<Self> {
+    ) -> Result<Self, StartProblem> {
         let c = &model.config;
         let len = FIRST_OWN + M::STATES.len();
         let mut free = [false; MAX_MOTION_STATES];
@@ -265,8 +306,11 @@ impl<'a, M: Motion> Problem<'a, M> {
         );
         // Enough ranges to over-determine the states without a prior of
         // their own.
-        let unknowns = unconstrained(&free);
-        (ranges >= unknowns + 2).then_some(Self {
+        let needed = unconstrained(&free) + 2;
+        if ranges < needed {
+            return Err(StartProblem::TooFewRanges { ranges, needed });
+        }
+        Ok(Self {
             model,
             motion,
             recent,

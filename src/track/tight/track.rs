@@ -2,7 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
 
-use super::model::FilterModel;
+use super::model::{FilterModel, Fused};
 use super::start::Start;
 use super::{Arrival, Counts};
 use crate::error::Result;
@@ -32,6 +32,9 @@ pub(super) struct Track<const N: usize> {
     pub sin_cos: SinCos,
     /// Heading changes since `sin_cos` was last computed from ψ.
     turns: u32,
+    /// Held at rest (the stationary hold of a start): no process noise on
+    /// the motion, speeds and rates at zero, until the ranges say it moves.
+    pub at_rest: bool,
 }
 
 impl<const N: usize> Track<N> {
@@ -42,7 +45,7 @@ impl<const N: usize> Track<N> {
     /// A track from a fitted start: its state and covariance in the motion
     /// slots, and independent pair biases (if `N` has room for them) of
     /// variance `bias_variance` at zero.
-    fn from_start(start: &Start, bias_variance: f64) -> Self {
+    fn from_start(start: &Start, bias_variance: f64, at_rest: bool) -> Self {
         let m = MAX_MOTION_STATES.min(N);
         let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
         let p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
@@ -56,6 +59,7 @@ impl<const N: usize> Track<N> {
             time: start.time,
             sin_cos: x[PSI].sin_cos(),
             turns: 0,
+            at_rest,
         }
     }
 
@@ -84,7 +88,7 @@ pub(super) trait Core {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
-    ) -> Result<(usize, usize)>;
+    ) -> Result<Fused>;
 
     /// The pose part of the estimate.
     fn pose(&self) -> PoseEstimate;
@@ -100,6 +104,12 @@ pub(super) trait Core {
     /// the rest (what one receiver's ranges say of it before it moves).
     fn forget_heading(&mut self, variance: f64);
 
+    /// Ends a stationary hold (see [`Track::at_rest`]).
+    fn leave_rest(&mut self, model: &FilterModel);
+
+    /// Whether the track is held at rest.
+    fn at_rest(&self) -> bool;
+
     /// Turns the heading by π and negates the speed: the same course, and
     /// the same ranges for a body of one receiver at its reference point.
     fn reverse_course(&mut self);
@@ -112,7 +122,7 @@ impl<const N: usize> Core for Track<N> {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
-    ) -> Result<(usize, usize)> {
+    ) -> Result<Fused> {
         model.config.motion.visit(Fuse {
             model,
             track: self,
@@ -157,6 +167,14 @@ impl<const N: usize> Core for Track<N> {
         (self.x[k], self.p[(k, k)])
     }
 
+    fn leave_rest(&mut self, model: &FilterModel) {
+        model.config.motion.visit(LeaveRest { model, track: self });
+    }
+
+    fn at_rest(&self) -> bool {
+        self.at_rest
+    }
+
     fn forget_heading(&mut self, variance: f64) {
         self.p.row_mut(PSI).fill(0.0);
         self.p.column_mut(PSI).fill(0.0);
@@ -183,10 +201,10 @@ struct Fuse<'a, const N: usize> {
 }
 
 impl<const N: usize> MotionVisitor for Fuse<'_, N> {
-    type Output = Result<(usize, usize)>;
+    type Output = Result<Fused>;
 
     #[inline(always)]
-    fn visit<M: Motion>(self, motion: M) -> Result<(usize, usize)> {
+    fn visit<M: Motion>(self, motion: M) -> Result<Fused> {
         self.model.fuse_firing(
             motion,
             self.transmitter,
@@ -194,6 +212,20 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
             self.track,
             self.counts,
         )
+    }
+}
+
+/// [`leave_rest`](super::model::leave_rest) with the configured motion model.
+struct LeaveRest<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a mut Track<N>,
+}
+
+impl<const N: usize> MotionVisitor for LeaveRest<'_, N> {
+    type Output = ();
+
+    fn visit<M: Motion>(self, _motion: M) {
+        super::model::leave_rest::<M, N>(self.track, &self.model.config);
     }
 }
 
@@ -225,13 +257,19 @@ pub(super) enum Tracks {
 
 impl Tracks {
     /// A track of `len` states (pair biases, of variance `bias_variance`,
-    /// if `biased`) from a fitted start.
-    pub fn from_start(len: usize, biased: bool, start: &Start, bias_variance: f64) -> Self {
+    /// if `biased`) from a fitted start, held at rest if `at_rest`.
+    pub fn from_start(
+        len: usize,
+        biased: bool,
+        start: &Start,
+        bias_variance: f64,
+        at_rest: bool,
+    ) -> Self {
         match len {
-            _ if biased => Self::Biased(Box::new(Track::from_start(start, bias_variance))),
-            6 => Self::Six(Track::from_start(start, 0.0)),
-            7 => Self::Seven(Track::from_start(start, 0.0)),
-            8 => Self::Eight(Track::from_start(start, 0.0)),
+            _ if biased => Self::Biased(Box::new(Track::from_start(start, bias_variance, at_rest))),
+            6 => Self::Six(Track::from_start(start, 0.0, at_rest)),
+            7 => Self::Seven(Track::from_start(start, 0.0, at_rest)),
+            8 => Self::Eight(Track::from_start(start, 0.0, at_rest)),
             _ => unreachable!(
                 "motion states are 6 to {MAX_MOTION_STATES}, checked by the models' test"
             ),
