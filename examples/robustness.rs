@@ -58,7 +58,7 @@ fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
 
 fn air_table(runs: u64) -> usat::Result<()> {
     println!(
-        "Air not as configured: position RMS [mm] over the run, error at t = 0 (1 s into the hold) [mm]"
+        "Air not as configured: position RMS [mm] over the run, and over the last cycle before t = 0 (1 s into the hold)"
     );
     println!("  setup says        0 m/s         0.5 m/s       1 m/s");
     let cases: [(&str, f64, Air); 6] = [

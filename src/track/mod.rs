@@ -28,7 +28,9 @@ pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
-pub use smoother::{MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_states};
+pub use smoother::{
+    MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_states,
+};
 pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, StartProblem, TightEkf, TightEkfConfig};
 
 use nalgebra::{DMatrix, DVector};
