@@ -123,15 +123,27 @@ fn recovery(runs: u64) -> usat::Result<()> {
 }
 
 fn one_receiver(runs: u64) -> usat::Result<()> {
-    let scenario = cases::one_receiver(Scenario::paper(0.5));
-    let t = traces(&scenario, Air::Given(20.0), runs)?;
-    let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
-    println!(
-        "One receiver, paper room, 0.5 m/s: {:.2} mm RMS, heading NEES {:.2} once moving, estimates for {:.0} % of firings",
-        mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
-        mean(&t, |t| t.heading_nees(0.5, f64::INFINITY)),
-        estimates * 100.0
-    );
+    let six =
+        usat::setup::Setup::from_toml(include_str!("../data/rooms/six_transmitters_s_path.toml"))?;
+    let rooms = [
+        ("paper room, 0.5 m/s line", Scenario::paper(0.5)),
+        (
+            "six transmitters, 0.5 m/s S-path",
+            six.scenario()?.expect("a [simulation] section"),
+        ),
+    ];
+    for (name, room) in rooms {
+        let scenario = cases::one_receiver(room);
+        let t = traces(&scenario, Air::Given(20.0), runs)?;
+        let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
+        println!(
+            "One receiver, {name}: {:.2} mm RMS, heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
+            mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
+            mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),
+            mean(&t, |t| t.heading_nees(0.5, f64::INFINITY)),
+            estimates * 100.0
+        );
+    }
     Ok(())
 }
 

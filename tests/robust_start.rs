@@ -7,6 +7,7 @@
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
 use usat::sim::{ErrorAccumulator, Scenario};
+use usat::solver::Side;
 use usat::{Estimator, Geometric, NoEstimate, Snapshot, TightEkf, TightEkfConfig};
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
@@ -298,4 +299,97 @@ fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
     // It still lets go when the robot sets off.
     let moving = rms_from(&traces(&Scenario::paper(1.0), held), 0.0);
     assert!(moving < 0.008, "held start at 1 m/s: {moving} m");
+}
+
+/// Six anchors barely out of one plane (0.30–0.35 m high) and a tag body
+/// of three receivers moving at `height` m.
+fn nearly_coplanar(height: f64) -> Scenario {
+    nearly_coplanar_spread(height, 1.0)
+}
+
+fn nearly_coplanar_spread(height: f64, spread: f64) -> Scenario {
+    use nalgebra::{Point3, Vector3};
+    let mut scenario = Scenario::paper(0.5);
+    scenario.transmitters = [
+        (0.0, 0.0, 0.30),
+        (3.5, 0.0, 0.34),
+        (7.0, 0.0, 0.31),
+        (7.0, 6.0, 0.35),
+        (3.5, 6.0, 0.30),
+        (0.0, 6.0, 0.33),
+    ]
+    .iter()
+    .enumerate()
+    .map(|(k, &(x, y, z))| usat::Transmitter::new(k as u32, x, y, 0.3 + (z - 0.3) * spread))
+    .collect();
+    scenario.body = usat::Body::from_offsets(&[
+        Vector3::new(0.17, 0.0, 0.0),
+        Vector3::new(-0.09, 0.15, 0.0),
+        Vector3::new(-0.09, -0.15, 0.0),
+    ])
+    .unwrap();
+    scenario.trajectory = usat::sim::Trajectory::Line {
+        start: Point3::new(1.5, 1.5, height),
+        end: Point3::new(5.5, 4.5, height),
+        speed: 0.5,
+    };
+    scenario.end_time = 8.0;
+    scenario
+}
+
+#[test]
+fn a_start_in_a_nearly_flat_layout_takes_the_side_the_ranges_say() {
+    // Above the anchors and below them, with the side set as it is (the
+    // ranges alone barely tell the two mirror images apart).
+    for (height, side) in [(1.0, Side::Above), (-0.3, Side::Below)] {
+        let scenario = nearly_coplanar(height);
+        let config = TightEkfConfig {
+            side,
+            ..TightEkfConfig::default()
+        };
+        let t = traces(&scenario, config);
+        for trace in &t {
+            let first = trace.points.first().expect("started");
+            assert!(
+                first.position_error < 0.1,
+                "{height} m: first estimate {} m off",
+                first.position_error
+            );
+        }
+        let rms = rms_from(&t, 0.0);
+        assert!(rms < 0.03, "{height} m: RMS {rms} m");
+    }
+}
+
+#[test]
+fn in_a_flat_layout_the_start_waits_then_takes_the_configured_side() {
+    // Every anchor at 0.30 m: the ranges cannot tell 1.0 m from −0.4 m.
+    let scenario = nearly_coplanar_spread(1.0, 0.0);
+    for side in [Side::Above, Side::Below] {
+        let config = TightEkfConfig {
+            side,
+            ..TightEkfConfig::default()
+        };
+        let mut filter =
+            TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let mut waited = false;
+        let mut first = None;
+        for firing in scenario.simulate(1).unwrap() {
+            if let Some(e) = filter.update(&firing.event, None).unwrap() {
+                first.get_or_insert(e);
+            } else if filter.no_estimate()
+                == Some(NoEstimate::StartFailed(
+                    usat::track::StartProblem::MirrorAmbiguous,
+                ))
+            {
+                waited = true;
+            }
+        }
+        let z = first.expect("started").pose.position.z;
+        assert!(waited, "{side:?}: the start waited on the mirror");
+        match side {
+            Side::Above => assert!((z - 1.0).abs() < 0.05, "above: z {z}"),
+            Side::Below => assert!((z + 0.4).abs() < 0.05, "below: z {z}"),
+        }
+    }
 }

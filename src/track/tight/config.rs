@@ -3,6 +3,7 @@
 use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use crate::error::{Error, Result};
 use crate::settings::{MAX_LENGTH, Settings, gate, length, positive};
+use crate::solver::Side;
 use crate::track::CovarianceUpdate;
 
 /// Settings of [`TightEkf`](super::TightEkf). Process noise is given as continuous-time
@@ -67,6 +68,12 @@ pub struct TightEkfConfig {
     /// 0.3 m and more the gate rejects either way); 2.5 suits logs with
     /// heavy-tailed errors inside the gate.
     pub huber: Option<f64>,
+    /// Which side of the transmitters' plane the receivers are on, when
+    /// the ranges cannot tell (transmitters and receivers nearly coplanar,
+    /// and no known height): the start keeps both mirror images while it
+    /// can, then takes this one. Default below (ceiling-mounted
+    /// transmitters, or anchors above the tags).
+    pub side: Side,
     /// Hold a body the start finds at rest there (a zero-velocity update:
     /// speeds and rates zero, no process noise on the motion) until its
     /// ranges show it moving: the stationary hold's ranges then add up as
@@ -117,6 +124,7 @@ impl Default for TightEkfConfig {
             gate: Some(10.83),
             huber: None,
             stationary_start: false,
+            side: Side::Below,
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
             pair_bias: None,

@@ -7,7 +7,9 @@
 //! elsewhere, or the state drifted beyond what the ranges can pull back.
 
 /// Fewest ranges in the window before it can declare the track lost.
-const MIN_RANGES: usize = 6;
+pub(super) const MIN_RANGES: usize = 6;
+/// Fewest fused ranges for the χ² test of [`Divergence::misfits`].
+const MIN_TESTED: usize = 3;
 
 /// The gate outcomes of the latest firings.
 #[derive(Debug, Clone)]
@@ -59,7 +61,7 @@ impl Divergence {
                 (k + n as usize - r as usize, s + nis)
             });
         let k = k as f64;
-        self.len == self.window.len() && k >= MIN_RANGES as f64 && sum > k + 3.1 * (2.0 * k).sqrt()
+        self.len == self.window.len() && k >= MIN_TESTED as f64 && sum > k + 3.1 * (2.0 * k).sqrt()
     }
 
     /// Forgets every firing (after a restart).

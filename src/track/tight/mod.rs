@@ -127,6 +127,7 @@ impl TightEkf {
         // Two cycles of every transmitter: a start needs one, and a restart
         // keeps the one in which the track was lost.
         let cycle = transmitters.len();
+        let receivers = body.receiver_count().max(1);
         Ok(Self {
             model: FilterModel {
                 config,
@@ -139,7 +140,9 @@ impl TightEkf {
             recent: RecentFirings::new(2 * cycle),
             carried: None,
             start_problem: None,
-            divergence: Divergence::new(cycle),
+            // A cycle, or more firings when a cycle holds too few ranges to
+            // judge (a body of one receiver).
+            divergence: Divergence::new(cycle.max(divergence::MIN_RANGES.div_ceil(receivers))),
             last_emission: f64::NEG_INFINITY,
             counts: Counts::default(),
             heading_known: false,

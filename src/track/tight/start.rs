@@ -12,13 +12,13 @@
 //! weight, and starts the filter with the fit's own covariance, so the
 //! filter is consistent from its first estimate.
 
-use nalgebra::{Point3, SMatrix, SVector};
+use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 
 use super::Arrival;
 use super::model::FilterModel;
 use crate::estimator::MAX_TRANSMITTERS;
 use crate::geometry::{MAX_RECEIVERS, Transmitter, wrap_angle};
-use crate::solver::{LeastSquares, PositionSolver};
+use crate::solver::{LeastSquares, PositionSolver, Side};
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, X, Y, Z,
 };
@@ -77,6 +77,11 @@ impl RecentFirings {
         }
     }
 
+    /// Whether the window holds as many firings as it can.
+    pub fn is_full(&self) -> bool {
+        self.len == self.ring.len()
+    }
+
     /// Keeps only the latest `n` firings.
     pub fn keep_last(&mut self, n: usize) {
         let drop = self.len.saturating_sub(n);
@@ -123,6 +128,10 @@ pub enum StartProblem {
     /// The fit converged but does not explain the ranges: too many misfits
     /// (echoes), or a misfit far beyond the noise (a wrong solution).
     Misfit,
+    /// The ranges fit a position and its mirror image in the transmitters'
+    /// plane equally well (transmitters and receivers nearly coplanar):
+    /// the start waits for ranges that tell them apart.
+    MirrorAmbiguous,
 }
 
 impl std::fmt::Display for StartProblem {
@@ -137,6 +146,10 @@ impl std::fmt::Display for StartProblem {
             ),
             Self::NoConvergence => write!(f, "the start fit did not converge"),
             Self::Misfit => write!(f, "the start fit does not explain the ranges"),
+            Self::MirrorAmbiguous => write!(
+                f,
+                "the ranges fit a position and its mirror image in the transmitters' plane alike"
+            ),
         }
     }
 }
@@ -179,6 +192,11 @@ pub(super) const UNKNOWN_HEADING_VARIANCE: f64 = std::f64::consts::PI * std::f64
 /// Huber's tuning constant: residuals beyond 2 σ count linearly, so one
 /// echo cannot drag the fit.
 const HUBER: f64 = 2.0;
+/// The difference of robust cost (χ²) below which a fit and its mirror
+/// image explain the ranges alike: five standard deviations (α and the
+/// height trade against each other near the plane, so a smaller
+/// difference can come from noise).
+const AMBIGUOUS_COST: f64 = 25.0;
 /// Huber's constant for the prior on α, in its σ.
 const PRIOR_HUBER: f64 = 0.5;
 /// Residuals beyond this many σ after the first fit are dropped as echoes.
@@ -230,16 +248,35 @@ impl MotionVisitor for Fit<'_> {
         let problem = Problem::new(self.model, motion, self.recent, self.carried)?;
         let guesses = problem.guesses().ok_or(StartProblem::NoFirstFix)?;
         // Every starting point, then the best by its robust cost.
-        let mut best: Option<(f64, FitState)> = None;
-        for guess in guesses.iter().flatten() {
-            let Some((x, cost)) = problem.solve(*guess, None) else {
-                continue;
-            };
-            if best.is_none_or(|(c, _)| cost < c) {
-                best = Some((cost, x));
+        let best = problem.best_of(guesses);
+        // Ranges cannot tell a point from its mirror image in the plane of
+        // the transmitters: the same fit from the mirrored guesses.
+        let mirrored = problem
+            .mirror()
+            .and_then(|mirror| problem.best_of(guesses.map(|g| g.map(|x| mirror.reflect(x)))));
+        let (_, x) = match (best, mirrored) {
+            (Some(b), Some(m)) if (b.0 - m.0).abs() < AMBIGUOUS_COST => {
+                // Both explain the ranges: wait for more (the robot moves,
+                // the geometry changes) while the window has room; then
+                // take the configured side of the plane.
+                if !self.recent.is_full() {
+                    return Err(StartProblem::MirrorAmbiguous);
+                }
+                let mirror = problem.mirror().expect("a mirrored fit has a mirror");
+                let below = |x: &FitState| mirror.height(x) <= 0.0;
+                let want_below = self.model.config.side == Side::Below;
+                if below(&b.1) == want_below { b } else { m }
             }
-        }
-        let (_, x) = best.ok_or(StartProblem::NoConvergence)?;
+            (Some(b), Some(m)) => {
+                if b.0 <= m.0 {
+                    b
+                } else {
+                    m
+                }
+            }
+            (Some(one), None) | (None, Some(one)) => one,
+            (None, None) => return Err(StartProblem::NoConvergence),
+        };
         let x = problem.forward(x);
         // Refit without the ranges the first fit could not explain.
         let (x, _) = problem
@@ -247,6 +284,29 @@ impl MotionVisitor for Fit<'_> {
             .ok_or(StartProblem::NoConvergence)?;
         let x = problem.forward(x);
         problem.finish(x).ok_or(StartProblem::Misfit)
+    }
+}
+
+/// A plane to reflect guesses in.
+struct Mirror {
+    centroid: Vector3<f64>,
+    normal: Vector3<f64>,
+}
+
+impl Mirror {
+    /// The height of `x`'s position above the plane, along its normal
+    /// turned up.
+    fn height(&self, x: &FitState) -> f64 {
+        let p = Vector3::new(x[X], x[Y], x[Z]);
+        (p - self.centroid).dot(&self.normal) * self.normal.z.signum()
+    }
+
+    /// `x` with its position reflected in the plane.
+    fn reflect(&self, mut x: FitState) -> FitState {
+        let p = Vector3::new(x[X], x[Y], x[Z]);
+        let r = p - 2.0 * (p - self.centroid).dot(&self.normal) * self.normal;
+        (x[X], x[Y], x[Z]) = (r.x, r.y, r.z);
+        x
     }
 }
 
@@ -364,6 +424,43 @@ impl<'a, M: Motion> Problem<'a, M> {
         }))
     }
 
+    /// The best converged fit from `guesses` by robust cost.
+    fn best_of(&self, guesses: [Option<FitState>; 4]) -> Option<(f64, FitState)> {
+        let mut best: Option<(f64, FitState)> = None;
+        for guess in guesses.iter().flatten() {
+            if let Some((x, cost)) = self.solve(*guess, None) {
+                if best.is_none_or(|(c, _)| cost < c) {
+                    best = Some((cost, x));
+                }
+            }
+        }
+        best
+    }
+
+    /// The plane of the transmitters (its best fit), when the height is free
+    /// and there are three transmitters or more.
+    fn mirror(&self) -> Option<Mirror> {
+        let points = &self.model.transmitters;
+        if !self.free[Z] || points.len() < 3 {
+            return None;
+        }
+        let n = points.len() as f64;
+        let centroid = points
+            .iter()
+            .fold(Vector3::zeros(), |a, t| a + t.position.coords)
+            / n;
+        let scatter = points.iter().fold(Matrix3::zeros(), |a, t| {
+            let d = t.position.coords - centroid;
+            a + d * d.transpose()
+        });
+        let eigen = scatter.symmetric_eigen();
+        let k = eigen.eigenvalues.imin();
+        Some(Mirror {
+            centroid,
+            normal: eigen.eigenvectors.column(k).into_owned(),
+        })
+    }
+
     /// Receiver `j`'s position from the latest range of each transmitter in
     /// the window.
     fn receiver_fix(&self, j: usize) -> Option<Point3<f64>> {
@@ -388,6 +485,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         let solver = LeastSquares {
             range_sigma: c.range_sigma,
             known_height: c.known_height.map(|h| h + self.model.body.offsets()[j].z),
+            side: c.side,
             ..LeastSquares::default()
         };
         solver
