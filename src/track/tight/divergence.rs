@@ -38,7 +38,11 @@ impl Divergence {
         let capacity = self.window.len();
         let clamp = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
         self.window[self.next] = (clamp(ranges), clamp(rejected), nis);
-        self.next = (self.next + 1) % capacity;
+        // A wrap, not a remainder: no division per firing.
+        self.next += 1;
+        if self.next == capacity {
+            self.next = 0;
+        }
         self.len = (self.len + 1).min(capacity);
         let (total, bad) = self
             .window

@@ -65,13 +65,20 @@ impl RecentFirings {
     /// Adds a firing, dropping the oldest when full.
     pub fn push(&mut self, transmitter: usize, arrivals: &[Arrival]) {
         let capacity = self.ring.len();
-        let slot = (self.first + self.len) % capacity;
+        // A wrap, not a remainder: no division per firing.
+        let mut slot = self.first + self.len;
+        if slot >= capacity {
+            slot -= capacity;
+        }
         let firing = &mut self.ring[slot];
         firing.transmitter = transmitter;
         firing.count = arrivals.len().min(MAX_RECEIVERS);
         firing.arrivals[..firing.count].copy_from_slice(&arrivals[..firing.count]);
         if self.len == capacity {
-            self.first = (self.first + 1) % capacity;
+            self.first += 1;
+            if self.first == capacity {
+                self.first = 0;
+            }
         } else {
             self.len += 1;
         }
