@@ -92,9 +92,11 @@
 //! in its module.
 //! - [`event`]: [`MeasurementEvent`] and its [`Arrival`]s, one firing's
 //!   ranges whatever produced them; [`PoseReading`], other sensors' readings.
-//! - [`estimator`]: the [`Estimator`] trait and the per-cycle [`Snapshot`].
+//! - [`estimator`]: the [`Estimator`] trait (and [`NoEstimate`], why an
+//!   estimator has none yet) and the per-cycle [`Snapshot`].
 //! - [`track`]: the tight filter ([`TightEkf`], its [`MotionModel`]s, pair
-//!   biases), the paper's EKF ([`PaperEkf`]) and the smoothers.
+//!   biases, its batch-fitted start and restart), the paper's EKF
+//!   ([`PaperEkf`]) and the smoothers.
 //! - [`solver`]: the [`PositionSolver`] trait, the inverse-matrix,
 //!   geometric and least-squares solvers, DOP and the Cramér–Rao bound.
 //! - [`geometry`]: transmitters, the body and its receivers, poses, heading
@@ -107,7 +109,8 @@
 //!   estimator a file describes.
 //! - [`replay`]: arrival logs, truth and track files.
 //! - [`sim`]: scenarios, the event simulator, the received-signal channel,
-//!   Monte Carlo runs, metrics and the paper's tables.
+//!   Monte Carlo runs, metrics, the paper's tables and the hard cases of a
+//!   real start ([`sim::cases`]).
 //! - [`error`]: the crate's [`Error`].
 
 #![deny(missing_docs)]

@@ -69,10 +69,10 @@ fn a_wrong_or_missing_temperature_costs_at_most_ten_per_cent() {
             );
             // At the end of the hold's first second (its last cycle's RMS)
             // the wrong air costs little more than at the end of the run.
-            // The issue asks for 10 mm there: measured 11.5 mm with the right
-            // air and 11.5–12.3 mm with the wrong (these 8 seeds; 9.7 and
-            // 10.1 mm on 20), where a static fit's Cramér–Rao bound is
-            // 7.8 mm: that figure is not met.
+            // The issue's 10 mm there is met over 100 seeds (8.4 mm with
+            // the right air, 8.5–8.8 mm with the wrong: `robustness --runs
+            // 100`), but 8 seeds scatter too much for it (11.5–12.3 mm
+            // here), so this test holds the relative cost.
             let first = mean(&t, |t| t.position_rms(-0.25, 0.0));
             assert!(
                 first <= 1.1 * first_right,
