@@ -130,6 +130,23 @@ impl NoiseModel {
         }
     }
 
+    /// [`validate`](Self::validate), and `α` positive over a run from
+    /// `start` to `end` seconds (it is linear in time: positive at both ends
+    /// means positive throughout).
+    fn validate_over(&self, start: f64, end: f64) -> Result<()> {
+        self.validate()?;
+        for t in [start, end] {
+            let alpha = self.alpha_at(t);
+            if !(alpha.is_finite() && alpha > 0.0) {
+                return Err(Error::InvalidSetting {
+                    name: "alpha_rate",
+                    value: self.alpha_rate,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The factor `α` at time `t`.
     #[must_use]
     pub fn alpha_at(&self, t: f64) -> f64 {
@@ -392,17 +409,7 @@ impl Scenario {
                 value: self.firing_interval,
             });
         }
-        self.noise.validate()?;
-        // α is linear in time: positive at both ends means positive throughout.
-        for t in [self.start_time, self.end_time] {
-            let alpha = self.noise.alpha_at(t);
-            if !(alpha.is_finite() && alpha > 0.0) {
-                return Err(Error::InvalidSetting {
-                    name: "alpha_rate",
-                    value: self.noise.alpha_rate,
-                });
-            }
-        }
+        self.noise.validate_over(self.start_time, self.end_time)?;
         self.timing.validate(self.firing_interval)?;
         if let Some(waveform) = &self.waveform {
             waveform.validate()?;

@@ -106,6 +106,27 @@ impl Merge {
     }
 }
 
+/// Whether two passes' states agree (see [`agree`]) on the `active` slots
+/// whose errors they do not share (a pair bias's prior is in both), given
+/// their `difference` there.
+fn states_agree(
+    f: &StateEstimate,
+    b: &StateEstimate,
+    roles: &[SlotRole],
+    active: &[usize],
+    difference: &DVector<f64>,
+) -> bool {
+    let own: Vec<usize> = (0..active.len())
+        .filter(|&i| roles[active[i]].shared_prior.is_none())
+        .collect();
+    let d = DVector::from_fn(own.len(), |i, _| difference[own[i]]);
+    let s = DMatrix::from_fn(own.len(), own.len(), |i, j| {
+        let (k, l) = (active[own[i]], active[own[j]]);
+        f.covariance[(k, l)] + b.covariance[(k, l)]
+    });
+    agree(&d, &s)
+}
+
 /// Whether the difference `d` between two independent estimates agrees
 /// with the covariance `s` of that difference: `dᵀ s⁻¹ d` below the χ²
 /// quantile that chance exceeds once in a thousand for `d`'s length (the
@@ -457,17 +478,7 @@ fn combine_states(
         let d = b.mean[k] - f.mean[k];
         if roles[k].angle { wrap_angle(d) } else { d }
     });
-    // The passes must agree on the states whose errors they do not share
-    // (a pair bias's prior is in both): else keep the forward estimate.
-    let own: Vec<usize> = (0..m)
-        .filter(|&i| roles[active[i]].shared_prior.is_none())
-        .collect();
-    let d_own = DVector::from_fn(own.len(), |i, _| difference[own[i]]);
-    let s_own = DMatrix::from_fn(own.len(), own.len(), |i, j| {
-        let (k, l) = (active[own[i]], active[own[j]]);
-        f.covariance[(k, l)] + b.covariance[(k, l)]
-    });
-    if !agree(&d_own, &s_own) {
+    if !states_agree(f, b, roles, &active, &difference) {
         return (f.clone(), false);
     }
     // Relative to x_f: Y (x − x_f) = Y_b (x_b − x_f) + Π⁻¹ x_f.

@@ -100,6 +100,20 @@ struct Counts {
     since_heading_fit: usize,
 }
 
+impl Counts {
+    /// Counts a fused firing.
+    fn record(&mut self, fused: &model::Fused, manoeuvre: bool) {
+        self.accepted += fused.accepted;
+        self.rejected += fused.rejected;
+        if manoeuvre {
+            self.manoeuvres += 1;
+            self.consecutive_manoeuvres += 1;
+        } else {
+            self.consecutive_manoeuvres = 0;
+        }
+    }
+}
+
 /// The heading standard deviation a fit must reach for a body of one
 /// receiver to know its heading, radians: 10°.
 const HEADING_FOUND: f64 = 0.175;

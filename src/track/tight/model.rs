@@ -116,52 +116,44 @@ impl FilterModel {
         };
         let mut manoeuvre = false;
         if misfit || creeping {
-            // A misfit across receivers: if the robot changed its motion, a
-            // wider speed, heading and position explain most of it. Echoes
-            // (always too long, by far more than any motion change) do not
-            // fit either way: then the firing stays as first fused.
-            let rejected = outcome.as_ref().map_or(0, |f| f.rejected);
             let unwidened = (*track, outcome);
             *track = saved;
-            // A body held at rest that starts to move ends its hold here.
-            if track.at_rest {
-                leave_rest::<M, N>(track, &self.config);
-            }
-            widen_for_manoeuvre::<M, N>(
-                track,
-                self.config.manoeuvre_speed_sigma,
-                arrivals[0].received - saved.time,
-            );
-            outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
+            let widened = self.fuse_widened(motion, transmitter, arrivals, track);
+            // Echoes (always too long, by far more than any motion change)
+            // fit no better widened: then the firing stays as first fused.
+            let first_rejected = unwidened.1.as_ref().map_or(0, |f| f.rejected);
             manoeuvre = creeping
-                || matches!(outcome, Ok(Fused { rejected: again, .. }) if again + 2 <= rejected);
+                || matches!(widened, Ok(Fused { rejected, .. }) if rejected + 2 <= first_rejected);
+            outcome = widened;
             if !manoeuvre {
                 (*track, outcome) = unwidened;
             }
         }
-        let checked = outcome.and_then(|counts| check_health(&track.x, &track.p).map(|()| counts));
-        let fused = match checked {
-            Ok(fused) => fused,
-            Err(e) => {
-                *track = saved;
-                return Err(e);
-            }
-        };
+        let checked = outcome.and_then(|fused| check_health(&track.x, &track.p).map(|()| fused));
+        let fused = checked.inspect_err(|_| *track = saved)?;
         if track.at_rest {
             hold_at_rest::<M, N>(track);
         }
-        let Fused {
-            accepted, rejected, ..
-        } = fused;
-        counts.accepted += accepted;
-        counts.rejected += rejected;
-        if manoeuvre {
-            counts.manoeuvres += 1;
-            counts.consecutive_manoeuvres += 1;
-        } else {
-            counts.consecutive_manoeuvres = 0;
-        }
+        counts.record(&fused, manoeuvre);
         Ok(fused)
+    }
+
+    /// Fuses a firing that misfits across receivers as a manoeuvre: if the
+    /// robot changed its motion, a wider speed, heading and position explain
+    /// most of it. A body held at rest that starts to move ends its hold here.
+    fn fuse_widened<M: Motion, const N: usize>(
+        &self,
+        motion: M,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        track: &mut Track<N>,
+    ) -> Result<Fused> {
+        if track.at_rest {
+            leave_rest::<M, N>(track, &self.config);
+        }
+        let elapsed = arrivals[0].received - track.time;
+        widen_for_manoeuvre::<M, N>(track, self.config.manoeuvre_speed_sigma, elapsed);
+        self.fuse_arrivals(motion, transmitter, arrivals, track)
     }
 
     /// The range row for an arrival `delta` seconds after the state's time:

@@ -294,6 +294,14 @@ impl MotionVisitor for Fit<'_> {
     }
 }
 
+/// The normal equations of a Gauss–Newton step as they are summed, and
+/// the cost at the state they are taken at.
+struct Normal {
+    a: FitCovariance,
+    b: FitState,
+    cost: f64,
+}
+
 /// A plane to reflect guesses in.
 struct Mirror {
     centroid: Vector3<f64>,
@@ -541,78 +549,83 @@ impl<'a, M: Motion> Problem<'a, M> {
         inliers_of: Option<&FitState>,
         robust: bool,
     ) -> Option<(FitCovariance, FitState, f64)> {
-        let mut a = FitCovariance::zeros();
-        let mut b = FitState::zeros();
-        let mut cost = 0.0;
+        let mut normal = Normal {
+            a: FitCovariance::zeros(),
+            b: FitState::zeros(),
+            cost: 0.0,
+        };
         let sin_cos = x[PSI].sin_cos();
         let reference = inliers_of.map(|r| (r, r[PSI].sin_cos()));
         for firing in self.recent.iter() {
             for arrival in firing.arrivals() {
                 let delta = arrival.received - self.time;
                 let sigma = (arrival.variance + self.extra_variance).sqrt();
-                if let Some((r, r_sin_cos)) = reference {
-                    let (_, expected) = self.model.arrival_row(
+                let residual = |state: &FitState, sin_cos| {
+                    let (row, expected) = self.model.arrival_row(
                         self.motion,
-                        r,
-                        r_sin_cos,
+                        state,
+                        sin_cos,
                         delta,
                         firing.transmitter,
                         arrival.receiver,
                     );
-                    if (arrival.range - expected).abs() > OUTLIER * sigma {
+                    (row, arrival.range - expected)
+                };
+                if let Some((r, r_sin_cos)) = reference {
+                    if residual(r, r_sin_cos).1.abs() > OUTLIER * sigma {
                         continue;
                     }
                 }
-                let (row, expected) = self.model.arrival_row(
-                    self.motion,
-                    x,
-                    sin_cos,
-                    delta,
-                    firing.transmitter,
-                    arrival.receiver,
-                );
-                let e = (arrival.range - expected) / sigma;
-                let weight = if robust && e.abs() > HUBER {
-                    HUBER / e.abs()
-                } else {
-                    1.0
-                };
-                cost += if robust && e.abs() > HUBER {
-                    HUBER * (2.0 * e.abs() - HUBER)
-                } else {
-                    e * e
-                };
-                let mut h = row / sigma;
-                for (k, free) in self.free.iter().enumerate() {
-                    if !free {
-                        h[k] = 0.0;
-                    }
-                }
-                a += weight * h * h.transpose();
-                b += weight * e * h;
+                let (row, e) = residual(x, sin_cos);
+                self.add_range(&mut normal, row / sigma, e / sigma, robust);
             }
         }
-        for (k, &(mean, information)) in self.prior.iter().enumerate() {
-            if self.free[k] {
-                let d = if k == PSI { 0.0 } else { mean - x[k] };
-                // The speed of sound a setup names can be off by more than
-                // its stated spread (a thermometer in the wrong place): the
-                // prior on α counts fully near its mean and linearly beyond
-                // PRIOR_HUBER of its σ, so the ranges correct a bad one.
-                let e = d * information.sqrt();
-                let weight = if k == ALPHA && self.robust_alpha && e.abs() > PRIOR_HUBER {
-                    PRIOR_HUBER / e.abs()
-                } else {
-                    1.0
-                };
-                a[(k, k)] += weight * information;
-                b[k] += weight * information * d;
-                cost += weight * information * d * d;
-            } else {
-                a[(k, k)] = 1.0;
-            }
-        }
+        self.add_priors(&mut normal, x);
+        let Normal { a, b, cost } = normal;
         cost.is_finite().then_some((a, b, cost))
+    }
+
+    /// Adds one range's row `h` and normalised residual `e` (Huber-weighted
+    /// if `robust`), with the held states' entries left out.
+    fn add_range(&self, normal: &mut Normal, mut h: FitState, e: f64, robust: bool) {
+        let large = robust && e.abs() > HUBER;
+        let weight = if large { HUBER / e.abs() } else { 1.0 };
+        normal.cost += if large {
+            HUBER * (2.0 * e.abs() - HUBER)
+        } else {
+            e * e
+        };
+        for (k, free) in self.free.iter().enumerate() {
+            if !free {
+                h[k] = 0.0;
+            }
+        }
+        normal.a += weight * h * h.transpose();
+        normal.b += weight * e * h;
+    }
+
+    /// Adds the priors at `x`, and a unit diagonal for the held states.
+    fn add_priors(&self, normal: &mut Normal, x: &FitState) {
+        for (k, &(mean, information)) in self.prior.iter().enumerate() {
+            if !self.free[k] {
+                normal.a[(k, k)] = 1.0;
+                continue;
+            }
+            let d = if k == PSI { 0.0 } else { mean - x[k] };
+            // The speed of sound a setup names can be off by more than its
+            // stated spread (a thermometer in the wrong place): the prior on
+            // α counts fully near its mean and linearly beyond PRIOR_HUBER of
+            // its σ, so the ranges correct a bad one.
+            let e = d * information.sqrt();
+            let weight = if k == ALPHA && self.robust_alpha && e.abs() > PRIOR_HUBER {
+                PRIOR_HUBER / e.abs()
+            } else {
+                1.0
+            };
+            normal.a[(k, k)] += weight * information;
+            normal.b[k] += weight * information * d;
+            normal.cost += weight * information * d * d;
+        }
     }
 
     /// The fitted start: the state, the inverse of the information at it
