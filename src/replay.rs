@@ -27,6 +27,8 @@
 use core::fmt;
 use std::io::{self, Write};
 
+use nalgebra::Point3;
+
 use crate::estimator::PoseEstimate;
 use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
@@ -183,6 +185,14 @@ impl ArrivalLog {
     }
 }
 
+/// Whether `line` is a header: its first field `time_s` and no field a
+/// number. A garbled first data row (`time_s,1,1,0.01`) is not one, and is
+/// reported like any other bad row.
+fn is_header(line: &str) -> bool {
+    let mut parts = line.split(',').map(str::trim);
+    parts.next() == Some("time_s") && parts.all(|p| p.parse::<f64>().is_err())
+}
+
 fn is_skippable(line: &str) -> bool {
     let t = line.trim();
     t.is_empty() || t.starts_with('#')
@@ -256,7 +266,7 @@ pub fn read_arrivals_calibrated(
             continue;
         }
         // The first content line may be the header.
-        let header = header_allowed && raw.trim_start().starts_with("time_s");
+        let header = header_allowed && is_header(raw);
         header_allowed = false;
         let added = layout
             .row(raw)
@@ -458,7 +468,7 @@ pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
                 problem: LogProblem::Malformed("non-finite value".into()),
             }),
             Err(what) => {
-                if !(header_allowed && raw.trim_start().starts_with("time_s")) {
+                if !(header_allowed && is_header(raw)) {
                     issues.push(LogIssue {
                         line,
                         problem: LogProblem::Malformed(what),
@@ -501,11 +511,13 @@ pub fn truth_at(rows: &[(f64, Pose)], time: f64) -> Option<Pose> {
     if after == rows.len() {
         return (t0 == time).then_some(p0);
     }
-    let w = (time - t0) / (t1 - t0);
-    let position = p0.position + (p1.position - p0.position) * w;
-    let heading = crate::geometry::wrap_angle(
-        p0.heading + w * crate::geometry::wrap_angle(p1.heading - p0.heading),
-    );
+    // Halved differences and a weighted sum, so rows near ±1e308 (finite,
+    // so accepted) cannot overflow the interpolation.
+    let w = ((0.5 * time - 0.5 * t0) / (0.5 * t1 - 0.5 * t0)).clamp(0.0, 1.0);
+    let position = Point3::from(p0.position.coords * (1.0 - w) + p1.position.coords * w);
+    let wrap = crate::geometry::wrap_angle;
+    let (h0, h1) = (wrap(p0.heading), wrap(p1.heading));
+    let heading = wrap(h0 + w * wrap(h1 - h0));
     Some(Pose { position, heading })
 }
 

@@ -1,7 +1,8 @@
 //! Root causes of broken promises (issue 16), each held by a property: bad
 //! settings are refused up front, an `Ok` fix fits its ranges, a failed
-//! filter step leaves the filter as it was, and the smoothers refuse
-//! unsorted logs.
+//! filter step leaves the filter as it was, the smoothers refuse unsorted
+//! logs, the filters start again after gaps too long to bridge, truth rows
+//! interpolate without overflow, and a garbled header is reported.
 //!
 //! Case counts follow proptest's default (256) and `PROPTEST_CASES`.
 
@@ -189,6 +190,99 @@ proptest! {
         let mut out = Vec::new();
         let written = usat::replay::write_arrivals(&[event], &[1], &[1], &model, &mut out);
         prop_assert_eq!(written.map_err(|e| e.kind()), Err(std::io::ErrorKind::InvalidInput));
+    }
+
+    /// Truth rows anywhere in the finite range interpolate to a finite pose
+    /// between them (the difference of two far-apart rows overflowed).
+    #[test]
+    fn truth_interpolates_between_far_rows(
+        a in decades(0..308),
+        b in decades(0..308),
+        signs in any::<(bool, bool)>(),
+        heading in decades(0..308),
+        w in 0.0..1.0f64,
+    ) {
+        let a = if signs.0 { -a } else { a };
+        let b = if signs.1 { -b } else { b };
+        let rows = [
+            (0.0, usat::Pose::new(a, b, a, heading)),
+            (1.0, usat::Pose::new(b, a, -b, -heading)),
+        ];
+        let pose = usat::replay::truth_at(&rows, w).expect("inside the span");
+        prop_assert!(pose.position.coords.iter().all(|v| v.is_finite()));
+        prop_assert!(pose.heading.is_finite());
+        // Between the two rows, coordinate by coordinate.
+        for k in 0..3 {
+            let (lo, hi) = {
+                let (p, q) = (rows[0].1.position[k], rows[1].1.position[k]);
+                (p.min(q), p.max(q))
+            };
+            let slack = 1e-12 * lo.abs().max(hi.abs());
+            prop_assert!(pose.position[k] >= lo - slack && pose.position[k] <= hi + slack);
+        }
+    }
+
+    /// A first line that starts with `time_s` but holds numbers is a bad
+    /// row, reported, not a header silently dropped.
+    #[test]
+    fn garbled_headers_are_reported(t in 0.0..10.0f64, tof in 0.001..0.02f64) {
+        let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+        let text = format!("time_s,1,1,{tof}\n{t},1,1,{tof}\n");
+        let log = usat::replay::read_arrivals(&text, &[1], &[1], &model);
+        prop_assert_eq!(log.issues.len(), 1);
+        prop_assert_eq!(log.issues[0].line, 1);
+        let truth = format!("time_s,1,2,0,0.5\n{t},1,2,0,0.5\n");
+        let (rows, issues) = usat::replay::read_truth(&truth);
+        prop_assert_eq!((rows.len(), issues.len()), (1, 1));
+        // A real header is still taken as one.
+        let header = format!("time_s,transmitter,receiver,tof_s\n{t},1,1,{tof}\n");
+        prop_assert!(usat::replay::read_arrivals(&header, &[1], &[1], &model).issues.is_empty());
+    }
+
+    /// After a gap longer than the model bridges, the tight filter starts
+    /// again from fresh ranges: its covariance stays finite, symmetric and
+    /// positive definite, and the smoothers give finite estimates, for any
+    /// gap up to 1e300 s.
+    #[test]
+    fn long_gaps_restart_rather_than_predict(gap in decades(1..300)) {
+        let mut scenario = Scenario::paper(0.0);
+        scenario.end_time = 0.5;
+        let mut events: Vec<MeasurementEvent> = scenario.simulate(3).unwrap().map(|f| f.event).collect();
+        let later: Vec<MeasurementEvent> = events
+            .iter()
+            .map(|e| {
+                let mut moved = MeasurementEvent::new(e.emitted_at() + gap, e.transmitter(), e.receiver_count()).unwrap();
+                for (j, r) in e.ranges().iter().enumerate() {
+                    if let Some(d) = r {
+                        moved.set_range(j, *d).unwrap();
+                    }
+                }
+                moved
+            })
+            .collect();
+        events.extend(later);
+        let mut filter = TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone()).unwrap();
+        for event in &events {
+            filter.update(event, None).unwrap();
+        }
+        prop_assert!(filter.restarts() >= 1);
+        let state = filter.state().expect("started again");
+        let p = &state.covariance;
+        prop_assert!(p.iter().all(|v| v.is_finite()));
+        prop_assert_eq!(p, &p.transpose());
+        prop_assert!(p.clone().cholesky().is_some() || (0..p.nrows()).any(|k| p[(k, k)] == 0.0));
+        // The pose-level smoother (the whole-state one is for radio logs).
+        let smoothed = smooth(&events, || TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())).unwrap();
+        for e in &smoothed.estimates {
+            prop_assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
+            prop_assert!(e.covariance.is_none_or(|c| c.iter().all(|v| v.is_finite()) && (0..4).all(|k| c[(k, k)] >= 0.0)));
+        }
+        let radio = TightEkfConfig { speed_of_sound: 299_792_458.0, estimate_alpha: false, ..TightEkfConfig::default() };
+        let smoothed = smooth_states(&events, || TightEkf::new(radio, &scenario.transmitters, scenario.body.clone())).unwrap();
+        for e in &smoothed.estimates {
+            prop_assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
+            prop_assert!(e.covariance.is_none_or(|c| c.iter().all(|v| v.is_finite()) && (0..4).all(|k| c[(k, k)] >= 0.0)));
+        }
     }
 }
 

@@ -231,7 +231,9 @@ pub fn smooth<E: Estimator>(
 pub trait Reversible: Estimator + Clone {
     /// The whole state, its covariance and time, predicted by the motion
     /// model to `time` without any measurement (a time before the
-    /// filter's is taken as the filter's); `None` before the first fix.
+    /// filter's is taken as the filter's); `None` before the first fix, and
+    /// when the filter cannot predict that far (a gap longer than its model
+    /// bridges, a prediction that is not finite).
     fn predicted_state(&self, time: f64) -> Option<StateEstimate>;
 
     /// What state `slot` is.

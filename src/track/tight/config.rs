@@ -68,6 +68,12 @@ pub struct TightEkfConfig {
     /// 0.3 m and more the gate rejects either way); 2.5 suits logs with
     /// heavy-tailed errors inside the gate.
     pub huber: Option<f64>,
+    /// The longest gap between ranges the filter predicts across, seconds:
+    /// after a longer one the motion model's guess is worth nothing (and
+    /// its covariance, grown by the cube of the gap, loses precision), so
+    /// the filter starts again from fresh ranges, keeping α and the height.
+    /// Default 5 s.
+    pub max_gap: f64,
     /// Which side of the transmitters' plane the receivers are on, when
     /// the ranges cannot tell (transmitters and receivers nearly coplanar,
     /// and no known height): the start keeps both mirror images while it
@@ -125,6 +131,7 @@ impl Default for TightEkfConfig {
             huber: None,
             stationary_start: false,
             side: Side::Below,
+            max_gap: 5.0,
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
             pair_bias: None,
@@ -226,6 +233,7 @@ impl Settings for TightEkfConfig {
             ("speed_prior_sigma", self.speed_prior_sigma),
             ("manoeuvre_speed_sigma", self.manoeuvre_speed_sigma),
             ("max_range", self.max_range),
+            ("max_gap", self.max_gap),
         ] {
             positive(name, value)?;
         }

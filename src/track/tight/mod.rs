@@ -175,8 +175,9 @@ impl TightEkf {
         self.counts.accepted
     }
 
-    /// Times the filter lost track (manoeuvres on two full cycles in a row)
-    /// and re-initialised from fresh ranges.
+    /// Times the filter lost track (a window of firings that mostly
+    /// misfit, two cycles of manoeuvres, or a gap longer than
+    /// [`TightEkfConfig::max_gap`]) and started again from fresh ranges.
     #[must_use]
     pub fn restarts(&self) -> usize {
         self.counts.restarts
@@ -297,6 +298,20 @@ impl TightEkf {
         }
     }
 
+    /// Starts again from this firing on when ranges come back after more
+    /// than [`TightEkfConfig::max_gap`].
+    fn restart_after_gap(&mut self, time: f64) {
+        let Some(track) = self.track.core() else {
+            return;
+        };
+        if time - track.pose().time > self.model.config.max_gap {
+            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
+            self.track = Tracks::Lost;
+            self.recent.keep_last(1);
+            self.counts.restarts += 1;
+        }
+    }
+
     /// Fuses a firing's arrivals into the track; a window of misfits (or
     /// two cycles of manoeuvres) loses it, to be started again from the
     /// firings of that window.
@@ -405,6 +420,9 @@ impl Estimator for TightEkf {
         let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
         let n = self.sorted_arrivals(event, &mut arrivals);
         self.recent.push(event.transmitter(), &arrivals[..n]);
+        if n > 0 {
+            self.restart_after_gap(event.emitted_at());
+        }
         if matches!(self.track, Tracks::Lost) {
             self.try_start();
         } else {
@@ -439,7 +457,17 @@ impl Estimator for TightEkf {
 impl Reversible for TightEkf {
     fn predicted_state(&self, time: f64) -> Option<StateEstimate> {
         let len = self.model.state_len();
-        Some(self.track.core()?.state(&self.model, len, time))
+        let track = self.track.core()?;
+        // No prediction across a gap the filter itself would not bridge.
+        if time - track.pose().time > self.model.config.max_gap {
+            return None;
+        }
+        Some(track.state(&self.model, len, time)).filter(|s| {
+            s.mean
+                .iter()
+                .chain(s.covariance.iter())
+                .all(|v| v.is_finite())
+        })
     }
 
     fn slot_role(&self, slot: usize) -> SlotRole {
