@@ -175,9 +175,11 @@ proptest! {
     /// A firing interval so short that the run's count of firings would
     /// overflow is refused, not simulated as an empty run.
     #[test]
-    fn runs_with_too_many_firings_are_refused(interval in decades(-300..-9)) {
-        let scenario = Scenario { firing_interval: interval, ..Scenario::paper(0.5) };
+    fn runs_with_too_many_firings_are_refused(interval in decades(-300..-9), simultaneous in any::<bool>()) {
+        let scenario = Scenario { firing_interval: interval, simultaneous, ..Scenario::paper(0.5) };
         prop_assert!(scenario.simulate(1).is_err());
+        // Counting them does not overflow (it saturates) either.
+        prop_assert!(scenario.firing_count() > usat::sim::MAX_FIRINGS);
     }
 
     /// The arrival writer refuses a range it cannot write (shorter than the

@@ -424,10 +424,13 @@ impl Scenario {
     #[must_use]
     pub fn firing_count(&self) -> usize {
         // Small epsilon so an end time on the grid includes its firing.
+        // Saturating: a scenario that fails validation (more than
+        // MAX_FIRINGS) may ask for more firings than a usize holds.
         let slots =
-            ((self.end_time - self.start_time) / self.firing_interval + 1e-9).floor() as usize + 1;
+            ((self.end_time - self.start_time) / self.firing_interval + 1e-9).floor() as usize;
+        let slots = slots.saturating_add(1);
         if self.simultaneous {
-            slots * self.transmitters.len()
+            slots.saturating_mul(self.transmitters.len())
         } else {
             slots
         }
