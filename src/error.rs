@@ -244,6 +244,15 @@ pub enum Error {
         /// Index of the first such sample in the window.
         index: usize,
     },
+    /// A sample's magnitude exceeds
+    /// [`MAX_SAMPLE`](crate::signal::MAX_SAMPLE): its square would overflow
+    /// the detectors' energies.
+    SampleTooLarge {
+        /// Index of the first such sample in the window.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
     /// A setup or log file could not be read.
     Parse {
         /// 1-based line of the problem (0 when unknown).
@@ -383,6 +392,11 @@ impl fmt::Display for Error {
                 )
             }
             Error::NonFiniteSample { index } => write!(f, "sample {index} is NaN or infinite"),
+            Error::SampleTooLarge { index, value } => write!(
+                f,
+                "sample {index} is {value}, beyond the detectors' bound of {:e}",
+                crate::signal::MAX_SAMPLE
+            ),
             Error::Parse { line, message } => write!(f, "line {line}: {message}"),
             Error::InvalidSetting { name, value } => {
                 write!(f, "setting `{name}` has the invalid value {value}")

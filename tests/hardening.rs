@@ -16,6 +16,26 @@ use usat::{
     PaperEkfConfig, PoseReading, PositionSolver, Settings, TightEkf, TightEkfConfig, Transmitter,
 };
 
+/// `detector` finds the arrival of `window` at the same time in `scaled`
+/// (the same samples times a factor), and refuses `spiked` (one sample
+/// beyond `MAX_SAMPLE`).
+fn scale_free<D: usat::signal::ArrivalDetector>(
+    detector: &D,
+    window: &[f64],
+    scaled: &[f64],
+    spiked: &[f64],
+) -> Result<(), TestCaseError> {
+    let plain = detector.detect(window).map(|d| d.time);
+    let scaled = detector.detect(scaled).map(|d| d.time);
+    match (plain, scaled) {
+        (Ok(p), Ok(s)) => prop_assert!((p - s).abs() < 1e-9, "{p} vs {s}"),
+        (p, s) => prop_assert!(false, "{p:?} vs {s:?}"),
+    }
+    let refused = matches!(detector.detect(spiked), Err(Error::SampleTooLarge { .. }));
+    prop_assert!(refused);
+    Ok(())
+}
+
 /// `10^e` for a uniform exponent in `exponents`: every decade as likely.
 fn decades(exponents: std::ops::Range<i32>) -> impl Strategy<Value = f64> {
     (exponents, 1.0..10.0f64).prop_map(|(e, m)| m * 10f64.powi(e))
@@ -285,6 +305,35 @@ proptest! {
             prop_assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
             prop_assert!(e.covariance.is_none_or(|c| c.iter().all(|v| v.is_finite()) && (0..4).all(|k| c[(k, k)] >= 0.0)));
         }
+    }
+
+    /// Detectors see the same arrival at any sample scale up to
+    /// `MAX_SAMPLE` (no square overflows or underflows), and refuse a window
+    /// holding a sample beyond it (at 1e154 the matched filter's envelope
+    /// overflowed and it reported an arrival 0.26 ms early).
+    #[test]
+    fn detectors_are_scale_free_up_to_their_bound(
+        scale in decades(-80..98),
+        delay in 2e-3..7e-3f64,
+        beyond in decades(100..308),
+        at in 0usize..10_000,
+    ) {
+        use rand::SeedableRng;
+        use usat::signal::{ArrivalDetector, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector};
+        let channel = usat::sim::Channel { noise_sigma: 1e-4, adc: None, ..usat::sim::Channel::default() };
+        let mut rng = rand::rngs::StdRng::seed_from_u64(9);
+        let mut window = vec![0.0; 10_000];
+        channel.synthesize_amplitude(delay, 0.1, 0.0, &mut rng, &mut window);
+        let scaled: Vec<f64> = window.iter().map(|x| x * scale).collect();
+        let mut spiked = window.clone();
+        spiked[at] = beyond;
+        scale_free(&MatchedFilter::default(), &window, &scaled, &spiked)?;
+        scale_free(&EnvelopeDetector::default(), &window, &scaled, &spiked)?;
+        scale_free(&PeriodDetector::default(), &window, &scaled, &spiked)?;
+        // The threshold detector's level is absolute (in the samples' unit):
+        // only the refusal applies to it.
+        let refused = matches!(ThresholdDetector::default().detect(&spiked), Err(Error::SampleTooLarge { .. }));
+        prop_assert!(refused);
     }
 }
 

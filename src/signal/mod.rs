@@ -10,6 +10,6 @@ mod detect;
 pub use burst::{Burst, BurstWindow};
 pub use detect::{
     ArrivalDetector, ArrivalStream, Detection, DetectorSettings, EnvelopeDetector, EnvelopeStream,
-    MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream, ThresholdDetector,
-    ThresholdStream, calibration_offset,
+    MAX_SAMPLE, MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream,
+    ThresholdDetector, ThresholdStream, calibration_offset,
 };

@@ -148,6 +148,12 @@ impl DetectorSettings {
     }
 }
 
+/// The largest sample magnitude the detectors take: their energies sum
+/// squares of samples (and of correlations over a template), which stay
+/// finite, with room for a million-sample window, below it. No converter
+/// comes near it; a larger sample is an error at `finish`.
+pub const MAX_SAMPLE: f64 = 1e100;
+
 /// Bookkeeping every stream does per sample: index, noise estimate, bad
 /// and clipped samples.
 #[derive(Debug, Clone)]
@@ -156,6 +162,7 @@ struct Intake {
     index: usize,
     noise_sum_sq: f64,
     first_bad: Option<usize>,
+    first_large: Option<(usize, f64)>,
     clipped: usize,
 }
 
@@ -166,6 +173,7 @@ impl Intake {
             index: 0,
             noise_sum_sq: 0.0,
             first_bad: None,
+            first_large: None,
             clipped: 0,
         }
     }
@@ -178,6 +186,10 @@ impl Intake {
         self.index += 1;
         if !x.is_finite() {
             self.first_bad.get_or_insert(n);
+            return 0.0;
+        }
+        if x.abs() > MAX_SAMPLE {
+            self.first_large.get_or_insert((n, x));
             return 0.0;
         }
         if let Some(fs) = self.settings.full_scale {
@@ -228,6 +240,9 @@ impl Intake {
     fn check(&self, required: usize) -> Result<()> {
         if let Some(index) = self.first_bad {
             return Err(Error::NonFiniteSample { index });
+        }
+        if let Some((index, value)) = self.first_large {
+            return Err(Error::SampleTooLarge { index, value });
         }
         if self.index < required {
             return Err(Error::WindowTooShort {
