@@ -105,6 +105,53 @@ proptest! {
         }
     }
 
+    /// Exact ranges give a geometric fix that fits them, with two
+    /// transmitters nearly stacked (up to 0.1 mm apart horizontally, 0.4 to
+    /// 2.3 m vertically; the plane-pair test was relative to their
+    /// horizontal separation: `Ok`, 1.39 m off) or with a noise σ
+    /// far below the arithmetic's rounding (the mirror check acted on
+    /// rounding noise: `Ok`, 0.52 m off).
+    #[test]
+    fn geometric_fixes_from_exact_ranges_fit_them(
+        offset in decades(-12..-4),
+        height in 0.5..2.4f64,
+        sigma in decades(-30..-3),
+        x in 0.5..4.5f64,
+        y in 0.5..4.5f64,
+        z in 0.0..1.0f64,
+    ) {
+        let truth = Point3::new(x, y, z);
+        let stacked = [
+            Transmitter::new(1, 0.0, 0.0, 2.8),
+            Transmitter::new(2, offset, 0.0, height),
+            Transmitter::new(3, 5.0, 5.0, 2.8),
+            Transmitter::new(4, 0.0, 5.0, 2.5),
+        ];
+        let flat: Vec<Transmitter> = (0..8)
+            .map(|k| {
+                let angle = k as f64 * std::f64::consts::FRAC_PI_4;
+                Transmitter::new(k, 2.5 + 2.5 * angle.cos(), 2.5 + 2.5 * angle.sin(), 2.5)
+            })
+            .collect();
+        for (layout, solver) in [
+            (&stacked[..], Geometric::default()),
+            (&flat[..], Geometric { range_sigma: sigma, ..Geometric::default() }),
+        ] {
+            let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+            if let Ok(fix) = solver.solve(layout, &ranges) {
+                // Near a triple's plane the solver clamps within its own
+                // noise σ: a fit is then good to a few σ, never metres.
+                let fits = 3.0 * solver.range_sigma.max(1e-7);
+                prop_assert!(fix.residual_rms < fits, "{fix:?}");
+                prop_assert!((fix.position - truth).norm() < 2.0 * fits, "{fix:?}");
+            }
+        }
+        // The flat room fixes every point below it.
+        let ranges: Vec<f64> = flat.iter().map(|t| (t.position - truth).norm()).collect();
+        let geometric = Geometric { range_sigma: sigma, ..Geometric::default() };
+        prop_assert!(geometric.solve(&flat, &ranges).is_ok());
+    }
+
     /// A paper-EKF step that fails (an absurd gap or reading) leaves the
     /// filter exactly as it was: no inf or NaN stays behind.
     #[test]

@@ -40,7 +40,8 @@ pub struct Geometric {
     /// Default 0.006 m (the paper's 6 mm).
     pub range_sigma: f64,
     /// Relative tolerance `ε_Δ` of the plane-pair determinant test
-    /// `|Δ| < ε_Δ·ℓ_ij·ℓ_jk` (usat-math §3.4). Default 1e-3.
+    /// `|Δ| < ε_Δ·ℓ_ij·ℓ_jk` (usat-math §3.4, with ℓ the 3-D distances
+    /// between the transmitters). Default 1e-3.
     pub delta_tolerance: f64,
     /// Which side of each triple's plane the receiver is on. Default below.
     pub side: Side,
@@ -125,8 +126,13 @@ impl Geometric {
         let e_jk =
             0.5 * (tj.coords.norm_squared() - tk.coords.norm_squared() - (dj * dj - dk * dk));
         let delta = a_ij * b_jk - a_jk * b_ij;
-        // |Δ| ≥ ε_Δ·ℓ_ij·ℓ_jk, compared in squares to spare a square root.
-        let scale_sq = (a_ij * a_ij + b_ij * b_ij) * (a_jk * a_jk + b_jk * b_jk);
+        // |Δ| ≥ ε_Δ·ℓ_ij·ℓ_jk, compared in squares to spare a square root,
+        // with the full 3-D lengths: two transmitters nearly stacked have a
+        // tiny horizontal separation, and a plane pair relative to that
+        // would pass while the Cramer form (x, y in terms of z) cannot
+        // represent their nearly horizontal bisecting plane.
+        let scale_sq =
+            (a_ij * a_ij + b_ij * b_ij + c_ij * c_ij) * (a_jk * a_jk + b_jk * b_jk + c_jk * c_jk);
         let tolerance = self.delta_tolerance * self.delta_tolerance * scale_sq;
         // NaN coordinates fail here too, since every NaN comparison is false.
         if delta.is_nan() || delta * delta < tolerance || scale_sq == 0.0 {
@@ -152,6 +158,15 @@ impl Geometric {
         })
     }
 
+    /// The range noise σ_d, but no smaller than the rounding of the
+    /// arithmetic on ranges near `range` (1e-12 of it): below that, the
+    /// clamp and the mirror check would act on rounding noise (with σ_d
+    /// under about 1e-17 m the mirror check picked the wrong root for exact
+    /// ranges).
+    fn effective_sigma(&self, range: f64) -> f64 {
+        self.range_sigma.max(1e-12 * range)
+    }
+
     fn triple_roots(&self, t: [&Point3<f64>; 3], d: [f64; 3]) -> Result<TripleRoots> {
         let k = self.coefficients(t, d).ok_or(Error::DegenerateLayout {
             degeneracy: Degeneracy::VerticalPlane,
@@ -161,8 +176,9 @@ impl Geometric {
         let quadratic = k.i * k.i - 4.0 * k.h * k.j;
         // s = (I² − 4HJ)/(4H), the squared distance from the triple's plane.
         let s = 0.5 * quadratic * inv_2h;
-        // usat-math §3.4: 3σ of the noise of d_j² is 6·d_j·σ_d.
-        let tolerance = 6.0 * d[1] * self.range_sigma;
+        // usat-math §3.4: 3σ of the noise of d_j² is 6·d_j·σ_d (σ_d floored
+        // at the rounding of the ranges themselves).
+        let tolerance = 6.0 * d[1] * self.effective_sigma(d[1]);
         let clamped = s < 0.0;
         if s < -tolerance || !s.is_finite() {
             return Err(Error::ImaginaryIntersection {
@@ -213,7 +229,8 @@ impl Geometric {
                 prefers_mirror = (to_mirror - d2).abs() < (to_hinted - d2).abs();
             }
         }
-        if best_gap > 6.0 * self.range_sigma && prefers_mirror {
+        let largest = ranges.iter().fold(0.0f64, |m, &d| m.max(d));
+        if best_gap > 6.0 * self.effective_sigma(largest) && prefers_mirror {
             mirror
         } else {
             hinted
