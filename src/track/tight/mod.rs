@@ -304,7 +304,7 @@ impl TightEkf {
         let Some(track) = self.track.core() else {
             return;
         };
-        if time - track.pose().time > self.model.config.max_gap {
+        if time - track.time() > self.model.config.max_gap {
             self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.track = Tracks::Lost;
             self.recent.keep_last(1);
@@ -459,7 +459,7 @@ impl Reversible for TightEkf {
         let len = self.model.state_len();
         let track = self.track.core()?;
         // No prediction across a gap the filter itself would not bridge.
-        if time - track.pose().time > self.model.config.max_gap {
+        if time - track.time() > self.model.config.max_gap {
             return None;
         }
         Some(track.state(&self.model, len, time)).filter(|s| {

@@ -100,7 +100,11 @@ impl FilterModel {
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
         let n = arrivals.len();
-        let mut outcome = self.fuse_arrivals(motion, transmitter, arrivals, track);
+        let mut outcome = if track.at_rest {
+            self.fuse_arrivals::<M, N, true>(motion, transmitter, arrivals, track)
+        } else {
+            self.fuse_arrivals::<M, N, false>(motion, transmitter, arrivals, track)
+        };
         let (misfit, creeping) = match outcome {
             Ok(Fused {
                 accepted,
@@ -153,7 +157,8 @@ impl FilterModel {
         }
         let elapsed = arrivals[0].received - track.time;
         widen_for_manoeuvre::<M, N>(track, self.config.manoeuvre_speed_sigma, elapsed);
-        self.fuse_arrivals(motion, transmitter, arrivals, track)
+        // No longer at rest: no innovations to sum.
+        self.fuse_arrivals::<M, N, false>(motion, transmitter, arrivals, track)
     }
 
     /// The range row for an arrival `delta` seconds after the state's time:
@@ -212,8 +217,9 @@ impl FilterModel {
         (row, shared.expected)
     }
 
-    /// Fuses one firing's arrivals in order.
-    fn fuse_arrivals<M: Motion, const N: usize>(
+    /// Fuses one firing's arrivals in order; with `SUM_NIS`, also sums
+    /// their normalised innovations squared.
+    fn fuse_arrivals<M: Motion, const N: usize, const SUM_NIS: bool>(
         &self,
         motion: M,
         transmitter: usize,
@@ -277,7 +283,12 @@ impl FilterModel {
             )? {
                 ScalarOutcome::Accepted(nis) => {
                     fused.accepted += 1;
-                    fused.nis += nis;
+                    // Only a body held at rest tests its innovations (a
+                    // compile-time choice: the sum, kept always, cost a sixth
+                    // of the firing).
+                    if SUM_NIS {
+                        fused.nis += nis;
+                    }
                 }
                 ScalarOutcome::Rejected(_) => fused.rejected += 1,
             }
@@ -301,7 +312,8 @@ pub(super) struct Fused {
     pub accepted: usize,
     /// Ranges the gate rejected.
     pub rejected: usize,
-    /// Sum of the fused ranges' normalised innovations squared.
+    /// Sum of the fused ranges' normalised innovations squared, for a
+    /// track held at rest (zero otherwise).
     pub nis: f64,
 }
 

@@ -110,6 +110,9 @@ pub(super) trait Core {
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
 
+    /// The time of the track's state, seconds.
+    fn time(&self) -> f64;
+
     /// Turns the heading by π and negates the speed: the same course, and
     /// the same ranges for a body of one receiver at its reference point.
     fn reverse_course(&mut self);
@@ -173,6 +176,10 @@ impl<const N: usize> Core for Track<N> {
 
     fn at_rest(&self) -> bool {
         self.at_rest
+    }
+
+    fn time(&self) -> f64 {
+        self.time
     }
 
     fn forget_heading(&mut self, variance: f64) {
