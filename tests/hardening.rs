@@ -180,6 +180,34 @@ proptest! {
         }
     }
 
+    /// A virtual-sensor reading off by orders of magnitude is refused, not
+    /// taken at face value (the paper EKF had no gate on its readings): the
+    /// filter stays where the ranges say.
+    #[test]
+    fn the_paper_ekf_refuses_wild_readings(off in decades(2..300), which in 0usize..3) {
+        let scenario = Scenario::paper(0.5);
+        let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
+        let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let firings: Vec<_> = scenario.simulate(3).unwrap().take(41).collect();
+        for firing in &firings[..40] {
+            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+        }
+        let last = &firings[40];
+        let mut wild = last.reading;
+        match which {
+            0 => wild.position = wild.position.map(|p| p + nalgebra::Vector3::new(off, 0.0, 0.0)),
+            1 => wild.speed = wild.speed.map(|v| v + off),
+            _ => wild.heading = wild.heading.map(|h| h + off.min(3.0)),
+        }
+        let refused_before = filter.rejected_readings();
+        let estimate = filter.update(&last.event, Some(&wild)).unwrap().expect("initialised");
+        let truth = last.truth.pose.position;
+        prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
+        if which < 2 {
+            prop_assert!(filter.rejected_readings() > refused_before);
+        }
+    }
+
     /// Both smoothers refuse events out of time order rather than return
     /// estimates out of order.
     #[test]

@@ -229,6 +229,7 @@ pub struct PaperEkf {
     stationary: StationaryFixes,
     state: Option<FilterState>,
     rejected_ranges: usize,
+    rejected_readings: usize,
 }
 
 /// Maximum rows of one update: position (3), heading, speed, and one range
@@ -255,6 +256,7 @@ impl PaperEkf {
             stationary: StationaryFixes::default(),
             state: None,
             rejected_ranges: 0,
+            rejected_readings: 0,
         })
     }
 
@@ -262,6 +264,14 @@ impl PaperEkf {
     #[must_use]
     pub fn rejected_ranges(&self) -> usize {
         self.rejected_ranges
+    }
+
+    /// Number of virtual-sensor readings refused so far: each row (a
+    /// position axis, the heading, the speed) off by more than a thousand
+    /// of its standard deviations.
+    #[must_use]
+    pub fn rejected_readings(&self) -> usize {
+        self.rejected_readings
     }
 
     /// The full state `[x, y, z, ψ, α, v]` and its covariance, once
@@ -442,7 +452,7 @@ impl PaperEkf {
             let gate = if unit.is_none() {
                 self.config.gate
             } else {
-                None
+                Some(READING_GATE)
             };
             let measurement = ScalarMeasurement {
                 row,
@@ -458,7 +468,11 @@ impl PaperEkf {
                 None,
                 self.config.covariance_update,
             )? {
-                self.rejected_ranges += 1;
+                if unit.is_some() {
+                    self.rejected_readings += 1;
+                } else {
+                    self.rejected_ranges += 1;
+                }
             }
         }
         state.x[3] = wrap_angle(state.x[3]);
@@ -466,6 +480,14 @@ impl PaperEkf {
         Ok(state)
     }
 }
+
+/// The χ² gate on each virtual-sensor reading: a thousand standard
+/// deviations. The paper's EKF is over-confident once its robot moves (its
+/// NEES reaches 30 at 1 m/s), so a gate at a few σ would refuse the very
+/// readings that keep it on track; this one refuses only readings off by
+/// orders of magnitude (a failed sensor, a unit error), which it used to
+/// take at face value.
+const READING_GATE: f64 = 1e6;
 
 impl Estimator for PaperEkf {
     fn update(
