@@ -19,6 +19,10 @@ pub(super) struct Divergence {
     window: Vec<(u16, u16, f64)>,
     next: usize,
     len: usize,
+    /// Ranges and rejections in the window, kept as the window moves (no
+    /// pass over it per firing).
+    ranges: usize,
+    rejected: usize,
 }
 
 impl Divergence {
@@ -28,6 +32,8 @@ impl Divergence {
             window: vec![(0, 0, 0.0); firings.max(1)],
             next: 0,
             len: 0,
+            ranges: 0,
+            rejected: 0,
         }
     }
 
@@ -37,20 +43,18 @@ impl Divergence {
     pub fn record(&mut self, ranges: usize, rejected: usize, nis: f64) -> bool {
         let capacity = self.window.len();
         let clamp = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
-        self.window[self.next] = (clamp(ranges), clamp(rejected), nis);
+        let (old_ranges, old_rejected, _) = self.window[self.next];
+        let entry = (clamp(ranges), clamp(rejected), nis);
+        self.ranges = self.ranges + entry.0 as usize - old_ranges as usize;
+        self.rejected = self.rejected + entry.1 as usize - old_rejected as usize;
+        self.window[self.next] = entry;
         // A wrap, not a remainder: no division per firing.
         self.next += 1;
         if self.next == capacity {
             self.next = 0;
         }
         self.len = (self.len + 1).min(capacity);
-        let (total, bad) = self
-            .window
-            .iter()
-            .fold((0usize, 0usize), |(t, b), &(n, r, _)| {
-                (t + n as usize, b + r as usize)
-            });
-        self.len == capacity && total >= MIN_RANGES && 2 * bad > total
+        self.len == capacity && self.ranges >= MIN_RANGES && 2 * self.rejected > self.ranges
     }
 
     /// Whether a full window's fused ranges fit worse than their noise
@@ -72,6 +76,8 @@ impl Divergence {
     pub fn clear(&mut self) {
         self.window.fill((0, 0, 0.0));
         self.len = 0;
+        self.ranges = 0;
+        self.rejected = 0;
     }
 
     /// Firings in a full window.
