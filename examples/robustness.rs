@@ -41,19 +41,14 @@ fn config(air: Air) -> usat::Result<TightEkfConfig> {
 
 /// Every seed's trace of the tight filter on `scenario`.
 fn traces(scenario: &Scenario, air: Air, runs: u64) -> usat::Result<Vec<ErrorTrace>> {
-    (1..=runs)
-        .map(|seed| {
-            let mut filter =
-                TightEkf::new(config(air)?, &scenario.transmitters, scenario.body.clone())?;
-            ErrorTrace::run(scenario, seed, &mut filter)
-        })
-        .collect()
+    ErrorTrace::runs(scenario, 1..=runs, || {
+        TightEkf::new(config(air)?, &scenario.transmitters, scenario.body.clone())
+    })
 }
 
-/// The mean of `f` over the traces that have it.
+/// The mean of `f` over the traces (NaN when none has it).
 fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
-    let values: Vec<f64> = traces.iter().filter_map(f).collect();
-    values.iter().sum::<f64>() / values.len().max(1) as f64
+    cases::mean_over(traces, f).unwrap_or(f64::NAN)
 }
 
 fn air_table(runs: u64) -> usat::Result<()> {

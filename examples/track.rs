@@ -71,17 +71,7 @@ fn run(o: &Options) -> Result<(), String> {
         // Offline: a forward and a time-reversed pass, their whole states
         // combined at each epoch (radio logs only).
         let smoothed = setup.smooth(&log.events).map_err(in_setup)?;
-        println!(
-            "smoothed (whole state): {} epoch estimates; the passes disagreed at {} of {} epochs",
-            smoothed.estimates.len(),
-            smoothed.disagreements,
-            smoothed.combined
-        );
-        if smoothed.fell_back {
-            println!(
-                "  warning: too many disagreements; the filter's own estimates are given there (the setup's model does not fit this log)"
-            );
-        }
+        println!("smoothed (whole state): {smoothed}");
         estimates = smoothed.estimates;
     }
     if let Some(path) = &o.out {

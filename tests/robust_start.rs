@@ -23,21 +23,14 @@ fn config(assumed_celsius: Option<f64>) -> TightEkfConfig {
 }
 
 fn traces(scenario: &Scenario, config: TightEkfConfig) -> Vec<ErrorTrace> {
-    SEEDS
-        .map(|seed| {
-            let mut filter =
-                TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
-            ErrorTrace::run(scenario, seed, &mut filter).unwrap()
-        })
-        .collect()
+    let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+    ErrorTrace::runs(scenario, SEEDS, make).unwrap()
 }
 
+/// The mean of `f` over the runs, every one of which must have a value.
 fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
-    let values: Vec<f64> = traces
-        .iter()
-        .map(|t| f(t).expect("a value per run"))
-        .collect();
-    values.iter().sum::<f64>() / values.len() as f64
+    assert!(traces.iter().all(|t| f(t).is_some()), "a value per run");
+    cases::mean_over(traces, f).unwrap()
 }
 
 fn rms_from(traces: &[ErrorTrace], from: f64) -> f64 {

@@ -139,6 +139,22 @@ impl ErrorTrace {
         Ok(trace)
     }
 
+    /// One trace per seed of `seeds`, each of a fresh estimator from
+    /// `make`.
+    ///
+    /// # Errors
+    /// Those of `make`, the simulation and the estimator.
+    pub fn runs<E: Estimator>(
+        scenario: &Scenario,
+        seeds: impl IntoIterator<Item = u64>,
+        make: impl Fn() -> Result<E>,
+    ) -> Result<Vec<Self>> {
+        seeds
+            .into_iter()
+            .map(|seed| Self::run(scenario, seed, &mut make()?))
+            .collect()
+    }
+
     /// The estimates from `from` to `to` seconds.
     pub fn between(&self, from: f64, to: f64) -> impl Iterator<Item = &TracePoint> {
         self.points
@@ -198,6 +214,12 @@ impl ErrorTrace {
             })
             .map(|p| p.time - from)
     }
+}
+
+/// The mean of `f` over the traces that have a value for it; `None` if
+/// none has.
+pub fn mean_over(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> Option<f64> {
+    mean(traces.iter().filter_map(f))
 }
 
 fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {

@@ -60,6 +60,27 @@ pub struct Smoothed {
     pub fell_back: bool,
 }
 
+impl std::fmt::Display for Smoothed {
+    /// A one-line summary: estimates, disagreements, and a warning when the
+    /// smoother fell back to the forward pass.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} epoch estimates; the passes disagreed at {} of {} epochs",
+            self.estimates.len(),
+            self.disagreements,
+            self.combined
+        )?;
+        if self.fell_back {
+            write!(
+                f,
+                " (too many: the filter's own estimates are given there; the model does not fit this log)"
+            )?;
+        }
+        Ok(())
+    }
+}
+
 /// The largest fraction of combined epochs at which the passes may
 /// disagree before the smoother falls back to the forward pass: 5 %, fifty
 /// times what chance gives.

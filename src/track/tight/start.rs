@@ -258,31 +258,31 @@ impl MotionVisitor for Fit<'_> {
         let best = problem.best_of(guesses);
         // Ranges cannot tell a point from its mirror image in the plane of
         // the transmitters: the same fit from the mirrored guesses.
-        let mirrored = problem
-            .mirror()
+        let mirror = problem.mirror();
+        let mirrored = mirror
+            .as_ref()
             .and_then(|mirror| problem.best_of(guesses.map(|g| g.map(|x| mirror.reflect(x)))));
-        let (_, x) = match (best, mirrored) {
-            (Some(b), Some(m)) if (b.0 - m.0).abs() < AMBIGUOUS_COST => {
+        let (_, x) = match (best, mirrored, mirror) {
+            (Some(b), Some(m), Some(mirror)) if (b.0 - m.0).abs() < AMBIGUOUS_COST => {
                 // Both explain the ranges: wait for more (the robot moves,
                 // the geometry changes) while the window has room; then
                 // take the configured side of the plane.
                 if !self.recent.is_full() {
                     return Err(StartProblem::MirrorAmbiguous);
                 }
-                let mirror = problem.mirror().expect("a mirrored fit has a mirror");
                 let below = |x: &FitState| mirror.height(x) <= 0.0;
                 let want_below = self.model.config.side == Side::Below;
                 if below(&b.1) == want_below { b } else { m }
             }
-            (Some(b), Some(m)) => {
+            (Some(b), Some(m), _) => {
                 if b.0 <= m.0 {
                     b
                 } else {
                     m
                 }
             }
-            (Some(one), None) | (None, Some(one)) => one,
-            (None, None) => return Err(StartProblem::NoConvergence),
+            (Some(one), None, _) | (None, Some(one), _) => one,
+            (None, None, _) => return Err(StartProblem::NoConvergence),
         };
         let x = problem.forward(x);
         // Refit without the ranges the first fit could not explain.
