@@ -16,7 +16,7 @@
 
 use clap::Parser;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use usat::signal::{
     ArrivalDetector, Burst, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector,
     calibration_offset,

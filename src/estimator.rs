@@ -319,12 +319,12 @@ impl<S: PositionSolver> Snapshot<S> {
         {
             let mut n = 0;
             for (t, latest) in self.transmitters.iter().zip(&self.latest) {
-                if let Some((cycle, d)) = latest[j] {
-                    if cycle >= oldest {
-                        transmitters[n] = *t;
-                        ranges[n] = d;
-                        n += 1;
-                    }
+                if let Some((cycle, d)) = latest[j]
+                    && cycle >= oldest
+                {
+                    transmitters[n] = *t;
+                    ranges[n] = d;
+                    n += 1;
                 }
             }
             *fix = self.solve_receiver(&mut transmitters[..n], &mut ranges[..n])?;

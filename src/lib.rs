@@ -137,6 +137,11 @@ pub mod track;
 
 // The front door: what a robot program needs. Everything else is in its
 // module.
+/// The nalgebra this crate's types are built on (0.35), so a robot program
+/// can name exactly the `Point3`, `Vector3` and matrices usat takes and
+/// returns, whatever other nalgebra it depends on.
+pub use nalgebra;
+
 pub use error::{Error, Result};
 pub use estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
 pub use event::{Arrival, MeasurementEvent, PoseReading};

@@ -205,10 +205,10 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
     let mut filter = TightEkf::new(config, &setup.transmitters(), setup.body().unwrap()).unwrap();
     let mut errors = ErrorAccumulator::default();
     for firing in scenario.simulate(1).unwrap() {
-        if let Some(e) = filter.update(&firing.event, None).unwrap() {
-            if e.time >= 0.0 {
-                errors.add(&e.pose, &scenario.trajectory.state_at(e.time).pose);
-            }
+        if let Some(e) = filter.update(&firing.event, None).unwrap()
+            && e.time >= 0.0
+        {
+            errors.add(&e.pose, &scenario.trajectory.state_at(e.time).pose);
         }
     }
     let m = errors.metrics();

@@ -2,7 +2,7 @@
 
 use proptest::prelude::*;
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use usat::Error;
 use usat::signal::{
     ArrivalDetector, ArrivalStream, Burst, EnvelopeDetector, MatchedFilter, PeriodDetector,

@@ -121,14 +121,13 @@ impl Settings for Channel {
                 });
             }
         }
-        if let Some(adc) = self.adc {
-            if !((1..=24).contains(&adc.bits) && adc.full_scale.is_finite() && adc.full_scale > 0.0)
-            {
-                return Err(Error::InvalidSetting {
-                    name: "adc",
-                    value: f64::from(adc.bits),
-                });
-            }
+        if let Some(adc) = self.adc
+            && !((1..=24).contains(&adc.bits) && adc.full_scale.is_finite() && adc.full_scale > 0.0)
+        {
+            return Err(Error::InvalidSetting {
+                name: "adc",
+                value: f64::from(adc.bits),
+            });
         }
         Ok(())
     }

@@ -95,13 +95,13 @@ impl MonteCarlo {
         let mut estimator = make_estimator()?;
         let mut errors = ErrorAccumulator::default();
         for firing in scenario.simulate(seed)? {
-            if let Some(estimate) = estimator.update(&firing.event, Some(&firing.reading))? {
-                if estimate.time >= self.score_from {
-                    let truth = scenario.trajectory.state_at(estimate.time).pose;
-                    errors.add(&estimate.pose, &truth);
-                    if let Some(covariance) = &estimate.covariance {
-                        errors.add_nees(&estimate.pose, covariance, &truth);
-                    }
+            if let Some(estimate) = estimator.update(&firing.event, Some(&firing.reading))?
+                && estimate.time >= self.score_from
+            {
+                let truth = scenario.trajectory.state_at(estimate.time).pose;
+                errors.add(&estimate.pose, &truth);
+                if let Some(covariance) = &estimate.covariance {
+                    errors.add_nees(&estimate.pose, covariance, &truth);
                 }
             }
         }

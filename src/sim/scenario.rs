@@ -2,7 +2,7 @@
 //! the event stream they produce.
 
 use nalgebra::Point3;
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -577,7 +577,7 @@ impl Simulation<'_> {
         let n_tx = s.transmitters.len();
         // In epoch mode all transmitters of epoch k / N share one time.
         let (slot, opens_slot) = if s.simultaneous {
-            (k / n_tx, k % n_tx == 0)
+            (k / n_tx, k.is_multiple_of(n_tx))
         } else {
             (k, true)
         };

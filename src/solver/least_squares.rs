@@ -78,13 +78,13 @@ impl Settings for LeastSquares {
                 value: 0.0,
             });
         }
-        if let Some(z) = self.known_height {
-            if !z.is_finite() {
-                return Err(Error::InvalidSetting {
-                    name: "known_height",
-                    value: z,
-                });
-            }
+        if let Some(z) = self.known_height
+            && !z.is_finite()
+        {
+            return Err(Error::InvalidSetting {
+                name: "known_height",
+                value: z,
+            });
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return Err(Error::InvalidSetting {

@@ -106,10 +106,10 @@ pub(crate) fn scalar_update<const N: usize>(
     }
     let mut inv_s = 1.0 / s;
     let nis = innovation * innovation * inv_s;
-    if let Some(threshold) = gate {
-        if nis > threshold {
-            return Ok(ScalarOutcome::Rejected(nis));
-        }
+    if let Some(threshold) = gate
+        && nis > threshold
+    {
+        return Ok(ScalarOutcome::Rejected(nis));
     }
     let mut s = s;
     if let Some(k) = huber.filter(|k| nis > k * k) {

@@ -130,13 +130,13 @@ impl Settings for DetectorSettings {
                 value: self.noise_samples as f64,
             });
         }
-        if let Some(fs) = self.full_scale {
-            if fs.is_nan() || fs <= 0.0 {
-                return Err(Error::InvalidSetting {
-                    name: "full_scale",
-                    value: fs,
-                });
-            }
+        if let Some(fs) = self.full_scale
+            && (fs.is_nan() || fs <= 0.0)
+        {
+            return Err(Error::InvalidSetting {
+                name: "full_scale",
+                value: fs,
+            });
         }
         Ok(())
     }
@@ -192,10 +192,10 @@ impl Intake {
             self.first_large.get_or_insert((n, x));
             return 0.0;
         }
-        if let Some(fs) = self.settings.full_scale {
-            if x.abs() >= fs {
-                self.clipped += 1;
-            }
+        if let Some(fs) = self.settings.full_scale
+            && x.abs() >= fs
+        {
+            self.clipped += 1;
         }
         if n < self.settings.noise_samples {
             self.noise_sum_sq += x * x;

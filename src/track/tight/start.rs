@@ -443,10 +443,10 @@ impl<'a, M: Motion> Problem<'a, M> {
     fn best_of(&self, guesses: [Option<FitState>; 4]) -> Option<(f64, FitState)> {
         let mut best: Option<(f64, FitState)> = None;
         for guess in guesses.iter().flatten() {
-            if let Some((x, cost)) = self.solve(*guess, None) {
-                if best.is_none_or(|(c, _)| cost < c) {
-                    best = Some((cost, x));
-                }
+            if let Some((x, cost)) = self.solve(*guess, None)
+                && best.is_none_or(|(c, _)| cost < c)
+            {
+                best = Some((cost, x));
             }
         }
         best
@@ -571,10 +571,10 @@ impl<'a, M: Motion> Problem<'a, M> {
                     );
                     (row, arrival.range - expected)
                 };
-                if let Some((r, r_sin_cos)) = reference {
-                    if residual(r, r_sin_cos).1.abs() > OUTLIER * sigma {
-                        continue;
-                    }
+                if let Some((r, r_sin_cos)) = reference
+                    && residual(r, r_sin_cos).1.abs() > OUTLIER * sigma
+                {
+                    continue;
                 }
                 let (row, e) = residual(x, sin_cos);
                 self.add_range(&mut normal, row / sigma, e / sigma, robust);
