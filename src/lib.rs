@@ -131,6 +131,7 @@ pub mod settings;
 #[cfg(feature = "setup")]
 pub mod setup;
 pub mod signal;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod solver;
 pub mod track;

@@ -65,9 +65,12 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::geometry::{Body, Pose, Transmitter};
+#[cfg(feature = "sim")]
+use crate::geometry::Pose;
+use crate::geometry::{Body, Transmitter};
 use crate::ranging::RangeModel;
 use crate::replay::PairCalibration;
+#[cfg(feature = "sim")]
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
 use crate::track::{CovarianceUpdate, MotionModel, PairBiasModel, TightEkfConfig};
 
@@ -361,10 +364,11 @@ pub enum TrajectorySpec {
 }
 
 impl TrajectorySpec {
-    /// The simulator's trajectory.
+    /// The simulator's trajectory (feature `sim`).
     ///
     /// # Errors
     /// As [`WaypointPath::new`].
+    #[cfg(feature = "sim")]
     pub fn trajectory(&self) -> Result<Trajectory> {
         Ok(match self {
             TrajectorySpec::Still {
@@ -577,6 +581,9 @@ impl Setup {
         self.body()?;
         self.range_model()?;
         self.calibration()?;
+        // Only the simulator uses the `[simulation]` section; without it
+        // the section is read but not checked.
+        #[cfg(feature = "sim")]
         if let Some(sim) = &self.simulation {
             self.scenario_from(sim)?.validate()?;
         }
@@ -739,10 +746,12 @@ impl Setup {
         RangeModel::new(self.propagation_speed()?, self.range_offset_m)
     }
 
-    /// The simulation scenario, if the setup has a `[simulation]` section.
+    /// The simulation scenario, if the setup has a `[simulation]` section
+    /// (feature `sim`).
     ///
     /// # Errors
     /// Invalid trajectory or noise settings.
+    #[cfg(feature = "sim")]
     pub fn scenario(&self) -> Result<Option<Scenario>> {
         self.simulation
             .as_ref()
@@ -750,6 +759,7 @@ impl Setup {
             .transpose()
     }
 
+    #[cfg(feature = "sim")]
     fn scenario_from(&self, sim: &SimulationSpec) -> Result<Scenario> {
         let trajectory = sim.trajectory.trajectory()?;
         let trajectory = if sim.sideslip_rad == 0.0 {

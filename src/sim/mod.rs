@@ -4,6 +4,7 @@
 //! Tests, examples and benches use it to run estimators on realistic data;
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
+pub mod accuracy;
 pub mod cases;
 mod channel;
 mod metrics;

@@ -1,5 +1,6 @@
 //! Many seeded runs of one scenario, spread over the machine's cores.
 
+#[cfg(feature = "parallel")]
 use rayon::prelude::*;
 
 use super::metrics::{ErrorAccumulator, RunMetrics};
@@ -15,7 +16,8 @@ pub struct MonteCarlo {
     pub runs: usize,
     /// Seed of the first run.
     pub first_seed: u64,
-    /// Spread runs over threads (rayon). Results are identical either way.
+    /// Spread runs over threads (rayon; without the `parallel` feature the
+    /// runs are serial). Results are identical either way.
     pub parallel: bool,
     /// Estimates before this time (seconds) are not scored: the stationary
     /// hold in which filters initialise. Default 0.
@@ -77,11 +79,14 @@ impl MonteCarlo {
             .map(|r| self.first_seed.wrapping_add(r))
             .collect();
         let one = |&seed: &u64| self.run_one(scenario, &make_estimator, seed);
+        #[cfg(feature = "parallel")]
         let runs: Vec<RunMetrics> = if self.parallel {
             seeds.par_iter().map(one).collect::<Result<_>>()?
         } else {
             seeds.iter().map(one).collect::<Result<_>>()?
         };
+        #[cfg(not(feature = "parallel"))]
+        let runs: Vec<RunMetrics> = seeds.iter().map(one).collect::<Result<_>>()?;
         let mean = RunMetrics::mean(&runs);
         Ok(MonteCarloSummary { runs, seeds, mean })
     }

@@ -1,0 +1,211 @@
+//! `usat accuracy`: solvers and detectors against the Cramér–Rao bound.
+
+use usat::geometry::{paper_layout_flat, paper_layout_sloped};
+use usat::nalgebra::Point3;
+use usat::signal::{
+    ArrivalDetector, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector,
+};
+use usat::sim::accuracy::{ArrivalTrials, AxisErrors, StaticTrials};
+use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver};
+
+use crate::failure::Failure;
+
+/// Measure accuracy against the Cramér–Rao bound.
+#[derive(clap::Subcommand)]
+pub enum Command {
+    Static(StaticOptions),
+    Toa(ToaOptions),
+}
+
+/// Static accuracy of the three solvers against the Cramér–Rao bound.
+///
+/// A stationary receiver in the paper's room (layouts S and F), Gaussian
+/// range noise, --fixes fixes per solver and layout. Prints each solver's
+/// RMS error per axis and in 3-D beside the bound for that geometry.
+///
+/// CSV rows: layout,solver,axis,rms_mm,crlb_mm with axis one of x,y,z,p (p
+/// the 3-D error). A solver that rejects a layout (the inverse-matrix
+/// method on layout F) prints no rows; the reason goes to stderr.
+#[derive(clap::Args)]
+pub struct StaticOptions {
+    /// Output format.
+    #[arg(long, value_parser = ["text", "csv"], default_value = "text")]
+    format: String,
+    /// The receiver's position, metres: x,y,z.
+    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [1.0, 1.0, 0.0])]
+    point: Vec<f64>,
+    /// Range noise σ, metres.
+    #[arg(long, default_value_t = 0.006)]
+    range_sigma: f64,
+    /// Fixes per solver and layout.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    fixes: u64,
+    /// Seed of the range noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+/// Arrival-time accuracy of each detector against the Cramér–Rao bound.
+///
+/// A 40 kHz, 10-cycle Hann burst sampled at 1 MHz arrives at a random
+/// fractional delay between 4 and 6 ms in a 10 ms window; white Gaussian
+/// noise sets the SNR (burst power over noise power), 0 to 30 dB. Each
+/// detector is first calibrated at 30 dB.
+///
+/// CSV rows: detector,snr_db,rms_us,bias_us,detect_rate,crlb_us (RMS and
+/// bias over the detected trials, after calibration).
+#[derive(clap::Args)]
+pub struct ToaOptions {
+    /// Output format.
+    #[arg(long, value_parser = ["text", "csv"], default_value = "text")]
+    format: String,
+    /// Trials per detector and SNR.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    trials: u64,
+}
+
+pub fn run(command: &Command) -> Result<(), Failure> {
+    match command {
+        Command::Static(o) => run_static(o),
+        Command::Toa(o) => run_toa(o),
+    }
+}
+
+fn run_static(o: &StaticOptions) -> Result<(), Failure> {
+    let [x, y, z] = o.point[..] else {
+        return Err(Failure::Run("--point needs x,y,z".into()));
+    };
+    let trials = StaticTrials {
+        point: Point3::new(x, y, z),
+        range_sigma: o.range_sigma,
+        fixes: o.fixes,
+        seed: o.seed,
+    };
+    let layouts = [("S", paper_layout_sloped()), ("F", paper_layout_flat())];
+    let solvers: [(&str, &dyn PositionSolver); 3] = [
+        ("inverse_matrix", &InverseMatrix::default()),
+        ("geometric", &Geometric::default()),
+        ("least_squares", &LeastSquares::default()),
+    ];
+    let csv = o.format == "csv";
+    if csv {
+        println!("layout,solver,axis,rms_mm,crlb_mm");
+    } else {
+        println!(
+            "Static accuracy at ({x}, {y}, {z}) m, {} fixes, σ_d = {} mm, seed {}",
+            o.fixes,
+            o.range_sigma * 1e3,
+            o.seed
+        );
+    }
+    for (layout_name, layout) in &layouts {
+        let bound = match trials.cramer_rao(layout) {
+            Ok(bound) => bound,
+            Err(e) => {
+                eprintln!("layout {layout_name}: no Cramér–Rao bound at this point: {e}");
+                continue;
+            }
+        };
+        if !csv {
+            println!("\nLayout {layout_name}   RMS error / Cramér–Rao bound [mm]");
+            println!(
+                "{:<16}{:>22}{:>22}{:>22}{:>22}",
+                "solver", "x", "y", "z", "3-D"
+            );
+        }
+        for (solver_name, solver) in &solvers {
+            eprintln!("layout {layout_name}, {solver_name}: {} fixes …", o.fixes);
+            let rms = trials.rms_error(*solver, layout);
+            report_static(csv, layout_name, solver_name, rms, bound);
+        }
+    }
+    Ok(())
+}
+
+/// One solver's row: RMS beside the bound per axis, or why it has none.
+fn report_static(
+    csv: bool,
+    layout: &str,
+    solver: &str,
+    rms: usat::Result<AxisErrors>,
+    bound: AxisErrors,
+) {
+    let bound = bound.to_array();
+    match (rms.map(AxisErrors::to_array), csv) {
+        (Ok(rms), true) => {
+            for (axis, (r, b)) in ["x", "y", "z", "p"].iter().zip(rms.iter().zip(&bound)) {
+                println!("{layout},{solver},{axis},{:.4},{:.4}", r * 1e3, b * 1e3);
+            }
+        }
+        (Ok(rms), false) => {
+            let cells = rms.iter().zip(&bound).map(|(r, b)| {
+                let cell = format!("{:.2}/{:.2} ({:.2}×)", r * 1e3, b * 1e3, r / b);
+                format!("{cell:>22}")
+            });
+            println!("{solver:<16}{}", cells.collect::<String>());
+        }
+        (Err(e), true) => eprintln!("# {layout},{solver}: {e}"),
+        (Err(e), false) => println!("{solver:<16}rejected: {e}"),
+    }
+}
+
+fn run_toa(o: &ToaOptions) -> Result<(), Failure> {
+    let trials = ArrivalTrials {
+        trials: o.trials,
+        ..ArrivalTrials::default()
+    };
+    let csv = o.format == "csv";
+    if csv {
+        println!("detector,snr_db,rms_us,bias_us,detect_rate,crlb_us");
+    } else {
+        println!(
+            "Arrival-time error, {} trials per SNR, 40 kHz 10-cycle Hann burst at 1 MHz",
+            o.trials
+        );
+    }
+    detector_rows("matched_filter", &MatchedFilter::default(), &trials, csv)?;
+    detector_rows("envelope", &EnvelopeDetector::default(), &trials, csv)?;
+    detector_rows("threshold", &ThresholdDetector::default(), &trials, csv)?;
+    detector_rows("period", &PeriodDetector::default(), &trials, csv)
+}
+
+/// One detector's rows, 0 to 30 dB in steps of 5.
+fn detector_rows<D: ArrivalDetector>(
+    name: &str,
+    detector: &D,
+    trials: &ArrivalTrials,
+    csv: bool,
+) -> Result<(), Failure> {
+    eprintln!("{name}: calibrating and measuring …");
+    let offset = trials.calibrate(detector)?;
+    if !csv {
+        println!("\n{name} (calibrated offset {:.3} µs)", offset * 1e6);
+        println!(
+            "{:>8}{:>12}{:>12}{:>12}{:>12}{:>10}",
+            "SNR dB", "RMS µs", "bias µs", "CRLB µs", "RMS/CRLB", "detected"
+        );
+    }
+    for (k, snr_db) in (0..=30).step_by(5).enumerate() {
+        let snr_db = f64::from(snr_db);
+        let row = trials.measure(detector, snr_db, offset, 1000 + k as u64)?;
+        if csv {
+            println!(
+                "{name},{snr_db},{:.5},{:.5},{:.4},{:.5}",
+                row.rms * 1e6,
+                row.bias * 1e6,
+                row.detect_rate,
+                row.crlb * 1e6
+            );
+        } else {
+            println!(
+                "{snr_db:>8.0}{:>12.4}{:>12.4}{:>12.4}{:>12.2}{:>9.1}%",
+                row.rms * 1e6,
+                row.bias * 1e6,
+                row.crlb * 1e6,
+                row.rms / row.crlb,
+                row.detect_rate * 100.0
+            );
+        }
+    }
+    Ok(())
+}

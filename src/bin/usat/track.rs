@@ -1,0 +1,148 @@
+//! `usat track`: the estimator a setup describes, fed a logged arrival file
+//! one firing at a time.
+
+use std::io::Write;
+use std::time::Instant;
+
+use usat::replay::{ArrivalLog, read_truth, write_track};
+use usat::setup::{FilterKind, Setup, SetupEstimator};
+use usat::sim::ErrorAccumulator;
+use usat::{Estimator, PoseEstimate};
+
+use crate::failure::{self, Failure};
+
+/// Track a robot from a logged arrival file.
+///
+/// Prints what the log held (arrivals used, rows skipped and why, gaps,
+/// outliers rejected) and, with --truth, the position and heading errors
+/// of the estimates from t = 0 on (earlier estimates are the stationary
+/// start). Writes the track as CSV with --out.
+#[derive(clap::Args)]
+pub struct Options {
+    /// The setup file (TOML): room, robot, ranging and filter.
+    #[arg(long)]
+    setup: String,
+    /// The arrival log (CSV: time_s,transmitter_id,receiver_id,tof_s).
+    #[arg(long)]
+    log: String,
+    /// Ground truth to score the track against (CSV: time_s,x_m,y_m,z_m,heading_rad).
+    #[arg(long)]
+    truth: Option<String>,
+    /// The estimator, instead of the setup's.
+    #[arg(long, value_parser = ["tight", "paper", "geometric", "least-squares"])]
+    filter: Option<String>,
+    /// Where to write the track (CSV).
+    #[arg(long)]
+    out: Option<String>,
+    /// Smooth the whole log offline (forward and backward passes combined).
+    #[arg(long)]
+    smooth: bool,
+}
+
+pub fn run(o: &Options) -> Result<(), Failure> {
+    let setup = failure::setup(&o.setup)?;
+    let log = setup
+        .read_arrivals(&failure::read(&o.log)?)
+        .map_err(Failure::content(&o.log))?;
+    let kind = match &o.filter {
+        Some(name) => name
+            .parse::<FilterKind>()
+            .map_err(Failure::content(&o.setup))?,
+        None => setup.filter.kind,
+    };
+    let mut estimator = setup
+        .estimator_of(kind)
+        .map_err(Failure::content(&o.setup))?;
+
+    let mut estimates = Vec::new();
+    let mut refused = Vec::new();
+    for event in &log.events {
+        match estimator.update(event, None) {
+            Ok(estimate) => estimates.extend(estimate),
+            Err(e) => refused.push(format!("event at {} s: {e}", event.emitted_at())),
+        }
+    }
+
+    print_summary(&o.log, &log, &setup, &estimator, &refused);
+    println!("{kind:?}: {} estimates", estimates.len());
+    if let Some(reason) = estimator.no_estimate() {
+        if estimates.is_empty() {
+            return Err(Failure::Run(format!("{}: no estimates: {reason}", o.log)));
+        }
+        println!("  no estimate at the end of the log: {reason}");
+    }
+    if o.smooth {
+        let started = Instant::now();
+        eprintln!("smoothing {} firings …", log.events.len());
+        let smoothed = setup
+            .smooth(&log.events)
+            .map_err(Failure::content(&o.log))?;
+        eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
+        println!("smoothed (whole state): {smoothed}");
+        estimates = smoothed.estimates;
+    }
+    if let Some(path) = &o.out {
+        let mut out = failure::create(path)?;
+        write_track(&estimates, &mut out)
+            .and_then(|()| out.flush())
+            .map_err(Failure::io(path))?;
+        println!("track -> {path}");
+    }
+    if let Some(path) = &o.truth {
+        let (rows, issues) = read_truth(&failure::read(path)?);
+        issues
+            .iter()
+            .for_each(|issue| println!("  {path}: {issue}"));
+        print_errors(path, &estimates, &rows);
+    }
+    Ok(())
+}
+
+/// What the log held and what the estimator made of it.
+fn print_summary(
+    path: &str,
+    log: &ArrivalLog,
+    setup: &Setup,
+    estimator: &SetupEstimator,
+    refused: &[String],
+) {
+    println!(
+        "{}: {} firings, {} arrivals used, {} rows skipped",
+        path,
+        log.events.len(),
+        log.rows_used,
+        log.issues.len()
+    );
+    log.issues
+        .iter()
+        .take(20)
+        .for_each(|i| println!("  {}: {i}", path));
+    println!(
+        "  gaps (missing firings): {}",
+        log.gaps(setup.firing_interval_s)
+    );
+    if let Some(f) = estimator.as_tight() {
+        let (outliers, manoeuvres) = (f.rejected_ranges(), f.manoeuvres());
+        println!(
+            "  ranges rejected as outliers: {outliers}; manoeuvres: {manoeuvres}; restarts: {}",
+            f.restarts()
+        );
+    }
+    refused
+        .iter()
+        .take(10)
+        .for_each(|r| println!("  refused {r}"));
+}
+
+/// The position and heading errors of the estimates from t = 0 on.
+fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pose)]) {
+    let m = ErrorAccumulator::against_truth(estimates, truth, 0.0).metrics();
+    println!(
+        "error vs {path} ({} estimates, t >= 0): position RMS {:.2} mm, max {:.2} mm; heading RMS {:.3}°, max {:.3}°",
+        m.estimates,
+        m.position.rms * 1e3,
+        m.position.max * 1e3,
+        m.heading.rms.to_degrees(),
+        m.heading.max.to_degrees()
+    );
+}

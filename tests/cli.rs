@@ -1,0 +1,134 @@
+//! The `usat` binary as a script sees it: outputs and exit codes, run from
+//! a directory other than the checkout.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn usat(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_usat"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("the usat binary runs")
+}
+
+fn sample(file: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("data/sample")
+        .join(file)
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("usat-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+#[test]
+fn simulate_then_track_scores_the_track() {
+    let dir = scratch("track");
+    let setup = sample("setup.toml");
+    let out = usat(
+        &dir,
+        &[
+            "simulate", "--setup", &setup, "--log", "a.csv", "--truth", "t.csv",
+        ],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let out = usat(
+        &dir,
+        &[
+            "track", "--setup", &setup, "--log", "a.csv", "--truth", "t.csv", "--out", "k.csv",
+        ],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    let rms: f64 = text
+        .split("position RMS ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|mm| mm.parse().ok())
+        .unwrap_or_else(|| panic!("no position RMS in {text}"));
+    assert!(rms > 0.5 && rms < 15.0, "position RMS {rms} mm");
+    let track = std::fs::read_to_string(dir.join("k.csv")).unwrap();
+    // A header, then one row per estimate (the sample run is 88 firings).
+    assert!(track.lines().count() > 50, "{track}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn the_shipped_sample_log_tracks() {
+    let dir = scratch("sample");
+    let out = usat(
+        &dir,
+        &[
+            "track",
+            "--setup",
+            &sample("setup.toml"),
+            "--log",
+            &sample("arrivals.csv"),
+            "--truth",
+            &sample("truth.csv"),
+        ],
+    );
+    assert!(out.status.success(), "{out:?}");
+    assert!(stdout(&out).contains("position RMS"));
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn exit_codes_tell_usage_io_and_content_apart() {
+    let dir = scratch("codes");
+    let code = |args: &[&str]| usat(&dir, args).status.code();
+    assert_eq!(code(&["no-such-command"]), Some(2));
+    assert_eq!(
+        code(&["track", "--log", "x.csv"]),
+        Some(2),
+        "--setup missing"
+    );
+    assert_eq!(
+        code(&["track", "--setup", "missing.toml", "--log", "x.csv"]),
+        Some(3)
+    );
+    std::fs::write(dir.join("bad.toml"), "firing_interval_s = -1\n").unwrap();
+    assert_eq!(
+        code(&["track", "--setup", "bad.toml", "--log", "x.csv"]),
+        Some(4)
+    );
+    // A log with no usable firing gives no estimate: the run failed.
+    std::fs::write(
+        dir.join("empty.csv"),
+        "time_s,transmitter_id,receiver_id,tof_s\n",
+    )
+    .unwrap();
+    let setup = sample("setup.toml");
+    assert_eq!(
+        code(&["track", "--setup", &setup, "--log", "empty.csv"]),
+        Some(1)
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn accuracy_csv_has_its_header_and_rows() {
+    let dir = scratch("accuracy");
+    let out = usat(
+        &dir,
+        &["accuracy", "static", "--format", "csv", "--fixes", "200"],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("layout,solver,axis,rms_mm,crlb_mm"));
+    // Layout S: three solvers × four axes; layout F: the inverse-matrix
+    // method rejects it (said on stderr), two solvers × four axes.
+    assert_eq!(lines.count(), 20);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("F,inverse_matrix"));
+    std::fs::remove_dir_all(dir).ok();
+}
