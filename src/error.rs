@@ -8,6 +8,7 @@ use core::fmt;
 
 /// Why a transmitter layout cannot determine a position.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum Degeneracy {
     /// Two transmitters share one position (within 1 µm).
@@ -46,6 +47,7 @@ impl fmt::Display for Degeneracy {
 
 /// Everything that can go wrong in `usat`.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[non_exhaustive]
 pub enum Error {
     /// A range is NaN, infinite, zero or negative (metres).

@@ -11,6 +11,7 @@ use crate::solver::PositionSolver;
 
 /// A pose estimate at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PoseEstimate {
     /// Time the estimate refers to, seconds.
     pub time: f64,
@@ -23,6 +24,7 @@ pub struct PoseEstimate {
 
 /// Why an estimator has no estimate (see [`Estimator::no_estimate`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum NoEstimate {
     /// No event has been fed yet.
@@ -164,6 +166,7 @@ pub(crate) fn check_layout(transmitters: &[Transmitter]) -> Result<()> {
 
 /// When a [`Snapshot`] estimator solves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum SnapshotSchedule {
     /// Once per full firing cycle, after the last transmitter fires, from the
     /// latest range of each transmitter (usat-math §7.2; the paper's tables).

@@ -13,12 +13,31 @@ use nalgebra::Point3;
 /// One receiver's range from a firing, and its standard deviation when the
 /// ranging front end reports one.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "(f64, Option<f64>)", into = "(f64, Option<f64>)")
+)]
 pub struct Arrival {
     range: f64,
     sigma: Option<f64>,
 }
 
 impl Arrival {
+    /// An arrival of `range` metres with standard deviation `sigma`, if the
+    /// front end reports one.
+    ///
+    /// # Errors
+    /// [`Error::InvalidRange`] unless the range is finite and positive;
+    /// [`Error::InvalidRangeSigma`] unless σ is.
+    pub fn new(range: f64, sigma: Option<f64>) -> Result<Self> {
+        crate::ranging::check_range(0, range)?;
+        if let Some(value) = sigma.filter(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::InvalidRangeSigma { index: 0, value });
+        }
+        Ok(Self { range, sigma })
+    }
+
     /// The range, metres: finite and positive.
     #[must_use]
     pub fn range(&self) -> f64 {
@@ -187,6 +206,22 @@ impl MeasurementEvent {
             emitted_at: -self.emitted_at,
             ..*self
         }
+    }
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<(f64, Option<f64>)> for Arrival {
+    type Error = Error;
+
+    fn try_from((range, sigma): (f64, Option<f64>)) -> Result<Self> {
+        Self::new(range, sigma)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<Arrival> for (f64, Option<f64>) {
+    fn from(arrival: Arrival) -> Self {
+        (arrival.range, arrival.sigma)
     }
 }
 

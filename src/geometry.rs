@@ -121,6 +121,11 @@ const MIN_EDGE: f64 = 1e-6;
 
 /// The robot body: where its receivers sit relative to the reference point.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "BodyRecord", into = "BodyRecord")
+)]
 pub struct Body {
     offsets: [Vector3<f64>; MAX_RECEIVERS],
     count: usize,
@@ -410,6 +415,33 @@ impl Body {
             return Err(Error::NonFiniteCoordinate { index });
         }
         Ok(())
+    }
+}
+
+/// A body as written: its receivers' offsets, checked by
+/// [`Body::from_offsets`] when read.
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BodyRecord {
+    receivers: Vec<Vector3<f64>>,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<BodyRecord> for Body {
+    type Error = Error;
+
+    fn try_from(record: BodyRecord) -> Result<Self> {
+        Body::from_offsets(&record.receivers)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<Body> for BodyRecord {
+    fn from(body: Body) -> Self {
+        Self {
+            receivers: body.offsets().to_vec(),
+        }
     }
 }
 

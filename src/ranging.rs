@@ -43,6 +43,7 @@ pub fn temperature_kelvin(speed_of_sound: f64) -> f64 {
 /// The range equation `d = c·TOF + d0` (usat-math eq. 1) for one
 /// transmitter/receiver pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RangeModel {
     /// Speed of sound, m/s.
     pub speed_of_sound: f64,

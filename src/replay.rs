@@ -38,6 +38,11 @@ use crate::ranging::RangeModel;
 /// becomes `(raw − bias)/(1 + scale)` before any solver or filter sees it.
 /// Pairs not listed are used as logged.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "Vec<PairRecord>", into = "Vec<PairRecord>")
+)]
 pub struct PairCalibration {
     /// `(transmitter index, receiver index, bias m, scale)`.
     entries: Vec<(usize, usize, f64, f64)>,
@@ -105,6 +110,7 @@ impl PairCalibration {
 
 /// What was wrong with one line of a log.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum LogProblem {
     /// The line does not have the expected fields, or a field is not a number.
@@ -130,6 +136,7 @@ pub enum LogProblem {
 
 /// One problem in a log, with its 1-based line number.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct LogIssue {
     /// 1-based line number.
     pub line: usize,
@@ -164,6 +171,7 @@ impl fmt::Display for LogIssue {
 
 /// The events read from an arrival log, and what was skipped.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ArrivalLog {
     /// One event per firing, in time order.
     pub events: Vec<MeasurementEvent>,
@@ -563,6 +571,47 @@ pub fn read_track(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
         })
         .collect();
     read_truth(&poses)
+}
+
+/// One calibrated pair as written, by indices; checked by
+/// [`PairCalibration::set`] when read.
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PairRecord {
+    transmitter: usize,
+    receiver: usize,
+    bias_m: f64,
+    scale: f64,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<Vec<PairRecord>> for PairCalibration {
+    type Error = crate::Error;
+
+    fn try_from(records: Vec<PairRecord>) -> crate::Result<Self> {
+        let mut calibration = PairCalibration::none();
+        for r in records {
+            calibration.set(r.transmitter, r.receiver, r.bias_m, r.scale)?;
+        }
+        Ok(calibration)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<PairCalibration> for Vec<PairRecord> {
+    fn from(calibration: PairCalibration) -> Self {
+        calibration
+            .entries
+            .into_iter()
+            .map(|(transmitter, receiver, bias_m, scale)| PairRecord {
+                transmitter,
+                receiver,
+                bias_m,
+                scale,
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]

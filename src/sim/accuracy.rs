@@ -63,6 +63,7 @@ impl AxisErrors {
 /// # Ok::<(), usat::Error>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StaticTrials {
     /// The receiver, metres.
     pub point: Point3<f64>,
@@ -169,6 +170,7 @@ pub struct ArrivalAccuracy {
 /// over noise power). A detector is first calibrated at 30 dB (its constant
 /// trigger offset, as the range offset is calibrated), then run at each SNR.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ArrivalTrials {
     /// Trials per detector and SNR.
     pub trials: u64,

@@ -84,6 +84,7 @@ pub fn moving_start(speed: f64) -> Scenario {
 
 /// One estimate against the truth at its time.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TracePoint {
     /// The estimate's time, seconds.
     pub time: f64,
@@ -101,6 +102,7 @@ pub struct TracePoint {
 /// An estimator's errors over one run, estimate by estimate, and the number
 /// of firings it saw.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ErrorTrace {
     /// Every estimate's errors, in time order.
     pub points: Vec<TracePoint>,

@@ -11,6 +11,7 @@ use crate::geometry::{Pose, wrap_angle};
 /// Maximum absolute and RMS value of one error component, in SI units
 /// (metres, or radians for heading).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ErrorStat {
     /// Largest absolute error.
     pub max: f64,
@@ -20,6 +21,7 @@ pub struct ErrorStat {
 
 /// Error statistics of one run (or their mean over runs).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RunMetrics {
     /// x error, metres.
     pub x: ErrorStat,

@@ -11,6 +11,7 @@ use crate::estimator::Estimator;
 /// Monte Carlo settings. Each run owns its seed (`first_seed + run`), so a
 /// parallel sweep gives exactly the serial result.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MonteCarlo {
     /// Number of runs.
     pub runs: usize,
@@ -37,6 +38,7 @@ impl Default for MonteCarlo {
 
 /// The result of a Monte Carlo sweep.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MonteCarloSummary {
     /// Per-run metrics, in seed order.
     pub runs: Vec<RunMetrics>,

@@ -250,6 +250,7 @@ impl VirtualSensors {
 /// A complete simulated experiment. Every field is public and may be
 /// overridden; [`Scenario::paper`] is the paper's simulation.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Scenario {
     /// Transmitter layout; they fire in slice order, cyclically.
     pub transmitters: Vec<Transmitter>,
@@ -509,6 +510,7 @@ impl Scenario {
 
 /// One simulated firing: the event an estimator sees, and the truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SimulatedFiring {
     /// What the receivers measured.
     pub event: MeasurementEvent,

@@ -7,6 +7,7 @@ use crate::geometry::{Pose, wrap_angle};
 
 /// The true motion of the body at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MotionState {
     /// Pose of the reference point.
     pub pose: Pose,
@@ -19,6 +20,7 @@ pub struct MotionState {
 /// A body trajectory. Time `t` is in seconds; before `t = 0` every
 /// trajectory holds its start pose at rest (the paper's stationary start).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum Trajectory {
     /// Standing still at a pose.
@@ -81,6 +83,11 @@ pub enum Trajectory {
 /// A path through waypoints with one speed per segment. Built by
 /// [`WaypointPath::new`], which checks it.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "PathRecord", into = "PathRecord")
+)]
 pub struct WaypointPath {
     points: Vec<Point3<f64>>,
     speeds: Vec<f64>,
@@ -387,6 +394,35 @@ fn check_pose(pose: &Pose) -> Result<()> {
         return Err(Error::NonFiniteAngle(pose.heading));
     }
     Ok(())
+}
+
+/// A path as written: its waypoints and segment speeds, checked by
+/// [`WaypointPath::new`] when read (the arrival times are derived).
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PathRecord {
+    points: Vec<Point3<f64>>,
+    speeds: Vec<f64>,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<PathRecord> for WaypointPath {
+    type Error = Error;
+
+    fn try_from(record: PathRecord) -> Result<Self> {
+        WaypointPath::new(record.points, record.speeds)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<WaypointPath> for PathRecord {
+    fn from(path: WaypointPath) -> Self {
+        Self {
+            points: path.points,
+            speeds: path.speeds,
+        }
+    }
 }
 
 #[cfg(test)]

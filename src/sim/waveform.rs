@@ -16,6 +16,7 @@ use crate::signal::{
 
 /// Which arrival detector the simulated receivers run.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum DetectorChoice {
     /// [`MatchedFilter`].
@@ -30,6 +31,7 @@ pub enum DetectorChoice {
 
 /// Settings of waveform-level ranging.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct WaveformRanging {
     /// Propagation, noise, echo and A/D model.
     pub channel: Channel,

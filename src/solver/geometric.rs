@@ -34,6 +34,7 @@ use crate::solver::Fix;
 /// # Ok::<(), usat::Error>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Geometric {
     /// Standard deviation of the range noise, metres; sets the clamp
     /// tolerance `s_tol = 6·d_j·σ_d` and the mirror-check threshold `6σ_d`.

@@ -30,6 +30,7 @@ use crate::solver::Fix;
 /// # Ok::<(), usat::Error>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct InverseMatrix {
     /// Largest accepted 2-norm condition number of `A`. Above it the layout
     /// is reported degenerate instead of returning a position dominated by

@@ -34,6 +34,7 @@ use crate::solver::Fix;
 /// # Ok::<(), usat::Error>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct LeastSquares {
     /// Standard deviation of the range noise, metres; scales the covariance.
     /// Default 0.006 m.

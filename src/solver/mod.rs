@@ -57,6 +57,7 @@ pub enum Side {
 
 /// A position fix and the figures needed to judge it.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Fix {
     /// Receiver position in the world frame, metres.
     pub position: Point3<f64>,
@@ -74,6 +75,7 @@ pub struct Fix {
 
 /// Solver-specific diagnostics of a [`Fix`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum FixDetails {
     /// From [`InverseMatrix`].
@@ -105,6 +107,7 @@ pub enum FixDetails {
 /// Ranges here are synchronised by RF, so there is no clock unknown and the
 /// geometric DOP equals the position DOP.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Dop {
     /// `sqrt(Q_xx)`.
     pub x: f64,

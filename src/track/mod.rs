@@ -39,6 +39,7 @@ use nalgebra::{DMatrix, DVector};
 /// and what [`smooth_states`] combines. Its entries are named by the
 /// filter (see [`TightEkf::state_names`]).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct StateEstimate {
     /// Time the state refers to, seconds.
     pub time: f64,

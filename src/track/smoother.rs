@@ -37,6 +37,7 @@ use crate::geometry::{Pose, wrap_angle};
 
 /// The outcome of [`smooth`].
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Smoothed {
     /// One estimate per epoch (events sharing an emission time) that either
     /// pass estimated, in time order.
@@ -267,6 +268,7 @@ pub trait Reversible: Estimator + Clone {
 
 /// What a state is, for combining two passes' estimates of it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct SlotRole {
     /// An angle: differences are taken on the circle.
     pub angle: bool,

@@ -9,6 +9,7 @@ use crate::signal::correlator::{Correlator, Orientation};
 /// envelope first reaches `fraction` of its peak, interpolated between
 /// lags. Amplitude-independent, but blind to the carrier phase.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EnvelopeDetector {
     /// Shared settings.
     pub settings: DetectorSettings,

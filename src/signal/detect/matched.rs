@@ -11,6 +11,7 @@ use crate::signal::correlator::{Correlator, Orientation};
 /// resolves the delay to a small fraction of a sample. The strongest
 /// arrival wins, so a weaker later echo is ignored.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MatchedFilter {
     /// Shared settings.
     pub settings: DetectorSettings,

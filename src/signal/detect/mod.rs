@@ -29,6 +29,7 @@ use crate::settings::Settings;
 
 /// A detected arrival.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Detection {
     /// Arrival time, seconds after the first sample (the emission).
     pub time: f64,
@@ -98,6 +99,7 @@ const BLOCK: usize = 256;
 
 /// Settings shared by all detectors.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DetectorSettings {
     /// The transmitted burst (and sample rate).
     pub burst: Burst,

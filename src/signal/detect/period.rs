@@ -14,6 +14,7 @@ use crate::signal::correlator::{Correlator, Orientation};
 /// filtering makes noise itself narrowband at the carrier, so without the
 /// gate noise would pass the period test.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PeriodDetector {
     /// Shared settings.
     pub settings: DetectorSettings,

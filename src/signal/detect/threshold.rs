@@ -10,6 +10,7 @@ use crate::signal::correlator::Correlator;
 /// linearly to the crossing. Cheapest, but its trigger slips by whole
 /// carrier periods as attenuation changes the amplitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ThresholdDetector {
     /// Shared settings.
     pub settings: DetectorSettings,

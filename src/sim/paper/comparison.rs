@@ -14,6 +14,7 @@ use crate::track::{PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig, VirtualSe
 /// One figure of the comparison: which table, method, speed and metric,
 /// ours and the paper's.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Cell {
     /// `"1"` or `"2"`.
     pub table: &'static str,
@@ -34,6 +35,7 @@ pub struct Cell {
 /// Tables 1 and 2 of the paper, ours beside the paper's, and each filter's
 /// consistency (mean NEES of x, y, z, ψ per speed).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Comparison {
     /// Every figure.
     pub cells: Vec<Cell>,

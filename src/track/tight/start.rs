@@ -116,6 +116,7 @@ impl RecentFirings {
 
 /// Why a start could not be fitted to the recent firings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum StartProblem {
     /// Fewer ranges than the position and heading need: `ranges` of at
