@@ -17,10 +17,10 @@ pub enum Degeneracy {
     Collinear,
     /// All transmitters lie in one plane (for example all at one height), so
     /// the inverse-matrix method cannot separate the two mirror solutions
-    /// (usat-math §2).
+    /// (docs/maths.md §2).
     Coplanar,
     /// The horizontal projections of a triple are collinear, so the radical
-    /// line of its spheres cannot be parametrised by z (usat-math §3.4).
+    /// line of its spheres cannot be parametrised by z (docs/maths.md §3.4).
     VerticalPlane,
     /// The lines of sight from the solved point to the transmitters do not
     /// span 3-D (the point lies in the transmitters' plane, or too few
@@ -184,7 +184,7 @@ pub enum Error {
     },
     /// The spheres of a triple do not intersect: the discriminant `s`
     /// (squared distance from the transmitter plane, m²) is below `-s_tol`
-    /// (usat-math §3.4).
+    /// (docs/maths.md §3.4).
     ImaginaryIntersection {
         /// The discriminant `s = (I² − 4HJ)/(4H)`, m².
         discriminant: f64,

@@ -169,7 +169,7 @@ pub(crate) fn check_layout(transmitters: &[Transmitter]) -> Result<()> {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum SnapshotSchedule {
     /// Once per full firing cycle, after the last transmitter fires, from the
-    /// latest range of each transmitter (usat-math §7.2; the paper's tables).
+    /// latest range of each transmitter (docs/maths.md §7.2; the paper's tables).
     #[default]
     PerCycle,
     /// After every firing, from the latest range of each transmitter (a
@@ -187,7 +187,7 @@ pub const MAX_TRANSMITTERS: usize = 32;
 
 /// A memoryless estimator: each receiver's position from the latest range to
 /// every transmitter by a [`PositionSolver`], then the body pose from those
-/// fixes (usat-math §4–5). This is how the paper's inverse-matrix and
+/// fixes (docs/maths.md §4–5). This is how the paper's inverse-matrix and
 /// geometric rows are produced. A receiver missing a range from this cycle
 /// is solved from the transmitters it did hear, if the solver accepts that
 /// many; a cycle without a pose is skipped.

@@ -267,7 +267,7 @@ impl From<MeasurementEvent> for EventRecord {
 }
 
 /// A pose-level reading from a sensor other than the ultrasonic ranges:
-/// the paper's "virtual sensors" (usat-math eq. 15) in simulation, odometry or
+/// the paper's "virtual sensors" (docs/maths.md eq. 15) in simulation, odometry or
 /// a compass on a real robot. Any field may be absent.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]

@@ -10,7 +10,7 @@ use nalgebra::{Point3, Vector2, Vector3};
 
 use crate::error::{Error, Result};
 
-/// Maps any angle into (−π, π] (usat-math §0, `wrap`).
+/// Maps any angle into (−π, π] (docs/maths.md §0, `wrap`).
 ///
 /// ```
 /// use std::f64::consts::PI;
@@ -53,7 +53,7 @@ impl Transmitter {
     }
 }
 
-/// The spec's default layout S (usat-math §7.2): a 5 m × 5 m room with two
+/// The spec's default layout S (docs/maths.md §7.2): a 5 m × 5 m room with two
 /// transmitters at 2.8 m and two at 2.5 m, not coplanar (det A = 15 m³), so
 /// every solver works.
 #[must_use]
@@ -66,7 +66,7 @@ pub fn paper_layout_sloped() -> [Transmitter; 4] {
     ]
 }
 
-/// The spec's layout F (usat-math §7.2): the same room with all four
+/// The spec's layout F (docs/maths.md §7.2): the same room with all four
 /// transmitters at 2.8 m. Coplanar, so the inverse-matrix method must fail
 /// while the geometric and least-squares methods work.
 #[must_use]
@@ -165,7 +165,7 @@ impl Body {
         })
     }
 
-    /// Four receivers on the corners of a rectangle (usat-math eq. 13):
+    /// Four receivers on the corners of a rectangle (docs/maths.md eq. 13):
     /// half-spacing `half_forward` (the paper's W) along the heading and
     /// `half_lateral` (the paper's L) across it, metres. Receivers are
     /// numbered rear-right, front-right, front-left, rear-left
@@ -191,7 +191,7 @@ impl Body {
         ])
     }
 
-    /// The paper's experimental robot (usat-math §7.2): 2W = 0.885 m along the
+    /// The paper's experimental robot (docs/maths.md §7.2): 2W = 0.885 m along the
     /// heading, 2L = 0.815 m across it.
     #[must_use]
     pub fn paper() -> Self {
@@ -226,7 +226,7 @@ impl Body {
         &self.offsets[..self.count]
     }
 
-    /// World position of receiver `j` (0-based) at `pose` (usat-math eq. 13,
+    /// World position of receiver `j` (0-based) at `pose` (docs/maths.md eq. 13,
     /// corrected: `R_j = P + s_j W f + t_j L l`).
     ///
     /// # Panics
@@ -253,7 +253,7 @@ impl Body {
         &out[..self.count]
     }
 
-    /// Heading from the world positions of the receivers (usat-math §4,
+    /// Heading from the world positions of the receivers (docs/maths.md §4,
     /// corrected eqs. 11–12), in the same order as the body's offsets.
     ///
     /// Each cyclic edge `j → j+1` gives one estimate: the world direction of
@@ -312,7 +312,7 @@ impl Body {
     /// Pose from the world positions of the receivers (one fix per receiver,
     /// in body order): heading by [`heading_from_receivers`](Self::heading_from_receivers),
     /// reference point from the centroid of the fixes minus the rotated
-    /// centroid of the body offsets (usat-math §5: for the paper's rectangle,
+    /// centroid of the body offsets (docs/maths.md §5: for the paper's rectangle,
     /// `P` is the centroid of the four receivers).
     ///
     /// # Errors
@@ -453,7 +453,7 @@ mod tests {
 
     #[test]
     fn receiver_one_matches_spec_test_vector() {
-        // usat-math §6.4: X = [1, 1, 0, π/4, …] gives R1 = (0.975251263, 0.398959236, 0).
+        // docs/maths.md §6.4: X = [1, 1, 0, π/4, …] gives R1 = (0.975251263, 0.398959236, 0).
         let body = Body::paper();
         let r1 = body.receiver_position(&Pose::new(1.0, 1.0, 0.0, PI / 4.0), 0);
         assert_relative_eq!(
@@ -486,7 +486,7 @@ mod tests {
 
     #[test]
     fn circular_mean_crosses_pi() {
-        // usat-math §4: estimates near ±180° must average near 180°, not 0.
+        // docs/maths.md §4: estimates near ±180° must average near 180°, not 0.
         let body = Body::paper();
         let pose = Pose::new(0.0, 0.0, 0.0, 179.7_f64.to_radians());
         let mut buf = [Point3::origin(); MAX_RECEIVERS];

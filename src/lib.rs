@@ -6,63 +6,65 @@
 //! raw signal, position solvers at the Cramér–Rao bound, the paper's EKF
 //! and a tightly coupled filter that fuses every range at its reception
 //! time, smoothers, setup files, logs and a simulator. It started from
-//! Yoon, Kim and Choi (2011), as corrected in `usat-math.md`.
+//! Yoon, Kim and Choi (2011); the equations it implements, corrected, are
+//! in the repository's `docs/maths.md` (the source cites its sections as
+//! `docs/maths.md §N`).
 //!
 //! # Data flow
 //! ```text
 //! samples ──[signal detector]──► time of flight ──[RangeModel]──► range
 //! ranges of one firing ──► MeasurementEvent ──[Estimator::update]──► PoseEstimate
-//!                              (simulator, log file or hardware)
+//!   (ranging front end,       (one transmitter,        (TightEkf, PaperEkf,   (position, heading,
+//!    log file, simulator)      its emission time)       Snapshot)              covariance)
 //! ```
 //! A [`MeasurementEvent`] is one firing: its emission time, the transmitter,
 //! and each receiver's range. Every estimator ([`TightEkf`], [`PaperEkf`],
-//! [`Snapshot`] over a [`PositionSolver`]) consumes the same events and
-//! returns [`PoseEstimate`]s: position, heading and their covariance.
+//! [`Snapshot`] over a [`PositionSolver`]) consumes the same events through
+//! the [`Estimator`] trait and returns [`PoseEstimate`]s: position, heading
+//! and their covariance; while it has none, [`Estimator::no_estimate`] says
+//! why. Offline, [`track::smooth_states`] and [`track::smooth`] smooth a
+//! whole log.
 //!
-//! # Conventions
-//! SI units everywhere: metres, seconds, radians, m/s. World frame
-//! right-handed with z up and origin on the floor; body frame x forward,
-//! y left, z up. Heading counter-clockwise from world +x. Settings follow
-//! one convention ([`settings`]). Fixed-size nalgebra types at the boundary;
-//! no heap allocation per fix or per filter step.
-//!
-//! # Streaming a filter
+//! # Streaming the tight filter
+//! Build the filter a setup file describes, feed it each firing as it
+//! arrives, and read its pose (here the firings come from the sample log;
+//! on a robot, from the ranging front end):
 //! ```
-//! use usat::{Estimator, MeasurementEvent, TightEkf, TightEkfConfig};
-//! use usat::sim::Scenario;
+//! # #[cfg(feature = "setup")] {
+//! use usat::setup::Setup;
+//! use usat::{Estimator, MeasurementEvent, TightEkf};
 //!
-//! // The room and robot (here the paper's; a setup file gives yours).
-//! let scenario = Scenario::paper(0.5);
-//! let mut filter =
-//!     TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())?;
-//! // Each firing's ranges as they arrive (here simulated; on a robot, from
-//! // the ranging front end).
-//! for firing in scenario.simulate(7)? {
-//!     let ranges = firing.event.ranges();
-//!     let mut event = MeasurementEvent::new(
-//!         firing.event.emitted_at(),
-//!         firing.event.transmitter(),
-//!         ranges.len(),
-//!     )?;
-//!     for (receiver, range) in ranges.iter().enumerate() {
-//!         if let Some(range) = range {
-//!             event.set_range(receiver, *range)?;
-//!         }
-//!     }
-//!     if let Some(pose) = filter.update(&event, None)? {
-//!         let sigma_xy = (pose.covariance.unwrap()[(0, 0)]).sqrt();
-//!         assert!(sigma_xy < 0.05, "metres");
+//! let setup = Setup::from_toml(include_str!("../data/sample/setup.toml"))?;
+//! let mut filter = TightEkf::new(setup.tight_config()?, &setup.transmitters(), setup.body()?)?;
+//! let model = setup.range_model()?; // range = c·tof + d0
+//!
+//! // One firing of transmitter 0 at t = −1 s, heard by the four receivers.
+//! let times_of_flight = [8.697012440865e-3, 9.843071845173e-3, 9.862716195339e-3, 8.697940453954e-3];
+//! let mut event = MeasurementEvent::new(-1.0, 0, times_of_flight.len())?;
+//! for (receiver, tof) in times_of_flight.into_iter().enumerate() {
+//!     event.set_range(receiver, model.range(tof)?)?;
+//! }
+//! assert!(filter.update(&event, None)?.is_none(), "one transmitter heard: still starting");
+//! println!("{}", filter.no_estimate().unwrap());
+//!
+//! // The rest of the sample log, firing by firing.
+//! let log = setup.read_arrivals(include_str!("../data/sample/arrivals.csv"))?;
+//! for event in log.events.iter().skip(1) {
+//!     if let Some(pose) = filter.update(event, None)? {
+//!         let sigma_x = pose.covariance.expect("the filter reports one")[(0, 0)].sqrt();
+//!         assert!(sigma_x < 0.05, "metres");
 //!     }
 //! }
-//! let last = filter.estimate().expect("initialised");
-//! let truth = scenario.trajectory.state_at(last.time).pose;
-//! assert!((last.pose.position - truth.position).norm() < 0.02);
+//! let now = filter.estimate().expect("started");
+//! println!("t = {:.2} s: {:.3} m, {:.3} m, heading {:.2} rad",
+//!     now.time, now.pose.position.x, now.pose.position.y, now.pose.heading);
+//! # }
 //! # Ok::<(), usat::Error>(())
 //! ```
 //!
 //! # Solving one set of ranges
 //! ```
-//! use nalgebra::Point3;
+//! use usat::nalgebra::Point3;
 //! use usat::{Geometric, LeastSquares, PositionSolver, RangeModel};
 //! use usat::geometry::paper_layout_sloped;
 //!
@@ -104,14 +106,42 @@
 //! - [`ranging`]: the speed of sound and the range equation ([`RangeModel`]).
 //! - [`signal`]: the burst and the arrival detectors (matched filter,
 //!   envelope, threshold, the paper's period detector).
+//! - [`replay`]: arrival logs, truth and track files, and per-pair range
+//!   calibration.
 //! - [`settings`]: the one configuration convention ([`Settings`]).
-//! - [`setup`] (feature `setup`, on by default): TOML setup files, and any
-//!   estimator a file describes.
-//! - [`replay`]: arrival logs, truth and track files.
-//! - [`sim`]: scenarios, the event simulator, the received-signal channel,
-//!   Monte Carlo runs, metrics, the paper's tables and the hard cases of a
-//!   real start ([`sim::cases`]).
 //! - [`error`]: the crate's [`Error`].
+//! - `setup` (feature `setup`): TOML setup files, and any estimator a file
+//!   describes.
+//! - `sim` (feature `sim`): scenarios, the event simulator, the
+//!   received-signal channel, Monte Carlo runs, metrics, accuracy trials
+//!   against the Cramér–Rao bound, the paper's tables and the hard cases of
+//!   a real start.
+//!
+//! # Features
+//! | feature | default | adds |
+//! |---|---|---|
+//! | `sim` | yes | the simulator and Monte Carlo runs (rand, rand_chacha, rand_distr) |
+//! | `parallel` | yes | Monte Carlo runs over the machine's cores (rayon; implies `sim`) |
+//! | `setup` | yes | TOML setup files (serde, toml; implies `serde`) |
+//! | `serde` | with `setup` | `Serialize`/`Deserialize` on every plain-data type |
+//! | `cli` | no | the `usat` command-line tool (clap) |
+//!
+//! With `default-features = false` the crate depends on nalgebra alone and
+//! still has the solvers, detectors, filters, smoothers and logs.
+//!
+//! # nalgebra
+//! Points, vectors and matrices at the boundary are nalgebra 0.35's
+//! (`Point3<f64>`, `Vector3<f64>`, `Matrix4<f64>`, …). The crate re-exports
+//! it as [`usat::nalgebra`](nalgebra): use those types, or depend on the
+//! same nalgebra version.
+//!
+//! # Conventions
+//! SI units everywhere: metres, seconds, radians, m/s. World frame
+//! right-handed with z up and origin on the floor; body frame x forward,
+//! y left, z up. Heading counter-clockwise from world +x. Settings follow
+//! one convention ([`settings`]). Fixed-size nalgebra types at the boundary;
+//! no heap allocation per fix or per filter step. Bad input is an
+//! [`Error`] naming the offending value, never a panic or a NaN.
 
 #![deny(missing_docs)]
 #![forbid(unsafe_code)]

@@ -1,12 +1,12 @@
-//! Speed of sound and the range equation (usat-math §1).
+//! Speed of sound and the range equation (docs/maths.md §1).
 
 use crate::error::{Error, Result};
 
-/// Speed of sound in dry air at 0 °C, m/s (usat-math §1.2).
+/// Speed of sound in dry air at 0 °C, m/s (docs/maths.md §1.2).
 pub const SPEED_OF_SOUND_0C: f64 = 331.3;
 
 /// Speed of sound in dry air at `temperature_celsius` °C, m/s:
-/// `c(T) = 331.3·sqrt(1 + T/273.15)` (usat-math §1.2, ideal-gas
+/// `c(T) = 331.3·sqrt(1 + T/273.15)` (docs/maths.md §1.2, ideal-gas
 /// approximation; humidity adds up to ≈0.6 %, which a tracker's `α` absorbs).
 ///
 /// # Errors
@@ -40,7 +40,7 @@ pub fn temperature_kelvin(speed_of_sound: f64) -> f64 {
     273.15 * (speed_of_sound / SPEED_OF_SOUND_0C).powi(2)
 }
 
-/// The range equation `d = c·TOF + d0` (usat-math eq. 1) for one
+/// The range equation `d = c·TOF + d0` (docs/maths.md eq. 1) for one
 /// transmitter/receiver pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -119,7 +119,7 @@ impl RangeModel {
     }
 }
 
-/// Checks one range (usat-math §1.1): it must be finite and positive.
+/// Checks one range (docs/maths.md §1.1): it must be finite and positive.
 ///
 /// # Errors
 /// [`Error::InvalidRange`] carrying `index` and the value.

@@ -10,7 +10,7 @@ use usat::{
     Body, Error, Geometric, InverseMatrix, LeastSquares, Pose, PositionSolver, Transmitter,
 };
 
-/// A ceiling layout like the ones usat-math §10 verified: four transmitters
+/// A ceiling layout of the kind docs/maths.md §11 checks: four transmitters
 /// near the corners of a 3–8 m room, heights 2.3–3.2 m.
 fn ceiling_layout() -> impl Strategy<Value = Vec<Transmitter>> {
     (
@@ -151,7 +151,7 @@ proptest! {
         let d = exact_ranges(&all, &truth);
         // A receiver above a steep triple plane is resolved by the mirror
         // check only when the two roots differ by more than 6σ_d in range
-        // (usat-math §3.3); inside that band the geometric fix may keep the
+        // (docs/maths.md §3.3); inside that band the geometric fix may keep the
         // lower root, an error bounded by the band.
         let geometric_tolerance = if below_all_cyclic_planes(&all, &truth) { 1e-6 } else { 0.036 };
         for (name, solver) in &solvers() {

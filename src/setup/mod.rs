@@ -480,7 +480,7 @@ impl Default for SimulationSpec {
 pub struct Setup {
     /// Time between firings, seconds.
     pub firing_interval_s: f64,
-    /// Range offset `d0`, metres (usat-math eq. 1). Default 0.
+    /// Range offset `d0`, metres (docs/maths.md eq. 1). Default 0.
     #[serde(default)]
     pub range_offset_m: f64,
     /// Air.

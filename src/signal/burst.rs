@@ -21,7 +21,7 @@ pub enum BurstWindow {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Burst {
     /// Carrier frequency, Hz. Default 40 kHz, the usual air transducer
-    /// (usat-math §1.3).
+    /// (docs/maths.md §1.3).
     pub carrier_hz: f64,
     /// Number of carrier cycles. Default 10 (0.25 ms).
     pub cycles: u32,
@@ -140,7 +140,7 @@ impl Burst {
     }
 
     /// Mean power of the unit-amplitude burst over its duration (the signal
-    /// power in the SNR definition of [`Channel`](crate::sim::Channel)).
+    /// power in the SNR definition of `sim::Channel`).
     #[must_use]
     pub fn mean_power(&self) -> f64 {
         match self.window {

@@ -1,7 +1,7 @@
 //! The signal chain on the robot: the transmitted burst a detector matches,
-//! and the arrival detectors (usat-math §1.3–1.4), one file each under
+//! and the arrival detectors (docs/maths.md §1.3–1.4), one file each under
 //! `detect/`. The received-signal model that the simulator feeds them lives
-//! in [`sim`](crate::sim) ([`Channel`](crate::sim::Channel)).
+//! in `sim` (`sim::Channel`, feature `sim`).
 
 mod burst;
 mod correlator;

@@ -1,4 +1,4 @@
-//! Error statistics with the paper's definitions (usat-math §7.4).
+//! Error statistics with the paper's definitions (docs/maths.md §7.4).
 //!
 //! Per-axis errors are the signed components of `P̂ − P` (max of the absolute
 //! value); the position error is the Euclidean norm `|P̂ − P|`; the heading

@@ -1,5 +1,5 @@
 //! The built-in simulator: scenarios, event streams, Monte Carlo runs and
-//! error metrics (usat-math §7).
+//! error metrics (docs/maths.md §7).
 //!
 //! Tests, examples and benches use it to run estimators on realistic data;
 //! [`Scenario::paper`] reproduces the paper's simulation.

@@ -17,9 +17,9 @@ use crate::settings::Settings;
 /// The firing interval of the paper preset, seconds: 60 ms.
 ///
 /// The paper gives none. It must cover the longest flight in the default room
-/// (7.61 m, 22 ms) plus time for echoes to decay (usat-math §7.2 suggests
+/// (7.61 m, 22 ms) plus time for echoes to decay (docs/maths.md §7.2 suggests
 /// ≈25 ms, i.e. ≥ 47 ms). The geometric method's error at speed is
-/// proportional to this interval (usat-math §7.3), so it was calibrated
+/// proportional to this interval (docs/maths.md §7.3), so it was calibrated
 /// against Table 2: sweeping 50–62 ms with 100 runs per speed, 60 ms gives a
 /// geometric 3-D RMS of 114 mm at 1 m/s and 46 mm at 0.4 m/s (paper: 113.2
 /// and 46.2); 50 ms gives 93 mm at 1 m/s. Reproduce with
@@ -48,7 +48,7 @@ pub enum RangeGeometry {
     #[default]
     AtReception,
     /// From the receiver's position at the firing instant (motion during
-    /// the flight ignored; usat-math §7.2's simpler model).
+    /// the flight ignored; docs/maths.md §7.2's simpler model).
     AtEmission,
 }
 
@@ -59,7 +59,7 @@ pub struct NoiseModel {
     /// Standard deviation of the zero-mean Gaussian range noise, metres.
     /// Paper: 0.006 m.
     pub range_sigma: f64,
-    /// Speed-of-sound factor `α = c_nominal / c_true` (usat-math §1.2): the
+    /// Speed-of-sound factor `α = c_nominal / c_true` (docs/maths.md §1.2): the
     /// measured range is `α·d_true`. 1 for a correct temperature; ≈1.005 for
     /// a 3 K error.
     pub alpha: f64,
@@ -112,7 +112,7 @@ impl Dropout {
 }
 
 impl NoiseModel {
-    /// The paper's noise: 6 mm Gaussian, nothing else (usat-math §7.1).
+    /// The paper's noise: 6 mm Gaussian, nothing else (docs/maths.md §7.1).
     #[must_use]
     pub fn paper() -> Self {
         Self {
@@ -205,7 +205,7 @@ impl NoiseModel {
     }
 }
 
-/// The paper's virtual sensors (usat-math eq. 15): true position, heading
+/// The paper's virtual sensors (docs/maths.md eq. 15): true position, heading
 /// and speed plus Gaussian noise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -219,7 +219,7 @@ pub struct VirtualSensors {
 }
 
 impl VirtualSensors {
-    /// The paper's values (usat-math §6.5).
+    /// The paper's values (docs/maths.md §6.5).
     #[must_use]
     pub fn paper() -> Self {
         Self {
@@ -291,7 +291,7 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// The paper's simulation (usat-math §7) at `speed` m/s: layout S, the
+    /// The paper's simulation (docs/maths.md §7) at `speed` m/s: layout S, the
     /// paper's body (2W = 0.885 m, 2L = 0.815 m), the straight run
     /// (1, 1, 0) → (4, 4, 0) m at 45°, firing every
     /// [`PAPER_FIRING_INTERVAL`] (60 ms), 6 mm range noise, 20 °C air, a 1 s

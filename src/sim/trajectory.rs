@@ -27,7 +27,7 @@ pub enum Trajectory {
     Still(Pose),
     /// A straight line from `start` to `end` at constant `speed` (m/s),
     /// heading along the line; it stops at `end`. The paper's run is
-    /// (1, 1, 0) m to (4, 4, 0) m at 45° (usat-math §7.1).
+    /// (1, 1, 0) m to (4, 4, 0) m at 45° (docs/maths.md §7.1).
     Line {
         /// Start point, metres.
         start: Point3<f64>,
@@ -178,7 +178,7 @@ impl WaypointPath {
 }
 
 impl Trajectory {
-    /// The paper's straight run (usat-math §7.1): (1, 1, 0) m to (4, 4, 0) m
+    /// The paper's straight run (docs/maths.md §7.1): (1, 1, 0) m to (4, 4, 0) m
     /// at `speed` m/s, heading 45°.
     #[must_use]
     pub fn paper_line(speed: f64) -> Self {

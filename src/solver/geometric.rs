@@ -1,4 +1,4 @@
-//! The geometric (plane-intersection) method (usat-math §3, eqs. 7–10).
+//! The geometric (plane-intersection) method (docs/maths.md §3, eqs. 7–10).
 
 use crate::settings::Settings;
 use nalgebra::{Point3, Vector3};
@@ -16,7 +16,7 @@ use crate::solver::Fix;
 /// (eqs. 7–8, Cramer form), which meets sphere j in two points mirrored across
 /// the triple's plane (eq. 9). The root on the [`side`](Self::side) of that
 /// plane is kept (the paper's "z negative"), unless a transmitter outside
-/// the triple clearly prefers the mirror root (usat-math §3.3). The fix is the
+/// the triple clearly prefers the mirror root (docs/maths.md §3.3). The fix is the
 /// mean over valid triples (eq. 10, corrected parentheses).
 ///
 /// Unlike [`InverseMatrix`](crate::InverseMatrix), it works when all
@@ -41,7 +41,7 @@ pub struct Geometric {
     /// Default 0.006 m (the paper's 6 mm).
     pub range_sigma: f64,
     /// Relative tolerance `ε_Δ` of the plane-pair determinant test
-    /// `|Δ| < ε_Δ·ℓ_ij·ℓ_jk` (usat-math §3.4, with ℓ the 3-D distances
+    /// `|Δ| < ε_Δ·ℓ_ij·ℓ_jk` (docs/maths.md §3.4, with ℓ the 3-D distances
     /// between the transmitters). Default 1e-3.
     pub delta_tolerance: f64,
     /// Which side of each triple's plane the receiver is on. Default below.
@@ -76,7 +76,7 @@ impl Settings for Geometric {
     }
 }
 
-/// The line-and-quadratic coefficients of one triple (usat-math §3.2–3.3).
+/// The line-and-quadratic coefficients of one triple (docs/maths.md §3.2–3.3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct TripleCoefficients {
     pub c: f64,
@@ -139,7 +139,7 @@ impl Geometric {
         if delta.is_nan() || delta * delta < tolerance || scale_sq == 0.0 {
             return None;
         }
-        // Eqs. 7–8 in Cramer form (usat-math §3.2).
+        // Eqs. 7–8 in Cramer form (docs/maths.md §3.2).
         let inv_delta = 1.0 / delta;
         let c = (e_ij * b_jk - e_jk * b_ij) * inv_delta;
         let dd = (c_ij * b_jk - c_jk * b_ij) * inv_delta;
@@ -177,7 +177,7 @@ impl Geometric {
         let quadratic = k.i * k.i - 4.0 * k.h * k.j;
         // s = (I² − 4HJ)/(4H), the squared distance from the triple's plane.
         let s = 0.5 * quadratic * inv_2h;
-        // usat-math §3.4: 3σ of the noise of d_j² is 6·d_j·σ_d (σ_d floored
+        // docs/maths.md §3.4: 3σ of the noise of d_j² is 6·d_j·σ_d (σ_d floored
         // at the rounding of the ranges themselves).
         let tolerance = 6.0 * d[1] * self.effective_sigma(d[1]);
         let clamped = s < 0.0;
@@ -340,7 +340,7 @@ mod tests {
 
     #[test]
     fn spec_test_vector_coefficients() {
-        // usat-math §3.6, triple 123.
+        // docs/maths.md §3.6, triple 123.
         let layout = paper_layout_sloped();
         let t = [
             &layout[0].position,
@@ -390,7 +390,7 @@ mod tests {
 
     #[test]
     fn equal_heights_reduce_to_closed_form() {
-        // usat-math §3.3: D = F = 0, H = 1, z = c − sqrt(d_j² − (C−a_j)² − (E−b_j)²).
+        // docs/maths.md §3.3: D = F = 0, H = 1, z = c − sqrt(d_j² − (C−a_j)² − (E−b_j)²).
         let layout = paper_layout_flat();
         let truth = Point3::new(3.3, 4.1, 0.0);
         let d: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();

@@ -1,4 +1,4 @@
-//! The inverse-matrix method (usat-math §2, eqs. 4–6), generalised to N ≥ 4.
+//! The inverse-matrix method (docs/maths.md §2, eqs. 4–6), generalised to N ≥ 4.
 
 use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};
@@ -13,7 +13,7 @@ use crate::solver::Fix;
 
 /// Linear position from sphere differences: rows `A_r = (T_r − T_N)ᵀ`,
 /// `B_r = ½(|T_r|² − |T_N|² − d_r² + d_N²)`, `R = argmin |A R − B|²`
-/// (usat-math §2). For N = 4 this is the paper's `R = A⁻¹B` (eq. 6).
+/// (docs/maths.md §2). For N = 4 this is the paper's `R = A⁻¹B` (eq. 6).
 ///
 /// Needs four transmitters that are not coplanar; with ceiling transmitters
 /// whose heights differ little, its z error is large (the paper's Table 1a).
@@ -168,7 +168,7 @@ mod tests {
 
     #[test]
     fn spec_test_vector_round_trips() {
-        // usat-math §3.6 ranges, solved by §2.
+        // docs/maths.md §3.6 ranges, solved by §2.
         let d = [2.915475947, 4.482186966, 6.123724357, 4.805205511];
         let fix = InverseMatrix::default()
             .solve(&paper_layout_sloped(), &d)
@@ -198,7 +198,7 @@ mod tests {
         let eq6 = a.try_inverse().unwrap() * b;
         let fix = InverseMatrix::default().solve(&layout, &d).unwrap();
         assert_relative_eq!(fix.position.coords, eq6, epsilon = 1e-10);
-        // det A = 15 m³ for layout S (usat-math §7.2).
+        // det A = 15 m³ for layout S (docs/maths.md §7.2).
         assert_relative_eq!(a.determinant().abs(), 15.0, epsilon = 1e-9);
     }
 

@@ -1,4 +1,4 @@
-//! Nonlinear least squares on the ranges (usat-math §2, refinement).
+//! Nonlinear least squares on the ranges (docs/maths.md §2, refinement).
 
 use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};

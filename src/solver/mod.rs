@@ -1,4 +1,4 @@
-//! Position from ranges: one trait, three solvers (usat-math §2–3).
+//! Position from ranges: one trait, three solvers (docs/maths.md §2–3).
 //!
 //! | solver | transmitters | works when all share one height | output extras |
 //! |---|---|---|---|
@@ -43,7 +43,7 @@ pub trait PositionSolver {
 }
 
 /// Which side of the transmitters' plane the receiver is on. Ranges alone
-/// cannot tell a point from its mirror image across that plane (usat-math
+/// cannot tell a point from its mirror image across that plane (docs/maths.md
 /// §3.3), so solvers that can see both take this as a hint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -90,7 +90,7 @@ pub enum FixDetails {
         /// RMS distance of the per-triple fixes from their mean, metres.
         spread: f64,
         /// Whether any triple's slightly negative discriminant was clamped to
-        /// zero (usat-math §3.4).
+        /// zero (docs/maths.md §3.4).
         clamped: bool,
     },
     /// From [`LeastSquares`].
@@ -101,7 +101,7 @@ pub enum FixDetails {
 }
 
 /// Dilution of precision: how range noise maps into position noise at a
-/// point, `Q = (GᵀG)⁻¹` with `G` the unit lines of sight (usat-math §2,
+/// point, `Q = (GᵀG)⁻¹` with `G` the unit lines of sight (docs/maths.md §2,
 /// refinement). Position standard deviation ≈ DOP × range standard deviation.
 ///
 /// Ranges here are synchronised by RF, so there is no clock unknown and the

@@ -1,4 +1,4 @@
-//! Tracking filters (usat-math §6).
+//! Tracking filters (docs/maths.md §6).
 //!
 //! - [`PaperEkf`]: the paper's 6-state EKF (eqs. 16–26, corrected): virtual
 //!   pose sensors plus α times the four ranges of each firing.

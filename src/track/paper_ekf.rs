@@ -1,4 +1,4 @@
-//! The paper's 6-state EKF (usat-math §6, eqs. 16–26, corrected).
+//! The paper's 6-state EKF (docs/maths.md §6, eqs. 16–26, corrected).
 
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
@@ -24,7 +24,7 @@ const JACOBIAN: [(usize, usize); 4] = [(0, 3), (0, 5), (1, 3), (1, 5)];
 /// Its row structure.
 const ROW_GROUPS: RowGroups = RowGroups::of(&JACOBIAN);
 
-/// Measurement noise standard deviations, the paper's R (usat-math §6.5).
+/// Measurement noise standard deviations, the paper's R (docs/maths.md §6.5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperMeasurementNoise {
@@ -39,7 +39,7 @@ pub struct PaperMeasurementNoise {
 }
 
 /// Process noise standard deviations per firing step, the paper's Q
-/// (usat-math §6.5).
+/// (docs/maths.md §6.5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperProcessNoise {
@@ -61,7 +61,7 @@ pub enum VirtualSensorSource {
     /// paper's truth-plus-noise sensors (eq. 15).
     #[default]
     Readings,
-    /// As a real robot has them (usat-math §6.3): position and heading from
+    /// As a real robot has them (docs/maths.md §6.3): position and heading from
     /// the geometric per-cycle fix, when a new one exists; speed only from a
     /// reading's `speed` (odometry), else that row is dropped.
     GeometricFixes,
@@ -79,22 +79,22 @@ pub struct PaperEkfConfig {
     /// Nominal firing interval `T_f`, seconds.
     pub firing_interval: f64,
     /// Stationary geometric fixes averaged for the initial state
-    /// (usat-math §6.7). Default 4 (about 1 s at 60 ms firings).
+    /// (docs/maths.md §6.7). Default 4 (about 1 s at 60 ms firings).
     pub init_cycles: usize,
     /// Source of the virtual position and heading rows.
     pub sensors: VirtualSensorSource,
     /// χ² gate on each range's normalised innovation squared; `None` (the
     /// paper's choice, and the default) accepts every range.
     pub gate: Option<f64>,
-    /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
+    /// Ranges above this are dropped as impossible (docs/maths.md §1.1), metres.
     /// Default 100 m.
     pub max_range: f64,
-    /// Covariance update form. Default Joseph (usat-math §6.6).
+    /// Covariance update form. Default Joseph (docs/maths.md §6.6).
     pub covariance_update: CovarianceUpdate,
 }
 
 impl Default for PaperEkfConfig {
-    /// The paper's settings (usat-math §6.5), for its firings every 60 ms.
+    /// The paper's settings (docs/maths.md §6.5), for its firings every 60 ms.
     fn default() -> Self {
         Self {
             measurement: PaperMeasurementNoise {
@@ -196,7 +196,7 @@ struct FilterState {
     time: f64,
 }
 
-/// The paper's extended Kalman filter (usat-math §6), one predict/update per
+/// The paper's extended Kalman filter (docs/maths.md §6), one predict/update per
 /// firing. State `[x, y, z, ψ, α, v]`; process model of eq. 17 (straight
 /// line, no yaw rate); measurement = virtual position, heading and speed plus
 /// `α·d_ij` for the receivers that heard the firing transmitter (eq. 16).
@@ -375,7 +375,7 @@ impl PaperEkf {
             );
         }
         for (j, range) in event.ranges().iter().enumerate() {
-            // Ranges beyond the maximum are dropped (usat-math §6.3); the
+            // Ranges beyond the maximum are dropped (docs/maths.md §6.3); the
             // event holds only finite, positive ones.
             let Some(d) = range.filter(|d| *d <= self.config.max_range) else {
                 continue;
@@ -584,7 +584,7 @@ mod tests {
 
     #[test]
     fn range_rows_match_the_spec_test_vector() {
-        // usat-math §6.4: X = [1, 1, 0, π/4, 1, 0.5], T = (0, 0, 2.8).
+        // docs/maths.md §6.4: X = [1, 1, 0, π/4, 1, 0.5], T = (0, 0, 2.8).
         let ekf = test_filter();
         let x = Vector6::new(1.0, 1.0, 0.0, FRAC_PI_4, 1.0, 0.5);
         let (row, d) = ekf.range_row(&x, 0, 0);

@@ -1,5 +1,5 @@
 //! The range measurement both filters fuse: a receiver on the body, at its
-//! lever arm from the reference point, and one transmitter (usat-math eqs.
+//! lever arm from the reference point, and one transmitter (docs/maths.md eqs.
 //! 13 and 24).
 
 use nalgebra::{Point3, Vector3};

@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::settings::Settings;
 use crate::signal::correlator::{Correlator, Orientation};
 
-/// Envelope detector (usat-math §1.4): the time the matched-correlation
+/// Envelope detector (docs/maths.md §1.4): the time the matched-correlation
 /// envelope first reaches `fraction` of its peak, interpolated between
 /// lags. Amplitude-independent, but blind to the carrier phase.
 #[derive(Debug, Clone, Copy, PartialEq)]

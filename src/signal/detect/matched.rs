@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::settings::Settings;
 use crate::signal::correlator::{Correlator, Orientation};
 
-/// Matched-filter peak (the cross-correlation method, usat-math §1.4): the
+/// Matched-filter peak (the cross-correlation method, docs/maths.md §1.4): the
 /// lag of the correlation envelope's peak, refined by the carrier phase of
 /// the analytic correlation there (`arg Z = π/2 + ω(τ/T_s − m)`), which
 /// resolves the delay to a small fraction of a sample. The strongest

@@ -1,4 +1,4 @@
-//! Arrival detectors: samples in, a time of arrival out (usat-math §1.3–1.4).
+//! Arrival detectors: samples in, a time of arrival out (docs/maths.md §1.3–1.4).
 //!
 //! Every detector is streaming: [`ArrivalDetector::stream`] gives an
 //! [`ArrivalStream`] that takes the listening window in chunks, as an A/D
@@ -11,7 +11,7 @@
 //! they set the noise level that gates detection. Each detector's arrival
 //! differs from the true time of flight by a constant of its own (where in
 //! the burst it triggers); calibrate it out with [`calibration_offset`],
-//! as `d0` is calibrated (usat-math §1.1).
+//! as `d0` is calibrated (docs/maths.md §1.1).
 
 mod envelope;
 mod matched;
@@ -285,7 +285,7 @@ fn arrival(time: f64, snr: f64, omega: f64) -> Result<Detection> {
 /// of flight, seconds: the mean over `trials` windows of a burst of
 /// `amplitude` at delay `delay` seconds in noise `noise_sigma`, produced by
 /// `synthesize(trial, delay, out)`. Subtract it from detected times, as the
-/// range offset `d0` is calibrated at a known distance (usat-math §1.1).
+/// range offset `d0` is calibrated at a known distance (docs/maths.md §1.1).
 ///
 /// # Errors
 /// The detector's error if any trial has no arrival.

@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::settings::Settings;
 use crate::signal::correlator::{Correlator, Orientation};
 
-/// The paper's period-detecting method (usat-math §1.3, eqs. 2–3): convolve
+/// The paper's period-detecting method (docs/maths.md §1.3, eqs. 2–3): convolve
 /// with the transmitted burst (eq. 2), take the upward zero crossings of the
 /// result, and declare the arrival at the start of the first run of `n`
 /// consecutive periods each within `epsilon` of the carrier period (eq. 3,
@@ -135,7 +135,7 @@ impl ArrivalStream for PeriodStream {
                     return;
                 }
                 if let Some((k, c_prev)) = *previous {
-                    // Upward zero crossing between k and k + 1 (usat-math §1.3).
+                    // Upward zero crossing between k and k + 1 (docs/maths.md §1.3).
                     if c_prev < 0.0
                         && out.value >= 0.0
                         && out.envelope_sq >= gate

@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::settings::Settings;
 use crate::signal::correlator::Correlator;
 
-/// Threshold detector (usat-math §1.4): the first raw sample whose magnitude
+/// Threshold detector (docs/maths.md §1.4): the first raw sample whose magnitude
 /// reaches `threshold_sigmas` noise standard deviations, interpolated
 /// linearly to the crossing. Cheapest, but its trigger slips by whole
 /// carrier periods as attenuation changes the amplitude.

@@ -125,7 +125,7 @@ impl Comparison {
     pub fn write_text(&self, out: &mut impl Write) -> io::Result<()> {
         writeln!(
             out,
-            "Paper simulation (usat-math §7): layout S, {} ms firing interval, 6 mm range noise, {} runs per speed from seed {}",
+            "Paper simulation (docs/maths.md §7): layout S, {} ms firing interval, 6 mm range noise, {} runs per speed from seed {}",
             self.firing_interval * 1e3,
             self.runs,
             self.seed

@@ -1,4 +1,4 @@
-//! The paper's reported results (usat-math §8), for side-by-side comparison.
+//! The paper's reported results (docs/maths.md §8), for side-by-side comparison.
 //!
 //! Values as printed, in millimetres and degrees. Rows follow [`SPEEDS`].
 

@@ -8,7 +8,7 @@ use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y};
 const SPEED: usize = super::FIRST_OWN;
 
 /// Straight-line motion at constant speed along the heading; the heading
-/// changes only through its random walk (usat-math §6.1, eq. 16).
+/// changes only through its random walk (docs/maths.md §6.1, eq. 16).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Straight;
 

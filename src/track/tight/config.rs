@@ -97,7 +97,7 @@ pub struct TightEkfConfig {
     /// Echoes hit receivers independently, so this rarely mistakes them for
     /// motion. Default 0.5 m/s.
     pub manoeuvre_speed_sigma: f64,
-    /// Ranges above this are dropped as impossible (usat-math §1.1), metres.
+    /// Ranges above this are dropped as impossible (docs/maths.md §1.1), metres.
     /// Default 100 m.
     pub max_range: f64,
     /// Range errors that wander: `Some` gives every transmitter–receiver

@@ -36,7 +36,7 @@ use track::Tracks;
 /// Each arrival is fused at its reception time `t_emit + d/c` with the
 /// receiver's lever arm on the body, so position, heading, speed, yaw rate
 /// and α are all observed from ranges alone; the motion between firings
-/// (the paper's motion error, usat-math §7.3) is modelled instead of
+/// (the paper's motion error, docs/maths.md §7.3) is modelled instead of
 /// ignored. Ranges whose χ² statistic exceeds the gate (echoes, multipath)
 /// are rejected and counted; missed arrivals are skipped. The filter
 /// starts from a batch fit of its whole motion state to the first cycle of

@@ -164,7 +164,7 @@ impl FilterModel {
     /// The range row for an arrival `delta` seconds after the state's time:
     /// the range predicted from the state moved by the motion model to the
     /// reception instant, and its row chained through that motion,
-    /// `H·∂f/∂x` (usat-math §7.3's motion error, modelled).
+    /// `H·∂f/∂x` (docs/maths.md §7.3's motion error, modelled).
     #[inline]
     pub fn arrival_row<M: Motion, const N: usize>(
         &self,
