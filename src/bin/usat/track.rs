@@ -22,16 +22,16 @@ pub struct Options {
     /// The setup file (TOML): room, robot, ranging and filter.
     #[arg(long)]
     setup: String,
-    /// The arrival log (CSV: time_s,transmitter_id,receiver_id,tof_s).
+    /// The arrival log (CSV rows time_s,transmitter,receiver,tof_s; ids as in the setup).
     #[arg(long)]
     log: String,
-    /// Ground truth to score the track against (CSV: time_s,x_m,y_m,z_m,heading_rad).
+    /// Ground truth to score the track against (CSV rows time_s,x,y,z,heading_rad).
     #[arg(long)]
     truth: Option<String>,
     /// The estimator, instead of the setup's.
     #[arg(long, value_parser = ["tight", "paper", "geometric", "least-squares"])]
     filter: Option<String>,
-    /// Where to write the track (CSV).
+    /// Where to write the track (CSV rows time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading).
     #[arg(long)]
     out: Option<String>,
     /// Smooth the whole log offline (forward and backward passes combined).
