@@ -15,6 +15,7 @@
 mod accuracy;
 mod failure;
 mod paper;
+mod robustness;
 mod simulate;
 mod track;
 
@@ -40,6 +41,7 @@ const EXAMPLES: &str = "Examples (from a checkout of the repository):
   usat simulate --setup data/sample/setup.toml --log arrivals.csv --truth truth.csv
   usat track --setup data/sample/setup.toml --log arrivals.csv --truth truth.csv --out track.csv
   usat reproduce-paper --format csv
+  usat robustness --runs 100
   usat accuracy static --point 2.5,2.5,0
   usat accuracy toa --trials 2000
 
@@ -52,6 +54,7 @@ enum Command {
     Track(track::Options),
     Simulate(simulate::Options),
     ReproducePaper(paper::Options),
+    Robustness(robustness::Options),
     #[command(subcommand)]
     Accuracy(accuracy::Command),
 }
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Track(options) => track::run(options),
         Command::Simulate(options) => simulate::run(options),
         Command::ReproducePaper(options) => paper::run(options),
+        Command::Robustness(options) => robustness::run(options),
         Command::Accuracy(command) => accuracy::run(command),
     };
     match result {
