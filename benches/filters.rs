@@ -22,7 +22,7 @@ fn prepared<E: Estimator + Clone>(mut filter: E, warm_up: usize) -> (E, Vec<Simu
     let scenario = Scenario::paper(1.0);
     let firings: Vec<SimulatedFiring> = scenario.simulate(42).unwrap().collect();
     for firing in &firings[..warm_up] {
-        filter.update(&firing.event, Some(&firing.reading)).unwrap();
+        firing.feed(&mut filter).unwrap();
     }
     assert!(
         filter.estimate().is_some(),
@@ -40,7 +40,7 @@ fn bench_step<E: Estimator + Clone>(c: &mut Criterion, name: &str, filter: E) {
                 k = (k + 1) % firings.len().min(20);
                 (filter.clone(), firings[k])
             },
-            |(f, firing)| f.update(black_box(&firing.event), black_box(Some(&firing.reading))),
+            |(f, firing)| black_box(&*firing).feed(f),
             BatchSize::SmallInput,
         )
     });
@@ -59,7 +59,7 @@ fn bench_stream<E: Estimator + Clone>(c: &mut Criterion, name: &str, filter: E) 
                 let chunk = remaining.min(firings.len() as u64);
                 let start = Instant::now();
                 for firing in &firings[..chunk as usize] {
-                    let _ = black_box(f.update(black_box(&firing.event), Some(&firing.reading)));
+                    let _ = black_box(black_box(firing).feed(&mut f));
                 }
                 elapsed += start.elapsed();
                 remaining -= chunk;

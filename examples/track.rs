@@ -24,7 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut estimator = setup.estimator()?;
     let mut estimates = 0;
     for event in &log.events {
-        if let Some(estimate) = estimator.update(event, None)? {
+        if let Some(estimate) = estimator.update(event)? {
             estimates += 1;
             if estimates % 200 == 1 {
                 let p = estimate.pose.position;

@@ -211,6 +211,20 @@ pub enum Error {
         /// Time of the offending event.
         current: f64,
     },
+    /// The estimator does not fuse inputs of this kind (see
+    /// [`Estimator::accepts`](crate::Estimator::accepts)): it was not
+    /// configured for the sensor, or has no model of it.
+    UnsupportedInput(crate::input::InputKind),
+    /// The estimator has no estimate to give, for this reason.
+    NoEstimate(crate::estimator::NoEstimate),
+    /// A prediction asked for further ahead than the estimator bridges
+    /// (seconds): it would start again after such a gap.
+    TooFarAhead {
+        /// How far ahead of the estimate.
+        ahead: f64,
+        /// The longest prediction it makes.
+        max: f64,
+    },
     /// A simulated run produced no estimate to score.
     NoEstimates {
         /// Seed of the run.
@@ -370,6 +384,14 @@ impl fmt::Display for Error {
             Error::NonIncreasingTime { previous, current } => write!(
                 f,
                 "event time {current} s is before the previous event at {previous} s"
+            ),
+            Error::UnsupportedInput(kind) => {
+                write!(f, "this estimator does not fuse {kind} inputs")
+            }
+            Error::NoEstimate(reason) => write!(f, "no estimate: {reason}"),
+            Error::TooFarAhead { ahead, max } => write!(
+                f,
+                "a prediction {ahead} s ahead of the estimate; at most {max} s"
             ),
             Error::NoEstimates { seed } => write!(f, "run with seed {seed} produced no estimate"),
             Error::CovarianceNotPositive => f.write_str(

@@ -5,8 +5,9 @@
 use nalgebra::{Matrix4, Point3};
 
 use crate::error::{Error, Result};
-use crate::event::{MeasurementEvent, PoseReading};
+use crate::event::MeasurementEvent;
 use crate::geometry::{Body, MAX_RECEIVERS, Pose, Transmitter};
+use crate::input::{Input, InputKind};
 use crate::solver::PositionSolver;
 
 /// A pose estimate at one instant.
@@ -77,23 +78,61 @@ impl std::fmt::Display for NoEstimate {
     }
 }
 
-/// Turns a stream of measurement events into pose estimates.
+/// Turns a stream of inputs (the ranges of each firing, and whatever else
+/// the robot senses) into pose estimates.
+///
+/// Feed every input through [`push`](Self::push) (or a firing's ranges
+/// through [`update`](Self::update)), in time order; ask for the pose at
+/// any later instant with [`pose_at`](Self::pose_at), and call
+/// [`finish`](Self::finish) after the last input for what an estimator
+/// still holds back.
 pub trait Estimator {
-    /// Consumes one firing's event, with any pose-level reading taken at the
-    /// same time (odometry, or the paper's virtual sensors). Returns a new
-    /// estimate when there is one.
+    /// Consumes one input. Returns a new estimate when there is one.
     ///
     /// # Errors
-    /// Events out of time order, or a failure that prevents any estimate;
-    /// a single unusable measurement is dropped rather than reported.
-    fn update(
-        &mut self,
-        event: &MeasurementEvent,
-        reading: Option<&PoseReading>,
-    ) -> Result<Option<PoseEstimate>>;
+    /// [`Error::UnsupportedInput`] for a kind the estimator does not fuse
+    /// ([`accepts`](Self::accepts)); inputs out of time order; a failure
+    /// that prevents any estimate. A single unusable measurement is dropped
+    /// rather than reported.
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>>;
+
+    /// Consumes one firing's ranges: [`push`](Self::push) of
+    /// [`Input::Ranges`].
+    ///
+    /// # Errors
+    /// As [`push`](Self::push).
+    fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
+        self.push(&Input::Ranges(*event))
+    }
+
+    /// Whether the estimator fuses inputs of `kind`; others are refused
+    /// with [`Error::UnsupportedInput`]. Every estimator takes ranges.
+    fn accepts(&self, kind: InputKind) -> bool {
+        kind == InputKind::Ranges
+    }
 
     /// The current estimate, if the estimator has one yet.
     fn estimate(&self) -> Option<PoseEstimate>;
+
+    /// The estimate predicted to `time`, at or after the latest input,
+    /// without changing the estimator. An estimator without a motion model
+    /// (a snapshot) gives its latest estimate, at that estimate's time.
+    ///
+    /// # Errors
+    /// [`Error::NoEstimate`] with the reason while there is none;
+    /// [`Error::NonIncreasingTime`] for a time before the estimate's;
+    /// [`Error::InvalidEventTime`] for a non-finite time.
+    fn pose_at(&self, time: f64) -> Result<PoseEstimate>;
+
+    /// Closes the stream: an estimator that holds inputs back (a snapshot
+    /// collecting an epoch) gives its last estimate. Later inputs start a
+    /// new stream where the estimator allows it.
+    ///
+    /// # Errors
+    /// Those of a last update.
+    fn finish(&mut self) -> Result<Option<PoseEstimate>> {
+        Ok(None)
+    }
 
     /// Why there is no [`estimate`](Self::estimate); `None` when there is
     /// one. Estimators here say why; the default only knows that there is
@@ -101,6 +140,33 @@ pub trait Estimator {
     fn no_estimate(&self) -> Option<NoEstimate> {
         self.estimate().is_none().then_some(NoEstimate::Unknown)
     }
+}
+
+/// The checks every [`Estimator::pose_at`] makes: a finite time at or
+/// after the estimate's.
+///
+/// # Errors
+/// As [`Estimator::pose_at`].
+pub(crate) fn check_query(
+    time: f64,
+    estimate: Option<PoseEstimate>,
+    no_estimate: impl FnOnce() -> Option<NoEstimate>,
+) -> Result<PoseEstimate> {
+    if !time.is_finite() {
+        return Err(Error::InvalidEventTime(time));
+    }
+    let Some(estimate) = estimate else {
+        return Err(Error::NoEstimate(
+            no_estimate().unwrap_or(NoEstimate::Unknown),
+        ));
+    };
+    if time < estimate.time {
+        return Err(Error::NonIncreasingTime {
+            previous: estimate.time,
+            current: time,
+        });
+    }
+    Ok(estimate)
 }
 
 /// Checks an event against an estimator's layout and its last event time:
@@ -199,7 +265,7 @@ pub const MAX_TRANSMITTERS: usize = 32;
 /// let mut estimator = Snapshot::new(Geometric::default(), &scenario.transmitters, scenario.body.clone())?;
 /// let mut estimates = 0;
 /// for firing in scenario.simulate(1)? {
-///     if let Some(estimate) = estimator.update(&firing.event, None)? {
+///     if let Some(estimate) = estimator.update(&firing.event)? {
 ///         assert!((estimate.pose.position - firing.truth.pose.position).norm() < 0.05);
 ///         estimates += 1;
 ///     }
@@ -353,11 +419,14 @@ impl<S: PositionSolver> Snapshot<S> {
 }
 
 impl<S: PositionSolver> Estimator for Snapshot<S> {
-    fn update(
-        &mut self,
-        event: &MeasurementEvent,
-        _reading: Option<&PoseReading>,
-    ) -> Result<Option<PoseEstimate>> {
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        match input {
+            Input::Ranges(event) => self.update(event),
+            other => Err(Error::UnsupportedInput(other.kind())),
+        }
+    }
+
+    fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
         check_event(
             event,
             self.last_time,
@@ -396,6 +465,15 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         self.last_estimate
+    }
+
+    fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
+        // No motion model: the latest fix is the best there is.
+        check_query(time, self.last_estimate, || self.no_estimate())
+    }
+
+    fn finish(&mut self) -> Result<Option<PoseEstimate>> {
+        Ok(self.finish_epoch())
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {

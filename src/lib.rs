@@ -44,13 +44,13 @@
 //! for (receiver, tof) in times_of_flight.into_iter().enumerate() {
 //!     event.set_range(receiver, model.range(tof)?)?;
 //! }
-//! assert!(filter.update(&event, None)?.is_none(), "one transmitter heard: still starting");
+//! assert!(filter.update(&event)?.is_none(), "one transmitter heard: still starting");
 //! println!("{}", filter.no_estimate().unwrap());
 //!
 //! // The rest of the sample log, firing by firing.
 //! let log = setup.read_arrivals(include_str!("../data/sample/arrivals.csv"))?;
 //! for event in log.events.iter().skip(1) {
-//!     if let Some(pose) = filter.update(event, None)? {
+//!     if let Some(pose) = filter.update(event)? {
 //!         let sigma_x = pose.covariance.expect("the filter reports one")[(0, 0)].sqrt();
 //!         assert!(sigma_x < 0.05, "metres");
 //!     }
@@ -155,6 +155,7 @@ pub mod error;
 pub mod estimator;
 pub mod event;
 pub mod geometry;
+pub mod input;
 pub mod ranging;
 pub mod replay;
 pub mod settings;
@@ -177,6 +178,7 @@ pub use error::{Error, Result};
 pub use estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
 pub use event::{Arrival, MeasurementEvent, PoseReading};
 pub use geometry::{Body, Pose, Transmitter};
+pub use input::{Input, InputKind};
 pub use ranging::RangeModel;
 pub use settings::Settings;
 pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};

@@ -138,7 +138,7 @@ fn consume(
     events: &[MeasurementEvent],
 ) -> Result<(), TestCaseError> {
     for event in events {
-        if let Ok(Some(estimate)) = estimator.update(event, None) {
+        if let Ok(Some(estimate)) = estimator.update(event) {
             assert_finite(&estimate)?;
         }
         if let Some(estimate) = estimator.estimate() {
@@ -235,7 +235,7 @@ proptest! {
             .with_schedule(SnapshotSchedule::PerEpoch);
         let mut fixes = Vec::new();
         for event in &events {
-            if let Ok(Some(fix)) = snapshot.update(event, None) {
+            if let Ok(Some(fix)) = snapshot.update(event) {
                 fixes.push(fix);
             }
         }

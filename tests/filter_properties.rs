@@ -81,7 +81,7 @@ fn drive(
     for firing in scenario.simulate(3).unwrap().take(30) {
         time = firing.event.emitted_at();
         last = firing.reading;
-        let _ = filter.update(&firing.event, Some(&firing.reading));
+        let _ = firing.feed(filter);
         check(filter)?;
     }
     let truth = scenario.trajectory.state_at(0.0).pose;
@@ -109,7 +109,11 @@ fn drive(
             position: Some(Point3::new(f64::NAN, 1.0, 0.0)),
             ..last
         };
-        let _ = filter.update(&event, Some(&reading));
+        let _ = filter.push(&usat::Input::Pose {
+            time: event.emitted_at(),
+            reading,
+        });
+        let _ = filter.update(&event);
         check(filter)?;
     }
     Ok(())

@@ -161,7 +161,7 @@ proptest! {
         let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
         let firings: Vec<_> = scenario.simulate(3).unwrap().take(40).collect();
         for firing in &firings {
-            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+            firing.feed(&mut filter).unwrap();
         }
         let before = filter.state().expect("initialised");
         let last = firings.last().unwrap();
@@ -172,7 +172,8 @@ proptest! {
             }
         }
         let wild = PoseReading { speed: Some(speed), ..last.reading };
-        if filter.update(&far, Some(&wild)).is_err() {
+        let step = usat::sim::SimulatedFiring { event: far, reading: wild, ..*last };
+        if step.feed(&mut filter).is_err() {
             prop_assert_eq!(filter.state(), Some(before));
         } else {
             let (x, p) = filter.state().unwrap();
@@ -190,7 +191,7 @@ proptest! {
         let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
         let firings: Vec<_> = scenario.simulate(3).unwrap().take(41).collect();
         for firing in &firings[..40] {
-            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+            firing.feed(&mut filter).unwrap();
         }
         let last = &firings[40];
         let mut wild = last.reading;
@@ -200,7 +201,8 @@ proptest! {
             _ => wild.heading = wild.heading.map(|h| h + off.min(3.0)),
         }
         let refused_before = filter.rejected_readings();
-        let estimate = filter.update(&last.event, Some(&wild)).unwrap().expect("initialised");
+        let step = usat::sim::SimulatedFiring { reading: wild, ..*last };
+        let estimate = step.feed(&mut filter).unwrap().expect("initialised");
         let truth = last.truth.pose.position;
         prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
         if which < 2 {
@@ -360,7 +362,7 @@ proptest! {
         events.extend(later);
         let mut filter = TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone()).unwrap();
         for event in &events {
-            filter.update(event, None).unwrap();
+            filter.update(event).unwrap();
         }
         prop_assert!(filter.restarts() >= 1);
         let state = filter.state().expect("started again");

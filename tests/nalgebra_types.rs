@@ -34,7 +34,7 @@ fn the_users_points_reach_the_solver_and_the_filter() {
     let body = Body::from_offsets(&offsets).unwrap();
     let mut filter = TightEkf::new(TightEkfConfig::default(), &layout, body).unwrap();
     let event = MeasurementEvent::new(0.0, 0, offsets.len()).unwrap();
-    assert_eq!(filter.update(&event, None).unwrap(), None);
+    assert_eq!(filter.update(&event).unwrap(), None);
     assert!(
         filter.no_estimate().is_some(),
         "says why it has no pose yet"

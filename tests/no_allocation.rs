@@ -138,11 +138,11 @@ fn filter_steps_do_not_allocate() {
     ];
     for filter in &mut filters {
         for firing in warm_up {
-            filter.update(&firing.event, Some(&firing.reading)).unwrap();
+            firing.feed(filter.as_mut()).unwrap();
         }
         let count = allocations_during(|| {
             for firing in measured {
-                std::hint::black_box(filter.update(&firing.event, Some(&firing.reading)).unwrap());
+                std::hint::black_box(firing.feed(filter.as_mut()).unwrap());
             }
         });
         assert_eq!(count, 0);

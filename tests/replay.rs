@@ -53,7 +53,7 @@ fn round_trip_rms(setup_text: &str, seed: u64) -> (f64, f64) {
             TightEkf::new(config, &setup.transmitters(), setup.body().unwrap()).unwrap();
         let mut errors = ErrorAccumulator::default();
         for event in events {
-            if let Some(e) = filter.update(event, None).unwrap() {
+            if let Some(e) = filter.update(event).unwrap() {
                 // The last estimates lie past the last truth row (reception
                 // after the final emission); they are not scored.
                 if let Some(t) = truth_at(&truth, e.time).filter(|_| e.time >= 0.0) {
@@ -205,7 +205,7 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
     let mut filter = TightEkf::new(config, &setup.transmitters(), setup.body().unwrap()).unwrap();
     let mut errors = ErrorAccumulator::default();
     for firing in scenario.simulate(1).unwrap() {
-        if let Some(e) = filter.update(&firing.event, None).unwrap()
+        if let Some(e) = filter.update(&firing.event).unwrap()
             && e.time >= 0.0
         {
             errors.add(&e.pose, &scenario.trajectory.state_at(e.time).pose);
@@ -247,7 +247,7 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
     let mut filter = make().unwrap();
     let mut filtered = Vec::new();
     for (k, event) in events.iter().enumerate() {
-        filter.update(event, None).unwrap();
+        filter.update(event).unwrap();
         // The estimate at the end of each epoch, as the smoother reports.
         if events
             .get(k + 1)

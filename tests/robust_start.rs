@@ -187,7 +187,7 @@ fn estimators_without_an_estimate_say_why() {
     .unwrap();
     assert_eq!(tight.no_estimate(), Some(NoEstimate::NoEvents));
     let firings: Vec<_> = scenario.simulate(1).unwrap().collect();
-    tight.update(&firings[0].event, None).unwrap();
+    tight.update(&firings[0].event).unwrap();
     assert_eq!(
         tight.no_estimate(),
         Some(NoEstimate::Starting {
@@ -196,8 +196,8 @@ fn estimators_without_an_estimate_say_why() {
         })
     );
     for firing in &firings {
-        snapshot.update(&firing.event, None).unwrap();
-        tight.update(&firing.event, None).unwrap();
+        snapshot.update(&firing.event).unwrap();
+        tight.update(&firing.event).unwrap();
     }
     assert_eq!(tight.no_estimate(), None);
     assert_eq!(
@@ -215,7 +215,7 @@ fn estimators_without_an_estimate_say_why() {
         .unwrap()
         .filter(|f| f.event.transmitter() < 2)
     {
-        tight.update(&firing.event, None).unwrap();
+        tight.update(&firing.event).unwrap();
     }
     assert!(
         matches!(tight.no_estimate(), Some(NoEstimate::StartFailed(_))),
@@ -242,7 +242,7 @@ fn trolley(text: &str) -> (f64, f64, usat::track::Smoothed) {
     let mut filter = make().unwrap();
     let filtered: Vec<_> = events
         .iter()
-        .filter_map(|e| filter.update(e, None).unwrap())
+        .filter_map(|e| filter.update(e).unwrap())
         .collect();
     let smoothed = usat::track::smooth_states(&events, make).unwrap();
     (heading(&filtered), heading(&smoothed.estimates), smoothed)
@@ -368,7 +368,7 @@ fn in_a_flat_layout_the_start_waits_then_takes_the_configured_side() {
         let mut waited = false;
         let mut first = None;
         for firing in scenario.simulate(1).unwrap() {
-            if let Some(e) = filter.update(&firing.event, None).unwrap() {
+            if let Some(e) = filter.update(&firing.event).unwrap() {
                 first.get_or_insert(e);
             } else if filter.no_estimate()
                 == Some(NoEstimate::StartFailed(

@@ -59,7 +59,7 @@ fn outputs_of_a_run(speed: f64, seed: u64) {
         if let Some(arrival) = firing.event.arrival(0) {
             round_trip(&arrival);
         }
-        if let Some(estimate) = tight.update(&firing.event, None).unwrap() {
+        if let Some(estimate) = tight.update(&firing.event).unwrap() {
             round_trip(&estimate);
         }
     }

@@ -179,7 +179,7 @@ fn snapshot_survives_missed_arrivals() {
         if firing.event.transmitter() == 3 {
             cycles += 1;
         }
-        if let Some(e) = estimator.update(&firing.event, None).unwrap() {
+        if let Some(e) = estimator.update(&firing.event).unwrap() {
             estimates += 1;
             let truth = scenario.trajectory.state_at(e.time).pose;
             assert!((e.pose.position - truth.position).norm() < 0.3);
@@ -202,13 +202,13 @@ fn non_increasing_times_are_rejected() {
     .unwrap();
     let mut firings = scenario.simulate(1).unwrap();
     let (first, second) = (firings.next().unwrap(), firings.next().unwrap());
-    estimator.update(&second.event, None).unwrap();
+    estimator.update(&second.event).unwrap();
     // An earlier event is refused; an equal time is another part of one epoch.
     assert!(matches!(
-        estimator.update(&first.event, None),
+        estimator.update(&first.event),
         Err(usat::Error::NonIncreasingTime { .. })
     ));
-    assert!(estimator.update(&second.event, None).is_ok());
+    assert!(estimator.update(&second.event).is_ok());
 }
 
 #[test]

@@ -126,7 +126,7 @@ fn tight_filter_rejects_echo_outliers() {
     let mut filter = tight(&echoes).unwrap();
     let mut total = 0;
     for firing in echoes.simulate(9).unwrap() {
-        filter.update(&firing.event, None).unwrap();
+        filter.update(&firing.event).unwrap();
         total += firing.event.ranges().iter().flatten().count();
     }
     let rejected = filter.rejected_ranges() as f64 / total as f64;

@@ -3,7 +3,8 @@
 use super::{FilterKind, Setup};
 use crate::error::Result;
 use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
-use crate::event::{MeasurementEvent, PoseReading};
+use crate::event::MeasurementEvent;
+use crate::input::{Input, InputKind};
 use crate::solver::{Geometric, LeastSquares};
 use crate::track::{PaperEkf, PaperEkfConfig, TightEkf, VirtualSensorSource};
 
@@ -66,16 +67,28 @@ impl SetupEstimator {
 }
 
 impl Estimator for SetupEstimator {
-    fn update(
-        &mut self,
-        event: &MeasurementEvent,
-        reading: Option<&PoseReading>,
-    ) -> Result<Option<PoseEstimate>> {
-        self.inner().update(event, reading)
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        self.inner().push(input)
+    }
+
+    fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
+        self.inner().update(event)
+    }
+
+    fn accepts(&self, kind: InputKind) -> bool {
+        self.inner_ref().accepts(kind)
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
         self.inner_ref().estimate()
+    }
+
+    fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
+        self.inner_ref().pose_at(time)
+    }
+
+    fn finish(&mut self) -> Result<Option<PoseEstimate>> {
+        self.inner().finish()
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {

@@ -120,7 +120,7 @@ impl ErrorTrace {
         let mut trace = Self::default();
         for firing in scenario.simulate(seed)? {
             trace.firings += 1;
-            if let Some(estimate) = estimator.update(&firing.event, Some(&firing.reading))? {
+            if let Some(estimate) = firing.feed(estimator)? {
                 let truth = scenario.trajectory.state_at(estimate.time).pose;
                 let d = estimate.pose.position - truth.position;
                 let dpsi = wrap_angle(estimate.pose.heading - truth.heading);

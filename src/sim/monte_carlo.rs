@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use super::metrics::{ErrorAccumulator, RunMetrics};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
-use crate::estimator::Estimator;
+use crate::estimator::{Estimator, PoseEstimate};
 
 /// Monte Carlo settings. Each run owns its seed (`first_seed + run`), so a
 /// parallel sweep gives exactly the serial result.
@@ -101,17 +101,21 @@ impl MonteCarlo {
     ) -> Result<RunMetrics> {
         let mut estimator = make_estimator()?;
         let mut errors = ErrorAccumulator::default();
-        for firing in scenario.simulate(seed)? {
-            if let Some(estimate) = estimator.update(&firing.event, Some(&firing.reading))?
-                && estimate.time >= self.score_from
-            {
+        let score_from = self.score_from;
+        let mut score = |estimate: Option<PoseEstimate>| {
+            if let Some(estimate) = estimate.filter(|e| e.time >= score_from) {
                 let truth = scenario.trajectory.state_at(estimate.time).pose;
                 errors.add(&estimate.pose, &truth);
                 if let Some(covariance) = &estimate.covariance {
                     errors.add_nees(&estimate.pose, covariance, &truth);
                 }
             }
+        };
+        for firing in scenario.simulate(seed)? {
+            score(firing.feed(&mut estimator)?);
         }
+        // What the estimator held back (a snapshot's last epoch).
+        score(estimator.finish()?);
         if errors.count() == 0 {
             return Err(Error::NoEstimates { seed });
         }

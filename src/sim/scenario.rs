@@ -9,9 +9,10 @@ use rand_distr::{Distribution, StandardNormal};
 use super::trajectory::{MotionState, Trajectory};
 use super::waveform::{FrontEnd, WaveformRanging};
 use crate::error::{Error, Result};
-use crate::estimator::MAX_TRANSMITTERS;
+use crate::estimator::{Estimator, MAX_TRANSMITTERS, PoseEstimate};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, paper_layout_sloped};
+use crate::input::{Input, InputKind};
 use crate::settings::Settings;
 
 /// The firing interval of the paper preset, seconds: 60 ms.
@@ -521,6 +522,24 @@ pub struct SimulatedFiring {
     /// True range per receiver (at reception, or emission, per
     /// [`RangeGeometry`]), metres; zero beyond the receiver count.
     pub true_ranges: [f64; MAX_RECEIVERS],
+}
+
+impl SimulatedFiring {
+    /// Feeds the firing to `estimator` as a robot would: the virtual
+    /// sensors' reading first, if the estimator fuses pose readings, then
+    /// the ranges. Returns what the ranges gave.
+    ///
+    /// # Errors
+    /// The estimator's.
+    pub fn feed(&self, estimator: &mut (impl Estimator + ?Sized)) -> Result<Option<PoseEstimate>> {
+        if estimator.accepts(InputKind::Pose) {
+            estimator.push(&Input::Pose {
+                time: self.event.emitted_at(),
+                reading: self.reading,
+            })?;
+        }
+        estimator.update(&self.event)
+    }
 }
 
 impl FiringTiming {

@@ -8,9 +8,10 @@ use super::kalman::{
 };
 use super::range_row::range_row;
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot, check_event};
+use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot, check_event, check_query};
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
+use crate::input::{Input, InputKind};
 use crate::settings::{Settings, gate, positive};
 use crate::solver::Geometric;
 
@@ -213,7 +214,7 @@ struct FilterState {
 /// let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
 /// let mut ekf = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone())?;
 /// for firing in scenario.simulate(1)? {
-///     ekf.update(&firing.event, Some(&firing.reading))?;
+///     firing.feed(&mut ekf)?;
 /// }
 /// let estimate = ekf.estimate().expect("initialised during the stationary hold");
 /// let truth = scenario.trajectory.state_at(estimate.time).pose;
@@ -230,6 +231,8 @@ pub struct PaperEkf {
     state: Option<FilterState>,
     rejected_ranges: usize,
     rejected_readings: usize,
+    /// Readings pushed since the last firing, fused with the next.
+    held: PoseReading,
 }
 
 /// Maximum rows of one update: position (3), heading, speed, and one range
@@ -257,6 +260,7 @@ impl PaperEkf {
             state: None,
             rejected_ranges: 0,
             rejected_readings: 0,
+            held: PoseReading::default(),
         })
     }
 
@@ -308,6 +312,18 @@ impl PaperEkf {
     }
 
     /// Predict (eqs. 17, 25, 26): `X ← f(X)`, `P ← A P Aᵀ + Q`.
+    /// The pose part of a state.
+    fn pose_of(s: &FilterState) -> PoseEstimate {
+        PoseEstimate {
+            time: s.time,
+            pose: Pose {
+                position: Point3::new(s.x[0], s.x[1], s.x[2]),
+                heading: s.x[3],
+            },
+            covariance: Some(Matrix4::from(s.p.fixed_view::<4, 4>(0, 0))),
+        }
+    }
+
     fn predict(state: &mut FilterState, dt: f64, config: &PaperEkfConfig) {
         let x = &mut state.x;
         let (s, c) = x[3].sin_cos();
@@ -490,18 +506,61 @@ impl PaperEkf {
 const READING_GATE: f64 = 1e6;
 
 impl Estimator for PaperEkf {
-    fn update(
-        &mut self,
-        event: &MeasurementEvent,
-        reading: Option<&PoseReading>,
-    ) -> Result<Option<PoseEstimate>> {
+    /// Ranges update the filter; pose readings and odometry (its speed)
+    /// are held and fused with the next firing, as the paper samples its
+    /// virtual sensors with each firing.
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        let time = input.time();
+        if let Some(state) = &self.state
+            && time < state.time
+        {
+            return Err(Error::NonIncreasingTime {
+                previous: state.time,
+                current: time,
+            });
+        }
+        match input {
+            Input::Ranges(event) => return self.update(event),
+            Input::Pose { reading, .. } => {
+                let held = &mut self.held;
+                held.position = reading.position.or(held.position);
+                held.heading = reading.heading.or(held.heading);
+                held.speed = reading.speed.or(held.speed);
+            }
+            Input::Odometry(odometry) => self.held.speed = Some(odometry.speed),
+            other => return Err(Error::UnsupportedInput(other.kind())),
+        }
+        Ok(None)
+    }
+
+    fn accepts(&self, kind: InputKind) -> bool {
+        matches!(
+            kind,
+            InputKind::Ranges | InputKind::Pose | InputKind::Odometry
+        )
+    }
+
+    fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
+        check_query(time, self.estimate(), || self.no_estimate())?;
+        let mut state = self.state.expect("checked: there is an estimate");
+        let dt = time - state.time;
+        if dt > 0.0 {
+            Self::predict(&mut state, dt, &self.config);
+        }
+        check_health(&state.x, &state.p)?;
+        Ok(Self::pose_of(&state))
+    }
+
+    fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
+        let held = std::mem::take(&mut self.held);
+        let reading = (held != PoseReading::default()).then_some(&held);
         // The geometric snapshot serves the initialisation and, in the
         // real-robot mode, the virtual sensors; it also checks time order,
         // transmitter index and receiver count. Otherwise check here.
         let needs_snapshot =
             self.state.is_none() || self.config.sensors == VirtualSensorSource::GeometricFixes;
         let fix = if needs_snapshot {
-            self.snapshot.update(event, None)?
+            self.snapshot.update(event)?
         } else {
             // Time order is checked against the filter's own time below.
             check_event(
@@ -541,14 +600,7 @@ impl Estimator for PaperEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        self.state.map(|s| PoseEstimate {
-            time: s.time,
-            pose: Pose {
-                position: Point3::new(s.x[0], s.x[1], s.x[2]),
-                heading: s.x[3],
-            },
-            covariance: Some(Matrix4::from(s.p.fixed_view::<4, 4>(0, 0))),
-        })
+        self.state.as_ref().map(Self::pose_of)
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {

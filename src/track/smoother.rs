@@ -437,7 +437,7 @@ fn fuse_epoch<E: Estimator>(
 ) -> (bool, usize) {
     let (mut fused, mut refused) = (false, 0);
     for event in events {
-        match estimator.update(&event, None) {
+        match estimator.update(&event) {
             Ok(_) => fused = true,
             Err(_) => refused += 1,
         }

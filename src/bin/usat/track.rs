@@ -57,10 +57,15 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     let mut estimates = Vec::new();
     let mut refused = Vec::new();
     for event in &log.events {
-        match estimator.update(event, None) {
+        match estimator.update(event) {
             Ok(estimate) => estimates.extend(estimate),
             Err(e) => refused.push(format!("event at {} s: {e}", event.emitted_at())),
         }
+    }
+    // What the estimator held back (a snapshot's last epoch).
+    match estimator.finish() {
+        Ok(estimate) => estimates.extend(estimate),
+        Err(e) => refused.push(format!("the end of the log: {e}")),
     }
 
     print_summary(&o.log, &log, &setup, &estimator, &refused);

@@ -15,9 +15,12 @@ mod track;
 pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
 
 use crate::error::{Error, Result};
-use crate::estimator::{Estimator, NoEstimate, PoseEstimate, check_event, check_layout};
-use crate::event::{MeasurementEvent, PoseReading};
+use crate::estimator::{
+    Estimator, NoEstimate, PoseEstimate, check_event, check_layout, check_query,
+};
+use crate::event::MeasurementEvent;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter};
+use crate::input::Input;
 use crate::settings::Settings;
 use crate::track::StateEstimate;
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
@@ -50,7 +53,7 @@ use track::Tracks;
 /// let scenario = Scenario::paper(1.0);
 /// let mut filter = TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())?;
 /// for firing in scenario.simulate(1)? {
-///     filter.update(&firing.event, None)?;
+///     filter.update(&firing.event)?;
 /// }
 /// let estimate = filter.estimate().expect("initialised");
 /// let truth = scenario.trajectory.state_at(estimate.time).pose;
@@ -405,11 +408,34 @@ impl TightEkf {
 }
 
 impl Estimator for TightEkf {
-    fn update(
-        &mut self,
-        event: &MeasurementEvent,
-        _reading: Option<&PoseReading>,
-    ) -> Result<Option<PoseEstimate>> {
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        match input {
+            Input::Ranges(event) => self.update(event),
+            other => Err(Error::UnsupportedInput(other.kind())),
+        }
+    }
+
+    fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
+        let estimate = check_query(time, self.estimate(), || self.no_estimate())?;
+        let track = self.track.core().expect("checked: there is an estimate");
+        let (ahead, max) = (time - estimate.time, self.model.config.max_gap);
+        if ahead > max {
+            // The filter itself starts again after such a gap.
+            return Err(Error::TooFarAhead { ahead, max });
+        }
+        let pose = track.pose_at(&self.model, time);
+        let finite = pose.pose.position.coords.iter().all(|v| v.is_finite())
+            && pose
+                .covariance
+                .is_some_and(|c| c.iter().all(|v| v.is_finite()));
+        if finite {
+            Ok(pose)
+        } else {
+            Err(Error::CovarianceNotPositive)
+        }
+    }
+
+    fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
         check_event(
             event,
             self.last_emission,

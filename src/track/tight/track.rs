@@ -93,6 +93,10 @@ pub(super) trait Core {
     /// The pose part of the estimate.
     fn pose(&self) -> PoseEstimate;
 
+    /// The pose part predicted to `time` (at or after the track's) by the
+    /// motion model, the track unchanged.
+    fn pose_at(&self, model: &FilterModel, time: f64) -> PoseEstimate;
+
     /// The first `len` states, their covariance and time, predicted to
     /// `time` by the motion model when that is later than the track's.
     fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate;
@@ -116,6 +120,24 @@ pub(super) trait Core {
     /// Turns the heading by π and negates the speed: the same course, and
     /// the same ranges for a body of one receiver at its reference point.
     fn reverse_course(&mut self);
+}
+
+impl<const N: usize> Track<N> {
+    /// A copy predicted to `time` by the motion model, when that is later
+    /// than the track's.
+    fn predicted(&self, model: &FilterModel, time: f64) -> Self {
+        let mut track = *self;
+        if time > track.time {
+            let dt = time - track.time;
+            model.config.motion.visit(Predict {
+                model,
+                track: &mut track,
+                dt,
+            });
+            track.time = time;
+        }
+        track
+    }
 }
 
 impl<const N: usize> Core for Track<N> {
@@ -147,17 +169,12 @@ impl<const N: usize> Core for Track<N> {
         }
     }
 
+    fn pose_at(&self, model: &FilterModel, time: f64) -> PoseEstimate {
+        self.predicted(model, time).pose()
+    }
+
     fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate {
-        let mut track = *self;
-        if time > track.time {
-            let dt = time - track.time;
-            model.config.motion.visit(Predict {
-                model,
-                track: &mut track,
-                dt,
-            });
-            track.time = time;
-        }
+        let track = self.predicted(model, time);
         let len = len.min(N);
         StateEstimate {
             time: track.time,
