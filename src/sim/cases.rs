@@ -11,6 +11,7 @@ use super::trajectory::Trajectory;
 use crate::error::Result;
 use crate::estimator::Estimator;
 use crate::geometry::{Body, Pose, wrap_angle};
+use crate::input::Input;
 
 /// The paper's scenario with a body of one receiver at its reference point
 /// (a ranging tag).
@@ -118,9 +119,12 @@ impl ErrorTrace {
     /// Those of the simulation and the estimator.
     pub fn run(scenario: &Scenario, seed: u64, estimator: &mut impl Estimator) -> Result<Self> {
         let mut trace = Self::default();
-        for firing in scenario.simulate(seed)? {
-            trace.firings += 1;
-            if let Some(estimate) = firing.feed(estimator)? {
+        for input in scenario.inputs(seed)? {
+            let ranges = matches!(input.input, Input::Ranges(_));
+            trace.firings += usize::from(ranges);
+            // Estimates are scored at the firings (the sensors' own
+            // estimates come between them).
+            if let Some(estimate) = input.feed(estimator)?.filter(|_| ranges) {
                 let truth = scenario.trajectory.state_at(estimate.time).pose;
                 let d = estimate.pose.position - truth.position;
                 let dpsi = wrap_angle(estimate.pose.heading - truth.heading);

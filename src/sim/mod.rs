@@ -11,6 +11,7 @@ mod metrics;
 mod monte_carlo;
 pub mod paper;
 mod scenario;
+mod sensors;
 mod trajectory;
 mod waveform;
 
@@ -21,5 +22,6 @@ pub use scenario::{
     Dropout, FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
     SimulatedFiring, Simulation, VirtualSensors,
 };
+pub use sensors::{MotionSensors, SimulatedGyro, SimulatedInput, SimulatedOdometry};
 pub use trajectory::{MotionState, Trajectory, WaypointPath};
 pub use waveform::{DetectorChoice, WaveformRanging};

@@ -7,6 +7,7 @@ use super::metrics::{ErrorAccumulator, RunMetrics};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate};
+use crate::input::Input;
 
 /// Monte Carlo settings. Each run owns its seed (`first_seed + run`), so a
 /// parallel sweep gives exactly the serial result.
@@ -111,8 +112,12 @@ impl MonteCarlo {
                 }
             }
         };
-        for firing in scenario.simulate(seed)? {
-            score(firing.feed(&mut estimator)?);
+        for input in scenario.inputs(seed)? {
+            let estimate = input.feed(&mut estimator)?;
+            // Scored at the firings, as the paper's tables are.
+            if matches!(input.input, Input::Ranges(_)) {
+                score(estimate);
+            }
         }
         // What the estimator held back (a snapshot's last epoch).
         score(estimator.finish()?);

@@ -6,6 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use super::sensors::MotionSensors;
 use super::trajectory::{MotionState, Trajectory};
 use super::waveform::{FrontEnd, WaveformRanging};
 use crate::error::{Error, Result};
@@ -289,6 +290,10 @@ pub struct Scenario {
     /// `alpha` and `range_bias` apply. `None` (default): true range plus the
     /// noise model.
     pub waveform: Option<WaveformRanging>,
+    /// The robot's own sensors (gyro, odometry), sampled from the true
+    /// motion into [`inputs`](Self::inputs). None by default.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub sensors: MotionSensors,
 }
 
 impl Scenario {
@@ -316,6 +321,7 @@ impl Scenario {
             simultaneous: false,
             timing: FiringTiming::default(),
             waveform: None,
+            sensors: MotionSensors::default(),
         }
     }
 

@@ -31,7 +31,10 @@ pub use paper_ekf::{
 pub use smoother::{
     MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_states,
 };
-pub use tight::{MAX_BIASED_PAIRS, PairBiasModel, StartProblem, TightEkf, TightEkfConfig};
+pub use tight::{
+    GyroModel, MAX_BIASED_PAIRS, OdometryModel, PairBiasModel, StartProblem, TightEkf,
+    TightEkfConfig,
+};
 
 use nalgebra::{DMatrix, DVector};
 

@@ -1,6 +1,7 @@
 //! Settings of the tight filter.
 
 use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
+use super::sensors::{GyroModel, OdometryModel, SensorSlots};
 use crate::error::{Error, Result};
 use crate::settings::{MAX_LENGTH, Settings, gate, length, positive};
 use crate::solver::Side;
@@ -105,6 +106,16 @@ pub struct TightEkfConfig {
     /// first-order Gauss–Markov model, so the filter stops mistaking a slow
     /// error for motion or heading. Default `None` (errors white).
     pub pair_bias: Option<PairBiasModel>,
+    /// A gyro on the body: `Some` adds a bias state and makes the filter
+    /// take [`Input::Gyro`](crate::Input::Gyro). Needs a motion model with a
+    /// yaw rate. Default `None`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub gyro: Option<GyroModel>,
+    /// Wheel odometry: `Some` adds speed and yaw-rate scale states and makes
+    /// the filter take [`Input::Odometry`](crate::Input::Odometry). Default
+    /// `None`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub odometry: Option<OdometryModel>,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
 }
@@ -135,6 +146,8 @@ impl Default for TightEkfConfig {
             manoeuvre_speed_sigma: 0.5,
             max_range: 100.0,
             pair_bias: None,
+            gyro: None,
+            odometry: None,
             covariance_update: CovarianceUpdate::Joseph,
         }
     }
@@ -244,6 +257,13 @@ impl Settings for TightEkfConfig {
         if let Some(k) = self.huber {
             positive("huber", k)?;
         }
+        if let Some(gyro) = &self.gyro {
+            gyro.validate()?;
+        }
+        if let Some(odometry) = &self.odometry {
+            odometry.validate()?;
+        }
+        SensorSlots::of(self)?;
         gate("gate", self.gate)
     }
 }

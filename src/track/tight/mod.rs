@@ -9,10 +9,12 @@
 mod config;
 mod divergence;
 mod model;
+mod sensors;
 mod start;
 mod track;
 
 pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
+pub use sensors::{GyroModel, OdometryModel};
 
 use crate::error::{Error, Result};
 use crate::estimator::{
@@ -20,13 +22,14 @@ use crate::estimator::{
 };
 use crate::event::MeasurementEvent;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter};
-use crate::input::Input;
+use crate::input::{Input, InputKind};
 use crate::settings::Settings;
 use crate::track::StateEstimate;
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use divergence::Divergence;
 use model::FilterModel;
+use sensors::Reading;
 pub use start::StartProblem;
 use start::{Carried, RecentFirings, Start};
 use track::Tracks;
@@ -101,6 +104,10 @@ struct Counts {
     restarts: usize,
     /// Firings since the last try to fit a heading the track lacks.
     since_heading_fit: usize,
+    /// Sensor readings fused, refused by the gate, and come before a start.
+    readings: usize,
+    rejected_readings: usize,
+    readings_waiting: usize,
 }
 
 impl Counts {
@@ -116,6 +123,12 @@ impl Counts {
         }
     }
 }
+
+/// How much older than the track a sensor reading may be, seconds: the
+/// track's time is its last range's reception, up to a flight time after
+/// the firing; a reading from that interval is fused at the track's time
+/// (a rate or heading changes little in 0.1 s).
+const READING_LAG: f64 = 0.1;
 
 /// The heading standard deviation a fit must reach for a body of one
 /// receiver to know its heading, radians: 10°.
@@ -141,6 +154,7 @@ impl TightEkf {
                 max: MAX_BIASED_PAIRS,
             });
         }
+        let sensors = sensors::SensorSlots::of(&config)?;
         // Two cycles of every transmitter: a start needs one, and a restart
         // keeps the one in which the track was lost.
         let cycle = transmitters.len();
@@ -150,6 +164,8 @@ impl TightEkf {
                 config,
                 process_noise: config.process_noise_densities(),
                 rest_noise: config.rest_noise_densities(),
+                sensors,
+                sensor_states: sensors.states(&config),
                 transmitters: transmitters.to_vec(),
                 body,
             },
@@ -186,6 +202,14 @@ impl TightEkf {
         self.counts.restarts
     }
 
+    /// Sensor readings (gyro, odometry, heading) fused so far, refused by
+    /// the gate, and received before the filter had started (not fused).
+    #[must_use]
+    pub fn readings(&self) -> (usize, usize, usize) {
+        let c = &self.counts;
+        (c.readings, c.rejected_readings, c.readings_waiting)
+    }
+
     /// Firings treated as manoeuvres so far (see
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
@@ -194,8 +218,10 @@ impl TightEkf {
     }
 
     /// The names of the state's entries in slot order: the motion model's
-    /// ([`MotionModel::state_names`](crate::MotionModel::state_names)), then `bias_T_R` for each
-    /// transmitter–receiver pair with [`TightEkfConfig::pair_bias`].
+    /// ([`MotionModel::state_names`](crate::MotionModel::state_names)), the
+    /// sensors' (`gyro_bias`, `speed_scale`, `yaw_rate_scale`, as
+    /// configured), then `bias_T_R` for each transmitter–receiver pair with
+    /// [`TightEkfConfig::pair_bias`].
     pub fn state_names(&self) -> impl Iterator<Item = String> + '_ {
         let receivers = self.model.body.receiver_count();
         let biases = self
@@ -207,6 +233,7 @@ impl TightEkf {
             .config
             .motion
             .state_names()
+            .chain(self.model.sensor_states.iter().flatten().map(|s| s.name))
             .map(str::to_owned)
             .chain((0..biases).map(move |k| format!("bias_{}_{}", k / receivers, k % receivers)))
     }
@@ -225,7 +252,11 @@ impl TightEkf {
     /// before the first fix or if the model has no such state.
     #[must_use]
     pub fn state_entry(&self, name: &str) -> Option<(f64, f64)> {
-        let k = self.model.config.motion.slot(name)?;
+        let sensor = || {
+            let states = self.model.sensor_states.iter().flatten();
+            states.clone().find(|s| s.name == name).map(|s| s.slot)
+        };
+        let k = self.model.config.motion.slot(name).or_else(sensor)?;
         let (mean, variance) = self.track.core()?.entry(k);
         Some((mean, variance.sqrt()))
     }
@@ -251,7 +282,6 @@ impl TightEkf {
     fn initialise(&mut self, start: &Start) {
         let c = &self.model.config;
         let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
-        let len = self.model.state_len();
         let at_rest = self.at_rest(start);
         let mut start = *start;
         if at_rest {
@@ -265,7 +295,18 @@ impl TightEkf {
                 }
             }
         }
-        self.track = Tracks::from_start(len, c.pair_bias.is_some(), &start, bias_variance, at_rest);
+        // What the sensors' states learnt survives a restart: a gyro's
+        // bias and the wheels' scales do not change with the robot's place.
+        let learnt = self.model.sensor_states.map(|state| {
+            let slot = state?.slot;
+            Some((slot, self.track.core()?.entry(slot)))
+        });
+        self.track = Tracks::from_start(&self.model, &start, bias_variance, at_rest);
+        if let Some(track) = self.track.core_mut() {
+            for (slot, (mean, variance)) in learnt.into_iter().flatten() {
+                track.set_entry(slot, mean, variance);
+            }
+        }
         self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
         self.divergence.clear();
         self.start_problem = None;
@@ -378,6 +419,36 @@ impl TightEkf {
         }
     }
 
+    /// Fuses a reading of the robot's own sensors at `time`; before the
+    /// track has started it has nothing to correct, and waits.
+    fn fuse_reading(&mut self, time: f64, reading: Reading) -> Result<Option<PoseEstimate>> {
+        if !time.is_finite() {
+            return Err(Error::InvalidEventTime(time));
+        }
+        if !reading.is_finite() {
+            return Err(Error::InvalidSetting {
+                name: "sensor reading",
+                value: f64::NAN,
+            });
+        }
+        let Some(track) = self.track.core_mut() else {
+            self.counts.readings_waiting += 1;
+            return Ok(None);
+        };
+        if time < track.time() - READING_LAG {
+            return Err(Error::NonIncreasingTime {
+                previous: track.time(),
+                current: time,
+            });
+        }
+        if track.fuse_reading(&self.model, time, reading)? {
+            self.counts.readings += 1;
+        } else {
+            self.counts.rejected_readings += 1;
+        }
+        Ok(self.estimate())
+    }
+
     /// The event's usable ranges in order of reception time `t_emit + d/c`,
     /// sorted by insertion as they are read (a handful, usually in order
     /// already); returns how many.
@@ -409,9 +480,29 @@ impl TightEkf {
 
 impl Estimator for TightEkf {
     fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
-        match input {
-            Input::Ranges(event) => self.update(event),
-            other => Err(Error::UnsupportedInput(other.kind())),
+        let reading = match *input {
+            Input::Ranges(ref event) => return self.update(event),
+            Input::Gyro(g) if self.model.config.gyro.is_some() => Reading::Gyro(g.yaw_rate),
+            Input::Odometry(o) if self.model.config.odometry.is_some() => Reading::Odometry {
+                speed: o.speed,
+                yaw_rate: o.yaw_rate,
+            },
+            Input::Heading(h) => Reading::Heading {
+                heading: h.heading,
+                sigma: h.sigma,
+            },
+            other => return Err(Error::UnsupportedInput(other.kind())),
+        };
+        self.fuse_reading(input.time(), reading)
+    }
+
+    fn accepts(&self, kind: InputKind) -> bool {
+        let config = &self.model.config;
+        match kind {
+            InputKind::Ranges | InputKind::Heading => true,
+            InputKind::Gyro => config.gyro.is_some(),
+            InputKind::Odometry => config.odometry.is_some(),
+            _ => false,
         }
     }
 
@@ -503,12 +594,22 @@ impl Reversible for TightEkf {
                 angle: slot == PSI,
                 ..SlotRole::default()
             },
-            Some(i) if slot < first_bias => {
+            Some(i) if slot < self.model.config.motion.state_len() => {
                 let own = self.model.own_states()[i];
                 SlotRole {
                     angle: own.angle,
                     reverses: own.reverses,
                     shared_prior: None,
+                }
+            }
+            // A sensor state: both passes start from its prior.
+            Some(_) if slot < first_bias => {
+                let sensor = self.model.sensor_states.iter().flatten();
+                let state = sensor.clone().find(|s| s.slot == slot);
+                SlotRole {
+                    angle: false,
+                    reverses: state.is_some_and(|s| s.reverses),
+                    shared_prior: state.map(|s| s.prior),
                 }
             }
             // A pair bias: both passes start from its stationary prior.

@@ -3,6 +3,7 @@
 
 use nalgebra::SVector;
 
+use super::sensors::{MAX_SENSOR_STATES, Reading, SensorSlots, SensorState};
 use super::track::Track;
 use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
 use crate::error::Result;
@@ -29,7 +30,15 @@ pub(super) struct FilterModel {
     /// The same while the body is held at rest: only the air and the
     /// height still change.
     pub rest_noise: [f64; MAX_MOTION_STATES],
+    /// Where the sensor states sit, after the motion states.
+    pub sensors: SensorSlots,
+    /// The sensor states, with their priors and random walks.
+    pub sensor_states: [Option<SensorState>; MAX_SENSOR_STATES],
 }
+
+/// The longest state without pair biases: a track longer than this carries
+/// them.
+pub(super) const UNBIASED: usize = MAX_MOTION_STATES + MAX_SENSOR_STATES;
 
 /// The mean normalised innovation squared of a firing (of three ranges or
 /// more) that ends a stationary hold at once: a robot setting off. Four
@@ -43,9 +52,10 @@ impl FilterModel {
         self.config.motion.own_states()
     }
 
-    /// The slot of the first pair bias: right after the motion states.
+    /// The slot of the first pair bias: right after the motion and sensor
+    /// states.
     pub fn first_bias(&self) -> usize {
-        self.config.motion.state_len()
+        self.config.motion.state_len() + self.sensors.count
     }
 
     /// The number of transmitter–receiver pairs.
@@ -53,8 +63,8 @@ impl FilterModel {
         self.transmitters.len() * self.body.receiver_count()
     }
 
-    /// The length of the state in use: the motion states, and the pair
-    /// biases when there are any.
+    /// The length of the state in use: the motion states, the sensor
+    /// states, and the pair biases when there are any.
     pub fn state_len(&self) -> usize {
         self.first_bias() + self.config.pair_bias.map_or(0, |_| self.pairs())
     }
@@ -81,8 +91,12 @@ impl FilterModel {
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
         }
-        if let Some(bias) = self.config.pair_bias.filter(|_| N > MAX_MOTION_STATES) {
-            decay_biases(track, FIRST_OWN + M::STATES.len(), &bias, dt);
+        for state in self.sensor_states.iter().flatten() {
+            track.p[(state.slot, state.slot)] += state.density * dt;
+        }
+        if let Some(bias) = self.config.pair_bias.filter(|_| N > UNBIASED) {
+            let first_bias = FIRST_OWN + M::STATES.len() + self.sensors.count;
+            decay_biases(track, first_bias, &bias, dt);
         }
     }
 
@@ -206,10 +220,10 @@ impl FilterModel {
         for (k, g) in shared.gradient.into_iter().enumerate() {
             row[k] = g;
         }
-        if N > MAX_MOTION_STATES {
-            // The pair's bias adds to the range.
-            // The biases follow the model's states: a constant per model.
-            let first_bias = FIRST_OWN + M::STATES.len();
+        if N > UNBIASED {
+            // The pair's bias adds to the range. The biases follow the
+            // model's and the sensors' states.
+            let first_bias = FIRST_OWN + M::STATES.len() + self.sensors.count;
             let k = first_bias + transmitter * self.body.receiver_count() + receiver;
             row[k] = 1.0;
             return (row, shared.expected + x[k]);
@@ -302,6 +316,114 @@ impl FilterModel {
             }
         }
         Ok(fused)
+    }
+}
+
+impl FilterModel {
+    /// Fuses one reading of the robot's own sensors into `track` at `time`
+    /// (the track is predicted there first; a reading a little older than
+    /// the track, which ranges move to their reception times, is fused at
+    /// the track's time). Returns whether the gate took it. On `Err` the
+    /// track is unchanged.
+    pub fn fuse_reading<M: Motion, const N: usize>(
+        &self,
+        motion: M,
+        track: &mut Track<N>,
+        time: f64,
+        reading: Reading,
+    ) -> Result<bool> {
+        let saved = *track;
+        if time > track.time {
+            if track.at_rest
+                && let Reading::Odometry { speed, .. } = reading
+                && speed.abs() > 3.0 * self.config.odometry.map_or(0.0, |o| o.speed_sigma)
+            {
+                // The wheels turn: the body is no longer at rest.
+                leave_rest::<M, N>(track, &self.config);
+            }
+            self.predict(motion, track, time - track.time);
+            track.time = time;
+        }
+        let prior_heading = track.x[PSI];
+        let mut accepted = true;
+        for k in 0..2 {
+            let Some((row, innovation, variance)) = self.reading_row::<N>(track, reading, k) else {
+                continue;
+            };
+            let measurement = ScalarMeasurement {
+                row,
+                innovation,
+                variance,
+                unit: None,
+            };
+            let outcome = scalar_update(
+                &mut track.x,
+                &mut track.p,
+                &measurement,
+                self.config.gate,
+                None,
+                self.config.covariance_update,
+            );
+            match outcome {
+                Ok(ScalarOutcome::Accepted(_)) => {}
+                Ok(ScalarOutcome::Rejected(_)) => accepted = false,
+                Err(e) => {
+                    *track = saved;
+                    return Err(e);
+                }
+            }
+        }
+        track.heading_changed_by(track.x[PSI] - prior_heading);
+        if let Err(e) = check_health(&track.x, &track.p) {
+            *track = saved;
+            return Err(e);
+        }
+        if track.at_rest {
+            hold_at_rest::<M, N>(track);
+        }
+        Ok(accepted)
+    }
+
+    /// Row `k` of a reading (a gyro and a heading have one, odometry two):
+    /// `∂h/∂x`, the innovation `z − h(x)` at the current state, and the
+    /// noise variance; `None` for a row the reading does not have.
+    fn reading_row<const N: usize>(
+        &self,
+        track: &Track<N>,
+        reading: Reading,
+        k: usize,
+    ) -> Option<(State<N>, f64, f64)> {
+        let x = &track.x;
+        let slots = &self.sensors;
+        let mut row = State::<N>::zeros();
+        match (reading, k) {
+            (Reading::Gyro(rate), 0) => {
+                let (omega, bias) = (slots.yaw_rate?, slots.gyro_bias?);
+                row[omega] = 1.0;
+                row[bias] = 1.0;
+                let variance = self.config.gyro?.sample_variance();
+                Some((row, rate - x[omega] - x[bias], variance))
+            }
+            (Reading::Odometry { speed, .. }, 0) => {
+                let (v, scale) = (slots.speed, slots.speed_scale?);
+                row[v] = 1.0 + x[scale];
+                row[scale] = x[v];
+                let sigma = self.config.odometry?.speed_sigma;
+                Some((row, speed - (1.0 + x[scale]) * x[v], sigma * sigma))
+            }
+            (Reading::Odometry { yaw_rate, .. }, 1) => {
+                let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
+                row[omega] = 1.0 + x[scale];
+                row[scale] = x[omega];
+                let sigma = self.config.odometry?.yaw_rate_sigma;
+                Some((row, yaw_rate - (1.0 + x[scale]) * x[omega], sigma * sigma))
+            }
+            (Reading::Heading { heading, sigma }, 0) => {
+                row[PSI] = 1.0;
+                Some((row, wrap_angle(heading - x[PSI]), sigma * sigma))
+            }
+            _ => None,
+        }
     }
 }
 

@@ -2,7 +2,8 @@
 
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
 
-use super::model::{FilterModel, Fused};
+use super::model::{FilterModel, Fused, UNBIASED};
+use super::sensors::Reading;
 use super::start::Start;
 use super::{Arrival, Counts};
 use crate::error::Result;
@@ -18,8 +19,8 @@ const SPEED: usize = FIRST_OWN;
 use crate::track::tight::MAX_BIASED_PAIRS;
 
 /// The state length of a track with pair biases: room for the longest
-/// motion state and every pair.
-const BIASED: usize = MAX_MOTION_STATES + MAX_BIASED_PAIRS;
+/// motion and sensor states and every pair.
+const BIASED: usize = UNBIASED + MAX_BIASED_PAIRS;
 
 /// The filter's estimate between firings.
 #[derive(Debug, Clone, Copy)]
@@ -43,14 +44,19 @@ impl<const N: usize> Track<N> {
     const TURNS_PER_RESYNC: u32 = 256;
 
     /// A track from a fitted start: its state and covariance in the motion
-    /// slots, and independent pair biases (if `N` has room for them) of
-    /// variance `bias_variance` at zero.
-    fn from_start(start: &Start, bias_variance: f64, at_rest: bool) -> Self {
-        let m = MAX_MOTION_STATES.min(N);
+    /// slots, the sensor states at zero with their priors, and independent
+    /// pair biases (if `N` has room for them) of variance `bias_variance`
+    /// at zero.
+    fn from_start(start: &Start, model: &FilterModel, bias_variance: f64, at_rest: bool) -> Self {
+        let m = model.config.motion.state_len().min(N);
+        let prior = |k: usize| {
+            let sensor = model.sensor_states.iter().flatten().find(|s| s.slot == k);
+            sensor.map_or(bias_variance, |s| s.prior)
+        };
         let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
         let p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
             (true, true) => start.p[(i, j)],
-            _ if i == j => bias_variance,
+            _ if i == j => prior(i),
             _ => 0.0,
         });
         Self {
@@ -90,6 +96,9 @@ pub(super) trait Core {
         counts: &mut Counts,
     ) -> Result<Fused>;
 
+    /// [`FilterModel::fuse_reading`].
+    fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) -> Result<bool>;
+
     /// The pose part of the estimate.
     fn pose(&self) -> PoseEstimate;
 
@@ -103,6 +112,9 @@ pub(super) trait Core {
 
     /// State `k`'s mean and variance.
     fn entry(&self, k: usize) -> (f64, f64);
+
+    /// Sets state `k` to `mean` with `variance`, uncorrelated with the rest.
+    fn set_entry(&mut self, k: usize, mean: f64, variance: f64);
 
     /// Makes the heading unknown: variance `variance`, uncorrelated with
     /// the rest (what one receiver's ranges say of it before it moves).
@@ -157,6 +169,15 @@ impl<const N: usize> Core for Track<N> {
         })
     }
 
+    fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) -> Result<bool> {
+        model.config.motion.visit(FuseReading {
+            model,
+            track: self,
+            time,
+            reading,
+        })
+    }
+
     fn pose(&self) -> PoseEstimate {
         let Track { x, p, time, .. } = self;
         PoseEstimate {
@@ -185,6 +206,13 @@ impl<const N: usize> Core for Track<N> {
 
     fn entry(&self, k: usize) -> (f64, f64) {
         (self.x[k], self.p[(k, k)])
+    }
+
+    fn set_entry(&mut self, k: usize, mean: f64, variance: f64) {
+        self.x[k] = mean;
+        self.p.row_mut(k).fill(0.0);
+        self.p.column_mut(k).fill(0.0);
+        self.p[(k, k)] = variance;
     }
 
     fn leave_rest(&mut self, model: &FilterModel) {
@@ -239,6 +267,23 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
     }
 }
 
+/// [`FilterModel::fuse_reading`] with the configured motion model.
+struct FuseReading<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a mut Track<N>,
+    time: f64,
+    reading: Reading,
+}
+
+impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
+    type Output = Result<bool>;
+
+    fn visit<M: Motion>(self, motion: M) -> Result<bool> {
+        self.model
+            .fuse_reading(motion, self.track, self.time, self.reading)
+    }
+}
+
 /// [`leave_rest`](super::model::leave_rest) with the configured motion model.
 struct LeaveRest<'a, const N: usize> {
     model: &'a FilterModel,
@@ -276,26 +321,39 @@ pub(super) enum Tracks {
     Six(Track<6>),
     Seven(Track<7>),
     Eight(Track<8>),
+    Nine(Track<9>),
+    Ten(Track<10>),
+    Eleven(Track<11>),
     Biased(Box<Track<BIASED>>),
 }
 
 impl Tracks {
-    /// A track of `len` states (pair biases, of variance `bias_variance`,
-    /// if `biased`) from a fitted start, held at rest if `at_rest`.
+    /// A track of the model's states (pair biases, of variance
+    /// `bias_variance`, if it has them) from a fitted start, held at rest if
+    /// `at_rest`.
     pub fn from_start(
-        len: usize,
-        biased: bool,
+        model: &FilterModel,
         start: &Start,
         bias_variance: f64,
         at_rest: bool,
     ) -> Self {
-        match len {
-            _ if biased => Self::Biased(Box::new(Track::from_start(start, bias_variance, at_rest))),
-            6 => Self::Six(Track::from_start(start, 0.0, at_rest)),
-            7 => Self::Seven(Track::from_start(start, 0.0, at_rest)),
-            8 => Self::Eight(Track::from_start(start, 0.0, at_rest)),
+        let biased = model.config.pair_bias.is_some();
+        match model.state_len() {
+            _ if biased => Self::Biased(Box::new(Track::from_start(
+                start,
+                model,
+                bias_variance,
+                at_rest,
+            ))),
+            6 => Self::Six(Track::from_start(start, model, 0.0, at_rest)),
+            7 => Self::Seven(Track::from_start(start, model, 0.0, at_rest)),
+            8 => Self::Eight(Track::from_start(start, model, 0.0, at_rest)),
+            9 => Self::Nine(Track::from_start(start, model, 0.0, at_rest)),
+            10 => Self::Ten(Track::from_start(start, model, 0.0, at_rest)),
+            11 => Self::Eleven(Track::from_start(start, model, 0.0, at_rest)),
             _ => unreachable!(
-                "motion states are 6 to {MAX_MOTION_STATES}, checked by the models' test"
+                "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 3, \
+                 checked by the models' test"
             ),
         }
     }
@@ -307,6 +365,9 @@ impl Tracks {
             Self::Six(t) => Some(t),
             Self::Seven(t) => Some(t),
             Self::Eight(t) => Some(t),
+            Self::Nine(t) => Some(t),
+            Self::Ten(t) => Some(t),
+            Self::Eleven(t) => Some(t),
             Self::Biased(t) => Some(t.as_ref()),
         }
     }
@@ -318,6 +379,9 @@ impl Tracks {
             Self::Six(t) => Some(t),
             Self::Seven(t) => Some(t),
             Self::Eight(t) => Some(t),
+            Self::Nine(t) => Some(t),
+            Self::Ten(t) => Some(t),
+            Self::Eleven(t) => Some(t),
             Self::Biased(t) => Some(t.as_mut()),
         }
     }
