@@ -13,9 +13,9 @@
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
-use usat::sim::{Scenario, SimulatedFiring};
-use usat::track::CovarianceUpdate;
-use usat::{Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
+use usat::sim::{Scenario, SimulatedFiring, SimulatedGyro, SimulatedOdometry};
+use usat::track::{CovarianceUpdate, GyroModel, OdometryModel};
+use usat::{Estimator, Input, InputKind, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
 
 /// The filter after `warm_up` firings of a 1 m/s run, and the firings after.
 fn prepared<E: Estimator + Clone>(mut filter: E, warm_up: usize) -> (E, Vec<SimulatedFiring>) {
@@ -100,5 +100,51 @@ fn filters(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, filters);
+/// One input of the robot's own sensors on a warmed-up tight filter with a
+/// gyro and odometry (a fresh copy per input, as `bench_step`), and
+/// `pose_at` 50 ms ahead.
+fn sensors(c: &mut Criterion) {
+    let mut s = Scenario::paper(1.0);
+    s.sensors.gyro = Some(SimulatedGyro::default());
+    s.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        gyro: Some(GyroModel::default()),
+        odometry: Some(OdometryModel::default()),
+        ..TightEkfConfig::default()
+    };
+    let mut filter = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
+    let inputs = s.inputs(42).unwrap();
+    let (warm_up, rest) = inputs.split_at(inputs.len() / 2);
+    for input in warm_up {
+        input.feed(&mut filter).unwrap();
+    }
+    for (name, kind) in [
+        ("tight_ekf_gyro_input", InputKind::Gyro),
+        ("tight_ekf_odometry_input", InputKind::Odometry),
+    ] {
+        let samples: Vec<Input> = rest
+            .iter()
+            .map(|i| i.input)
+            .filter(|i| i.kind() == kind)
+            .take(20)
+            .collect();
+        let mut k = 0;
+        c.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || {
+                    k = (k + 1) % samples.len();
+                    (filter.clone(), samples[k])
+                },
+                |(f, input)| f.push(black_box(input)),
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    let now = filter.estimate().unwrap().time;
+    c.bench_function("tight_ekf_pose_at_50ms", |b| {
+        b.iter(|| filter.pose_at(black_box(now + 0.05)))
+    });
+}
+
+criterion_group!(benches, filters, sensors);
 criterion_main!(benches);

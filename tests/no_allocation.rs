@@ -148,3 +148,31 @@ fn filter_steps_do_not_allocate() {
         assert_eq!(count, 0);
     }
 }
+
+#[test]
+fn sensor_inputs_and_predictions_do_not_allocate() {
+    use usat::sim::{SimulatedGyro, SimulatedOdometry};
+    use usat::track::{GyroModel, OdometryModel};
+    let mut scenario = Scenario::paper(0.5);
+    scenario.sensors.gyro = Some(SimulatedGyro::default());
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        gyro: Some(GyroModel::default()),
+        odometry: Some(OdometryModel::default()),
+        ..TightEkfConfig::default()
+    };
+    let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+    let inputs = scenario.inputs(5).unwrap();
+    let (warm_up, measured) = inputs.split_at(inputs.len() / 2);
+    for input in warm_up {
+        input.feed(&mut filter).unwrap();
+    }
+    let count = allocations_during(|| {
+        for input in measured {
+            std::hint::black_box(input.feed(&mut filter).unwrap());
+            let now = filter.estimate().unwrap().time;
+            std::hint::black_box(filter.pose_at(now + 0.05).unwrap());
+        }
+    });
+    assert_eq!(count, 0);
+}

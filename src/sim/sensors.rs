@@ -169,7 +169,7 @@ impl Scenario {
         self.sensors.validate()?;
         let mut inputs = Vec::new();
         for firing in self.simulate(seed)? {
-            push_firing(&mut inputs, &firing);
+            push_firing(&mut inputs, &firing, self.speed_of_sound);
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(4);
@@ -254,9 +254,18 @@ impl Scenario {
     }
 }
 
-/// A firing's inputs: its virtual-sensor reading, then its ranges.
-fn push_firing(inputs: &mut Vec<SimulatedInput>, firing: &SimulatedFiring) {
+/// A firing's inputs: its virtual-sensor reading, then its ranges, both
+/// delivered when the last of its bursts has arrived (a ranging front end
+/// reports a firing once it has heard it).
+fn push_firing(inputs: &mut Vec<SimulatedInput>, firing: &SimulatedFiring, speed_of_sound: f64) {
     let time = firing.event.emitted_at();
+    let longest = firing
+        .event
+        .ranges()
+        .iter()
+        .flatten()
+        .fold(0.0, |a: f64, &d| a.max(d));
+    let delivered = time + longest / speed_of_sound;
     for input in [
         Input::Pose {
             time,
@@ -266,7 +275,7 @@ fn push_firing(inputs: &mut Vec<SimulatedInput>, firing: &SimulatedFiring) {
     ] {
         inputs.push(SimulatedInput {
             input,
-            delivered: time,
+            delivered,
             truth: firing.truth,
         });
     }

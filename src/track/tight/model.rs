@@ -319,6 +319,15 @@ impl FilterModel {
     }
 }
 
+/// The χ² gate on a sensor reading: a hundred standard deviations. A
+/// reading is not an echo: a sudden start or stop is the motion model's
+/// error, which the wheels see first, so only a reading off by far more
+/// (a failed sensor, a unit error) is refused.
+const READING_GATE: f64 = 1e4;
+
+/// The yaw-rate spread of a sudden turn seen by a rate sensor, rad/s.
+const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
+
 impl FilterModel {
     /// Fuses one reading of the robot's own sensors into `track` at `time`
     /// (the track is predicted there first; a reading a little older than
@@ -347,26 +356,8 @@ impl FilterModel {
         let prior_heading = track.x[PSI];
         let mut accepted = true;
         for k in 0..2 {
-            let Some((row, innovation, variance)) = self.reading_row::<N>(track, reading, k) else {
-                continue;
-            };
-            let measurement = ScalarMeasurement {
-                row,
-                innovation,
-                variance,
-                unit: None,
-            };
-            let outcome = scalar_update(
-                &mut track.x,
-                &mut track.p,
-                &measurement,
-                self.config.gate,
-                None,
-                self.config.covariance_update,
-            );
-            match outcome {
-                Ok(ScalarOutcome::Accepted(_)) => {}
-                Ok(ScalarOutcome::Rejected(_)) => accepted = false,
+            match self.fuse_reading_row(track, reading, k) {
+                Ok(fused) => accepted &= fused,
                 Err(e) => {
                     *track = saved;
                     return Err(e);
@@ -382,6 +373,68 @@ impl FilterModel {
             hold_at_rest::<M, N>(track);
         }
         Ok(accepted)
+    }
+
+    /// Fuses row `k` of a reading; whether it was taken. A rate reading the
+    /// motion model does not expect (beyond the ranges' gate) is the robot
+    /// changing its motion, which the wheels or the gyro see first: the
+    /// rate it measures is widened as for a manoeuvre and the reading fused
+    /// again, so the change goes to the motion and not to the sensor's
+    /// scale or bias. Only a reading beyond [`READING_GATE`] is refused.
+    fn fuse_reading_row<const N: usize>(
+        &self,
+        track: &mut Track<N>,
+        reading: Reading,
+        k: usize,
+    ) -> Result<bool> {
+        let mut widened = false;
+        loop {
+            let Some((row, innovation, variance)) = self.reading_row::<N>(track, reading, k) else {
+                return Ok(true);
+            };
+            let measurement = ScalarMeasurement {
+                row,
+                innovation,
+                variance,
+                unit: None,
+            };
+            let gate = if widened {
+                Some(READING_GATE)
+            } else {
+                self.config.gate
+            };
+            let outcome = scalar_update(
+                &mut track.x,
+                &mut track.p,
+                &measurement,
+                gate,
+                None,
+                self.config.covariance_update,
+            )?;
+            match (outcome, reading, k) {
+                (ScalarOutcome::Accepted(_), ..) => return Ok(true),
+                (ScalarOutcome::Rejected(_), _, _) if widened => return Ok(false),
+                (ScalarOutcome::Rejected(_), Reading::Odometry { .. }, 0) => {
+                    // The speed changed since the last reading, and the
+                    // position has run ahead of the model by up to that
+                    // change times the interval.
+                    let (v, sigma) = (self.sensors.speed, self.config.manoeuvre_speed_sigma);
+                    track.p[(v, v)] += sigma * sigma;
+                    let spread = sigma * self.config.odometry.map_or(0.0, |o| o.interval);
+                    for k in [X, Y] {
+                        track.p[(k, k)] += spread * spread;
+                    }
+                }
+                (ScalarOutcome::Rejected(_), Reading::Gyro(_) | Reading::Odometry { .. }, _) => {
+                    let Some(omega) = self.sensors.yaw_rate else {
+                        return Ok(false);
+                    };
+                    track.p[(omega, omega)] += MANOEUVRE_YAW_RATE_SIGMA.powi(2);
+                }
+                (ScalarOutcome::Rejected(_), Reading::Heading { .. }, _) => return Ok(false),
+            }
+            widened = true;
+        }
     }
 
     /// Row `k` of a reading (a gyro and a heading have one, odometry two):

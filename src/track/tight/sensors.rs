@@ -84,6 +84,9 @@ pub struct OdometryModel {
     pub yaw_rate_scale_sigma: f64,
     /// How fast the scales may change, 1/√s (a tyre warming up, a load).
     pub scale_drift: f64,
+    /// The time between readings, seconds: how long a sudden change of
+    /// speed may have acted before a reading shows it.
+    pub interval: f64,
 }
 
 impl Default for OdometryModel {
@@ -96,6 +99,7 @@ impl Default for OdometryModel {
             speed_scale_sigma: 0.05,
             yaw_rate_scale_sigma: 0.2,
             scale_drift: 1e-4,
+            interval: 0.02,
         }
     }
 }
@@ -106,7 +110,8 @@ impl Settings for OdometryModel {
         positive("odometry.yaw_rate_sigma", self.yaw_rate_sigma)?;
         positive("odometry.speed_scale_sigma", self.speed_scale_sigma)?;
         positive("odometry.yaw_rate_scale_sigma", self.yaw_rate_scale_sigma)?;
-        positive("odometry.scale_drift", self.scale_drift)
+        positive("odometry.scale_drift", self.scale_drift)?;
+        positive("odometry.interval", self.interval)
     }
 }
 

@@ -1,0 +1,153 @@
+//! The robot's own sensors in the tight filter: odometry and a gyro make
+//! the track better, their errors are learnt, and bad readings are refused.
+
+use usat::input::{Gyro, Heading, Odometry};
+use usat::sim::cases::{self, ErrorTrace};
+use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
+use usat::track::{GyroModel, OdometryModel};
+use usat::{Error, Estimator, Input, MotionModel, TightEkf, TightEkfConfig};
+
+const SEEDS: std::ops::RangeInclusive<u64> = 1..=4;
+
+fn traces(scenario: &Scenario, config: TightEkfConfig) -> Vec<ErrorTrace> {
+    ErrorTrace::runs(scenario, SEEDS, || {
+        TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
+    })
+    .unwrap()
+}
+
+fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
+    cases::mean_over(traces, f).unwrap()
+}
+
+fn with_odometry() -> TightEkfConfig {
+    TightEkfConfig {
+        odometry: Some(OdometryModel::default()),
+        ..TightEkfConfig::default()
+    }
+}
+
+#[test]
+fn odometry_sharpens_the_track_at_speed() {
+    let plain = Scenario::paper(1.0);
+    let mut wheels = plain.clone();
+    // The paper's speed noise, and wheels 2 % fast and turning 10 % fast.
+    wheels.sensors.odometry = Some(SimulatedOdometry::default());
+    let (a, b) = (
+        traces(&plain, TightEkfConfig::default()),
+        traces(&wheels, with_odometry()),
+    );
+    let settled = |t: &ErrorTrace| t.position_rms(2.0, f64::INFINITY);
+    let heading = |t: &ErrorTrace| t.heading_rms(0.0, f64::INFINITY);
+    // Measured (4 seeds): 5.8 → 3.1 mm after 2 s, 0.32° → 0.20° over the run.
+    assert!(mean(&b, settled) < 0.8 * mean(&a, settled));
+    assert!(mean(&b, heading) < 0.75 * mean(&a, heading));
+    // And the filter knows how good it is.
+    let nees = mean(&b, |t| t.mean_nees(0.0, f64::INFINITY));
+    assert!(nees < 6.0, "NEES {nees}");
+}
+
+#[test]
+fn the_wheels_scale_errors_are_learnt_on_a_turn() {
+    let mut scenario = cases::dropout_in_turn(100.0, 0.0);
+    scenario.end_time = 20.0;
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let mut filter = TightEkf::new(
+        with_odometry(),
+        &scenario.transmitters,
+        scenario.body.clone(),
+    )
+    .unwrap();
+    for input in scenario.inputs(3).unwrap() {
+        input.feed(&mut filter).unwrap();
+    }
+    let (speed_scale, s1) = filter.state_entry("speed_scale").unwrap();
+    let (yaw_scale, s2) = filter.state_entry("yaw_rate_scale").unwrap();
+    assert!(
+        (speed_scale - 0.02).abs() < 3.0 * s1.max(0.002),
+        "{speed_scale} ± {s1}"
+    );
+    assert!(
+        (yaw_scale - 0.1).abs() < 3.0 * s2.max(0.01),
+        "{yaw_scale} ± {s2}"
+    );
+    assert!(s1 < 0.01 && s2 < 0.05, "learnt, not the priors (0.05, 0.2)");
+}
+
+#[test]
+fn a_gyro_bias_is_learnt_and_the_heading_gains() {
+    let mut scenario = cases::dropout_in_turn(100.0, 0.0);
+    scenario.end_time = 20.0;
+    let plain = traces(&scenario, TightEkfConfig::default());
+    scenario.sensors.gyro = Some(SimulatedGyro::default());
+    let config = TightEkfConfig {
+        gyro: Some(GyroModel::default()),
+        ..TightEkfConfig::default()
+    };
+    let with_gyro = traces(&scenario, config);
+    let heading = |t: &ErrorTrace| t.heading_rms(1.0, f64::INFINITY);
+    assert!(mean(&with_gyro, heading) < 0.8 * mean(&plain, heading));
+
+    let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+    for input in scenario.inputs(2).unwrap() {
+        input.feed(&mut filter).unwrap();
+    }
+    // 0.5 °/s at the start, walking by 1e-4 rad/s/√s: still within about
+    // 0.03 °/s of that after 20 s.
+    let (bias, sigma) = filter.state_entry("gyro_bias").unwrap();
+    let truth = 0.5f64.to_radians();
+    assert!(
+        (bias - truth).abs() < 3.0 * sigma + 5e-4,
+        "{bias} ± {sigma}"
+    );
+    assert!(sigma < 0.25 * truth, "learnt: {sigma}");
+}
+
+#[test]
+fn sensors_are_refused_where_they_cannot_be_used() {
+    let scenario = Scenario::paper(0.5);
+    let (t, b) = (&scenario.transmitters, scenario.body.clone());
+    // A gyro measures a yaw rate the straight model does not have.
+    let straight = TightEkfConfig {
+        motion: MotionModel::Straight,
+        gyro: Some(GyroModel::default()),
+        ..TightEkfConfig::default()
+    };
+    assert!(matches!(
+        TightEkf::new(straight, t, b.clone()),
+        Err(Error::InvalidSetting { .. })
+    ));
+    let mut filter = TightEkf::new(with_odometry(), t, b).unwrap();
+    // No gyro configured: refused, not ignored.
+    let gyro = Input::Gyro(Gyro::new(0.0, 0.1).unwrap());
+    assert!(matches!(
+        filter.push(&gyro),
+        Err(Error::UnsupportedInput(_))
+    ));
+    // Before the track starts a reading waits (there is nothing to correct).
+    let wheels = Input::Odometry(Odometry::new(-2.0, 0.0, 0.0).unwrap());
+    assert_eq!(filter.push(&wheels), Ok(None));
+    assert_eq!(filter.readings(), (0, 0, 1));
+    for firing in scenario.simulate(1).unwrap().take(30) {
+        filter.update(&firing.event).unwrap();
+    }
+    let now = filter.estimate().unwrap().time;
+    // A reading with a non-finite value (its fields are public) is an error.
+    let broken = Input::Odometry(Odometry {
+        time: now,
+        speed: f64::NAN,
+        yaw_rate: 0.0,
+    });
+    assert!(filter.push(&broken).is_err());
+    // One from a second ago is too late to fuse.
+    let late = Input::Heading(Heading::new(now - 1.0, 0.7, 0.05).unwrap());
+    assert!(matches!(
+        filter.push(&late),
+        Err(Error::NonIncreasingTime { .. })
+    ));
+    assert_eq!(
+        filter.estimate().unwrap().time,
+        now,
+        "refusals change nothing"
+    );
+}
