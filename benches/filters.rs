@@ -128,6 +128,32 @@ fn sensors(c: &mut Criterion) {
             .filter(|i| i.kind() == kind)
             .take(20)
             .collect();
+        // One filter taking every later input of the run (all kinds, as on
+        // the robot); the time per input of this kind.
+        let stream: Vec<Input> = rest.iter().map(|i| i.input).collect();
+        c.bench_function(&format!("{name}_stream"), |b| {
+            b.iter_custom(|iters| {
+                let mut elapsed = Duration::ZERO;
+                let mut remaining = iters;
+                while remaining > 0 {
+                    let mut f = filter.clone();
+                    for input in &stream {
+                        if input.kind() == kind {
+                            if remaining == 0 {
+                                break;
+                            }
+                            let start = Instant::now();
+                            let _ = black_box(f.push(black_box(input)));
+                            elapsed += start.elapsed();
+                            remaining -= 1;
+                        } else {
+                            let _ = f.push(input);
+                        }
+                    }
+                }
+                elapsed
+            })
+        });
         let mut k = 0;
         c.bench_function(name, |b| {
             b.iter_batched_ref(

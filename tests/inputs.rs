@@ -153,3 +153,42 @@ fn finish_gives_the_epoch_a_snapshot_held_back() {
     assert_eq!(held.time, last_time);
     assert_eq!(snapshot.finish().unwrap(), None, "nothing more held");
 }
+
+#[test]
+fn a_firing_delivered_one_arrival_at_a_time_tracks_as_a_whole_one() {
+    let scenario = Scenario::paper(0.5);
+    let mut whole = tight(&scenario);
+    let mut parts = tight(&scenario);
+    let truth = |t| scenario.trajectory.state_at(t).pose.position;
+    let (mut a, mut b, mut n) = (0.0, 0.0, 0);
+    for firing in scenario.simulate(3).unwrap() {
+        let w = whole.update(&firing.event).unwrap();
+        let mut p = None;
+        // As a receiver driver delivers them: one event per arrival.
+        for (j, range) in firing.event.ranges().iter().enumerate() {
+            if let Some(range) = range {
+                let mut one = usat::MeasurementEvent::new(
+                    firing.event.emitted_at(),
+                    firing.event.transmitter(),
+                    firing.event.ranges().len(),
+                )
+                .unwrap();
+                one.set_range(j, *range).unwrap();
+                p = parts.update(&one).unwrap().or(p);
+            }
+        }
+        if let (Some(w), Some(p)) = (w, p)
+            && w.time >= 0.0
+        {
+            a += (w.pose.position - truth(w.time)).norm_squared();
+            b += (p.pose.position - truth(p.time)).norm_squared();
+            n += 1;
+        }
+    }
+    assert!(n > 40, "both started: {n} firings scored");
+    let (a, b) = ((a / n as f64).sqrt(), (b / n as f64).sqrt());
+    assert!(
+        b < 1.05 * a,
+        "one arrival at a time {b} m, whole firings {a} m"
+    );
+}

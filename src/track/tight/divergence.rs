@@ -73,6 +73,31 @@ impl Divergence {
     }
 
     /// Forgets every firing (after a restart).
+    /// Adds to the latest record: more of the same firing, delivered
+    /// apart. Returns what [`record`](Self::record) does.
+    pub fn record_more(&mut self, ranges: usize, rejected: usize, nis: f64) -> bool {
+        if self.len == 0 {
+            return self.record(ranges, rejected, nis);
+        }
+        let capacity = self.window.len();
+        let last = if self.next == 0 {
+            capacity - 1
+        } else {
+            self.next - 1
+        };
+        let (r, j, s) = self.window[last];
+        let clamp = |n: usize| u16::try_from(n).unwrap_or(u16::MAX);
+        let entry = (
+            clamp(r as usize + ranges),
+            clamp(j as usize + rejected),
+            s + nis,
+        );
+        self.ranges = self.ranges + entry.0 as usize - r as usize;
+        self.rejected = self.rejected + entry.1 as usize - j as usize;
+        self.window[last] = entry;
+        self.len == capacity && self.ranges >= MIN_RANGES && 2 * self.rejected > self.ranges
+    }
+
     pub fn clear(&mut self) {
         self.window.fill((0, 0, 0.0));
         self.len = 0;

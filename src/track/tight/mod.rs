@@ -359,14 +359,26 @@ impl TightEkf {
     /// Fuses a firing's arrivals into the track; a window of misfits (or
     /// two cycles of manoeuvres) loses it, to be started again from the
     /// firings of that window.
-    fn fuse(&mut self, transmitter: usize, arrivals: &[Arrival]) -> Result<()> {
+    /// `more_of_the_last`: the arrivals belong to the previous event's
+    /// firing, delivered apart, and count with it.
+    fn fuse(
+        &mut self,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        more_of_the_last: bool,
+    ) -> Result<()> {
         let Some(track) = self.track.core_mut() else {
             return Ok(());
         };
         let fused = track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
         let manoeuvring = self.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
         let ranges = fused.accepted + fused.rejected;
-        let diverged = self.divergence.record(ranges, fused.rejected, fused.nis);
+        let diverged = if more_of_the_last {
+            self.divergence
+                .record_more(ranges, fused.rejected, fused.nis)
+        } else {
+            self.divergence.record(ranges, fused.rejected, fused.nis)
+        };
         if track.at_rest() && self.divergence.misfits() {
             // A cycle of ranges a little off: the body creeps away.
             track.leave_rest(&self.model);
@@ -440,6 +452,12 @@ impl TightEkf {
                 previous: track.time(),
                 current: time,
             });
+        }
+        let (ahead, max) = (time - track.time(), self.model.config.max_gap);
+        if ahead > max {
+            // The ranges restart the track after such a gap; a reading
+            // alone cannot.
+            return Err(Error::TooFarAhead { ahead, max });
         }
         if track.fuse_reading(&self.model, time, reading)? {
             self.counts.readings += 1;
@@ -536,14 +554,16 @@ impl Estimator for TightEkf {
         self.last_emission = event.emitted_at();
         let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
         let n = self.sorted_arrivals(event, &mut arrivals);
-        self.recent.push(event.transmitter(), &arrivals[..n]);
+        let more_of_the_last =
+            self.recent
+                .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);
         if n > 0 {
             self.restart_after_gap(event.emitted_at());
         }
         if matches!(self.track, Tracks::Lost) {
             self.try_start();
         } else {
-            self.fuse(event.transmitter(), &arrivals[..n])?;
+            self.fuse(event.transmitter(), &arrivals[..n], more_of_the_last)?;
         }
         Ok(self.estimate())
     }
@@ -661,6 +681,67 @@ mod tests {
             self.filter
                 .model
                 .arrival_row(motion, x, x[PSI].sin_cos(), 0.003, i, j)
+        }
+    }
+
+    /// `pose_at`'s shortcut (only the pose rows of the prediction) gives
+    /// what the whole prediction gives, for every model, with sensor states
+    /// and with pair biases.
+    #[cfg(feature = "sim")]
+    #[test]
+    fn pose_at_is_the_pose_part_of_the_full_prediction() {
+        use crate::sim::Scenario;
+        use crate::track::{GyroModel, OdometryModel, PairBiasModel};
+        let scenario = Scenario::paper(0.8);
+        for &motion in MotionModel::ALL {
+            for extra in 0..3 {
+                let mut config = TightEkfConfig {
+                    motion,
+                    ..TightEkfConfig::default()
+                };
+                match extra {
+                    1 => {
+                        config.odometry = Some(OdometryModel::default());
+                        if motion.slot("yaw_rate").is_some() {
+                            config.gyro = Some(GyroModel::default());
+                        }
+                    }
+                    2 => {
+                        config.pair_bias = Some(PairBiasModel {
+                            sigma: 0.01,
+                            correlation_time: 1.0,
+                        });
+                    }
+                    _ => {}
+                }
+                let mut f =
+                    TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+                for firing in scenario.simulate(2).unwrap().take(40) {
+                    f.update(&firing.event).unwrap();
+                }
+                let now = f.estimate().unwrap().time;
+                for ahead in [0.0, 0.01, 0.05, 0.3] {
+                    let quick = f.pose_at(now + ahead).unwrap();
+                    let full = f.predicted_state(now + ahead).unwrap();
+                    let p = quick.pose.position;
+                    for (k, v) in [p.x, p.y, p.z].into_iter().enumerate() {
+                        assert_relative_eq!(v, full.mean[k], epsilon = 1e-12);
+                    }
+                    let dpsi = crate::geometry::wrap_angle(quick.pose.heading - full.mean[PSI]);
+                    assert!(dpsi.abs() < 1e-12, "{motion:?} {extra} {ahead}");
+                    let c = quick.covariance.unwrap();
+                    for i in 0..4 {
+                        for j in 0..4 {
+                            assert_relative_eq!(
+                                c[(i, j)],
+                                full.covariance[(i, j)],
+                                epsilon = 1e-15,
+                                max_relative = 1e-9
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -33,6 +33,8 @@ pub(super) type FitCovariance = SMatrix<f64, MAX_MOTION_STATES, MAX_MOTION_STATE
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct Firing {
     transmitter: usize,
+    /// Its emission time, seconds: with the transmitter, which firing it is.
+    emitted: f64,
     arrivals: [Arrival; MAX_RECEIVERS],
     count: usize,
 }
@@ -40,6 +42,21 @@ pub(super) struct Firing {
 impl Firing {
     fn arrivals(&self) -> &[Arrival] {
         &self.arrivals[..self.count]
+    }
+
+    /// Adds an arrival delivered apart from the rest of its firing: in
+    /// order of reception, replacing an earlier one of the same receiver.
+    fn add(&mut self, arrival: Arrival) {
+        if let Some(same) = self.arrivals[..self.count]
+            .iter_mut()
+            .find(|a| a.receiver == arrival.receiver)
+        {
+            *same = arrival;
+        } else if self.count < MAX_RECEIVERS {
+            self.arrivals[self.count] = arrival;
+            self.count += 1;
+        }
+        self.arrivals[..self.count].sort_by(|a, b| a.received.total_cmp(&b.received));
     }
 }
 
@@ -62,8 +79,19 @@ impl RecentFirings {
         }
     }
 
-    /// Adds a firing, dropping the oldest when full.
-    pub fn push(&mut self, transmitter: usize, arrivals: &[Arrival]) {
+    /// Adds a firing, dropping the oldest when full; arrivals of the latest
+    /// firing (the same transmitter and emission time, delivered in several
+    /// events) join it instead. Returns whether they joined it.
+    pub fn push(&mut self, transmitter: usize, emitted: f64, arrivals: &[Arrival]) -> bool {
+        if let Some(last) = self.last_mut()
+            && last.transmitter == transmitter
+            && last.emitted == emitted
+        {
+            for arrival in arrivals {
+                last.add(*arrival);
+            }
+            return true;
+        }
         let capacity = self.ring.len();
         // A wrap, not a remainder: no division per firing.
         let mut slot = self.first + self.len;
@@ -72,6 +100,7 @@ impl RecentFirings {
         }
         let firing = &mut self.ring[slot];
         firing.transmitter = transmitter;
+        firing.emitted = emitted;
         firing.count = arrivals.len().min(MAX_RECEIVERS);
         firing.arrivals[..firing.count].copy_from_slice(&arrivals[..firing.count]);
         if self.len == capacity {
@@ -82,6 +111,17 @@ impl RecentFirings {
         } else {
             self.len += 1;
         }
+        false
+    }
+
+    /// The latest firing.
+    fn last_mut(&mut self) -> Option<&mut Firing> {
+        let k = self.len.checked_sub(1)?;
+        let mut slot = self.first + k;
+        if slot >= self.ring.len() {
+            slot -= self.ring.len();
+        }
+        Some(&mut self.ring[slot])
     }
 
     /// Whether the window holds as many firings as it can.

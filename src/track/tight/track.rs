@@ -191,7 +191,14 @@ impl<const N: usize> Core for Track<N> {
     }
 
     fn pose_at(&self, model: &FilterModel, time: f64) -> PoseEstimate {
-        self.predicted(model, time).pose()
+        if time <= self.time {
+            return self.pose();
+        }
+        model.config.motion.visit(PredictPose {
+            model,
+            track: self,
+            time,
+        })
     }
 
     fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate {
@@ -281,6 +288,68 @@ impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
     fn visit<M: Motion>(self, motion: M) -> Result<bool> {
         self.model
             .fuse_reading(motion, self.track, self.time, self.reading)
+    }
+}
+
+/// [`Core::pose_at`]: the pose part of [`FilterModel::predict`] alone. Of
+/// `P' = (I + E) P (I + E)ᵀ + Q` only the pose rows and columns are formed,
+/// from the rows of `E` that move the pose: a few dozen products instead of
+/// a whole prediction, and no copy of the track.
+struct PredictPose<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a Track<N>,
+    time: f64,
+}
+
+impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
+    type Output = PoseEstimate;
+
+    fn visit<M: Motion>(self, motion: M) -> PoseEstimate {
+        const POSE: usize = 4;
+        let Track { x, p, .. } = self.track;
+        let dt = self.time - self.track.time;
+        let step = motion.step(x, self.track.sin_cos, dt);
+        let e = step.jacobian.as_ref();
+        // G = the pose rows of (I + E)·P.
+        let mut g = [[0.0; N]; POSE];
+        for (i, row) in g.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v = p[(i, c)];
+            }
+        }
+        for (&(r, k), &value) in M::JACOBIAN.iter().zip(e) {
+            if r < POSE {
+                for (c, v) in g[r].iter_mut().enumerate() {
+                    *v += value * p[(k, c)];
+                }
+            }
+        }
+        // P' = G·(I + E)ᵀ in the pose columns, plus the process noise.
+        let mut covariance = Matrix4::from_fn(|i, j| g[i][j]);
+        for (&(r, k), &value) in M::JACOBIAN.iter().zip(e) {
+            if r < POSE {
+                for (i, row) in g.iter().enumerate() {
+                    covariance[(i, r)] += value * row[k];
+                }
+            }
+        }
+        let noise = if self.track.at_rest {
+            &self.model.rest_noise
+        } else {
+            &self.model.process_noise
+        };
+        for k in 0..POSE {
+            covariance[(k, k)] += noise[k] * dt;
+        }
+        let s = step.state;
+        PoseEstimate {
+            time: self.time,
+            pose: Pose {
+                position: Point3::new(s[0], s[1], s[2]),
+                heading: wrap_angle(s[PSI]),
+            },
+            covariance: Some(covariance),
+        }
     }
 }
 
