@@ -192,3 +192,90 @@ fn a_firing_delivered_one_arrival_at_a_time_tracks_as_a_whole_one() {
         "one arrival at a time {b} m, whole firings {a} m"
     );
 }
+
+/// Ranges 150 ms late, one in ten held up past the next firing, beside
+/// odometry on time: fused with a history, the filter ends exactly where
+/// it ends when every input comes in time order.
+#[test]
+fn late_and_out_of_order_inputs_are_fused_at_their_own_time() {
+    use usat::sim::SimulatedOdometry;
+    use usat::track::OdometryModel;
+    let mut scenario = Scenario::paper(1.0);
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    scenario.sensors.range_latency = 0.15;
+    scenario.sensors.out_of_order = 0.1;
+    let config = TightEkfConfig {
+        max_delay: 0.3,
+        odometry: Some(OdometryModel::default()),
+        ..TightEkfConfig::default()
+    };
+    for seed in 1..=3 {
+        let delivered = scenario.inputs(seed).unwrap();
+        let mut in_time_order = delivered.clone();
+        in_time_order.sort_by(|a, b| a.input.time().total_cmp(&b.input.time()));
+        assert_ne!(delivered, in_time_order, "some inputs come late");
+        let make = |max_delay| {
+            let config = TightEkfConfig {
+                max_delay,
+                ..config
+            };
+            TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap()
+        };
+        let (mut late, mut ordered) = (make(0.3), make(0.0));
+        for input in &delivered {
+            input.feed(&mut late).unwrap();
+        }
+        for input in &in_time_order {
+            input.feed(&mut ordered).unwrap();
+        }
+        assert_eq!(late.estimate(), ordered.estimate());
+        assert_eq!(late.state(), ordered.state());
+    }
+}
+
+#[test]
+fn late_ranges_cost_a_ranges_only_filter_almost_nothing() {
+    let plain = Scenario::paper(1.0);
+    let mut late = plain.clone();
+    late.sensors.range_latency = 0.15;
+    late.sensors.out_of_order = 0.1;
+    let config = TightEkfConfig {
+        max_delay: 0.3,
+        ..TightEkfConfig::default()
+    };
+    let rms = |s: &Scenario| {
+        let traces = usat::sim::cases::ErrorTrace::runs(s, 1..=6, || {
+            TightEkf::new(config, &s.transmitters, s.body.clone())
+        })
+        .unwrap();
+        usat::sim::cases::mean_over(&traces, |t| t.position_rms(0.0, f64::INFINITY)).unwrap()
+    };
+    // Measured: 1.010× (6 seeds); issue 14 asks for at most 1.05×.
+    let ratio = rms(&late) / rms(&plain);
+    assert!(ratio <= 1.05, "{ratio}");
+}
+
+#[test]
+fn an_input_later_than_max_delay_is_refused() {
+    let scenario = Scenario::paper(0.5);
+    let config = TightEkfConfig {
+        max_delay: 0.2,
+        ..TightEkfConfig::default()
+    };
+    let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+    let firings: Vec<_> = scenario.simulate(1).unwrap().collect();
+    for (k, firing) in firings.iter().enumerate().take(40).skip(10) {
+        if k != 37 {
+            filter.update(&firing.event).unwrap();
+        }
+    }
+    let before = filter.state();
+    assert!(matches!(
+        filter.update(&firings[2].event),
+        Err(Error::NonIncreasingTime { .. })
+    ));
+    assert_eq!(filter.state(), before, "a refused input changes nothing");
+    // One two firings (0.12 s) late is taken, and changes the state.
+    assert!(filter.update(&firings[37].event).is_ok());
+    assert_ne!(filter.state(), before);
+}

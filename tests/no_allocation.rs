@@ -156,9 +156,13 @@ fn sensor_inputs_and_predictions_do_not_allocate() {
     let mut scenario = Scenario::paper(0.5);
     scenario.sensors.gyro = Some(SimulatedGyro::default());
     scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    // Ranges late beside the sensors: every firing is fused by a replay.
+    scenario.sensors.range_latency = 0.1;
+    scenario.sensors.out_of_order = 0.1;
     let config = TightEkfConfig {
         gyro: Some(GyroModel::default()),
         odometry: Some(OdometryModel::default()),
+        max_delay: 0.3,
         ..TightEkfConfig::default()
     };
     let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();

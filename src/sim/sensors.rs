@@ -2,7 +2,7 @@
 //! odometry, sampled from the true motion with noise, bias and scale
 //! errors, merged with the firings into one time-ordered input stream.
 
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
@@ -88,6 +88,13 @@ pub struct MotionSensors {
     pub gyro: Option<SimulatedGyro>,
     /// Wheel odometry.
     pub odometry: Option<SimulatedOdometry>,
+    /// How late the ranging front end delivers each firing after its last
+    /// burst arrived, seconds (the other sensors' latencies are their own).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub range_latency: f64,
+    /// The probability that a firing is delivered after the next one.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub out_of_order: f64,
 }
 
 impl Settings for MotionSensors {
@@ -117,6 +124,13 @@ impl Settings for MotionSensors {
                     return Err(Error::InvalidSetting { name, value: scale });
                 }
             }
+        }
+        finite_non_negative("range_latency", self.range_latency)?;
+        if !(0.0..=1.0).contains(&self.out_of_order) {
+            return Err(Error::InvalidSetting {
+                name: "out_of_order",
+                value: self.out_of_order,
+            });
         }
         Ok(())
     }
@@ -168,10 +182,16 @@ impl Scenario {
     pub fn inputs(&self, seed: u64) -> Result<Vec<SimulatedInput>> {
         self.sensors.validate()?;
         let mut inputs = Vec::new();
-        for firing in self.simulate(seed)? {
-            push_firing(&mut inputs, &firing, self.speed_of_sound);
-        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(6);
+        for firing in self.simulate(seed)? {
+            let mut latency = self.sensors.range_latency;
+            if self.sensors.out_of_order > 0.0 && rng.random::<f64>() < self.sensors.out_of_order {
+                // Held up past the next firing.
+                latency += 1.5 * self.firing_interval;
+            }
+            push_firing(&mut inputs, &firing, self.speed_of_sound, latency);
+        }
         rng.set_stream(4);
         if let Some(gyro) = &self.sensors.gyro {
             self.gyro_samples(gyro, &mut rng, &mut inputs)?;
@@ -255,9 +275,14 @@ impl Scenario {
 }
 
 /// A firing's inputs: its virtual-sensor reading, then its ranges, both
-/// delivered when the last of its bursts has arrived (a ranging front end
-/// reports a firing once it has heard it).
-fn push_firing(inputs: &mut Vec<SimulatedInput>, firing: &SimulatedFiring, speed_of_sound: f64) {
+/// delivered `latency` after the last of its bursts has arrived (a ranging
+/// front end reports a firing once it has heard it).
+fn push_firing(
+    inputs: &mut Vec<SimulatedInput>,
+    firing: &SimulatedFiring,
+    speed_of_sound: f64,
+    latency: f64,
+) {
     let time = firing.event.emitted_at();
     let longest = firing
         .event
@@ -265,7 +290,7 @@ fn push_firing(inputs: &mut Vec<SimulatedInput>, firing: &SimulatedFiring, speed
         .iter()
         .flatten()
         .fold(0.0, |a: f64, &d| a.max(d));
-    let delivered = time + longest / speed_of_sound;
+    let delivered = time + longest / speed_of_sound + latency;
     for input in [
         Input::Pose {
             time,

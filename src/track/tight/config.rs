@@ -116,6 +116,14 @@ pub struct TightEkfConfig {
     /// `None`.
     #[cfg_attr(feature = "serde", serde(default))]
     pub odometry: Option<OdometryModel>,
+    /// How late an input may arrive, seconds: with `max_delay > 0` the
+    /// filter keeps the recent inputs and a few saved states, and an input
+    /// older than the latest is fused at its own time (the filter goes
+    /// back to the last state saved before it and fuses what came after
+    /// again). An input later than this is refused. Default 0: inputs must
+    /// come in time order.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub max_delay: f64,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
 }
@@ -148,6 +156,7 @@ impl Default for TightEkfConfig {
             pair_bias: None,
             gyro: None,
             odometry: None,
+            max_delay: 0.0,
             covariance_update: CovarianceUpdate::Joseph,
         }
     }
@@ -264,6 +273,13 @@ impl Settings for TightEkfConfig {
             odometry.validate()?;
         }
         SensorSlots::of(self)?;
+        if !(self.max_delay.is_finite() && self.max_delay >= 0.0 && self.max_delay <= self.max_gap)
+        {
+            return Err(Error::InvalidSetting {
+                name: "max_delay",
+                value: self.max_delay,
+            });
+        }
         gate("gate", self.gate)
     }
 }

@@ -98,6 +98,15 @@ impl Divergence {
         self.len == capacity && self.ranges >= MIN_RANGES && 2 * self.rejected > self.ranges
     }
 
+    /// Copies `other` (of the same length) in, without allocating.
+    pub fn copy_from(&mut self, other: &Divergence) {
+        self.window.copy_from_slice(&other.window);
+        self.next = other.next;
+        self.len = other.len;
+        self.ranges = other.ranges;
+        self.rejected = other.rejected;
+    }
+
     pub fn clear(&mut self) {
         self.window.fill((0, 0, 0.0));
         self.len = 0;

@@ -8,6 +8,7 @@
 
 mod config;
 mod divergence;
+mod history;
 mod model;
 mod sensors;
 mod start;
@@ -79,6 +80,9 @@ pub struct TightEkf {
     /// Whether the track knows its heading: always with two receivers or
     /// more; with one, once it has moved far enough for its course to show.
     heading_known: bool,
+    /// The recent inputs and saved states, with
+    /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
+    history: Option<Box<history::History>>,
 }
 
 /// One range of a firing, ready to fuse.
@@ -95,7 +99,7 @@ struct Arrival {
 }
 
 /// What the filter has done so far.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Counts {
     rejected: usize,
     accepted: usize,
@@ -159,7 +163,7 @@ impl TightEkf {
         // keeps the one in which the track was lost.
         let cycle = transmitters.len();
         let receivers = body.receiver_count().max(1);
-        Ok(Self {
+        let mut filter = Self {
             model: FilterModel {
                 config,
                 process_noise: config.process_noise_densities(),
@@ -179,7 +183,12 @@ impl TightEkf {
             last_emission: f64::NEG_INFINITY,
             counts: Counts::default(),
             heading_known: false,
-        })
+            history: None,
+        };
+        if config.max_delay > 0.0 {
+            filter.history = Some(Box::new(history::History::new(&filter, config.max_delay)));
+        }
+        Ok(filter)
     }
 
     /// Ranges rejected by the χ² gate so far.
@@ -496,10 +505,81 @@ impl TightEkf {
     }
 }
 
-impl Estimator for TightEkf {
-    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+impl TightEkf {
+    /// An input, through the history when there is one: in order, it is
+    /// recorded and fused; late, the filter goes back to the last state
+    /// saved before it and fuses it and everything after again.
+    fn push_in_order(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        let Some(mut history) = self.history.take() else {
+            return self.fuse_input(input);
+        };
+        let result = if input.time() >= history.latest() {
+            history.record(self, input);
+            self.fuse_input(input)
+        } else {
+            self.replay(&mut history, input)
+        };
+        self.history = Some(history);
+        result
+    }
+
+    /// Fuses a late input at its time, and every later one again.
+    fn replay(
+        &mut self,
+        history: &mut history::History,
+        late: &Input,
+    ) -> Result<Option<PoseEstimate>> {
+        let Some(mut k) = history.rewind(self, late) else {
+            return Err(Error::NonIncreasingTime {
+                previous: history.latest(),
+                current: late.time(),
+            });
+        };
+        history.replaying = true;
+        // The late input's own result is the one reported; the others
+        // gave theirs when they came.
+        let mut result = Ok(None);
+        while let Some(input) = history.input(k) {
+            history.replayed(self, k);
+            let outcome = self.fuse_input(&input);
+            if input == *late {
+                result = outcome;
+            }
+            k += 1;
+        }
+        history.replaying = false;
+        result.map(|_| self.estimate())
+    }
+
+    /// Fuses one firing's ranges now.
+    fn fuse_event(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
+        check_event(
+            event,
+            self.last_emission,
+            self.model.transmitters.len(),
+            self.model.body.receiver_count(),
+        )?;
+        self.last_emission = event.emitted_at();
+        let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
+        let n = self.sorted_arrivals(event, &mut arrivals);
+        let more_of_the_last =
+            self.recent
+                .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);
+        if n > 0 {
+            self.restart_after_gap(event.emitted_at());
+        }
+        if matches!(self.track, Tracks::Lost) {
+            self.try_start();
+        } else {
+            self.fuse(event.transmitter(), &arrivals[..n], more_of_the_last)?;
+        }
+        Ok(self.estimate())
+    }
+
+    /// Fuses one input now, at its time.
+    fn fuse_input(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
         let reading = match *input {
-            Input::Ranges(ref event) => return self.update(event),
+            Input::Ranges(ref event) => return self.fuse_event(event),
             Input::Gyro(g) if self.model.config.gyro.is_some() => Reading::Gyro(g.yaw_rate),
             Input::Odometry(o) if self.model.config.odometry.is_some() => Reading::Odometry {
                 speed: o.speed,
@@ -512,6 +592,12 @@ impl Estimator for TightEkf {
             other => return Err(Error::UnsupportedInput(other.kind())),
         };
         self.fuse_reading(input.time(), reading)
+    }
+}
+
+impl Estimator for TightEkf {
+    fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
+        self.push_in_order(input)
     }
 
     fn accepts(&self, kind: InputKind) -> bool {
@@ -545,27 +631,10 @@ impl Estimator for TightEkf {
     }
 
     fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
-        check_event(
-            event,
-            self.last_emission,
-            self.model.transmitters.len(),
-            self.model.body.receiver_count(),
-        )?;
-        self.last_emission = event.emitted_at();
-        let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
-        let n = self.sorted_arrivals(event, &mut arrivals);
-        let more_of_the_last =
-            self.recent
-                .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);
-        if n > 0 {
-            self.restart_after_gap(event.emitted_at());
+        if self.history.is_some() {
+            return self.push_in_order(&Input::Ranges(*event));
         }
-        if matches!(self.track, Tracks::Lost) {
-            self.try_start();
-        } else {
-            self.fuse(event.transmitter(), &arrivals[..n], more_of_the_last)?;
-        }
-        Ok(self.estimate())
+        self.fuse_event(event)
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {

@@ -124,6 +124,13 @@ impl RecentFirings {
         Some(&mut self.ring[slot])
     }
 
+    /// Copies `other` (of the same capacity) in, without allocating.
+    pub fn copy_from(&mut self, other: &RecentFirings) {
+        self.ring.copy_from_slice(&other.ring);
+        self.first = other.first;
+        self.len = other.len;
+    }
+
     /// Whether the window holds as many firings as it can.
     pub fn is_full(&self) -> bool {
         self.len == self.ring.len()

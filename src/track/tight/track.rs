@@ -427,6 +427,15 @@ impl Tracks {
         }
     }
 
+    /// Copies `other` in, reusing the storage of a track with pair biases
+    /// (only a change between lost and biased allocates).
+    pub fn copy_from(&mut self, other: &Tracks) {
+        match (self, other) {
+            (Self::Biased(to), Self::Biased(from)) => **to = **from,
+            (to, from) => *to = from.clone(),
+        }
+    }
+
     /// The track, whatever its size; `None` while lost.
     pub fn core(&self) -> Option<&dyn Core> {
         match self {
