@@ -19,11 +19,13 @@
 //! ```
 //! A [`MeasurementEvent`] is one firing: its emission time, the transmitter,
 //! and each receiver's range. Every estimator ([`TightEkf`], [`PaperEkf`],
-//! [`Snapshot`] over a [`PositionSolver`]) consumes the same events through
-//! the [`Estimator`] trait and returns [`PoseEstimate`]s: position, heading
-//! and their covariance; while it has none, [`Estimator::no_estimate`] says
-//! why. Offline, [`track::smooth_states`] and [`track::smooth`] smooth a
-//! whole log.
+//! [`Snapshot`] over a [`PositionSolver`]) consumes the same events, and the
+//! robot's own sensors ([`Input`]: odometry, gyro, compass), through the
+//! [`Estimator`] trait and returns [`PoseEstimate`]s: position, heading
+//! and their covariance; [`Estimator::pose_at`] predicts them to any later
+//! instant, and while there is none [`Estimator::no_estimate`] says why.
+//! Offline, [`track::smooth_states`] and [`track::smooth`] smooth a whole
+//! log.
 //!
 //! # Streaming the tight filter
 //! Build the filter a setup file describes, feed it each firing as it
@@ -93,7 +95,10 @@
 //! The root re-exports what a robot program needs; everything else lives
 //! in its module.
 //! - [`event`]: [`MeasurementEvent`] and its [`Arrival`]s, one firing's
-//!   ranges whatever produced them; [`PoseReading`], other sensors' readings.
+//!   ranges whatever produced them; [`PoseReading`], the paper's virtual
+//!   sensors.
+//! - [`input`]: [`Input`], everything an estimator takes, each with its
+//!   time: ranges, wheel odometry, a gyro, a compass, pose readings.
 //! - [`estimator`]: the [`Estimator`] trait (and [`NoEstimate`], why an
 //!   estimator has none yet) and the per-cycle [`Snapshot`].
 //! - [`track`]: the tight filter ([`TightEkf`], its [`MotionModel`]s, pair

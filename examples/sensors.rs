@@ -1,0 +1,108 @@
+//! The tight filter with the robot's own sensors: wheel odometry (2 % speed
+//! and 10 % yaw-rate scale errors, learnt) and a 100 Hz gyro (0.5 °/s of
+//! bias, learnt), against ranges alone; and ranges delivered late.
+//!
+//! ```text
+//! cargo run --release --example sensors            # 6 seeds
+//! cargo run --release --example sensors -- 20
+//! ```
+
+use usat::setup::Setup;
+use usat::sim::cases::{self, ErrorTrace};
+use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
+use usat::track::{GyroModel, OdometryModel};
+use usat::{TightEkf, TightEkfConfig};
+
+/// Mean position RMS (mm) and heading RMS (°) from t = 0 over the seeds.
+fn figures(scenario: &Scenario, config: TightEkfConfig, seeds: u64) -> usat::Result<(f64, f64)> {
+    let traces = ErrorTrace::runs(scenario, 1..=seeds, || {
+        TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
+    })?;
+    let mean = |f: &dyn Fn(&ErrorTrace) -> Option<f64>| cases::mean_over(&traces, f);
+    let position = mean(&|t| t.position_rms(0.0, f64::INFINITY)).unwrap_or(f64::NAN);
+    let heading = mean(&|t| t.heading_rms(0.0, f64::INFINITY)).unwrap_or(f64::NAN);
+    Ok((position * 1e3, heading.to_degrees()))
+}
+
+/// The scenario with the sensors, and the filter told of them.
+fn equipped(mut scenario: Scenario, gyro: bool, odometry: bool) -> (Scenario, TightEkfConfig) {
+    let mut config = TightEkfConfig::default();
+    if gyro {
+        scenario.sensors.gyro = Some(SimulatedGyro::default());
+        config.gyro = Some(GyroModel::default());
+    }
+    if odometry {
+        scenario.sensors.odometry = Some(SimulatedOdometry::default());
+        config.odometry = Some(OdometryModel::default());
+    }
+    (scenario, config)
+}
+
+fn main() -> usat::Result<()> {
+    let seeds = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(6);
+    println!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
+    let rooms = [
+        ("paper room, 1 m/s", Scenario::paper(1.0)),
+        ("paper room, 1 m/s, three transmitters", {
+            let mut s = Scenario::paper(1.0);
+            s.transmitters.truncate(3);
+            s
+        }),
+        (
+            "one receiver, paper room, 0.5 m/s",
+            cases::one_receiver(Scenario::paper(0.5)),
+        ),
+    ];
+    for (name, room) in rooms {
+        println!("{name}");
+        for (label, gyro, odometry) in [
+            ("ranges only", false, false),
+            ("odometry", false, true),
+            ("gyro", true, false),
+            ("odometry and gyro", true, true),
+        ] {
+            let (scenario, config) = equipped(room.clone(), gyro, odometry);
+            let (p, h) = figures(&scenario, config, seeds)?;
+            println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+        }
+    }
+    let trolley = Setup::from_toml(include_str!("../data/rooms/trolley_uwb.toml"))?;
+    let room = trolley.scenario()?.expect("a [simulation] section");
+    println!("trolley analog (UWB, pair biases, sideslip), 120 s");
+    for gyro in [false, true] {
+        let (scenario, mut config) = equipped(room.clone(), gyro, false);
+        config = TightEkfConfig {
+            gyro: config.gyro,
+            ..trolley.tight_config()?
+        };
+        let (p, h) = figures(&scenario, config, seeds)?;
+        let label = if gyro { "gyro" } else { "ranges only" };
+        println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+    }
+    println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");
+    for odometry in [false, true] {
+        let (on_time, config) = equipped(Scenario::paper(1.0), false, odometry);
+        let config = TightEkfConfig {
+            max_delay: 0.3,
+            ..config
+        };
+        let mut late = on_time.clone();
+        late.sensors.range_latency = 0.15;
+        late.sensors.out_of_order = 0.1;
+        let (a, _) = figures(&on_time, config, seeds)?;
+        let (b, _) = figures(&late, config, seeds)?;
+        let label = if odometry {
+            "with odometry"
+        } else {
+            "ranges only"
+        };
+        println!(
+            "  {label:<20} {a:6.2} mm on time, {b:6.2} mm late ({:.3}×)",
+            b / a
+        );
+    }
+    Ok(())
+}
