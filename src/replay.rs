@@ -1,5 +1,5 @@
-//! Measured data on disk: the arrival log, the ground-truth file and the
-//! track an estimator wrote.
+//! Measured data on disk: the arrival log, the robot's own sensors'
+//! logs, the ground-truth file and the track an estimator wrote.
 //!
 //! # Arrival log (CSV, one row per detected arrival)
 //! ```text
@@ -13,6 +13,15 @@
 //! transmitter) must be consecutive; a missed arrival is simply absent. A
 //! header line is optional; blank lines and lines starting with `#` are
 //! skipped.
+//!
+//! # Odometry (CSV): `time_s,speed_mps,yaw_rate_radps`
+//! The body's speed along its heading (m/s) and its yaw rate (rad/s,
+//! counter-clockwise) as the wheels report them, on the clock of the
+//! arrival log. ([`Odometry::from_wheels`] turns a differential drive's
+//! wheel speeds into this form.)
+//!
+//! # Gyro (CSV): `time_s,yaw_rate_radps`
+//! The gyro's yaw rate, bias and all.
 //!
 //! # Truth (CSV): `time_s,x,y,z,heading_rad`
 //! The body reference point and heading at `time_s`, metres and radians.
@@ -32,6 +41,7 @@ use nalgebra::Point3;
 use crate::estimator::PoseEstimate;
 use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
+use crate::input::{Gyro, Odometry};
 use crate::ranging::RangeModel;
 
 /// Per transmitter–receiver pair range calibration: a logged (raw) range
@@ -448,7 +458,74 @@ pub fn write_arrivals_calibrated(
 /// Reads a truth file: `(time, pose)` rows and the skipped lines.
 #[must_use]
 pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
-    let mut rows = Vec::new();
+    read_timed_rows(text, |[t, x, y, z, heading]| {
+        (t, Pose::new(x, y, z, heading))
+    })
+}
+
+/// Reads an odometry log, rows `time_s,speed_mps,yaw_rate_radps` (the
+/// body's speed along its heading and its yaw rate; optional header, `#`
+/// comments), and the lines skipped with why: malformed rows, non-finite
+/// values, times that do not increase.
+///
+/// ```
+/// let (readings, issues) = usat::replay::read_odometry("time_s,speed_mps,yaw_rate_radps\n0.02,0.5,0.1\n0.01,0.5,0.1\n");
+/// assert_eq!(readings.len(), 1);
+/// assert_eq!(issues[0].line, 3);
+/// ```
+#[must_use]
+pub fn read_odometry(text: &str) -> (Vec<Odometry>, Vec<LogIssue>) {
+    let (rows, issues) = read_timed_rows(text, |[time, speed, yaw_rate]| {
+        (
+            time,
+            Odometry {
+                time,
+                speed,
+                yaw_rate,
+            },
+        )
+    });
+    (rows.into_iter().map(|(_, o)| o).collect(), issues)
+}
+
+/// Reads a gyro log, rows `time_s,yaw_rate_radps`, as [`read_odometry`].
+#[must_use]
+pub fn read_gyro(text: &str) -> (Vec<Gyro>, Vec<LogIssue>) {
+    let (rows, issues) = read_timed_rows(text, |[time, yaw_rate]| (time, Gyro { time, yaw_rate }));
+    (rows.into_iter().map(|(_, g)| g).collect(), issues)
+}
+
+/// Writes odometry readings in the format [`read_odometry`] reads.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_odometry(readings: &[Odometry], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "time_s,speed_mps,yaw_rate_radps")?;
+    for o in readings {
+        writeln!(out, "{:.6},{:.9},{:.9}", o.time, o.speed, o.yaw_rate)?;
+    }
+    Ok(())
+}
+
+/// Writes gyro readings in the format [`read_gyro`] reads.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_gyro(readings: &[Gyro], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "time_s,yaw_rate_radps")?;
+    for g in readings {
+        writeln!(out, "{:.6},{:.9}", g.time, g.yaw_rate)?;
+    }
+    Ok(())
+}
+
+/// Rows of `K` finite numbers, the first a time that increases, made into
+/// `(time, T)`; every other line (but a first header) is reported.
+fn read_timed_rows<const K: usize, T>(
+    text: &str,
+    make: impl Fn([f64; K]) -> (f64, T),
+) -> (Vec<(f64, T)>, Vec<LogIssue>) {
+    let mut rows: Vec<(f64, T)> = Vec::new();
     let mut issues = Vec::new();
     let mut header_allowed = true;
     for (index, raw) in text.lines().enumerate() {
@@ -456,19 +533,18 @@ pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
         if is_skippable(raw) {
             continue;
         }
-        match fields::<5>(raw) {
-            Ok([t, x, y, z, heading]) if [t, x, y, z, heading].iter().all(|v| v.is_finite()) => {
-                if rows.last().is_some_and(|&(previous, _)| t <= previous) {
-                    let previous = rows.last().map_or(t, |&(p, _)| p);
-                    issues.push(LogIssue {
+        match fields::<K>(raw) {
+            Ok(values) if values.iter().all(|v| v.is_finite()) => {
+                let (t, row) = make(values);
+                match rows.last() {
+                    Some(&(previous, _)) if t <= previous => issues.push(LogIssue {
                         line,
                         problem: LogProblem::TimeBackwards {
                             previous,
                             current: t,
                         },
-                    });
-                } else {
-                    rows.push((t, Pose::new(x, y, z, heading)));
+                    }),
+                    _ => rows.push((t, row)),
                 }
             }
             Ok(_) => issues.push(LogIssue {

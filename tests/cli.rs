@@ -132,3 +132,46 @@ fn accuracy_csv_has_its_header_and_rows() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("F,inverse_matrix"));
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn simulated_odometry_and_gyro_logs_are_tracked() {
+    let dir = scratch("sensors");
+    let setup = sample("setup.toml");
+    let out = usat(
+        &dir,
+        &[
+            "simulate",
+            "--setup",
+            &setup,
+            "--log",
+            "a.csv",
+            "--truth",
+            "t.csv",
+            "--odometry",
+            "o.csv",
+            "--gyro",
+            "g.csv",
+        ],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let heading = |args: &[&str]| {
+        let out = usat(&dir, args);
+        assert!(out.status.success(), "{out:?}");
+        let text = stdout(&out);
+        assert!(!text.contains("refused"), "{text}");
+        text.split("heading RMS ")
+            .nth(1)
+            .and_then(|rest| rest.split('°').next())
+            .and_then(|deg| deg.parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("no heading RMS in {text}"))
+    };
+    let track = [
+        "track", "--setup", &setup, "--log", "a.csv", "--truth", "t.csv",
+    ];
+    let ranges_only = heading(&track);
+    let mut with_sensors = track.to_vec();
+    with_sensors.extend(["--odometry", "o.csv", "--gyro", "g.csv"]);
+    // The sample run measured: 0.327° from the ranges, 0.187° with both.
+    assert!(heading(&with_sensors) < 0.8 * ranges_only);
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -3,7 +3,9 @@
 
 use std::io::Write;
 
-use usat::replay::{write_arrivals_calibrated, write_truth};
+use usat::Input;
+use usat::replay::{write_arrivals_calibrated, write_gyro, write_odometry, write_truth};
+use usat::sim::{SimulatedGyro, SimulatedOdometry};
 
 use crate::failure::{self, Failure};
 
@@ -26,6 +28,14 @@ pub struct Options {
     /// Seed of the simulated noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Also write wheel odometry (CSV rows time_s,speed_mps,yaw_rate_radps):
+    /// 50 Hz, 5 mm/s and 0.02 rad/s of noise, 2 % and 10 % scale errors.
+    #[arg(long)]
+    odometry: Option<String>,
+    /// Also write a gyro (CSV rows time_s,yaw_rate_radps): 100 Hz,
+    /// 0.005 rad/s/√Hz, 0.5 °/s of bias.
+    #[arg(long)]
+    gyro: Option<String>,
 }
 
 pub fn run(o: &Options) -> Result<(), Failure> {
@@ -54,6 +64,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     write_truth(&truth, &mut out)
         .and_then(|()| out.flush())
         .map_err(Failure::io(&o.truth))?;
+    write_sensors(&scenario, o)?;
     let arrivals: usize = events
         .iter()
         .map(|e| e.ranges().iter().flatten().count())
@@ -65,5 +76,45 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         o.truth,
         o.seed
     );
+    Ok(())
+}
+
+/// The odometry and gyro logs asked for, from the same run's own streams.
+fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Failure> {
+    if o.odometry.is_none() && o.gyro.is_none() {
+        return Ok(());
+    }
+    let mut scenario = scenario.clone();
+    scenario.sensors.odometry = o.odometry.as_ref().map(|_| SimulatedOdometry::default());
+    scenario.sensors.gyro = o.gyro.as_ref().map(|_| SimulatedGyro::default());
+    let inputs = scenario.inputs(o.seed)?;
+    let odometry: Vec<_> = inputs
+        .iter()
+        .filter_map(|i| match i.input {
+            Input::Odometry(r) => Some(r),
+            _ => None,
+        })
+        .collect();
+    let gyro: Vec<_> = inputs
+        .iter()
+        .filter_map(|i| match i.input {
+            Input::Gyro(r) => Some(r),
+            _ => None,
+        })
+        .collect();
+    if let Some(path) = &o.odometry {
+        let mut out = failure::create(path)?;
+        write_odometry(&odometry, &mut out)
+            .and_then(|()| out.flush())
+            .map_err(Failure::io(path))?;
+        println!("{} odometry readings -> {path}", odometry.len());
+    }
+    if let Some(path) = &o.gyro {
+        let mut out = failure::create(path)?;
+        write_gyro(&gyro, &mut out)
+            .and_then(|()| out.flush())
+            .map_err(Failure::io(path))?;
+        println!("{} gyro readings -> {path}", gyro.len());
+    }
     Ok(())
 }

@@ -4,10 +4,11 @@
 use std::io::Write;
 use std::time::Instant;
 
-use usat::replay::{ArrivalLog, read_truth, write_track};
+use usat::replay::{ArrivalLog, read_gyro, read_odometry, read_truth, write_track};
 use usat::setup::{FilterKind, Setup, SetupEstimator};
 use usat::sim::ErrorAccumulator;
-use usat::{Estimator, PoseEstimate};
+use usat::track::{GyroModel, OdometryModel};
+use usat::{Estimator, Input, PoseEstimate, TightEkf, TightEkfConfig};
 
 use crate::failure::{self, Failure};
 
@@ -37,6 +38,14 @@ pub struct Options {
     /// Smooth the whole log offline (forward and backward passes combined).
     #[arg(long)]
     smooth: bool,
+    /// Wheel odometry to fuse (CSV rows time_s,speed_mps,yaw_rate_radps),
+    /// with the tight filter's default odometry model.
+    #[arg(long)]
+    odometry: Option<String>,
+    /// A gyro to fuse (CSV rows time_s,yaw_rate_radps), with the tight
+    /// filter's default gyro model.
+    #[arg(long)]
+    gyro: Option<String>,
 }
 
 pub fn run(o: &Options) -> Result<(), Failure> {
@@ -53,13 +62,23 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     let mut estimator = setup
         .estimator_of(kind)
         .map_err(Failure::content(&o.setup))?;
+    let sensors = read_sensors(o)?;
+    if !sensors.is_empty() {
+        estimator = with_sensors(&setup, estimator, o)?;
+    }
+    let mut inputs: Vec<Input> = log.events.iter().map(|e| Input::Ranges(*e)).collect();
+    inputs.extend(sensors);
+    // In time order; a firing before the readings of its own instant.
+    inputs.sort_by(|a, b| a.time().total_cmp(&b.time()));
 
     let mut estimates = Vec::new();
     let mut refused = Vec::new();
-    for event in &log.events {
-        match estimator.update(event) {
-            Ok(estimate) => estimates.extend(estimate),
-            Err(e) => refused.push(format!("event at {} s: {e}", event.emitted_at())),
+    for input in &inputs {
+        match estimator.push(input) {
+            // The track holds one estimate per firing.
+            Ok(estimate) if matches!(input, Input::Ranges(_)) => estimates.extend(estimate),
+            Ok(_) => {}
+            Err(e) => refused.push(format!("{} at {} s: {e}", input.kind(), input.time())),
         }
     }
     // What the estimator held back (a snapshot's last epoch).
@@ -150,4 +169,44 @@ fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pos
         m.heading.rms.to_degrees(),
         m.heading.max.to_degrees()
     );
+}
+
+/// The odometry and gyro logs given, as inputs; their skipped lines are
+/// printed.
+fn read_sensors(o: &Options) -> Result<Vec<Input>, Failure> {
+    let mut inputs = Vec::new();
+    if let Some(path) = &o.odometry {
+        let (readings, issues) = read_odometry(&failure::read(path)?);
+        issues.iter().for_each(|i| println!("  {path}: {i}"));
+        println!("{path}: {} odometry readings", readings.len());
+        inputs.extend(readings.into_iter().map(Input::Odometry));
+    }
+    if let Some(path) = &o.gyro {
+        let (readings, issues) = read_gyro(&failure::read(path)?);
+        issues.iter().for_each(|i| println!("  {path}: {i}"));
+        println!("{path}: {} gyro readings", readings.len());
+        inputs.extend(readings.into_iter().map(Input::Gyro));
+    }
+    Ok(inputs)
+}
+
+/// The tight filter of the setup told of the sensors given (other
+/// estimators take what they can and refuse the rest).
+fn with_sensors(
+    setup: &Setup,
+    estimator: SetupEstimator,
+    o: &Options,
+) -> Result<SetupEstimator, Failure> {
+    if estimator.as_tight().is_none() {
+        return Ok(estimator);
+    }
+    let config = TightEkfConfig {
+        odometry: o.odometry.as_ref().map(|_| OdometryModel::default()),
+        gyro: o.gyro.as_ref().map(|_| GyroModel::default()),
+        ..setup.tight_config().map_err(Failure::content(&o.setup))?
+    };
+    let body = setup.body().map_err(Failure::content(&o.setup))?;
+    let filter =
+        TightEkf::new(config, &setup.transmitters(), body).map_err(Failure::content(&o.setup))?;
+    Ok(SetupEstimator::Tight(filter))
 }
