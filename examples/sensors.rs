@@ -13,14 +13,20 @@ use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
 use usat::{TightEkf, TightEkfConfig};
 
-/// Mean position RMS (mm) and heading RMS (°) from t = 0 over the seeds.
-fn figures(scenario: &Scenario, config: TightEkfConfig, seeds: u64) -> usat::Result<(f64, f64)> {
+/// Mean position RMS (mm) from t = 0 and heading RMS (°) from
+/// `heading_from` over the seeds.
+fn figures(
+    scenario: &Scenario,
+    config: TightEkfConfig,
+    seeds: u64,
+    heading_from: f64,
+) -> usat::Result<(f64, f64)> {
     let traces = ErrorTrace::runs(scenario, 1..=seeds, || {
         TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
     })?;
     let mean = |f: &dyn Fn(&ErrorTrace) -> Option<f64>| cases::mean_over(&traces, f);
     let position = mean(&|t| t.position_rms(0.0, f64::INFINITY)).unwrap_or(f64::NAN);
-    let heading = mean(&|t| t.heading_rms(0.0, f64::INFINITY)).unwrap_or(f64::NAN);
+    let heading = mean(&|t| t.heading_rms(heading_from, f64::INFINITY)).unwrap_or(f64::NAN);
     Ok((position * 1e3, heading.to_degrees()))
 }
 
@@ -44,19 +50,23 @@ fn main() -> usat::Result<()> {
         .and_then(|s| s.parse().ok())
         .unwrap_or(6);
     println!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
+    // A body of one receiver reports its heading as unknown until it has
+    // moved: its heading is scored from 0.5 s.
+    let paper_three = {
+        let mut s = Scenario::paper(1.0);
+        s.transmitters.truncate(3);
+        s
+    };
     let rooms = [
-        ("paper room, 1 m/s", Scenario::paper(1.0)),
-        ("paper room, 1 m/s, three transmitters", {
-            let mut s = Scenario::paper(1.0);
-            s.transmitters.truncate(3);
-            s
-        }),
+        ("paper room, 1 m/s", Scenario::paper(1.0), 0.0),
+        ("paper room, 1 m/s, three transmitters", paper_three, 0.0),
         (
-            "one receiver, paper room, 0.5 m/s",
+            "one receiver, paper room, 0.5 m/s (heading from 0.5 s)",
             cases::one_receiver(Scenario::paper(0.5)),
+            0.5,
         ),
     ];
-    for (name, room) in rooms {
+    for (name, room, heading_from) in rooms {
         println!("{name}");
         for (label, gyro, odometry) in [
             ("ranges only", false, false),
@@ -65,7 +75,7 @@ fn main() -> usat::Result<()> {
             ("odometry and gyro", true, true),
         ] {
             let (scenario, config) = equipped(room.clone(), gyro, odometry);
-            let (p, h) = figures(&scenario, config, seeds)?;
+            let (p, h) = figures(&scenario, config, seeds, heading_from)?;
             println!("  {label:<20} {p:6.2} mm {h:6.3}°");
         }
     }
@@ -78,7 +88,7 @@ fn main() -> usat::Result<()> {
             gyro: config.gyro,
             ..trolley.tight_config()?
         };
-        let (p, h) = figures(&scenario, config, seeds)?;
+        let (p, h) = figures(&scenario, config, seeds, 0.0)?;
         let label = if gyro { "gyro" } else { "ranges only" };
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
     }
@@ -92,8 +102,8 @@ fn main() -> usat::Result<()> {
         let mut late = on_time.clone();
         late.sensors.range_latency = 0.15;
         late.sensors.out_of_order = 0.1;
-        let (a, _) = figures(&on_time, config, seeds)?;
-        let (b, _) = figures(&late, config, seeds)?;
+        let (a, _) = figures(&on_time, config, seeds, 0.0)?;
+        let (b, _) = figures(&late, config, seeds, 0.0)?;
         let label = if odometry {
             "with odometry"
         } else {

@@ -151,3 +151,41 @@ fn sensors_are_refused_where_they_cannot_be_used() {
         "refusals change nothing"
     );
 }
+
+/// Issue 14: `pose_at` 50 ms ahead at 1 m/s within 1.2× the filter's own
+/// error. With odometry: measured 1.02× (6 seeds; 1.40× from ranges alone).
+#[test]
+fn with_odometry_pose_at_50_ms_ahead_is_nearly_as_good_as_the_estimate() {
+    let mut scenario = Scenario::paper(1.0);
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let truth = |t| scenario.trajectory.state_at(t).pose.position;
+    let (mut own, mut ahead, mut n) = (0.0, 0.0, 0);
+    for seed in 1..=6 {
+        let mut filter = TightEkf::new(
+            with_odometry(),
+            &scenario.transmitters,
+            scenario.body.clone(),
+        )
+        .unwrap();
+        for input in scenario.inputs(seed).unwrap() {
+            let Some(estimate) = input.feed(&mut filter).unwrap() else {
+                continue;
+            };
+            let later = estimate.time + 0.05;
+            let ranges = matches!(input.input, Input::Ranges(_));
+            if !ranges || estimate.time < 0.0 || later > scenario.end_time {
+                continue;
+            }
+            let predicted = filter.pose_at(later).unwrap();
+            own += (estimate.pose.position - truth(estimate.time)).norm_squared();
+            ahead += (predicted.pose.position - truth(later)).norm_squared();
+            n += 1;
+        }
+    }
+    assert!(
+        ahead.sqrt() <= 1.2 * own.sqrt(),
+        "{} vs {}",
+        (ahead / n as f64).sqrt(),
+        (own / n as f64).sqrt()
+    );
+}
