@@ -33,6 +33,16 @@
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
 //!
+//! [sensors.gyro]                 # optional: a gyro the tight filter fuses
+//! rate_hz = 100.0
+//! noise_density = 0.005          # rad/s/√Hz
+//! bias_sigma_radps = 0.0087      # the bias's spread before any estimate
+//!
+//! [sensors.odometry]             # optional: wheel odometry
+//! rate_hz = 50.0
+//! speed_sigma_mps = 0.005
+//! yaw_rate_sigma_radps = 0.02
+//!
 //! [simulation]                   # optional; makes the file a scenario too
 //! duration_s = 4.0
 //! hold_s = 1.0
@@ -72,7 +82,9 @@ use crate::ranging::RangeModel;
 use crate::replay::PairCalibration;
 #[cfg(feature = "sim")]
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
-use crate::track::{CovarianceUpdate, MotionModel, PairBiasModel, TightEkfConfig};
+use crate::track::{
+    CovarianceUpdate, GyroModel, MotionModel, OdometryModel, PairBiasModel, TightEkfConfig,
+};
 
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
 /// ranging system's calibration).
@@ -504,6 +516,139 @@ pub struct Setup {
     /// Optional simulation.
     #[serde(default)]
     pub simulation: Option<SimulationSpec>,
+    /// The robot's own sensors: the tight filter's models of them, and
+    /// what a simulation makes.
+    #[serde(default)]
+    pub sensors: SensorsSpec,
+}
+
+/// A gyro: `[sensors.gyro]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroSpec {
+    /// Samples per second. Default 100.
+    #[serde(default = "GyroSpec::default_rate")]
+    pub rate_hz: f64,
+    /// White rate noise, rad/s/√Hz. Default 0.005.
+    #[serde(default = "GyroSpec::default_noise")]
+    pub noise_density: f64,
+    /// The bias's spread before any estimate, rad/s. Default 0.5 °/s.
+    #[serde(default = "GyroSpec::default_bias")]
+    pub bias_sigma_radps: f64,
+    /// The bias's random walk, rad/s/√s. Default 1e-4.
+    #[serde(default = "GyroSpec::default_drift")]
+    pub bias_drift: f64,
+    /// Simulation: the bias at the start, rad/s. Default 0.5 °/s.
+    #[serde(default = "GyroSpec::default_bias")]
+    pub initial_bias_radps: f64,
+    /// Simulation: how late each sample reaches the filter, s. Default 0.
+    #[serde(default)]
+    pub latency_s: f64,
+}
+
+impl GyroSpec {
+    fn default_rate() -> f64 {
+        GyroModel::default().sample_rate
+    }
+    fn default_noise() -> f64 {
+        GyroModel::default().noise_density
+    }
+    fn default_bias() -> f64 {
+        GyroModel::default().bias_sigma
+    }
+    fn default_drift() -> f64 {
+        GyroModel::default().bias_drift
+    }
+
+    /// The tight filter's model of it.
+    #[must_use]
+    pub fn model(&self) -> GyroModel {
+        GyroModel {
+            noise_density: self.noise_density,
+            sample_rate: self.rate_hz,
+            bias_sigma: self.bias_sigma_radps,
+            bias_drift: self.bias_drift,
+        }
+    }
+}
+
+/// Wheel odometry: `[sensors.odometry]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometrySpec {
+    /// Readings per second. Default 50.
+    #[serde(default = "OdometrySpec::default_rate")]
+    pub rate_hz: f64,
+    /// Each reading's speed noise, m/s. Default 0.005.
+    #[serde(default = "OdometrySpec::default_speed_sigma")]
+    pub speed_sigma_mps: f64,
+    /// Each reading's yaw-rate noise, rad/s. Default 0.02.
+    #[serde(default = "OdometrySpec::default_yaw_rate_sigma")]
+    pub yaw_rate_sigma_radps: f64,
+    /// The speed scale error's spread before any estimate. Default 0.05.
+    #[serde(default = "OdometrySpec::default_speed_scale_sigma")]
+    pub speed_scale_sigma: f64,
+    /// The yaw-rate scale error's spread before any estimate. Default 0.2.
+    #[serde(default = "OdometrySpec::default_yaw_rate_scale_sigma")]
+    pub yaw_rate_scale_sigma: f64,
+    /// Simulation: the wheels' speed scale error. Default 0.02.
+    #[serde(default = "OdometrySpec::default_speed_scale")]
+    pub speed_scale: f64,
+    /// Simulation: the yaw-rate scale error. Default 0.1.
+    #[serde(default = "OdometrySpec::default_yaw_rate_scale")]
+    pub yaw_rate_scale: f64,
+    /// Simulation: how late each reading reaches the filter, s. Default 0.
+    #[serde(default)]
+    pub latency_s: f64,
+}
+
+impl OdometrySpec {
+    fn default_rate() -> f64 {
+        1.0 / OdometryModel::default().interval
+    }
+    fn default_speed_sigma() -> f64 {
+        OdometryModel::default().speed_sigma
+    }
+    fn default_yaw_rate_sigma() -> f64 {
+        OdometryModel::default().yaw_rate_sigma
+    }
+    fn default_speed_scale_sigma() -> f64 {
+        OdometryModel::default().speed_scale_sigma
+    }
+    fn default_yaw_rate_scale_sigma() -> f64 {
+        OdometryModel::default().yaw_rate_scale_sigma
+    }
+    fn default_speed_scale() -> f64 {
+        0.02
+    }
+    fn default_yaw_rate_scale() -> f64 {
+        0.1
+    }
+
+    /// The tight filter's model of it.
+    #[must_use]
+    pub fn model(&self) -> OdometryModel {
+        OdometryModel {
+            speed_sigma: self.speed_sigma_mps,
+            yaw_rate_sigma: self.yaw_rate_sigma_radps,
+            speed_scale_sigma: self.speed_scale_sigma,
+            yaw_rate_scale_sigma: self.yaw_rate_scale_sigma,
+            interval: 1.0 / self.rate_hz,
+            ..OdometryModel::default()
+        }
+    }
+}
+
+/// The robot's own sensors: `[sensors.gyro]`, `[sensors.odometry]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSpec {
+    /// A gyro, if the robot has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gyro: Option<GyroSpec>,
+    /// Wheel odometry, if the robot has it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odometry: Option<OdometrySpec>,
 }
 
 fn point(p: &[f64; 3]) -> Point3<f64> {
@@ -581,6 +726,12 @@ impl Setup {
         self.body()?;
         self.range_model()?;
         self.calibration()?;
+        if let Some(gyro) = &self.sensors.gyro {
+            crate::settings::Settings::validate(&gyro.model())?;
+        }
+        if let Some(odometry) = &self.sensors.odometry {
+            crate::settings::Settings::validate(&odometry.model())?;
+        }
         // Only the simulator uses the `[simulation]` section; without it
         // the section is read but not checked.
         #[cfg(feature = "sim")]
@@ -704,6 +855,8 @@ impl Setup {
                 sigma,
                 correlation_time: spec.pair_bias_time_s,
             }),
+            gyro: self.sensors.gyro.map(|g| g.model()),
+            odometry: self.sensors.odometry.map(|o| o.model()),
             ..defaults
         })
     }
@@ -804,6 +957,24 @@ impl Setup {
             }
             scenario = scenario.with_temperature_ramp(sim.temperature_ramp_k_per_min / 60.0);
         }
+        scenario.sensors.gyro = self.sensors.gyro.map(|g| crate::sim::SimulatedGyro {
+            rate: g.rate_hz,
+            noise_density: g.noise_density,
+            initial_bias: g.initial_bias_radps,
+            bias_drift: g.bias_drift,
+            latency: g.latency_s,
+        });
+        scenario.sensors.odometry = self
+            .sensors
+            .odometry
+            .map(|o| crate::sim::SimulatedOdometry {
+                rate: o.rate_hz,
+                speed_sigma: o.speed_sigma_mps,
+                yaw_rate_sigma: o.yaw_rate_sigma_radps,
+                speed_scale: o.speed_scale,
+                yaw_rate_scale: o.yaw_rate_scale,
+                latency: o.latency_s,
+            });
         Ok(scenario)
     }
 
@@ -834,6 +1005,27 @@ mod tests {
     use super::*;
 
     const PAPER: &str = include_str!("../../data/sample/setup.toml");
+
+    #[test]
+    fn a_sensors_section_configures_the_filter_and_the_simulation() {
+        let text = format!(
+            "{PAPER}\n[sensors.gyro]\nrate_hz = 200.0\n\n[sensors.odometry]\nspeed_scale = 0.03\n"
+        );
+        let setup = Setup::from_toml(&text).unwrap();
+        let config = setup.tight_config().unwrap();
+        assert_eq!(config.gyro.unwrap().sample_rate, 200.0);
+        assert_eq!(config.odometry.unwrap(), OdometryModel::default());
+        #[cfg(feature = "sim")]
+        {
+            let scenario = setup.scenario().unwrap().unwrap();
+            assert_eq!(scenario.sensors.odometry.unwrap().speed_scale, 0.03);
+            assert_eq!(scenario.sensors.gyro.unwrap().rate, 200.0);
+        }
+        let typo = format!("{PAPER}\n[sensors.gyro]\nrate = 200.0\n");
+        assert!(Setup::from_toml(&typo).is_err(), "unknown keys are refused");
+        let bad = format!("{PAPER}\n[sensors.gyro]\nnoise_density = -1.0\n");
+        assert!(Setup::from_toml(&bad).is_err(), "bad values are refused");
+    }
 
     #[test]
     fn sample_setup_is_the_paper_scenario() {

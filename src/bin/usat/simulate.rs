@@ -5,7 +5,6 @@ use std::io::Write;
 
 use usat::Input;
 use usat::replay::{write_arrivals_calibrated, write_gyro, write_odometry, write_truth};
-use usat::sim::{SimulatedGyro, SimulatedOdometry};
 
 use crate::failure::{self, Failure};
 
@@ -28,12 +27,14 @@ pub struct Options {
     /// Seed of the simulated noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Also write wheel odometry (CSV rows time_s,speed_mps,yaw_rate_radps):
-    /// 50 Hz, 5 mm/s and 0.02 rad/s of noise, 2 % and 10 % scale errors.
+    /// Also write wheel odometry (CSV rows time_s,speed_mps,yaw_rate_radps),
+    /// as the setup's [sensors.odometry] says or, without one, 50 Hz,
+    /// 5 mm/s and 0.02 rad/s of noise, 2 % and 10 % scale errors.
     #[arg(long)]
     odometry: Option<String>,
-    /// Also write a gyro (CSV rows time_s,yaw_rate_radps): 100 Hz,
-    /// 0.005 rad/s/√Hz, 0.5 °/s of bias.
+    /// Also write a gyro (CSV rows time_s,yaw_rate_radps), as the setup's
+    /// [sensors.gyro] says or, without one, 100 Hz, 0.005 rad/s/√Hz,
+    /// 0.5 °/s of bias.
     #[arg(long)]
     gyro: Option<String>,
 }
@@ -84,9 +85,14 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
     if o.odometry.is_none() && o.gyro.is_none() {
         return Ok(());
     }
+    // The setup's [sensors], or the simulator's defaults.
     let mut scenario = scenario.clone();
-    scenario.sensors.odometry = o.odometry.as_ref().map(|_| SimulatedOdometry::default());
-    scenario.sensors.gyro = o.gyro.as_ref().map(|_| SimulatedGyro::default());
+    let sensors = scenario.sensors;
+    scenario.sensors.odometry = o
+        .odometry
+        .as_ref()
+        .map(|_| sensors.odometry.unwrap_or_default());
+    scenario.sensors.gyro = o.gyro.as_ref().map(|_| sensors.gyro.unwrap_or_default());
     let inputs = scenario.inputs(o.seed)?;
     let odometry: Vec<_> = inputs
         .iter()

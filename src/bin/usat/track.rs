@@ -7,7 +7,6 @@ use std::time::Instant;
 use usat::replay::{ArrivalLog, read_gyro, read_odometry, read_truth, write_track};
 use usat::setup::{FilterKind, Setup, SetupEstimator};
 use usat::sim::ErrorAccumulator;
-use usat::track::{GyroModel, OdometryModel};
 use usat::{Estimator, Input, PoseEstimate, TightEkf, TightEkfConfig};
 
 use crate::failure::{self, Failure};
@@ -39,11 +38,11 @@ pub struct Options {
     #[arg(long)]
     smooth: bool,
     /// Wheel odometry to fuse (CSV rows time_s,speed_mps,yaw_rate_radps),
-    /// with the tight filter's default odometry model.
+    /// with the setup's [sensors.odometry] model or the default one.
     #[arg(long)]
     odometry: Option<String>,
-    /// A gyro to fuse (CSV rows time_s,yaw_rate_radps), with the tight
-    /// filter's default gyro model.
+    /// A gyro to fuse (CSV rows time_s,yaw_rate_radps), with the setup's
+    /// [sensors.gyro] model or the default one.
     #[arg(long)]
     gyro: Option<String>,
 }
@@ -200,10 +199,15 @@ fn with_sensors(
     if estimator.as_tight().is_none() {
         return Ok(estimator);
     }
+    // The setup's [sensors] models, or the defaults.
+    let config = setup.tight_config().map_err(Failure::content(&o.setup))?;
     let config = TightEkfConfig {
-        odometry: o.odometry.as_ref().map(|_| OdometryModel::default()),
-        gyro: o.gyro.as_ref().map(|_| GyroModel::default()),
-        ..setup.tight_config().map_err(Failure::content(&o.setup))?
+        odometry: o
+            .odometry
+            .as_ref()
+            .map(|_| config.odometry.unwrap_or_default()),
+        gyro: o.gyro.as_ref().map(|_| config.gyro.unwrap_or_default()),
+        ..config
     };
     let body = setup.body().map_err(Failure::content(&o.setup))?;
     let filter =
