@@ -215,6 +215,33 @@ impl Input {
         }
     }
 
+    /// The input as a filter running backwards in time sees it: time
+    /// negated, and rates with it (a speed, a yaw rate), as
+    /// [`MeasurementEvent::time_reversed`] does for ranges. For smoothing.
+    #[must_use]
+    pub fn time_reversed(&self) -> Self {
+        match *self {
+            Self::Ranges(event) => Self::Ranges(event.time_reversed()),
+            Self::Odometry(o) => Self::Odometry(Odometry {
+                time: -o.time,
+                speed: -o.speed,
+                yaw_rate: -o.yaw_rate,
+            }),
+            Self::Gyro(g) => Self::Gyro(Gyro {
+                time: -g.time,
+                yaw_rate: -g.yaw_rate,
+            }),
+            Self::Heading(h) => Self::Heading(Heading { time: -h.time, ..h }),
+            Self::Pose { time, reading } => Self::Pose {
+                time: -time,
+                reading: PoseReading {
+                    speed: reading.speed.map(|v| -v),
+                    ..reading
+                },
+            },
+        }
+    }
+
     /// Its kind.
     #[must_use]
     pub fn kind(&self) -> InputKind {

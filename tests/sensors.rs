@@ -189,3 +189,53 @@ fn with_odometry_pose_at_50_ms_ahead_is_nearly_as_good_as_the_estimate() {
         (own / n as f64).sqrt()
     );
 }
+
+/// The smoother takes the gyro too: forward and backward passes each
+/// fuse it (the backward one with its rates reversed), and the smoothed
+/// heading beats the filter's.
+#[test]
+fn smoothing_with_a_gyro_beats_filtering_with_it() {
+    use usat::track::smooth_states_inputs;
+    let mut scenario = cases::dropout_in_turn(100.0, 0.0);
+    scenario.end_time = 10.0;
+    // Radio ranging: the backward pass needs no flight times.
+    scenario.speed_of_sound = 299_792_458.0;
+    scenario.sensors.gyro = Some(SimulatedGyro::default());
+    let config = TightEkfConfig {
+        speed_of_sound: scenario.speed_of_sound,
+        estimate_alpha: false,
+        gyro: Some(GyroModel::default()),
+        ..TightEkfConfig::default()
+    };
+    let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+    let mut inputs: Vec<Input> = scenario
+        .inputs(2)
+        .unwrap()
+        .into_iter()
+        .map(|i| i.input)
+        .filter(|i| !matches!(i, Input::Pose { .. }))
+        .collect();
+    // A log in time order, as the smoother takes it.
+    inputs.sort_by(|a, b| a.time().total_cmp(&b.time()));
+    let heading_rms = |estimates: &[usat::PoseEstimate]| {
+        let late: Vec<f64> = estimates
+            .iter()
+            .filter(|e| e.time >= 1.0)
+            .map(|e| {
+                let truth = scenario.trajectory.state_at(e.time).pose.heading;
+                usat::geometry::wrap_angle(e.pose.heading - truth)
+            })
+            .collect();
+        (late.iter().map(|d| d * d).sum::<f64>() / late.len() as f64).sqrt()
+    };
+    let mut filter = make().unwrap();
+    let mut filtered = Vec::new();
+    for input in &inputs {
+        if let (Some(e), Input::Ranges(_)) = (filter.push(input).unwrap(), input) {
+            filtered.push(e);
+        }
+    }
+    let smoothed = smooth_states_inputs(&inputs, make).unwrap();
+    assert!(!smoothed.fell_back, "{smoothed}");
+    assert!(heading_rms(&smoothed.estimates) < heading_rms(&filtered));
+}

@@ -884,9 +884,23 @@ impl Setup {
     /// As [`Setup::tight_config`], [`TightEkf::new`](crate::TightEkf::new)
     /// and the smoother ([`Error::NotReversible`] for ultrasound).
     pub fn smooth(&self, events: &[crate::MeasurementEvent]) -> Result<crate::track::Smoothed> {
-        let config = self.tight_config()?;
+        let inputs: Vec<crate::Input> = events.iter().copied().map(crate::Input::Ranges).collect();
+        self.smooth_inputs(&inputs, self.tight_config()?)
+    }
+
+    /// [`Setup::smooth`] of a log of every input kind (in time order), with
+    /// the tight filter `config` (the setup's, told of the sensors the log
+    /// holds).
+    ///
+    /// # Errors
+    /// As [`Setup::smooth`].
+    pub fn smooth_inputs(
+        &self,
+        inputs: &[crate::Input],
+        config: TightEkfConfig,
+    ) -> Result<crate::track::Smoothed> {
         let (transmitters, body) = (self.transmitters(), self.body()?);
-        crate::track::smooth_states(events, || {
+        crate::track::smooth_states_inputs(inputs, || {
             crate::TightEkf::new(config, &transmitters, body.clone())
         })
     }

@@ -29,7 +29,8 @@ pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
 pub use smoother::{
-    MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_states,
+    MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_inputs,
+    smooth_states, smooth_states_inputs,
 };
 pub use tight::{
     GyroModel, MAX_BIASED_PAIRS, OdometryModel, PairBiasModel, StartProblem, TightEkf,

@@ -34,6 +34,7 @@ use crate::error::{Error, Result};
 use crate::estimator::{Estimator, PoseEstimate};
 use crate::event::MeasurementEvent;
 use crate::geometry::{Pose, wrap_angle};
+use crate::input::Input;
 
 /// The outcome of [`smooth`].
 #[derive(Debug, Clone, PartialEq)]
@@ -200,6 +201,21 @@ pub fn smooth<E: Estimator>(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<E>,
 ) -> Result<Smoothed> {
+    smooth_inputs(&ranges_of(events), make)
+}
+
+/// [`smooth`] of a log of every input kind (ranges and the robot's own
+/// sensors, in time order): each epoch's estimate counts the sensor
+/// readings since the previous epoch, which the backward pass takes
+/// reversed (rates negated). Readings after the last epoch give none.
+///
+/// # Errors
+/// As [`smooth`].
+pub fn smooth_inputs<E: Estimator>(
+    inputs: &[Input],
+    make: impl Fn() -> Result<E>,
+) -> Result<Smoothed> {
+    let events = inputs;
     check_order(events)?;
     let epochs = epochs(events);
     let (forward, refused_forward) = epoch_estimates(&mut make()?, events, &epochs, false);
@@ -332,6 +348,18 @@ pub fn smooth_states<F: Reversible>(
     events: &[MeasurementEvent],
     make: impl Fn() -> Result<F>,
 ) -> Result<Smoothed> {
+    smooth_states_inputs(&ranges_of(events), make)
+}
+
+/// [`smooth_states`] of a log of every input kind, as [`smooth_inputs`].
+///
+/// # Errors
+/// As [`smooth_states`].
+pub fn smooth_states_inputs<F: Reversible>(
+    inputs: &[Input],
+    make: impl Fn() -> Result<F>,
+) -> Result<Smoothed> {
+    let events = inputs;
     check_order(events)?;
     let epochs = epochs(events);
     let backward = make()?;
@@ -354,7 +382,7 @@ pub fn smooth_states<F: Reversible>(
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
         predictions.clear();
         for epoch in chunk.iter().rev() {
-            let time = events[epoch.start].emitted_at();
+            let time = epoch_time(events, epoch);
             let prediction = backward
                 .predicted_state(-time)
                 .map(|b| reversed_state(b, &roles));
@@ -387,7 +415,7 @@ pub fn smooth_states<F: Reversible>(
 /// epoch after chunk c), and counts the events it refused.
 fn backward_checkpoints<F: Reversible>(
     mut backward: F,
-    events: &[MeasurementEvent],
+    events: &[Input],
     epochs: &[Range<usize>],
 ) -> (Vec<F>, usize) {
     let mut refused = 0;
@@ -402,43 +430,63 @@ fn backward_checkpoints<F: Reversible>(
     (checkpoints, refused)
 }
 
-/// `Ok` when the events' times never decrease: each pass must see its
-/// events in order, and every estimate is keyed by its epoch's time.
-fn check_order(events: &[MeasurementEvent]) -> Result<()> {
-    match events
-        .windows(2)
-        .find(|w| w[1].emitted_at() < w[0].emitted_at())
-    {
+/// The events as inputs.
+fn ranges_of(events: &[MeasurementEvent]) -> Vec<Input> {
+    events.iter().copied().map(Input::Ranges).collect()
+}
+
+/// `Ok` when the inputs' times never decrease: each pass must see its
+/// inputs in order, and every estimate is keyed by its epoch's time.
+fn check_order(inputs: &[Input]) -> Result<()> {
+    match inputs.windows(2).find(|w| w[1].time() < w[0].time()) {
         Some(w) => Err(Error::NonIncreasingTime {
-            previous: w[0].emitted_at(),
-            current: w[1].emitted_at(),
+            previous: w[0].time(),
+            current: w[1].time(),
         }),
         None => Ok(()),
     }
 }
 
-/// The index ranges of `events`' epochs: runs of events sharing an emission
-/// time.
-fn epochs(events: &[MeasurementEvent]) -> Vec<Range<usize>> {
+/// The index ranges of the inputs' epochs: the sensor readings since the
+/// previous epoch, then a run of range events sharing an emission time.
+/// Readings after the last range event belong to no epoch.
+fn epochs(inputs: &[Input]) -> Vec<Range<usize>> {
     let mut epochs: Vec<Range<usize>> = Vec::new();
-    for (k, event) in events.iter().enumerate() {
+    let mut start = 0;
+    for (k, input) in inputs.iter().enumerate() {
+        let Input::Ranges(event) = input else {
+            continue;
+        };
         match epochs.last_mut() {
-            Some(last) if events[last.start].emitted_at() == event.emitted_at() => last.end = k + 1,
-            _ => epochs.push(k..k + 1),
+            Some(last) if last.end == k && epoch_time(inputs, last) == event.emitted_at() => {
+                last.end = k + 1;
+            }
+            _ => epochs.push(start..k + 1),
         }
+        start = k + 1;
     }
     epochs
 }
 
-/// Feeds one epoch's events; whether any was fused, and how many were refused.
+/// An epoch's time: its range events' emission time.
+fn epoch_time(inputs: &[Input], epoch: &Range<usize>) -> f64 {
+    inputs[epoch.end - 1].time()
+}
+
+/// Feeds one epoch's inputs; whether any of its ranges was fused, and how
+/// many inputs were refused (kinds the estimator does not take are left
+/// out, not refused).
 fn fuse_epoch<E: Estimator>(
     estimator: &mut E,
-    events: impl Iterator<Item = MeasurementEvent>,
+    inputs: impl Iterator<Item = Input>,
 ) -> (bool, usize) {
     let (mut fused, mut refused) = (false, 0);
-    for event in events {
-        match estimator.update(&event) {
-            Ok(_) => fused = true,
+    for input in inputs {
+        if !estimator.accepts(input.kind()) {
+            continue;
+        }
+        match estimator.push(&input) {
+            Ok(_) => fused |= matches!(input, Input::Ranges(_)),
             Err(_) => refused += 1,
         }
     }
@@ -543,14 +591,14 @@ fn combine_states(
 /// The backward pass takes the epochs last first, as [`backward_events`].
 fn epoch_estimates<E: Estimator>(
     estimator: &mut E,
-    events: &[MeasurementEvent],
+    events: &[Input],
     epochs: &[Range<usize>],
     backward: bool,
 ) -> (Vec<(f64, PoseEstimate)>, usize) {
     let mut out = Vec::with_capacity(epochs.len());
     let mut refused = 0;
     let mut take = |epoch: &Range<usize>| {
-        let time = events[epoch.start].emitted_at();
+        let time = epoch_time(events, epoch);
         let (fused, refused_here) = if backward {
             fuse_epoch(estimator, backward_events(events, epoch))
         } else {
@@ -572,13 +620,10 @@ fn epoch_estimates<E: Estimator>(
 /// The events of `epoch` as a backward pass sees them: last first, with
 /// negated times, so the motion runs backwards.
 fn backward_events<'a>(
-    events: &'a [MeasurementEvent],
+    events: &'a [Input],
     epoch: &Range<usize>,
-) -> impl Iterator<Item = MeasurementEvent> + 'a {
-    events[epoch.clone()]
-        .iter()
-        .rev()
-        .map(MeasurementEvent::time_reversed)
+) -> impl Iterator<Item = Input> + 'a {
+    events[epoch.clone()].iter().rev().map(Input::time_reversed)
 }
 
 /// The covariance-weighted combination of two independent estimates of one
@@ -675,10 +720,22 @@ mod tests {
         let times = [0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 3.0, 3.0];
         let events: Vec<_> = times
             .iter()
-            .map(|&t| MeasurementEvent::new(t, 0, 1).unwrap())
+            .map(|&t| Input::Ranges(MeasurementEvent::new(t, 0, 1).unwrap()))
             .collect();
         assert_eq!(epochs(&events), [0..2, 2..5, 5..6, 6..8]);
         assert!(epochs(&[]).is_empty());
+        // Sensor readings join the epoch after them; trailing ones none.
+        let gyro = |t| Input::Gyro(crate::input::Gyro::new(t, 0.0).unwrap());
+        let mixed = [
+            gyro(-0.5),
+            events[0],
+            events[1],
+            gyro(0.5),
+            gyro(0.7),
+            events[2],
+            gyro(1.5),
+        ];
+        assert_eq!(epochs(&mixed), [0..3, 3..6]);
     }
 
     #[test]

@@ -97,8 +97,9 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     if o.smooth {
         let started = Instant::now();
         eprintln!("smoothing {} firings …", log.events.len());
+        let config = sensor_config(&setup, o)?;
         let smoothed = setup
-            .smooth(&log.events)
+            .smooth_inputs(&inputs, config)
             .map_err(Failure::content(&o.log))?;
         eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
         println!("smoothed (whole state): {smoothed}");
@@ -199,18 +200,23 @@ fn with_sensors(
     if estimator.as_tight().is_none() {
         return Ok(estimator);
     }
-    // The setup's [sensors] models, or the defaults.
+    let config = sensor_config(setup, o)?;
+    let body = setup.body().map_err(Failure::content(&o.setup))?;
+    let filter =
+        TightEkf::new(config, &setup.transmitters(), body).map_err(Failure::content(&o.setup))?;
+    Ok(SetupEstimator::Tight(filter))
+}
+
+/// The setup's tight filter told of the sensor logs given: the setup's
+/// [sensors] models, or the defaults.
+fn sensor_config(setup: &Setup, o: &Options) -> Result<TightEkfConfig, Failure> {
     let config = setup.tight_config().map_err(Failure::content(&o.setup))?;
-    let config = TightEkfConfig {
+    Ok(TightEkfConfig {
         odometry: o
             .odometry
             .as_ref()
             .map(|_| config.odometry.unwrap_or_default()),
         gyro: o.gyro.as_ref().map(|_| config.gyro.unwrap_or_default()),
         ..config
-    };
-    let body = setup.body().map_err(Failure::content(&o.setup))?;
-    let filter =
-        TightEkf::new(config, &setup.transmitters(), body).map_err(Failure::content(&o.setup))?;
-    Ok(SetupEstimator::Tight(filter))
+    })
 }
