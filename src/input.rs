@@ -216,8 +216,9 @@ impl Input {
     }
 
     /// The input as a filter running backwards in time sees it: time
-    /// negated, and rates with it (a speed, a yaw rate), as
-    /// [`MeasurementEvent::time_reversed`] does for ranges. For smoothing.
+    /// negated, and rates with it (a speed, a yaw rate); a firing's
+    /// emission time negated (and its reception times with it, for radio).
+    /// For smoothing.
     #[must_use]
     pub fn time_reversed(&self) -> Self {
         match *self {
