@@ -131,6 +131,28 @@ fn the_paper_ekf_fuses_the_readings_it_is_pushed() {
         odometry.update(&firing.event).unwrap();
     }
     assert!(odometry.estimate().is_some());
+    // A compass pulls the heading: a steady 0.05 rad offset shows.
+    let (mut compass, mut plain) = (make(), make());
+    for firing in scenario.simulate(2).unwrap() {
+        let time = firing.event.emitted_at();
+        let heading = firing.truth.pose.heading + 0.05;
+        let reading = usat::input::Heading::new(time, heading, 0.01).unwrap();
+        compass.push(&Input::Heading(reading)).unwrap();
+        compass.update(&firing.event).unwrap();
+        plain.update(&firing.event).unwrap();
+    }
+    let truth = scenario
+        .trajectory
+        .state_at(compass.estimate().unwrap().time)
+        .pose
+        .heading;
+    let off = |f: &PaperEkf| usat::geometry::wrap_angle(f.estimate().unwrap().pose.heading - truth);
+    assert!(
+        off(&compass) > 0.03 && off(&plain).abs() < 0.03,
+        "{} {}",
+        off(&compass),
+        off(&plain)
+    );
 }
 
 #[test]

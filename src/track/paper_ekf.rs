@@ -233,11 +233,13 @@ pub struct PaperEkf {
     rejected_readings: usize,
     /// Readings pushed since the last firing, fused with the next.
     held: PoseReading,
+    /// A compass heading and its σ pushed since the last firing.
+    compass: Option<(f64, f64)>,
 }
 
 /// Maximum rows of one update: position (3), heading, speed, and one range
 /// per receiver.
-const MAX_ROWS: usize = 5 + crate::geometry::MAX_RECEIVERS;
+const MAX_ROWS: usize = 6 + crate::geometry::MAX_RECEIVERS;
 
 impl PaperEkf {
     /// A filter for `transmitters` and `body`.
@@ -261,6 +263,7 @@ impl PaperEkf {
             rejected_ranges: 0,
             rejected_readings: 0,
             held: PoseReading::default(),
+            compass: None,
         })
     }
 
@@ -357,6 +360,7 @@ impl PaperEkf {
         predicted: &Vector6<f64>,
         virtual_pose: Option<Pose>,
         speed: Option<f64>,
+        compass: Option<(f64, f64)>,
     ) -> (Rows, usize) {
         let m = self.config.measurement;
         // (row, innovation, variance, the state a unit row reads, if it is one)
@@ -379,6 +383,14 @@ impl PaperEkf {
                 Vector6::ith(3, 1.0),
                 wrap_angle(pose.heading - predicted[3]),
                 m.heading.powi(2),
+                Some(3),
+            );
+        }
+        if let Some((heading, sigma)) = compass {
+            push(
+                Vector6::ith(3, 1.0),
+                wrap_angle(heading - predicted[3]),
+                sigma * sigma,
                 Some(3),
             );
         }
@@ -456,9 +468,10 @@ impl PaperEkf {
         event: &MeasurementEvent,
         virtual_pose: Option<Pose>,
         speed: Option<f64>,
+        compass: Option<(f64, f64)>,
     ) -> Result<FilterState> {
         let predicted = state.x;
-        let (rows, n) = self.rows(event, &predicted, virtual_pose, speed);
+        let (rows, n) = self.rows(event, &predicted, virtual_pose, speed, compass);
         for &(row, innovation, variance, unit) in &rows[..n] {
             // Sequential form of the batch update: the innovation is taken
             // about the predicted state, less what earlier rows already moved.
@@ -507,9 +520,9 @@ impl PaperEkf {
 const READING_GATE: f64 = 1e6;
 
 impl Estimator for PaperEkf {
-    /// Ranges update the filter; pose readings and odometry (its speed)
-    /// are held and fused with the next firing, as the paper samples its
-    /// virtual sensors with each firing.
+    /// Ranges update the filter; pose readings, odometry (its speed) and a
+    /// compass heading are held and fused with the next firing, as the
+    /// paper samples its virtual sensors with each firing.
     fn push(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
         let time = input.time();
         if let Some(state) = &self.state
@@ -529,6 +542,9 @@ impl Estimator for PaperEkf {
                 held.speed = reading.speed.or(held.speed);
             }
             Input::Odometry(odometry) => self.held.speed = Some(odometry.speed),
+            Input::Heading(h) if h.heading.is_finite() && h.sigma.is_finite() && h.sigma > 0.0 => {
+                self.compass = Some((h.heading, h.sigma));
+            }
             other => return Err(Error::UnsupportedInput(other.kind())),
         }
         Ok(None)
@@ -537,7 +553,7 @@ impl Estimator for PaperEkf {
     fn accepts(&self, kind: InputKind) -> bool {
         matches!(
             kind,
-            InputKind::Ranges | InputKind::Pose | InputKind::Odometry
+            InputKind::Ranges | InputKind::Pose | InputKind::Odometry | InputKind::Heading
         )
     }
 
@@ -554,6 +570,7 @@ impl Estimator for PaperEkf {
 
     fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
         let held = std::mem::take(&mut self.held);
+        let compass = self.compass.take();
         let reading = (held != PoseReading::default()).then_some(&held);
         // The geometric snapshot serves the initialisation and, in the
         // real-robot mode, the virtual sensors; it also checks time order,
@@ -596,7 +613,7 @@ impl Estimator for PaperEkf {
         let (virtual_pose, speed) = self.virtual_sensors(reading, fix.map(|f| f.pose));
         // Committed only once the update has passed its health check: a
         // failed step leaves the filter as it was.
-        self.state = Some(self.correct(state, event, virtual_pose, speed)?);
+        self.state = Some(self.correct(state, event, virtual_pose, speed, compass)?);
         Ok(self.estimate())
     }
 
