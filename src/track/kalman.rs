@@ -46,9 +46,6 @@ pub(crate) struct ScalarMeasurement<const N: usize> {
     pub variance: f64,
     /// `Some(k)` when the row is the unit vector of state `k`.
     pub unit: Option<usize>,
-    /// `Some([a, c])` when the row is zero but in states `a` and `c` (a
-    /// sensor reading a rate and its bias or scale).
-    pub pair: Option<[usize; 2]>,
 }
 
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
@@ -75,7 +72,6 @@ pub(crate) fn scalar_update<const N: usize>(
         innovation,
         variance: r,
         unit,
-        pair,
     } = measurement;
     // Plain column-major arrays (nalgebra's storage) with constant loop
     // bounds, so the compiler unrolls and vectorises these loops over rows.
@@ -83,16 +79,8 @@ pub(crate) fn scalar_update<const N: usize>(
     let columns = &mut p.data.0;
     // b = P hᵀ, a sum of the columns of P; a row that reads one state
     // directly (`unit`, as the virtual sensors do) just picks that column.
-    let (b, s) = match (unit, pair) {
-        (Some(k), _) if k < N => (columns[k], columns[k][k] + r),
-        (None, Some([a, c])) if a < N && c < N => {
-            let (wa, wc) = (h[a], h[c]);
-            let mut b = [0.0; N];
-            for (i, bi) in b.iter_mut().enumerate() {
-                *bi = columns[a][i] * wa + columns[c][i] * wc;
-            }
-            (b, wa * b[a] + wc * b[c] + r)
-        }
+    let (b, s) = match unit {
+        Some(k) if k < N => (columns[k], columns[k][k] + r),
         _ => {
             // Two interleaved partial sums halve the chain of dependent additions.
             let mut parts = [[0.0; N]; 2];
@@ -412,7 +400,6 @@ mod tests {
                 innovation,
                 variance: r,
                 unit: None,
-                pair: None,
             };
             let outcome = scalar_update(&mut x, &mut p, &m, None, None, form).unwrap();
             let ScalarOutcome::Accepted(nis) = outcome else {

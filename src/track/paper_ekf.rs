@@ -488,7 +488,6 @@ impl PaperEkf {
                 innovation: nu,
                 variance,
                 unit,
-                pair: None,
             };
             if let ScalarOutcome::Rejected(_) = scalar_update(
                 &mut state.x,

@@ -99,7 +99,7 @@ struct Arrival {
 }
 
 /// What the filter has done so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Counts {
     rejected: usize,
     accepted: usize,

@@ -286,7 +286,6 @@ impl FilterModel {
                 innovation: arrival.range - expected - carried,
                 variance: arrival.variance,
                 unit: None,
-                pair: None,
             };
             match scalar_update(
                 &mut track.x,
@@ -390,20 +389,15 @@ impl FilterModel {
     ) -> Result<bool> {
         let mut widened = false;
         loop {
-            let Some((row, innovation, variance, slots)) = self.reading_row::<N>(track, reading, k)
+            let Some((row, innovation, variance, unit)) = self.reading_row::<N>(track, reading, k)
             else {
                 return Ok(true);
-            };
-            let (unit, pair) = match slots {
-                [a, b] if a == b => (Some(a), None),
-                pair => (None, Some(pair)),
             };
             let measurement = ScalarMeasurement {
                 row,
                 innovation,
                 variance,
                 unit,
-                pair,
             };
             let gate = if widened {
                 Some(READING_GATE)
@@ -446,14 +440,14 @@ impl FilterModel {
 
     /// Row `k` of a reading (a gyro and a heading have one, odometry two):
     /// `∂h/∂x`, the innovation `z − h(x)` at the current state, the noise
-    /// variance, and the two states the row reads (the same twice for one);
-    /// `None` for a row the reading does not have.
+    /// variance, and the state the row reads if it reads just one; `None`
+    /// for a row the reading does not have.
     fn reading_row<const N: usize>(
         &self,
         track: &Track<N>,
         reading: Reading,
         k: usize,
-    ) -> Option<(State<N>, f64, f64, [usize; 2])> {
+    ) -> Option<(State<N>, f64, f64, Option<usize>)> {
         let x = &track.x;
         let slots = &self.sensors;
         let mut row = State::<N>::zeros();
@@ -463,19 +457,14 @@ impl FilterModel {
                 row[omega] = 1.0;
                 row[bias] = 1.0;
                 let variance = self.config.gyro?.sample_variance();
-                Some((row, rate - x[omega] - x[bias], variance, [omega, bias]))
+                Some((row, rate - x[omega] - x[bias], variance, None))
             }
             (Reading::Odometry { speed, .. }, 0) => {
                 let (v, scale) = (slots.speed, slots.speed_scale?);
                 row[v] = 1.0 + x[scale];
                 row[scale] = x[v];
                 let sigma = self.config.odometry?.speed_sigma;
-                Some((
-                    row,
-                    speed - (1.0 + x[scale]) * x[v],
-                    sigma * sigma,
-                    [v, scale],
-                ))
+                Some((row, speed - (1.0 + x[scale]) * x[v], sigma * sigma, None))
             }
             (Reading::Odometry { yaw_rate, .. }, 1) => {
                 let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
@@ -483,11 +472,11 @@ impl FilterModel {
                 row[scale] = x[omega];
                 let sigma = self.config.odometry?.yaw_rate_sigma;
                 let innovation = yaw_rate - (1.0 + x[scale]) * x[omega];
-                Some((row, innovation, sigma * sigma, [omega, scale]))
+                Some((row, innovation, sigma * sigma, None))
             }
             (Reading::Heading { heading, sigma }, 0) => {
                 row[PSI] = 1.0;
-                Some((row, wrap_angle(heading - x[PSI]), sigma * sigma, [PSI, PSI]))
+                Some((row, wrap_angle(heading - x[PSI]), sigma * sigma, Some(PSI)))
             }
             _ => None,
         }
