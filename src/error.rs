@@ -198,6 +198,15 @@ pub enum Error {
         /// Length of the last step, metres.
         last_step: f64,
     },
+    /// The best position a solver found does not fit its ranges: their
+    /// residual RMS is beyond the solver's gate (ranges that contradict
+    /// each other, such as an echo, or a layout with no fitting point).
+    RangesDoNotFit {
+        /// Residual RMS of the best position found, metres.
+        residual_rms: f64,
+        /// The largest accepted residual RMS, metres.
+        limit: f64,
+    },
     /// The receivers are too close together (or their fixes too scattered)
     /// for a heading: the resultant of the per-edge estimates is too short.
     HeadingUndetermined {
@@ -376,6 +385,13 @@ impl fmt::Display for Error {
             } => write!(
                 f,
                 "no convergence after {iterations} iterations (last step {last_step:e} m)"
+            ),
+            Error::RangesDoNotFit {
+                residual_rms,
+                limit,
+            } => write!(
+                f,
+                "no position fits the ranges: best residual RMS {residual_rms:e} m is beyond {limit:e} m"
             ),
             Error::HeadingUndetermined { resultant } => write!(
                 f,

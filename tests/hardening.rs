@@ -10,6 +10,7 @@ use nalgebra::Point3;
 use proptest::prelude::*;
 use usat::settings::MAX_LENGTH;
 use usat::sim::Scenario;
+use usat::solver::Side;
 use usat::track::{PairBiasModel, smooth, smooth_states};
 use usat::{
     Body, Error, Estimator, Geometric, InverseMatrix, LeastSquares, MeasurementEvent, PaperEkf,
@@ -150,6 +151,47 @@ proptest! {
         let ranges: Vec<f64> = flat.iter().map(|t| (t.position - truth).norm()).collect();
         let geometric = Geometric { range_sigma: sigma, ..Geometric::default() };
         prop_assert!(geometric.solve(&flat, &ranges).is_ok());
+    }
+
+    /// A least-squares fix from exact ranges fits them, or is an error: any
+    /// layout of three to six transmitters (one of them perhaps doubled),
+    /// either side hint, with or without a known height. The solver used
+    /// to stop at local minima that left metres of residual (`Ok`, 0.24 %
+    /// of such problems).
+    #[test]
+    fn least_squares_fixes_fit_their_ranges(
+        layout in prop::collection::vec((-5.0..5.0f64, -5.0..5.0f64, -3.0..3.0f64), 3..7),
+        doubled in any::<bool>(),
+        (x, y, z) in (-5.0..5.0f64, -5.0..5.0f64, -3.0..3.0f64),
+        above in any::<bool>(),
+        planar in any::<bool>(),
+        sigma in decades(-9..-2),
+    ) {
+        let mut layout: Vec<Transmitter> = layout
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y, z))| Transmitter::new(i as u32, x, y, z))
+            .collect();
+        if doubled {
+            let n = layout.len();
+            layout[n - 1].position = layout[0].position;
+        }
+        let truth = Point3::new(x, y, z);
+        let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+        let solver = LeastSquares {
+            range_sigma: sigma,
+            side: if above { Side::Above } else { Side::Below },
+            known_height: planar.then_some(z),
+            ..LeastSquares::default()
+        };
+        if let Ok(fix) = solver.solve(&layout, &ranges) {
+            let worst = layout
+                .iter()
+                .zip(&ranges)
+                .map(|(t, d)| ((fix.position - t.position).norm() - d).abs())
+                .fold(0.0, f64::max);
+            prop_assert!(worst <= 3.0 * solver.residual_gate * sigma, "{worst} m off a range: {fix:?}");
+        }
     }
 
     /// A paper-EKF step that fails (an absurd gap or reading) leaves the
@@ -411,6 +453,76 @@ proptest! {
         // only the refusal applies to it.
         let refused = matches!(ThresholdDetector::default().detect(&spiked), Err(Error::SampleTooLarge { .. }));
         prop_assert!(refused);
+    }
+}
+
+/// Two problems the property above found, as they were found: exact
+/// ranges the solver used to answer with `Ok` fixes that missed them (187 m
+/// residual with a doubled transmitter at a known height; 5 mm residual and
+/// 3.7 m off with four transmitters). Each has an exact solution, and the
+/// solver now finds one.
+#[test]
+fn least_squares_finds_the_fitting_point() {
+    let doubled = [
+        Transmitter::new(
+            1,
+            -1.1914960560626509,
+            4.127458799446586,
+            -0.13491368988378705,
+        ),
+        Transmitter::new(
+            2,
+            -1.3389279356588424,
+            -0.7980608418008028,
+            -1.5646308369488273,
+        ),
+        Transmitter::new(
+            3,
+            -1.1914960560626509,
+            4.127458799446586,
+            -0.13491368988378705,
+        ),
+    ];
+    let at = Point3::new(-0.4764363470974935, -4.6394082048181495, 1.4780836610976653);
+    let tilted = [
+        Transmitter::new(
+            1,
+            -2.440528081333031,
+            3.6146235721572566,
+            1.3126130186981042,
+        ),
+        Transmitter::new(
+            2,
+            3.4697902282435535,
+            -3.772676951266851,
+            -2.9274581035817286,
+        ),
+        Transmitter::new(
+            3,
+            -1.6587155556984956,
+            -3.0257858890159017,
+            1.1614295879102308,
+        ),
+        Transmitter::new(
+            4,
+            -2.2246178827532526,
+            -4.402642791087537,
+            1.671488222586511,
+        ),
+    ];
+    let under = Point3::new(-2.486760754155024, 3.6041445246260118, -1.009556044818766);
+    for (layout, truth, known_height) in
+        [(&doubled[..], at, Some(at.z)), (&tilted[..], under, None)]
+    {
+        let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+        let solver = LeastSquares {
+            range_sigma: 1e-9,
+            side: Side::Above,
+            known_height,
+            ..LeastSquares::default()
+        };
+        let fix = solver.solve(layout, &ranges).unwrap();
+        assert!(fix.residual_rms < 1e-8, "{fix:?}");
     }
 }
 

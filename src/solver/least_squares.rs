@@ -4,8 +4,8 @@ use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
-    FixDetails, Geometric, Linearisation, PositionSolver, Side, check_inputs, check_max_range,
-    check_sigma, finish_fix, invert_gram, linearise,
+    FixDetails, Geometric, InverseMatrix, Linearisation, PositionSolver, Side, check_inputs,
+    check_max_range, check_sigma, finish_fix, invert_gram, linearise,
 };
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::Transmitter;
@@ -53,6 +53,13 @@ pub struct LeastSquares {
     /// observe height and the mirror solutions lie close together. The
     /// covariance then has zero variance in z. Default `None`.
     pub known_height: Option<f64>,
+    /// Largest accepted residual RMS, in multiples of `range_sigma`. A
+    /// minimum that fits its ranges worse is a local minimum or ranges that
+    /// contradict each other (an echo): the solver restarts from other
+    /// points, and if none fits, returns
+    /// [`Error::RangesDoNotFit`]. `f64::INFINITY` accepts any minimum.
+    /// Default 10 (Gaussian noise leaves a residual RMS below σ).
+    pub residual_gate: f64,
 }
 
 impl Default for LeastSquares {
@@ -64,6 +71,7 @@ impl Default for LeastSquares {
             side: Side::Below,
             max_range: 100.0,
             known_height: None,
+            residual_gate: 10.0,
         }
     }
 }
@@ -85,6 +93,12 @@ impl Settings for LeastSquares {
             return Err(Error::InvalidSetting {
                 name: "known_height",
                 value: z,
+            });
+        }
+        if self.residual_gate.is_nan() || self.residual_gate <= 0.0 {
+            return Err(Error::InvalidSetting {
+                name: "residual_gate",
+                value: self.residual_gate,
             });
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
@@ -111,29 +125,88 @@ impl LeastSquares {
         if let Ok(position) = geometric.position(transmitters, ranges) {
             return position;
         }
-        let n = transmitters.len() as f64;
-        let centroid = transmitters
-            .iter()
-            .fold(Vector3::zeros(), |a, t| a + t.position.coords)
-            / n;
-        let spread = transmitters
-            .iter()
-            .map(|t| (t.position.coords - centroid).norm_squared())
-            .sum::<f64>()
-            / n;
-        let mean_square = ranges.iter().map(|d| d * d).sum::<f64>() / n;
-        let depth = (mean_square - spread).max(1e-4).sqrt();
-        let sign = match self.side {
-            Side::Below => -1.0,
-            Side::Above => 1.0,
-        };
-        Point3::from(centroid + Vector3::z() * (sign * depth))
+        centroid_start(transmitters, ranges, self.side)
     }
+
+    /// The largest residual RMS a fix may have, metres.
+    fn residual_limit(&self) -> f64 {
+        self.residual_gate * self.range_sigma
+    }
+}
+
+/// The point on `side` of the transmitters' centroid whose mean squared range
+/// matches (exact for a horizontal layout and a receiver under the centroid).
+fn centroid_start(transmitters: &[Transmitter], ranges: &[f64], side: Side) -> Point3<f64> {
+    let n = transmitters.len() as f64;
+    let centroid = transmitters
+        .iter()
+        .fold(Vector3::zeros(), |a, t| a + t.position.coords)
+        / n;
+    let spread = transmitters
+        .iter()
+        .map(|t| (t.position.coords - centroid).norm_squared())
+        .sum::<f64>()
+        / n;
+    let mean_square = ranges.iter().map(|d| d * d).sum::<f64>() / n;
+    let depth = (mean_square - spread).max(1e-4).sqrt();
+    let sign = match side {
+        Side::Below => -1.0,
+        Side::Above => 1.0,
+    };
+    Point3::from(centroid + Vector3::z() * (sign * depth))
+}
+
+/// Where to start again when the first minimum does not fit: the linear
+/// inverse-matrix fix (exact for exact ranges from four transmitters off one
+/// plane), the centroid start on either side, and points a layout's spread
+/// away from it on the hinted side, so that a local minimum of one start is
+/// not the minimum of all. In the plane z = `height` when it is known.
+fn restarts(
+    transmitters: &[Transmitter],
+    ranges: &[f64],
+    side: Side,
+    height: Option<f64>,
+) -> impl Iterator<Item = Point3<f64>> {
+    let linear = (height.is_none() && transmitters.len() >= 4)
+        .then(|| {
+            InverseMatrix {
+                max_condition_number: f64::MAX,
+                max_range: f64::MAX,
+            }
+            .solve(transmitters, ranges)
+            .ok()
+        })
+        .flatten()
+        .map(|fix| fix.position);
+    let other = match side {
+        Side::Below => Side::Above,
+        Side::Above => Side::Below,
+    };
+    let hinted = centroid_start(transmitters, ranges, side);
+    let spread = transmitters
+        .iter()
+        .map(|t| (t.position - hinted).xy().norm())
+        .fold(0.0, f64::max)
+        .max(1.0);
+    let offsets = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+        .map(|(dx, dy)| hinted + Vector3::new(dx * spread, dy * spread, 0.0));
+    linear
+        .into_iter()
+        .chain([hinted, centroid_start(transmitters, ranges, other)])
+        .chain(offsets)
+        .map(move |mut p| {
+            if let Some(h) = height {
+                p.z = h;
+            }
+            p
+        })
 }
 
 /// Planar starting point: with z known, each sphere is a circle in the
 /// plane z = h of radius² `d² − (h − c)²`; differences against the last
 /// transmitter are linear in (x, y), solved by 2×2 normal equations.
+/// `None` when those equations are singular to working precision (fewer
+/// than three distinct transmitters, or all on one line).
 fn planar_start(transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Option<Point3<f64>> {
     let n = transmitters.len();
     let (reference, d_ref) = (transmitters[n - 1].position, ranges[n - 1]);
@@ -147,10 +220,18 @@ fn planar_start(transmitters: &[Transmitter], ranges: &[f64], h: f64) -> Option<
         a += row * row.transpose();
         b += row * rhs;
     }
+    let trace = a.trace();
+    let det = a.determinant();
+    if det.is_nan() || det <= 1e-12 * trace * trace {
+        return None;
+    }
     let p = a.try_inverse()? * b;
     let start = Point3::new(reference.x + p.x, reference.y + p.y, h);
     start.coords.iter().all(|v| v.is_finite()).then_some(start)
 }
+
+/// A damped step from a linearisation with damping λ: `None` when singular.
+type Step = fn(&Linearisation, f64) -> Option<Vector3<f64>>;
 
 /// The damped step `−(JᵀJ + λ·diag JᵀJ)⁻¹ Jᵀr` in all three coordinates.
 fn full_step(lin: &Linearisation, damping: f64) -> Option<Vector3<f64>> {
@@ -212,7 +293,7 @@ impl LeastSquares {
         transmitters: &[Transmitter],
         ranges: &[f64],
         start: Point3<f64>,
-        step: impl Fn(&Linearisation, f64) -> Option<Vector3<f64>>,
+        step: Step,
     ) -> Result<(Point3<f64>, Linearisation, usize)> {
         let mut position = start;
         let mut current = linearise(transmitters, ranges, &position);
@@ -252,6 +333,39 @@ impl LeastSquares {
     }
 }
 
+impl LeastSquares {
+    /// The minimum from `start`, or when it does not fit its ranges, the
+    /// best-fitting minimum from the [`restarts`]; an error when none fits.
+    fn fitting_minimum(
+        &self,
+        transmitters: &[Transmitter],
+        ranges: &[f64],
+        start: Point3<f64>,
+        step: Step,
+    ) -> Result<(Point3<f64>, Linearisation, usize)> {
+        let rms = |lin: &Linearisation| (lin.cost / ranges.len() as f64).sqrt();
+        let limit = self.residual_limit();
+        let mut best = self.minimise(transmitters, ranges, start, step)?;
+        if rms(&best.1) <= limit {
+            return Ok(best);
+        }
+        for start in restarts(transmitters, ranges, self.side, self.known_height) {
+            if let Ok(candidate) = self.minimise(transmitters, ranges, start, step)
+                && candidate.1.cost < best.1.cost
+            {
+                best = candidate;
+                if rms(&best.1) <= limit {
+                    return Ok(best);
+                }
+            }
+        }
+        Err(Error::RangesDoNotFit {
+            residual_rms: rms(&best.1),
+            limit,
+        })
+    }
+}
+
 impl PositionSolver for LeastSquares {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
         self.validate()?;
@@ -263,7 +377,7 @@ impl PositionSolver for LeastSquares {
                 p
             });
             let (position, lin, iterations) =
-                self.minimise(transmitters, ranges, start, planar_step)?;
+                self.fitting_minimum(transmitters, ranges, start, planar_step)?;
             let covariance = planar_covariance(&lin, self.range_sigma)?;
             let mut fix = finish_fix(
                 transmitters,
@@ -277,7 +391,8 @@ impl PositionSolver for LeastSquares {
             return Ok(fix);
         }
         let start = self.start(transmitters, ranges);
-        let (position, lin, iterations) = self.minimise(transmitters, ranges, start, full_step)?;
+        let (position, lin, iterations) =
+            self.fitting_minimum(transmitters, ranges, start, full_step)?;
         finish_fix(
             transmitters,
             ranges,

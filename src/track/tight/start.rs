@@ -549,6 +549,9 @@ impl<'a, M: Motion> Problem<'a, M> {
             range_sigma: c.range_sigma,
             known_height: c.known_height.map(|h| h + self.model.body.offsets()[j].z),
             side: c.side,
+            // The window may hold echoes: the batch fit refits without them,
+            // from whatever minimum this finds.
+            residual_gate: f64::INFINITY,
             ..LeastSquares::default()
         };
         solver
