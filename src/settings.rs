@@ -31,6 +31,41 @@ use crate::error::{Error, Result};
 /// enough from overflow that squares and sums of such lengths stay finite.
 pub const MAX_LENGTH: f64 = 1e6;
 
+/// The largest process-noise density a setting may give, in the setting's
+/// own unit (m/s²/√Hz, rad/s²/√Hz, m/√s, rad/√s, 1/√s): 10, beyond any
+/// robot's motion (the defaults are 0.3 m/s²/√Hz and below). Within it the
+/// filters' covariance stays positive semi-definite to 10⁻⁹ of its largest
+/// eigenvalue for any range σ and gap (`tests/hardening.rs`); at 1000,
+/// with a range σ of 10⁻⁸ m, rounding left an eigenvalue of −1.4e-9 of the
+/// largest, and from about 10⁷ on the covariance broke with any σ. The
+/// paper EKF's per-step noise σs are held to the same number.
+pub const MAX_NOISE_DENSITY: f64 = 10.0;
+
+/// The largest speed or rate spread a setting may give, m/s or rad/s
+/// (a prior σ, a sensor's noise σ, a manoeuvre's widening): 100.
+pub const MAX_RATE: f64 = 100.0;
+
+/// The largest spread of a dimensionless ratio (α's prior, an odometry
+/// scale error): 1, beyond which the ratio's sign is unknown.
+pub const MAX_RATIO: f64 = 1.0;
+
+/// The largest angle spread, radians: π, a heading known not at all.
+pub const MAX_ANGLE: f64 = core::f64::consts::PI;
+
+/// The slowest and the fastest propagation speed a filter takes, m/s:
+/// 1 m/s (slower than sound in any gas) to 10⁹ m/s (faster than light).
+/// At 10⁻¹⁰ m/s a range's flight time is 10¹⁰ s, and predicting across it
+/// wrecks the covariance.
+pub const PROPAGATION_SPEEDS: (f64, f64) = (1.0, 1e9);
+
+/// The shortest interval a setting may give, seconds (a firing interval,
+/// a sensor's sample interval): 1 µs.
+pub const MIN_INTERVAL: f64 = 1e-6;
+
+/// The longest duration a setting may give, seconds (a gap to bridge, a
+/// correlation time, an interval): an hour.
+pub const MAX_DURATION: f64 = 3600.0;
+
 /// Settings that can say whether they are usable.
 pub trait Settings {
     /// Checks every value.
@@ -43,6 +78,25 @@ pub trait Settings {
 /// `Ok` when `value` is finite and positive, else the setting `name`'s error.
 pub(crate) fn positive(name: &'static str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting { name, value })
+    }
+}
+
+/// `Ok` when `value` is positive and at most `max`, else the setting
+/// `name`'s error.
+pub(crate) fn at_most(name: &'static str, value: f64, max: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 && value <= max {
+        Ok(())
+    } else {
+        Err(Error::InvalidSetting { name, value })
+    }
+}
+
+/// `Ok` when `value` lies in `[min, max]`, else the setting `name`'s error.
+pub(crate) fn between(name: &'static str, value: f64, (min, max): (f64, f64)) -> Result<()> {
+    if value >= min && value <= max {
         Ok(())
     } else {
         Err(Error::InvalidSetting { name, value })

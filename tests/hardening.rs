@@ -194,10 +194,12 @@ proptest! {
         }
     }
 
-    /// A paper-EKF step that fails (an absurd gap or reading) leaves the
-    /// filter exactly as it was: no inf or NaN stays behind.
+    /// A paper-EKF step that fails (an absurd reading) leaves the filter
+    /// exactly as it was: no inf or NaN stays behind. A gap beyond
+    /// `max_gap` (up to 10³⁰⁰ s, which used to break it) starts the
+    /// filter again instead.
     #[test]
-    fn a_failed_paper_ekf_step_changes_nothing(gap in decades(150..300), speed in decades(150..300)) {
+    fn a_failed_paper_ekf_step_changes_nothing(gap in decades(1..300), speed in decades(150..300)) {
         let scenario = Scenario::paper(0.5);
         let config = PaperEkfConfig::default().with_firing_interval(scenario.firing_interval);
         let mut filter = PaperEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
@@ -207,20 +209,26 @@ proptest! {
         }
         let before = filter.state().expect("initialised");
         let last = firings.last().unwrap();
-        let mut far = MeasurementEvent::new(last.event.emitted_at() + gap, 0, 4).unwrap();
-        for (j, range) in last.event.ranges().iter().enumerate() {
-            if let Some(d) = range {
-                far.set_range(j, *d).unwrap();
-            }
-        }
         let wild = PoseReading { speed: Some(speed), ..last.reading };
-        let step = usat::sim::SimulatedFiring { event: far, reading: wild, ..*last };
+        let next = delayed(&last.event, scenario.firing_interval);
+        let step = usat::sim::SimulatedFiring { event: next, reading: wild, ..*last };
         if step.feed(&mut filter).is_err() {
             prop_assert_eq!(filter.state(), Some(before));
         } else {
             let (x, p) = filter.state().unwrap();
             prop_assert!(x.iter().chain(p.iter()).all(|v| v.is_finite()));
         }
+        let far = usat::sim::SimulatedFiring { event: delayed(&last.event, config.max_gap + gap), ..*last };
+        prop_assert!(far.feed(&mut filter).is_ok());
+        prop_assert_eq!(filter.restarts(), 1);
+        prop_assert!(filter.state().is_none());
+        // And it starts again from the firings that follow.
+        let span = last.event.emitted_at() - firings[0].event.emitted_at();
+        for firing in &firings {
+            let later = usat::sim::SimulatedFiring { event: delayed(&firing.event, span + config.max_gap + gap + 1.0), ..*firing };
+            later.feed(&mut filter).unwrap();
+        }
+        prop_assert!(filter.state().is_some());
     }
 
     /// A virtual-sensor reading off by orders of magnitude is refused, not
@@ -282,6 +290,35 @@ fn settings_within_the_bounds_are_accepted() {
     };
     assert!(config.validate().is_ok());
     assert!(Body::paper().level_height().is_some());
+    use usat::settings::{
+        MAX_ANGLE, MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, PROPAGATION_SPEEDS,
+    };
+    let noisiest = TightEkfConfig {
+        acceleration_noise: MAX_NOISE_DENSITY,
+        yaw_acceleration_noise: MAX_NOISE_DENSITY,
+        heading_noise: MAX_NOISE_DENSITY,
+        position_noise: MAX_NOISE_DENSITY,
+        vertical_noise: MAX_NOISE_DENSITY,
+        alpha_noise: MAX_NOISE_DENSITY,
+        sideslip_noise: MAX_NOISE_DENSITY,
+        sideslip_prior_sigma: MAX_ANGLE,
+        alpha_prior_sigma: MAX_RATIO,
+        speed_prior_sigma: MAX_RATE,
+        manoeuvre_speed_sigma: MAX_RATE,
+        max_gap: MAX_DURATION,
+        ..TightEkfConfig::default()
+    };
+    assert!(noisiest.validate().is_ok());
+    for speed_of_sound in [PROPAGATION_SPEEDS.0, PROPAGATION_SPEEDS.1] {
+        assert!(
+            TightEkfConfig {
+                speed_of_sound,
+                ..TightEkfConfig::default()
+            }
+            .validate()
+            .is_ok()
+        );
+    }
 }
 
 proptest! {
@@ -411,7 +448,7 @@ proptest! {
         let p = &state.covariance;
         prop_assert!(p.iter().all(|v| v.is_finite()));
         prop_assert_eq!(p, &p.transpose());
-        prop_assert!(p.clone().cholesky().is_some() || (0..p.nrows()).any(|k| p[(k, k)] == 0.0));
+        prop_assert!(semi_definite(p), "{:?}", p.symmetric_eigenvalues());
         // The pose-level smoother (the whole-state one is for radio logs).
         let smoothed = smooth(&events, || TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())).unwrap();
         for e in &smoothed.estimates {
@@ -453,6 +490,151 @@ proptest! {
         // only the refusal applies to it.
         let refused = matches!(ThresholdDetector::default().detect(&spiked), Err(Error::SampleTooLarge { .. }));
         prop_assert!(refused);
+    }
+}
+
+/// `event`, emitted `gap` seconds later.
+fn delayed(event: &MeasurementEvent, gap: f64) -> MeasurementEvent {
+    let mut moved = MeasurementEvent::new(
+        event.emitted_at() + gap,
+        event.transmitter(),
+        event.receiver_count(),
+    )
+    .unwrap();
+    for (j, r) in event.ranges().iter().enumerate() {
+        if let Some(d) = r {
+            moved.set_range(j, *d).unwrap();
+        }
+    }
+    moved
+}
+
+/// Whether `p`'s smallest eigenvalue is above `−1e-9` of its largest.
+fn semi_definite(p: &nalgebra::DMatrix<f64>) -> bool {
+    let eigenvalues = p.clone().symmetric_eigen().eigenvalues;
+    p.iter().all(|v| v.is_finite())
+        && p == &p.transpose()
+        && eigenvalues.min() >= -1e-9 * eigenvalues.max().max(0.0)
+}
+
+proptest! {
+    /// Any settings the filters accept, with a gap anywhere in the ranges,
+    /// leave the covariance symmetric positive semi-definite after every
+    /// step, in either update form, with ranges as sharp as the filter's σ
+    /// (down to 10⁻¹² m). Updates that shrank a variance more than 10¹⁰
+    /// times left eigenvalues down to −1.2e-9 of the largest (σ = 10⁻¹² m
+    /// at 1 m/s), and process noise densities of 10⁶–10¹² (now refused)
+    /// broke it outright.
+    #[test]
+    fn covariances_stay_positive_semidefinite(
+        noise in prop::collection::vec(prop_oneof![decades(-6..1), Just(usat::settings::MAX_NOISE_DENSITY)], 7),
+        range_sigma in decades(-12..-2),
+        speed_of_sound in decades(0..9),
+        max_gap in decades(-2..3),
+        gap in decades(-3..4),
+        at in 1usize..120,
+        standard in any::<bool>(),
+        speed in 0.0..1.0f64,
+    ) {
+        use usat::track::CovarianceUpdate;
+        let form = if standard { CovarianceUpdate::Standard } else { CovarianceUpdate::Joseph };
+        let mut scenario = Scenario::paper(speed);
+        scenario.noise.range_sigma = range_sigma;
+        let firings: Vec<MeasurementEvent> = scenario.simulate(5).unwrap().take(120).map(|f| f.event).collect();
+        let events: Vec<MeasurementEvent> = firings
+            .iter()
+            .enumerate()
+            .map(|(k, e)| if k >= at { delayed(e, gap) } else { *e })
+            .collect();
+        let config = TightEkfConfig {
+            range_sigma,
+            speed_of_sound,
+            acceleration_noise: noise[0],
+            yaw_acceleration_noise: noise[1],
+            heading_noise: noise[2],
+            position_noise: noise[3],
+            vertical_noise: noise[4],
+            alpha_noise: noise[5],
+            manoeuvre_speed_sigma: noise[6] * usat::settings::MAX_RATE / usat::settings::MAX_NOISE_DENSITY,
+            max_gap: max_gap.min(usat::settings::MAX_DURATION),
+            covariance_update: form,
+            ..TightEkfConfig::default()
+        };
+        let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        for event in &events {
+            let _ = filter.update(event);
+            if let Some(state) = filter.state() {
+                prop_assert!(semi_definite(&state.covariance), "{:?}", state.covariance.symmetric_eigenvalues());
+            }
+        }
+        let paper = PaperEkfConfig {
+            measurement: usat::track::PaperMeasurementNoise { range: range_sigma.max(1e-6), ..PaperEkfConfig::default().measurement },
+            process: usat::track::PaperProcessNoise {
+                position: noise[0],
+                heading: noise[1].min(std::f64::consts::PI),
+                alpha: noise[2].min(1.0),
+                speed: noise[3].min(usat::settings::MAX_RATE),
+            },
+            covariance_update: form,
+            ..PaperEkfConfig::default().with_firing_interval(scenario.firing_interval)
+        };
+        let mut filter = PaperEkf::new(paper, &scenario.transmitters, scenario.body.clone()).unwrap();
+        for (k, firing) in scenario.simulate(5).unwrap().take(120).enumerate() {
+            let firing = if k >= at {
+                usat::sim::SimulatedFiring { event: delayed(&firing.event, gap), ..firing }
+            } else {
+                firing
+            };
+            let _ = firing.feed(&mut filter);
+            if let Some((_, p)) = filter.state() {
+                let p = nalgebra::DMatrix::from_fn(6, 6, |i, j| p[(i, j)]);
+                prop_assert!(semi_definite(&p), "{:?}", p.symmetric_eigenvalues());
+            }
+        }
+    }
+}
+
+proptest! {
+    /// Every setting with a physical bound refuses a value beyond it: the
+    /// covariance broke with process noise densities of 10⁷ (accepted
+    /// before), and a propagation speed of 10⁻¹⁰ m/s made flight times of
+    /// 10¹⁰ s.
+    #[test]
+    fn settings_beyond_their_bounds_are_refused(over in decades(-6..300), which in 0usize..24) {
+        use usat::settings::{MAX_ANGLE, MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, PROPAGATION_SPEEDS};
+        use usat::track::{GyroModel, OdometryModel};
+        let above = |bound: f64| bound * (1.0 + over);
+        let t = TightEkfConfig::default();
+        let p = PaperEkfConfig::default();
+        let gyro = GyroModel::default();
+        let odometry = OdometryModel::default();
+        let refused = match which {
+            0 => TightEkfConfig { acceleration_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            1 => TightEkfConfig { yaw_acceleration_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            2 => TightEkfConfig { heading_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            3 => TightEkfConfig { position_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            4 => TightEkfConfig { vertical_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            5 => TightEkfConfig { alpha_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            6 => TightEkfConfig { sideslip_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
+            7 => TightEkfConfig { sideslip_prior_sigma: above(MAX_ANGLE), ..t }.validate(),
+            8 => TightEkfConfig { alpha_prior_sigma: above(MAX_RATIO), ..t }.validate(),
+            9 => TightEkfConfig { speed_prior_sigma: above(MAX_RATE), ..t }.validate(),
+            10 => TightEkfConfig { manoeuvre_speed_sigma: above(MAX_RATE), ..t }.validate(),
+            11 => TightEkfConfig { max_gap: above(MAX_DURATION), ..t }.validate(),
+            12 => TightEkfConfig { speed_of_sound: above(PROPAGATION_SPEEDS.1), ..t }.validate(),
+            13 => TightEkfConfig { speed_of_sound: PROPAGATION_SPEEDS.0 / (1.0 + over), ..t }.validate(),
+            14 => TightEkfConfig { pair_bias: Some(PairBiasModel { sigma: 0.01, correlation_time: above(MAX_DURATION) }), ..t }.validate(),
+            15 => TightEkfConfig { gyro: Some(GyroModel { noise_density: above(MAX_NOISE_DENSITY), ..gyro }), ..t }.validate(),
+            16 => TightEkfConfig { gyro: Some(GyroModel { bias_sigma: above(MAX_RATE), ..gyro }), ..t }.validate(),
+            17 => TightEkfConfig { gyro: Some(GyroModel { sample_rate: above(1.0 / MIN_INTERVAL), ..gyro }), ..t }.validate(),
+            18 => TightEkfConfig { odometry: Some(OdometryModel { speed_sigma: above(MAX_RATE), ..odometry }), ..t }.validate(),
+            19 => TightEkfConfig { odometry: Some(OdometryModel { speed_scale_sigma: above(MAX_RATIO), ..odometry }), ..t }.validate(),
+            20 => TightEkfConfig { odometry: Some(OdometryModel { interval: MIN_INTERVAL / (1.0 + over), ..odometry }), ..t }.validate(),
+            21 => PaperEkfConfig { firing_interval: MIN_INTERVAL / (1.0 + over), ..p }.validate(),
+            22 => PaperEkfConfig { firing_interval: above(MAX_DURATION), ..p }.validate(),
+            _ => PaperEkfConfig { process: usat::track::PaperProcessNoise { position: above(MAX_NOISE_DENSITY), ..p.process }, ..p }.validate(),
+        };
+        prop_assert!(matches!(refused, Err(Error::InvalidSetting { .. })), "{which}: {refused:?}");
     }
 }
 

@@ -36,6 +36,23 @@ pub enum CovarianceUpdate {
     Standard,
 }
 
+/// The least noise variance a measurement counts with, relative to the
+/// largest variance of the state it updates: see [`noise_floor`].
+pub(crate) const MIN_NOISE_RATIO: f64 = 1e-10;
+
+/// The least noise variance of a measurement fused into a state of
+/// covariance `p`: [`MIN_NOISE_RATIO`] of its largest variance. Rounding
+/// errs by about 10⁻¹⁶ of that largest variance, and measurements much
+/// sharper than it (a tiny range σ, or the first ranges after a long gap,
+/// several receivers along nearly one line of sight) would leave variances
+/// below the rounding and P indefinite; at the floor P's spread stays
+/// within about 10¹⁰. A running filter's ranges are far above it (6 mm
+/// against a largest variance near 0.25: a floor of 5 µm σ).
+pub(crate) fn noise_floor<const N: usize>(p: &SMatrix<f64, N, N>) -> f64 {
+    let largest = (0..N).map(|k| p[(k, k)]).fold(0.0, f64::max);
+    MIN_NOISE_RATIO * largest
+}
+
 /// One scalar measurement for [`scalar_update`].
 pub(crate) struct ScalarMeasurement<const N: usize> {
     /// ∂h/∂x.
@@ -222,6 +239,65 @@ pub(crate) fn check_health<const N: usize>(
     }
 }
 
+/// [`check_health`] and the full [`positive_semidefinite`] test: for a
+/// small state (the paper EKF's six) at every step.
+pub(crate) fn check_health_fully<const N: usize>(
+    x: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+) -> Result<()> {
+    check_health(x, p)?;
+    if positive_semidefinite(p) {
+        Ok(())
+    } else {
+        Err(Error::CovarianceNotPositive)
+    }
+}
+
+/// Tolerance of [`positive_semidefinite`], relative to the largest variance.
+pub(crate) const PSD_TOLERANCE: f64 = 1e-9;
+
+/// Whether `p` is positive semi-definite to within rounding (its
+/// eigenvalues no lower than `−PSD_TOLERANCE` of its largest variance): the
+/// full condition that [`check_health`]'s diagonal test only samples. By
+/// Sylvester's criterion that holds exactly when `p + tolerance·I` is
+/// positive definite, which an LDLᵀ factorisation (on a copy, N³/6
+/// multiply-adds) shows by meeting only positive pivots. Only the lower
+/// triangle is read: the filters keep P exactly symmetric.
+// Elimination reads and writes two columns by index.
+#[allow(clippy::needless_range_loop)]
+pub(crate) fn positive_semidefinite<const N: usize>(p: &SMatrix<f64, N, N>) -> bool {
+    // Column-major: a[j][i] is entry (i, j); the lower triangle, i ≥ j, is
+    // the factorisation's.
+    let mut a = p.data.0;
+    let largest = (0..N).map(|k| a[k][k]).fold(0.0, f64::max);
+    if !largest.is_finite() {
+        return false;
+    }
+    // A zero matrix is semi-definite; the floor keeps its pivots positive.
+    let tolerance = (PSD_TOLERANCE * largest).max(f64::MIN_POSITIVE);
+    for k in 0..N {
+        a[k][k] += tolerance;
+    }
+    for k in 0..N {
+        let pivot = a[k][k];
+        // NaN fails here too.
+        if pivot.is_nan() || pivot <= 0.0 {
+            return false;
+        }
+        let inverse = 1.0 / pivot;
+        let column = a[k];
+        for j in k + 1..N {
+            let l = column[j] * inverse;
+            // The whole column, a constant bound that vectorises: entries
+            // above the diagonal take garbage and are never read.
+            for (aji, aki) in a[j].iter_mut().zip(&column) {
+                *aji -= l * aki;
+            }
+        }
+    }
+    true
+}
+
 /// The most rows a sparse Jacobian of [`propagate_sparse`] may change.
 const MAX_CHANGED_ROWS: usize = 4;
 /// The most entries a sparse Jacobian may have.
@@ -344,6 +420,33 @@ mod tests {
             Vector5::new(0.3, -1.2, 0.7, 0.05, 2.0),
             0.04,
         )
+    }
+
+    /// The LDLᵀ test agrees with the eigenvalues: full rank, rank one
+    /// less, a zero row and column, and one eigenvalue pushed below zero
+    /// by a little more, and a little less, than the tolerance.
+    #[test]
+    fn semi_definite_test_matches_the_eigenvalues() {
+        let (p, h, _) = example();
+        assert!(positive_semidefinite(&p));
+        let rank_deficient = p - (p * h) * (p * h).transpose() / h.dot(&(p * h));
+        assert!(positive_semidefinite(&rank_deficient));
+        let mut held = p;
+        held.row_mut(2).fill(0.0);
+        held.column_mut(2).fill(0.0);
+        assert!(positive_semidefinite(&held));
+        let eigen = p.symmetric_eigen();
+        let (k, smallest) = eigen.eigenvalues.argmin();
+        let largest = eigen.eigenvalues.max();
+        let v = eigen.eigenvectors.column(k).into_owned();
+        for (below, expected) in [(1e-7, false), (1e-11, true)] {
+            let shifted = p - v * v.transpose() * (smallest + below * largest);
+            let shifted = (shifted + shifted.transpose()) * 0.5;
+            assert_eq!(positive_semidefinite(&shifted), expected, "{below}");
+        }
+        let mut nan = p;
+        nan[(3, 3)] = f64::NAN;
+        assert!(!positive_semidefinite(&nan));
     }
 
     /// `(I − K h) P (I − K h)ᵀ + K r Kᵀ` as matrix products.

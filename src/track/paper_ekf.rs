@@ -3,8 +3,8 @@
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
 use super::kalman::{
-    CovarianceUpdate, RowGroups, ScalarMeasurement, ScalarOutcome, check_health, propagate_sparse,
-    scalar_update,
+    CovarianceUpdate, RowGroups, ScalarMeasurement, ScalarOutcome, check_health,
+    check_health_fully, propagate_sparse, scalar_update,
 };
 use super::range_row::range_row;
 use crate::error::{Error, Result};
@@ -12,7 +12,10 @@ use crate::estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot, check_even
 use crate::event::{MeasurementEvent, PoseReading};
 use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::input::{Input, InputKind};
-use crate::settings::{Settings, gate, positive};
+use crate::settings::{
+    MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL,
+    Settings, at_most, between, gate,
+};
 use crate::solver::Geometric;
 
 /// Measurement rows: (row, innovation, variance, the state a unit row
@@ -92,6 +95,19 @@ pub struct PaperEkfConfig {
     pub max_range: f64,
     /// Covariance update form. Default Joseph (docs/maths.md §6.6).
     pub covariance_update: CovarianceUpdate,
+    /// The longest gap between firings the filter predicts across, seconds:
+    /// after a longer one it starts again from stationary fixes, as at
+    /// first (its per-step process noise, scaled by the gap, would make a
+    /// covariance the first ranges cannot bring back to a sound one).
+    /// Default 5 s; at most an hour.
+    #[cfg_attr(feature = "serde", serde(default = "default_max_gap"))]
+    pub max_gap: f64,
+}
+
+/// [`PaperEkfConfig::max_gap`]'s default, seconds.
+#[cfg(feature = "serde")]
+fn default_max_gap() -> f64 {
+    PaperEkfConfig::default().max_gap
 }
 
 impl Default for PaperEkfConfig {
@@ -116,6 +132,7 @@ impl Default for PaperEkfConfig {
             gate: None,
             max_range: 100.0,
             covariance_update: CovarianceUpdate::Joseph,
+            max_gap: 5.0,
         }
     }
 }
@@ -136,20 +153,25 @@ impl Settings for PaperEkfConfig {
     fn validate(&self) -> Result<()> {
         let m = &self.measurement;
         let q = &self.process;
-        for (name, value) in [
-            ("measurement.position", m.position),
-            ("measurement.heading", m.heading),
-            ("measurement.range", m.range),
-            ("measurement.speed", m.speed),
-            ("process.position", q.position),
-            ("process.heading", q.heading),
-            ("process.alpha", q.alpha),
-            ("process.speed", q.speed),
-            ("firing_interval", self.firing_interval),
-            ("max_range", self.max_range),
+        for (name, value, max) in [
+            ("measurement.position", m.position, MAX_LENGTH),
+            ("measurement.heading", m.heading, MAX_ANGLE),
+            ("measurement.range", m.range, MAX_LENGTH),
+            ("measurement.speed", m.speed, MAX_RATE),
+            ("process.position", q.position, MAX_NOISE_DENSITY),
+            ("process.heading", q.heading, MAX_ANGLE),
+            ("process.alpha", q.alpha, MAX_RATIO),
+            ("process.speed", q.speed, MAX_RATE),
+            ("max_range", self.max_range, MAX_LENGTH),
+            ("max_gap", self.max_gap, MAX_DURATION),
         ] {
-            positive(name, value)?;
+            at_most(name, value, max)?;
         }
+        between(
+            "firing_interval",
+            self.firing_interval,
+            (MIN_INTERVAL, MAX_DURATION),
+        )?;
         if self.init_cycles == 0 {
             return Err(Error::InvalidSetting {
                 name: "init_cycles",
@@ -235,6 +257,8 @@ pub struct PaperEkf {
     held: PoseReading,
     /// A compass heading and its σ pushed since the last firing.
     compass: Option<(f64, f64)>,
+    /// Times the filter started again after a gap beyond `max_gap`.
+    restarts: usize,
 }
 
 /// Maximum rows of one update: position (3), heading, speed, and one range
@@ -264,6 +288,7 @@ impl PaperEkf {
             rejected_readings: 0,
             held: PoseReading::default(),
             compass: None,
+            restarts: 0,
         })
     }
 
@@ -279,6 +304,13 @@ impl PaperEkf {
     #[must_use]
     pub fn rejected_readings(&self) -> usize {
         self.rejected_readings
+    }
+
+    /// Times the filter started again from stationary fixes after a gap
+    /// longer than [`PaperEkfConfig::max_gap`].
+    #[must_use]
+    pub fn restarts(&self) -> usize {
+        self.restarts
     }
 
     /// The full state `[x, y, z, ψ, α, v]` and its covariance, once
@@ -505,7 +537,7 @@ impl PaperEkf {
             }
         }
         state.x[3] = wrap_angle(state.x[3]);
-        check_health(&state.x, &state.p)?;
+        check_health_fully(&state.x, &state.p)?;
         Ok(state)
     }
 }
@@ -574,6 +606,14 @@ impl Estimator for PaperEkf {
         // The geometric snapshot serves the initialisation and, in the
         // real-robot mode, the virtual sensors; it also checks time order,
         // transmitter index and receiver count. Otherwise check here.
+        if self
+            .state
+            .is_some_and(|s| event.emitted_at() - s.time > self.config.max_gap)
+        {
+            self.state = None;
+            self.stationary = StationaryFixes::default();
+            self.restarts += 1;
+        }
         let needs_snapshot =
             self.state.is_none() || self.config.sensors == VirtualSensorSource::GeometricFixes;
         let fix = if needs_snapshot {

@@ -3,7 +3,10 @@
 use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use super::sensors::{GyroModel, OdometryModel, SensorSlots};
 use crate::error::{Error, Result};
-use crate::settings::{MAX_LENGTH, Settings, gate, length, positive};
+use crate::settings::{
+    MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO,
+    PROPAGATION_SPEEDS, Settings, at_most, between, gate, length, positive,
+};
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
 
@@ -241,27 +244,43 @@ impl Settings for TightEkfConfig {
                 });
             }
         }
-        for (name, value) in [
-            ("speed_of_sound", self.speed_of_sound),
-            ("acceleration_noise", self.acceleration_noise),
-            ("yaw_acceleration_noise", self.yaw_acceleration_noise),
-            ("heading_noise", self.heading_noise),
-            ("position_noise", self.position_noise),
-            ("vertical_noise", self.vertical_noise),
-            ("alpha_noise", self.alpha_noise),
-            ("sideslip_noise", self.sideslip_noise),
-            ("sideslip_prior_sigma", self.sideslip_prior_sigma),
-            ("alpha_prior_sigma", self.alpha_prior_sigma),
-            ("speed_prior_sigma", self.speed_prior_sigma),
-            ("manoeuvre_speed_sigma", self.manoeuvre_speed_sigma),
-            ("max_range", self.max_range),
-            ("max_gap", self.max_gap),
+        between("speed_of_sound", self.speed_of_sound, PROPAGATION_SPEEDS)?;
+        for (name, value, max) in [
+            (
+                "acceleration_noise",
+                self.acceleration_noise,
+                MAX_NOISE_DENSITY,
+            ),
+            (
+                "yaw_acceleration_noise",
+                self.yaw_acceleration_noise,
+                MAX_NOISE_DENSITY,
+            ),
+            ("heading_noise", self.heading_noise, MAX_NOISE_DENSITY),
+            ("position_noise", self.position_noise, MAX_NOISE_DENSITY),
+            ("vertical_noise", self.vertical_noise, MAX_NOISE_DENSITY),
+            ("alpha_noise", self.alpha_noise, MAX_NOISE_DENSITY),
+            ("sideslip_noise", self.sideslip_noise, MAX_NOISE_DENSITY),
+            ("sideslip_prior_sigma", self.sideslip_prior_sigma, MAX_ANGLE),
+            ("alpha_prior_sigma", self.alpha_prior_sigma, MAX_RATIO),
+            ("speed_prior_sigma", self.speed_prior_sigma, MAX_RATE),
+            (
+                "manoeuvre_speed_sigma",
+                self.manoeuvre_speed_sigma,
+                MAX_RATE,
+            ),
+            ("max_range", self.max_range, MAX_LENGTH),
+            ("max_gap", self.max_gap, MAX_DURATION),
         ] {
-            positive(name, value)?;
+            at_most(name, value, max)?;
         }
         if let Some(bias) = self.pair_bias {
             length("pair_bias.sigma", bias.sigma)?;
-            positive("pair_bias.correlation_time", bias.correlation_time)?;
+            at_most(
+                "pair_bias.correlation_time",
+                bias.correlation_time,
+                MAX_DURATION,
+            )?;
         }
         if let Some(k) = self.huber {
             positive("huber", k)?;

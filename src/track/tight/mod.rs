@@ -106,6 +106,9 @@ struct Counts {
     manoeuvres: usize,
     consecutive_manoeuvres: usize,
     restarts: usize,
+    /// Firings fused, for the covariance's full check every
+    /// [`FULL_CHECK_INTERVAL`].
+    firings: usize,
     /// Firings since the last try to fit a heading the track lacks.
     since_heading_fit: usize,
     /// Sensor readings fused, refused by the gate, and come before a start.
@@ -133,6 +136,12 @@ impl Counts {
 /// the firing; a reading from that interval is fused at the track's time
 /// (a rate or heading changes little in 0.1 s).
 const READING_LAG: f64 = 0.1;
+
+/// Firings between full checks of the covariance (an LDLᵀ factorisation,
+/// about the cost of one firing for the unbiased state): its share of the
+/// work stays near 1 %, and a covariance broken by rounding is caught
+/// within a few seconds.
+const FULL_CHECK_INTERVAL: usize = 64;
 
 /// The heading standard deviation a fit must reach for a body of one
 /// receiver to know its heading, radians: 10°.
@@ -380,6 +389,11 @@ impl TightEkf {
             return Ok(());
         };
         let fused = track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
+        self.counts.firings += 1;
+        // Each step checks the covariance's diagonal; this, the whole of it,
+        // now and then, as rounding would break it slowly if at all.
+        let unsound =
+            self.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL) && !track.covariance_is_sound();
         let manoeuvring = self.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
         let ranges = fused.accepted + fused.rejected;
         let diverged = if more_of_the_last {
@@ -392,8 +406,9 @@ impl TightEkf {
             // A cycle of ranges a little off: the body creeps away.
             track.leave_rest(&self.model);
         }
-        if diverged || manoeuvring {
-            // No motion change explains a cycle of misfits: start again from
+        if diverged || manoeuvring || unsound {
+            // No motion change explains a cycle of misfits (or the
+            // covariance no longer describes any state): start again from
             // that cycle rather than coast on a wrong state.
             self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.track = Tracks::Lost;

@@ -9,7 +9,8 @@ use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
-    ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, propagate_sparse, scalar_update,
+    ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
+    scalar_update,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -273,6 +274,7 @@ impl FilterModel {
             );
         }
         let mut fused = Fused::default();
+        let floor = noise_floor(&track.p);
         for (k, (&(row, expected), arrival)) in rows.iter().zip(arrivals).enumerate() {
             // Before the first update the state is still the prior.
             let carried = if k == 0 {
@@ -284,7 +286,7 @@ impl FilterModel {
             let measurement = ScalarMeasurement {
                 row,
                 innovation: arrival.range - expected - carried,
-                variance: arrival.variance,
+                variance: arrival.variance.max(floor),
                 unit: None,
             };
             match scalar_update(
@@ -396,7 +398,7 @@ impl FilterModel {
             let measurement = ScalarMeasurement {
                 row,
                 innovation,
-                variance,
+                variance: variance.max(noise_floor(&track.p)),
                 unit,
             };
             let gate = if widened {

@@ -19,7 +19,9 @@
 
 use super::TightEkfConfig;
 use crate::error::{Error, Result};
-use crate::settings::{Settings, positive};
+use crate::settings::{
+    MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, Settings, at_most, between,
+};
 use crate::track::motion::FIRST_OWN;
 
 /// A gyro measuring the body's yaw rate, with a slowly drifting bias.
@@ -53,10 +55,10 @@ impl Default for GyroModel {
 
 impl Settings for GyroModel {
     fn validate(&self) -> Result<()> {
-        positive("gyro.noise_density", self.noise_density)?;
-        positive("gyro.sample_rate", self.sample_rate)?;
-        positive("gyro.bias_sigma", self.bias_sigma)?;
-        positive("gyro.bias_drift", self.bias_drift)
+        at_most("gyro.noise_density", self.noise_density, MAX_NOISE_DENSITY)?;
+        at_most("gyro.sample_rate", self.sample_rate, 1.0 / MIN_INTERVAL)?;
+        at_most("gyro.bias_sigma", self.bias_sigma, MAX_RATE)?;
+        at_most("gyro.bias_drift", self.bias_drift, MAX_NOISE_DENSITY)
     }
 }
 
@@ -106,12 +108,24 @@ impl Default for OdometryModel {
 
 impl Settings for OdometryModel {
     fn validate(&self) -> Result<()> {
-        positive("odometry.speed_sigma", self.speed_sigma)?;
-        positive("odometry.yaw_rate_sigma", self.yaw_rate_sigma)?;
-        positive("odometry.speed_scale_sigma", self.speed_scale_sigma)?;
-        positive("odometry.yaw_rate_scale_sigma", self.yaw_rate_scale_sigma)?;
-        positive("odometry.scale_drift", self.scale_drift)?;
-        positive("odometry.interval", self.interval)
+        at_most("odometry.speed_sigma", self.speed_sigma, MAX_RATE)?;
+        at_most("odometry.yaw_rate_sigma", self.yaw_rate_sigma, MAX_RATE)?;
+        at_most(
+            "odometry.speed_scale_sigma",
+            self.speed_scale_sigma,
+            MAX_RATIO,
+        )?;
+        at_most(
+            "odometry.yaw_rate_scale_sigma",
+            self.yaw_rate_scale_sigma,
+            MAX_RATIO,
+        )?;
+        at_most("odometry.scale_drift", self.scale_drift, MAX_NOISE_DENSITY)?;
+        between(
+            "odometry.interval",
+            self.interval,
+            (MIN_INTERVAL, MAX_DURATION),
+        )
     }
 }
 

@@ -10,6 +10,7 @@ use crate::error::Result;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
+use crate::track::kalman::positive_semidefinite;
 use crate::track::motion::{
     FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, SinCos, rotate,
 };
@@ -113,6 +114,10 @@ pub(super) trait Core {
     /// State `k`'s mean and variance.
     fn entry(&self, k: usize) -> (f64, f64);
 
+    /// Whether the covariance is positive semi-definite (the full test,
+    /// O(N³)).
+    fn covariance_is_sound(&self) -> bool;
+
     /// Sets state `k` to `mean` with `variance`, uncorrelated with the rest.
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64);
 
@@ -213,6 +218,10 @@ impl<const N: usize> Core for Track<N> {
 
     fn entry(&self, k: usize) -> (f64, f64) {
         (self.x[k], self.p[(k, k)])
+    }
+
+    fn covariance_is_sound(&self) -> bool {
+        positive_semidefinite(&self.p)
     }
 
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64) {
