@@ -638,6 +638,58 @@ proptest! {
     }
 }
 
+proptest! {
+    /// Both smoothers give one estimate per epoch at most, labelled with
+    /// that epoch's emission time, in strictly increasing time: with an
+    /// epoch whose ranges are all gated out (the smoothers used to repeat
+    /// the previous estimate under its time, or its own time twice), and a
+    /// reading between two events of one firing time (which made two
+    /// epochs of one time).
+    #[test]
+    fn smoothers_label_each_epoch_once(wild in 3usize..60, split in 3usize..60, off in 1.0..50.0f64) {
+        use usat::track::{GyroModel, smooth_inputs, smooth_states_inputs};
+        use usat::{Input, input::Gyro};
+        let scenario = Scenario::paper(0.5);
+        let events: Vec<MeasurementEvent> = scenario.simulate(9).unwrap().take(64).map(|f| f.event).collect();
+        let mut inputs: Vec<Input> = Vec::new();
+        for (k, event) in events.iter().enumerate() {
+            let mut event = *event;
+            if k == wild {
+                for j in 0..event.receiver_count() {
+                    if let Some(d) = event.ranges()[j] {
+                        event.set_range(j, d + off).unwrap();
+                    }
+                }
+            }
+            if k == split {
+                // The firing's receivers in two events, a gyro reading between.
+                let (mut first, mut second) = (event, event);
+                first.clear_range(0);
+                second.clear_range(1);
+                inputs.push(Input::Ranges(first));
+                inputs.push(Input::Gyro(Gyro::new(event.emitted_at(), 0.0).unwrap()));
+                inputs.push(Input::Ranges(second));
+            } else {
+                inputs.push(Input::Ranges(event));
+            }
+        }
+        let epoch_times: Vec<f64> = events.iter().map(|e| e.emitted_at()).collect();
+        let config = TightEkfConfig { gyro: Some(GyroModel::default()), ..TightEkfConfig::default() };
+        let radio = TightEkfConfig { speed_of_sound: 299_792_458.0, estimate_alpha: false, ..config };
+        let (transmitters, body) = (&scenario.transmitters, &scenario.body);
+        let filtered = smooth_inputs(&inputs, || TightEkf::new(config, transmitters, body.clone())).unwrap();
+        let whole = smooth_states_inputs(&inputs, || TightEkf::new(radio, transmitters, body.clone())).unwrap();
+        for smoothed in [filtered, whole] {
+            for pair in smoothed.estimates.windows(2) {
+                prop_assert!(pair[0].time < pair[1].time, "{} then {}", pair[0].time, pair[1].time);
+            }
+            for e in &smoothed.estimates {
+                prop_assert!(epoch_times.contains(&e.time), "{} is no epoch's time", e.time);
+            }
+        }
+    }
+}
+
 /// Two problems the property above found, as they were found: exact
 /// ranges the solver used to answer with `Ok` fixes that missed them (187 m
 /// residual with a doubled transmitter at a known height; 5 mm residual and
@@ -705,6 +757,38 @@ fn least_squares_finds_the_fitting_point() {
         };
         let fix = solver.solve(layout, &ranges).unwrap();
         assert!(fix.residual_rms < 1e-8, "{fix:?}");
+    }
+}
+
+/// A layout the solvers' fuzz target found: doubled, nearly doubled and
+/// stacked transmitters, exact ranges and σ = 5e-12 m. `Geometric`'s
+/// ill-conditioned triples disagreed by 88 µm and it returned `Ok` 46 µm
+/// off a range; now a fix that misfits beyond its gate is an error.
+#[test]
+fn geometric_fixes_fit_their_ranges_or_are_errors() {
+    let (a, b, c) = (-3.254901960784313, -0.8235294117647065, -0.3019607843137253);
+    let layout = [
+        Transmitter::new(0, a, a, c),
+        Transmitter::new(1, a, a, c),
+        Transmitter::new(2, a, a, 0.6705882352941175),
+        Transmitter::new(3, b, b, 0.6705882352941175),
+        Transmitter::new(4, -3.2549018164293138, a, c),
+        Transmitter::new(5, 9.999999213032424, 10.0, 5.0),
+        Transmitter::new(6, 10.0, 10.0, 5.0),
+        Transmitter::new(7, -3.203125003074092, a, c),
+    ];
+    let truth = Point3::new(a, b, 0.6705882352941175);
+    let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+    for side in [Side::Above, Side::Below] {
+        let solver = Geometric {
+            range_sigma: 5.129411764705882e-12,
+            side,
+            ..Geometric::default()
+        };
+        match solver.solve(&layout, &ranges) {
+            Ok(fix) => assert!(fix.residual_rms < 1e-9, "{fix:?}"),
+            Err(e) => assert!(matches!(e, Error::RangesDoNotFit { .. }), "{e:?}"),
+        }
     }
 }
 

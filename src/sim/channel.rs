@@ -208,10 +208,11 @@ impl Channel {
     fn add_burst(&self, delay: f64, amplitude: f64, compression: f64, window: &mut [f64]) {
         let ts = self.burst.sample_interval();
         let first = (delay / ts).floor().max(0.0) as usize;
-        let last = ((delay + self.burst.duration() / compression) / ts)
+        // Saturating: a delay of 1e300 s casts to usize::MAX.
+        let last = (((delay + self.burst.duration() / compression) / ts)
             .ceil()
-            .max(0.0) as usize
-            + 1;
+            .max(0.0) as usize)
+            .saturating_add(1);
         for n in first..last.min(window.len()) {
             let t = n as f64 * ts - delay;
             window[n] += amplitude * self.burst.value_at(compression * t);

@@ -48,6 +48,20 @@ pub struct Geometric {
     pub side: Side,
     /// Largest accepted range, metres. Default 100 m.
     pub max_range: f64,
+    /// Largest accepted residual RMS of the fix, in multiples of
+    /// `range_sigma` (floored at the ranges' rounding): triples that
+    /// disagree beyond it (ranges that contradict each other, or a layout
+    /// whose triples are ill-conditioned) give
+    /// [`Error::RangesDoNotFit`]. `f64::INFINITY` accepts any mean.
+    /// Default 10.
+    #[cfg_attr(feature = "serde", serde(default = "default_residual_gate"))]
+    pub residual_gate: f64,
+}
+
+/// [`Geometric::residual_gate`]'s default.
+#[cfg(feature = "serde")]
+fn default_residual_gate() -> f64 {
+    Geometric::default().residual_gate
 }
 
 impl Default for Geometric {
@@ -57,6 +71,7 @@ impl Default for Geometric {
             delta_tolerance: 1e-3,
             side: Side::Below,
             max_range: 100.0,
+            residual_gate: 10.0,
         }
     }
 }
@@ -66,6 +81,12 @@ impl Settings for Geometric {
     fn validate(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;
+        if self.residual_gate.is_nan() || self.residual_gate <= 0.0 {
+            return Err(Error::InvalidSetting {
+                name: "residual_gate",
+                value: self.residual_gate,
+            });
+        }
         if !(self.delta_tolerance >= 0.0 && self.delta_tolerance < 1.0) {
             return Err(Error::InvalidSetting {
                 name: "delta_tolerance",
@@ -315,7 +336,7 @@ impl Geometric {
 impl PositionSolver for Geometric {
     fn solve(&self, transmitters: &[Transmitter], ranges: &[f64]) -> Result<Fix> {
         let mean = self.mean_of_triples(transmitters, ranges, usize::MAX)?;
-        finish_fix(
+        let fix = finish_fix(
             transmitters,
             ranges,
             mean.position,
@@ -326,7 +347,16 @@ impl PositionSolver for Geometric {
                 spread: mean.spread,
                 clamped: mean.clamped,
             },
-        )
+        )?;
+        let longest = ranges.iter().copied().fold(0.0, f64::max);
+        let limit = self.residual_gate * self.effective_sigma(longest);
+        if fix.residual_rms > limit {
+            return Err(Error::RangesDoNotFit {
+                residual_rms: fix.residual_rms,
+                limit,
+            });
+        }
+        Ok(fix)
     }
 }
 

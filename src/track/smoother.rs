@@ -378,6 +378,8 @@ pub fn smooth_states_inputs<F: Reversible>(
     let mut refused_forward = 0;
     let mut merge = Merge::default();
     let mut predictions = Vec::with_capacity(CHUNK);
+    // The forward filter's time at its last estimate (see `epoch_estimates`).
+    let mut last = f64::NEG_INFINITY;
     for (c, mut backward) in checkpoints.into_iter().enumerate() {
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
         predictions.clear();
@@ -393,16 +395,29 @@ pub fn smooth_states_inputs<F: Reversible>(
         for (epoch, (prediction, fused_backward)) in chunk.iter().zip(predictions.drain(..)) {
             let (fused, refused) = fuse_epoch(&mut forward, events[epoch.clone()].iter().copied());
             refused_forward += refused;
-            let filtered = forward.predicted_state(f64::NEG_INFINITY).filter(|_| fused);
+            let filtered = forward
+                .predicted_state(f64::NEG_INFINITY)
+                .filter(|f| fused && f.time > last);
+            if let Some(f) = &filtered {
+                last = f.time;
+            }
+            // Labelled with the epoch's time, as `smooth` does: the forward
+            // state is at the epoch's last reception, the backward one at
+            // its emission.
+            let time = epoch_time(events, epoch);
+            let at = |state: &StateEstimate| PoseEstimate {
+                time,
+                ..pose_estimate(state)
+            };
             match (filtered, prediction) {
                 (Some(f), Some(b)) => {
                     let (combined, agreed) = combine_states(&f, &b, &roles);
-                    merge.both(pose_estimate(&combined), pose_estimate(&f), agreed);
+                    merge.both(at(&combined), at(&f), agreed);
                 }
-                (Some(f), None) => merge.single(pose_estimate(&f)),
+                (Some(f), None) => merge.single(at(&f)),
                 // An epoch only the backward pass took (the forward one lost
                 // track): its prediction, which lacks the epoch's own ranges.
-                (None, Some(b)) if fused_backward => merge.single(pose_estimate(&b)),
+                (None, Some(b)) if fused_backward => merge.single(at(&b)),
                 _ => {}
             }
         }
@@ -458,7 +473,8 @@ fn epochs(inputs: &[Input]) -> Vec<Range<usize>> {
             continue;
         };
         match epochs.last_mut() {
-            Some(last) if last.end == k && epoch_time(inputs, last) == event.emitted_at() => {
+            // Readings between two events of one firing time join its epoch.
+            Some(last) if epoch_time(inputs, last) == event.emitted_at() => {
                 last.end = k + 1;
             }
             _ => epochs.push(start..k + 1),
@@ -597,6 +613,9 @@ fn epoch_estimates<E: Estimator>(
 ) -> (Vec<(f64, PoseEstimate)>, usize) {
     let mut out = Vec::with_capacity(epochs.len());
     let mut refused = 0;
+    // The pass's own time of its last estimate: an epoch that leaves it
+    // unchanged (every range gated out, say) has no estimate of its own.
+    let mut last = f64::NEG_INFINITY;
     let mut take = |epoch: &Range<usize>| {
         let time = epoch_time(events, epoch);
         let (fused, refused_here) = if backward {
@@ -605,7 +624,8 @@ fn epoch_estimates<E: Estimator>(
             fuse_epoch(estimator, events[epoch.clone()].iter().copied())
         };
         refused += refused_here;
-        if let Some(estimate) = estimator.estimate().filter(|_| fused) {
+        if let Some(estimate) = estimator.estimate().filter(|e| fused && e.time > last) {
+            last = estimate.time;
             out.push((if backward { -time } else { time }, estimate));
         }
     };
