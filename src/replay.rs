@@ -391,7 +391,10 @@ fn add_row(
 
 /// Writes events as an arrival log (with header), converting ranges back to
 /// times of flight through `model`. Times of flight are written with 13
-/// significant digits, enough for radio ranging's nanoseconds.
+/// significant digits, enough for radio ranging's nanoseconds; emission
+/// times exactly (the shortest decimal that reads back as the same number:
+/// at a fixed resolution two firings closer than it would read back as
+/// one, as every writer's times would collide).
 ///
 /// # Errors
 /// I/O errors from `out`.
@@ -449,7 +452,7 @@ pub fn write_arrivals_calibrated(
                     "event at {time} s, receiver {receiver}: range {range} m: {e}"
                 ))
             })?;
-            writeln!(out, "{time:.6},{transmitter},{receiver},{tof:.12e}")?;
+            writeln!(out, "{time:?},{transmitter},{receiver},{tof:.12e}")?;
         }
     }
     Ok(())
@@ -502,7 +505,7 @@ pub fn read_gyro(text: &str) -> (Vec<Gyro>, Vec<LogIssue>) {
 pub fn write_odometry(readings: &[Odometry], out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "time_s,speed_mps,yaw_rate_radps")?;
     for o in readings {
-        writeln!(out, "{:.6},{:.9},{:.9}", o.time, o.speed, o.yaw_rate)?;
+        writeln!(out, "{:?},{:.9},{:.9}", o.time, o.speed, o.yaw_rate)?;
     }
     Ok(())
 }
@@ -514,7 +517,7 @@ pub fn write_odometry(readings: &[Odometry], out: &mut impl Write) -> io::Result
 pub fn write_gyro(readings: &[Gyro], out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "time_s,yaw_rate_radps")?;
     for g in readings {
-        writeln!(out, "{:.6},{:.9}", g.time, g.yaw_rate)?;
+        writeln!(out, "{:?},{:.9}", g.time, g.yaw_rate)?;
     }
     Ok(())
 }
@@ -565,7 +568,8 @@ fn read_timed_rows<const K: usize, T>(
     (rows, issues)
 }
 
-/// Writes a truth file (with header).
+/// Writes a truth file (with header): times exactly (see
+/// [`write_arrivals`]), poses to the micrometre and microradian.
 ///
 /// # Errors
 /// I/O errors from `out`.
@@ -575,7 +579,7 @@ pub fn write_truth(rows: &[(f64, Pose)], out: &mut impl Write) -> io::Result<()>
         let p = pose.position;
         writeln!(
             out,
-            "{t:.6},{:.6},{:.6},{:.6},{:.6}",
+            "{t:?},{:.6},{:.6},{:.6},{:.6}",
             p.x, p.y, p.z, pose.heading
         )?;
     }
@@ -608,8 +612,8 @@ pub fn truth_at(rows: &[(f64, Pose)], time: f64) -> Option<Pose> {
 /// The header of a track file.
 pub const TRACK_HEADER: &str = "time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading";
 
-/// Writes estimates as a track file (with header): times, positions and
-/// headings to the micrometre and microradian, and each estimate's standard
+/// Writes estimates as a track file (with header): times exactly,
+/// positions and headings to the micrometre and microradian, and each estimate's standard
 /// deviations of x, y, z and heading (empty without a covariance).
 ///
 /// # Errors
@@ -620,7 +624,7 @@ pub fn write_track(estimates: &[PoseEstimate], out: &mut impl Write) -> io::Resu
         let p = e.pose.position;
         write!(
             out,
-            "{:.6},{:.6},{:.6},{:.6},{:.6}",
+            "{:?},{:.6},{:.6},{:.6},{:.6}",
             e.time, p.x, p.y, p.z, e.pose.heading
         )?;
         match e.covariance {
@@ -753,13 +757,11 @@ mod tests {
         assert_eq!(lines.next(), Some(TRACK_HEADER));
         assert_eq!(
             lines.next(),
-            Some(
-                "0.500000,1.250000,-2.500000,0.125000,0.500000,0.010000,0.020000,0.030000,0.100000"
-            )
+            Some("0.5,1.250000,-2.500000,0.125000,0.500000,0.010000,0.020000,0.030000,0.100000")
         );
         assert_eq!(
             lines.next(),
-            Some("0.750000,1.250000,-2.500000,0.125000,0.500000,,,,")
+            Some("0.75,1.250000,-2.500000,0.125000,0.500000,,,,")
         );
         let (rows, issues) = read_track(&text);
         assert!(issues.is_empty(), "{issues:?}");

@@ -370,6 +370,43 @@ proptest! {
         prop_assert_eq!(written.map_err(|e| e.kind()), Err(std::io::ErrorKind::InvalidInput));
     }
 
+    /// What a writer writes reads back as as many rows, however close in
+    /// time (the logs' fuzz target found two truth rows under a microsecond
+    /// apart written with one time, and read back as a step back in time).
+    #[test]
+    fn written_logs_keep_every_row(t in decades(-3..6), apart in decades(-12..-3)) {
+        use usat::input::{Gyro, Odometry};
+        use usat::replay::*;
+        let later = t + apart;
+        prop_assume!(later > t);
+        let pose = usat::Pose::new(1.0, 2.0, 0.0, 0.5);
+        let mut out = Vec::new();
+        write_truth(&[(t, pose), (later, pose)], &mut out).unwrap();
+        let (rows, issues) = read_truth(std::str::from_utf8(&out).unwrap());
+        prop_assert_eq!((rows.len(), issues.len()), (2, 0));
+        let mut out = Vec::new();
+        write_odometry(&[Odometry::new(t, 0.5, 0.0).unwrap(), Odometry::new(later, 0.5, 0.0).unwrap()], &mut out).unwrap();
+        let (rows, issues) = read_odometry(std::str::from_utf8(&out).unwrap());
+        prop_assert_eq!((rows.len(), issues.len()), (2, 0));
+        let mut out = Vec::new();
+        write_gyro(&[Gyro::new(t, 0.1).unwrap(), Gyro::new(later, 0.1).unwrap()], &mut out).unwrap();
+        let (rows, issues) = read_gyro(std::str::from_utf8(&out).unwrap());
+        prop_assert_eq!((rows.len(), issues.len()), (2, 0));
+        let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+        let events: Vec<MeasurementEvent> = [t, later]
+            .iter()
+            .map(|&time| {
+                let mut e = MeasurementEvent::new(time, 0, 1).unwrap();
+                e.set_range(0, 3.0).unwrap();
+                e
+            })
+            .collect();
+        let mut out = Vec::new();
+        write_arrivals(&events, &[1], &[1], &model, &mut out).unwrap();
+        let log = read_arrivals(std::str::from_utf8(&out).unwrap(), &[1], &[1], &model);
+        prop_assert_eq!((log.events.len(), log.issues.len()), (2, 0));
+    }
+
     /// Truth rows anywhere in the finite range interpolate to a finite pose
     /// between them (the difference of two far-apart rows overflowed).
     #[test]
@@ -790,6 +827,24 @@ fn geometric_fixes_fit_their_ranges_or_are_errors() {
             Err(e) => assert!(matches!(e, Error::RangesDoNotFit { .. }), "{e:?}"),
         }
     }
+}
+
+/// A layout the solvers' fuzz target found: three transmitters within
+/// 7 cm of one another (condition number 2500). The inverse-matrix method
+/// solved its normal equations, squaring that, and missed exact ranges by
+/// 12 µm; a step of iterative refinement brings it to rounding.
+#[test]
+fn inverse_matrix_fixes_fit_exact_ranges() {
+    let layout = [
+        Transmitter::new(0, -7.505370019354245, 0.0, -0.9687503832319635),
+        Transmitter::new(1, 9.95544328818923, 10.0, 5.0),
+        Transmitter::new(2, 10.0, 10.0, 5.0),
+        Transmitter::new(3, 10.0, 9.936828613266542, 5.0),
+    ];
+    let truth = Point3::new(10.0, -7.031250003965397, 2.37814030921509);
+    let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+    let fix = InverseMatrix::default().solve(&layout, &ranges).unwrap();
+    assert!((fix.position - truth).norm() < 1e-9, "{fix:?}");
 }
 
 #[test]

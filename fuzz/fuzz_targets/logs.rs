@@ -90,7 +90,13 @@ fn run(text: String, u: &mut Unstructured) -> arbitrary::Result<()> {
     assert!(issues.is_empty(), "{issues:?}");
     assert_eq!(again.len(), truth.len());
     let (track, issues) = read_track(&text);
-    assert_eq!(track.len() + issues.len(), lines, "track");
+    // A track file is read by its first five fields (the pose; then come
+    // its standard deviations), its header too.
+    let poses: String = text
+        .lines()
+        .map(|l| l.splitn(6, ',').take(5).collect::<Vec<_>>().join(",") + "\n")
+        .collect();
+    assert_eq!(track.len() + issues.len(), content_lines(&poses), "track");
     let (odometry, issues) = read_odometry(&text);
     assert_eq!(odometry.len() + issues.len(), lines, "odometry");
     let mut out = Vec::new();

@@ -61,13 +61,18 @@ fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
         ..Geometric::default()
     };
     let inverse = InverseMatrix::default();
+    // What an `Ok` fix from exact ranges may miss a range by: the solver's
+    // residual gate (an RMS in σ) on the worst of n ranges; the inverse
+    // matrix has none, and must be exact but for rounding.
+    let longest = ranges.iter().copied().fold(0.0, f64::max);
+    let worst_of = |gate: f64| (n as f64).sqrt() * gate * sigma.max(1e-12 * longest);
     let solvers: [(&dyn PositionSolver, &str, f64); 3] = [
         (
             &least_squares,
             "least squares",
-            3.0 * least_squares.residual_gate * sigma,
+            worst_of(least_squares.residual_gate),
         ),
-        (&geometric, "geometric", 3.0 * sigma),
+        (&geometric, "geometric", worst_of(geometric.residual_gate)),
         (&inverse, "inverse matrix", 0.0),
     ];
     let scale = layout
