@@ -231,6 +231,40 @@ proptest! {
         prop_assert!(filter.state().is_some());
     }
 
+    /// A sensor reading off by orders of magnitude is refused by the tight
+    /// filter, with or without a gate on its ranges (without one it took an
+    /// odometry speed of 1e32 m/s: the filters' fuzz target).
+    #[test]
+    fn the_tight_filter_refuses_wild_readings(off in decades(2..300), which in 0usize..3, gated in any::<bool>()) {
+        use usat::track::{GyroModel, OdometryModel};
+        use usat::{Input, input::{Gyro, Odometry}};
+        let scenario = Scenario::paper(0.5);
+        let config = TightEkfConfig {
+            gyro: Some(GyroModel::default()),
+            odometry: Some(OdometryModel::default()),
+            gate: if gated { TightEkfConfig::default().gate } else { None },
+            ..TightEkfConfig::default()
+        };
+        let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let firings: Vec<_> = scenario.simulate(3).unwrap().take(41).collect();
+        for firing in &firings[..40] {
+            filter.update(&firing.event).unwrap();
+        }
+        let last = &firings[40];
+        let time = last.event.emitted_at();
+        let wild = match which {
+            0 => Input::Odometry(Odometry::new(time, 0.5 + off, 0.0).unwrap()),
+            1 => Input::Odometry(Odometry::new(time, 0.5, off).unwrap()),
+            _ => Input::Gyro(Gyro::new(time, off).unwrap()),
+        };
+        let (_, refused_before, _) = filter.readings();
+        let _ = filter.push(&wild);
+        let estimate = filter.update(&last.event).unwrap().expect("tracking");
+        let truth = last.truth.pose.position;
+        prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
+        prop_assert!(filter.readings().1 > refused_before);
+    }
+
     /// A virtual-sensor reading off by orders of magnitude is refused, not
     /// taken at face value (the paper EKF had no gate on its readings): the
     /// filter stays where the ranges say.
@@ -491,12 +525,14 @@ proptest! {
         for e in &smoothed.estimates {
             prop_assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
             prop_assert!(e.covariance.is_none_or(|c| c.iter().all(|v| v.is_finite()) && (0..4).all(|k| c[(k, k)] >= 0.0)));
+            prop_assert!(e.covariance.is_none_or(|c| c == c.transpose()), "not symmetric: {:?}", e.covariance);
         }
         let radio = TightEkfConfig { speed_of_sound: 299_792_458.0, estimate_alpha: false, ..TightEkfConfig::default() };
         let smoothed = smooth_states(&events, || TightEkf::new(radio, &scenario.transmitters, scenario.body.clone())).unwrap();
         for e in &smoothed.estimates {
             prop_assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
             prop_assert!(e.covariance.is_none_or(|c| c.iter().all(|v| v.is_finite()) && (0..4).all(|k| c[(k, k)] >= 0.0)));
+            prop_assert!(e.covariance.is_none_or(|c| c == c.transpose()), "not symmetric: {:?}", e.covariance);
         }
     }
 

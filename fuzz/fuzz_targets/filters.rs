@@ -120,9 +120,15 @@ fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
     }));
     let inputs = inputs(u, &stream)?;
     let config = tight_config(u)?;
+    if std::env::var_os("USAT_FUZZ_DEBUG").is_some() {
+        eprintln!("{config:?}");
+    }
     if let Ok(mut filter) = TightEkf::new(config, transmitters, body.clone()) {
         for input in &inputs {
-            let _ = filter.push(input);
+            let pushed = filter.push(input);
+            if std::env::var_os("USAT_FUZZ_DEBUG").is_some() {
+                eprintln!("{input:?} -> {pushed:?} restarts {}", filter.restarts());
+            }
             if let Some(state) = filter.state() {
                 assert_finite(state.mean.iter(), "tight mean");
                 assert_sound(&state.covariance, "tight covariance");

@@ -595,7 +595,9 @@ fn combine_states(
     for (i, &k) in active.iter().enumerate() {
         smoothed.mean[k] += delta[i];
         for (j, &l) in active.iter().enumerate() {
-            smoothed.covariance[(k, l)] = covariance[(i, j)];
+            // The inverse of a Cholesky factorisation is symmetric only to
+            // rounding; the crate's covariances are exactly symmetric.
+            smoothed.covariance[(k, l)] = 0.5 * (covariance[(i, j)] + covariance[(j, i)]);
         }
     }
     (smoothed, true)

@@ -401,10 +401,12 @@ impl FilterModel {
                 variance: variance.max(noise_floor(&track.p)),
                 unit,
             };
-            let gate = if widened {
-                Some(READING_GATE)
-            } else {
-                self.config.gate
+            // The ranges' gate first, and never wider than READING_GATE: a
+            // filter without a range gate still refuses an odometry speed
+            // of 1e32 m/s (the filters' fuzz target found one taken).
+            let gate = match self.config.gate {
+                Some(g) if !widened => Some(g.min(READING_GATE)),
+                _ => Some(READING_GATE),
             };
             let outcome = scalar_update(
                 &mut track.x,
