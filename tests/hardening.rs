@@ -536,6 +536,29 @@ proptest! {
         }
     }
 
+    /// A start never fits one motion across a gap longer than `max_gap`: a
+    /// lone firing long before the rest (found by the filters' fuzz target,
+    /// 10¹¹³ s) made the start's covariance 10¹⁰⁸ m², and the smoother NaN.
+    #[test]
+    fn starts_never_span_a_gap(gap in decades(1..300)) {
+        let scenario = Scenario::paper(0.5);
+        let firings: Vec<_> = scenario.simulate(4).unwrap().take(40).collect();
+        let lone = delayed(&firings[0].event, -gap);
+        let mut filter = TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone()).unwrap();
+        filter.update(&lone).unwrap();
+        for firing in &firings {
+            filter.update(&firing.event).unwrap();
+        }
+        let estimate = filter.estimate().expect("started");
+        let c = estimate.covariance.unwrap();
+        prop_assert!(c[(0, 0)] < 1.0 && c[(1, 1)] < 1.0, "{c}");
+        let truth = firings.last().unwrap().truth.pose.position;
+        prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
+        let events: Vec<MeasurementEvent> = std::iter::once(lone).chain(firings.iter().map(|f| f.event)).collect();
+        let smoothed = smooth(&events, || TightEkf::new(TightEkfConfig::default(), &scenario.transmitters, scenario.body.clone())).unwrap();
+        prop_assert!(smoothed.estimates.iter().all(|e| e.pose.position.coords.iter().all(|v| v.is_finite())));
+    }
+
     /// Detectors see the same arrival at any sample scale up to
     /// `MAX_SAMPLE` (no square overflows or underflows), and refuse a window
     /// holding a sample beyond it (at 1e154 the matched filter's envelope

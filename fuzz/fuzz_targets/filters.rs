@@ -119,6 +119,13 @@ fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
         Some(moved)
     }));
     let inputs = inputs(u, &stream)?;
+    if let Some(path) = std::env::var_os("USAT_FUZZ_DUMP") {
+        let ids: Vec<u32> = (1..=transmitters.len() as u32).collect();
+        let receivers: Vec<u32> = (1..=body.receiver_count() as u32).collect();
+        let model = usat::RangeModel::new(299_792_458.0, 0.0).unwrap();
+        let mut out = std::fs::File::create(path).unwrap();
+        usat::replay::write_arrivals(&stream, &ids, &receivers, &model, &mut out).unwrap();
+    }
     let config = tight_config(u)?;
     if std::env::var_os("USAT_FUZZ_DEBUG").is_some() {
         eprintln!("{config:?}");
@@ -190,6 +197,14 @@ fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
 }
 
 fn check_smoothed(smoothed: &usat::track::Smoothed) {
+    if std::env::var_os("USAT_FUZZ_DEBUG").is_some() {
+        for e in &smoothed.estimates {
+            if !e.pose.position.x.is_finite() {
+                eprintln!("bad: {e:?}");
+            }
+        }
+        eprintln!("smoothed {} estimates", smoothed.estimates.len());
+    }
     for pair in smoothed.estimates.windows(2) {
         assert!(
             pair[0].time < pair[1].time,

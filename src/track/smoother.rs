@@ -588,6 +588,10 @@ fn combine_states(
     };
     let delta = solved.solve(&rhs);
     let covariance = solved.inverse();
+    if !(delta.iter().chain(covariance.iter()).all(|v| v.is_finite())) {
+        // Information too large or too small to combine: keep the filter's.
+        return (f.clone(), false);
+    }
     let mut smoothed = StateEstimate {
         covariance: DMatrix::zeros(f.mean.len(), f.mean.len()),
         ..f.clone()
@@ -684,6 +688,10 @@ fn combine(a: &PoseEstimate, b: &PoseEstimate) -> (PoseEstimate, bool) {
     let gain = pa * inverse;
     let x = xa + gain * difference;
     let p = pa - gain * pa;
+    if !(x.iter().chain(p.iter()).all(|v| v.is_finite())) {
+        // Spreads too far apart to combine: keep the forward estimate.
+        return (*a, false);
+    }
     let covariance =
         (a.covariance.is_some() || b.covariance.is_some()).then(|| 0.5 * (p + p.transpose()));
     let combined = PoseEstimate {

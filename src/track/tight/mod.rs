@@ -577,6 +577,8 @@ impl TightEkf {
         self.last_emission = event.emitted_at();
         let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
         let n = self.sorted_arrivals(event, &mut arrivals);
+        self.recent
+            .forget_before(event.emitted_at() - self.model.config.max_gap);
         let more_of_the_last =
             self.recent
                 .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);

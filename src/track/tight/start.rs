@@ -136,6 +136,19 @@ impl RecentFirings {
         self.len == self.ring.len()
     }
 
+    /// Drops the firings emitted before `time`: a start must not fit one
+    /// motion across a gap longer than the filter bridges (a window holding
+    /// a firing 10¹¹³ s older gave the start a covariance of 10¹⁰⁸ m²).
+    pub fn forget_before(&mut self, time: f64) {
+        while self.len > 0 && self.ring[self.first].emitted < time {
+            self.first += 1;
+            if self.first == self.ring.len() {
+                self.first = 0;
+            }
+            self.len -= 1;
+        }
+    }
+
     /// Keeps only the latest `n` firings.
     pub fn keep_last(&mut self, n: usize) {
         let drop = self.len.saturating_sub(n);
