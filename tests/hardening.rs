@@ -1,8 +1,12 @@
-//! Root causes of broken promises (issue 16), each held by a property: bad
-//! settings are refused up front, an `Ok` fix fits its ranges, a failed
-//! filter step leaves the filter as it was, the smoothers refuse unsorted
-//! logs, the filters start again after gaps too long to bridge, truth rows
-//! interpolate without overflow, and a garbled header is reported.
+//! Root causes of broken promises (issue 16), each held by a property or a
+//! test: bad settings are refused up front (physical bounds, unknown
+//! keys), an `Ok` fix fits its ranges, a failed filter step leaves the
+//! filter as it was, wild sensor readings are refused, covariances stay
+//! positive semi-definite, the filters start again after gaps too long to
+//! bridge, the smoothers refuse unsorted logs and label each epoch once,
+//! truth rows interpolate without overflow, a garbled header is reported,
+//! and what a writer writes reads back. Several were found by the fuzz
+//! targets in `fuzz/`; their reproducers are the fixed-input tests here.
 //!
 //! Case counts follow proptest's default (256) and `PROPTEST_CASES`.
 
@@ -904,6 +908,41 @@ fn inverse_matrix_fixes_fit_exact_ranges() {
     let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
     let fix = InverseMatrix::default().solve(&layout, &ranges).unwrap();
     assert!((fix.position - truth).norm() < 1e-9, "{fix:?}");
+}
+
+/// A typo in any entry of a setup file is refused, not ignored: the
+/// `[[transmitter]]` and `[[receiver]]` entries took unknown keys.
+#[test]
+fn setup_entries_refuse_unknown_keys() {
+    let sample = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/sample/setup.toml"
+    ))
+    .unwrap();
+    assert!(usat::setup::Setup::from_toml(&sample).is_ok());
+    for (entry, typo) in [
+        (
+            "position = [0.0, 0.0, 2.8]",
+            "position = [0.0, 0.0, 2.8]\nheigth = 2.8",
+        ),
+        (
+            "offset = [-0.4425, -0.4075, 0.0]",
+            "offset = [-0.4425, -0.4075, 0.0]\nofset = 0.1",
+        ),
+        ("kind = \"tight\"", "kind = \"tight\"\nrange_sigma = 0.006"),
+        ("hold_s = 1.0", "hold_s = 1.0\nhold = 2.0"),
+        (
+            "temperature_c = 20.0",
+            "temperature_c = 20.0\ntemperature = 25.0",
+        ),
+    ] {
+        let text = sample.replacen(entry, typo, 1);
+        assert_ne!(text, sample);
+        assert!(
+            usat::setup::Setup::from_toml(&text).is_err(),
+            "{typo} was taken"
+        );
+    }
 }
 
 #[test]
