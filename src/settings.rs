@@ -53,10 +53,13 @@ pub const MAX_RATIO: f64 = 1.0;
 pub const MAX_ANGLE: f64 = core::f64::consts::PI;
 
 /// The slowest and the fastest propagation speed a filter takes, m/s:
-/// 1 m/s (slower than sound in any gas) to 10⁹ m/s (faster than light).
-/// At 10⁻¹⁰ m/s a range's flight time is 10¹⁰ s, and predicting across it
-/// wrecks the covariance.
-pub const PROPAGATION_SPEEDS: (f64, f64) = (1.0, 1e9);
+/// 100 m/s (slower than sound in any gas near room temperature; the slowest,
+/// sulphur hexafluoride, carries it at about 135 m/s) to 10⁹ m/s (faster
+/// than light). At 10⁻¹⁰ m/s a range's flight time is 10¹⁰ s, and
+/// predicting across it wrecks the covariance; at 7.5 m/s, with flights of
+/// half a second overlapping several firings, the covariance lost positive
+/// semi-definiteness (an eigenvalue of −1.8e-8 of the largest).
+pub const PROPAGATION_SPEEDS: (f64, f64) = (100.0, 1e9);
 
 /// The shortest interval a setting may give, seconds (a firing interval,
 /// a sensor's sample interval): 1 µs.
