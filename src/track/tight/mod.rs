@@ -138,9 +138,9 @@ impl Counts {
 const READING_LAG: f64 = 0.1;
 
 /// Firings between full checks of the covariance (an LDLᵀ factorisation,
-/// about the cost of one firing for the unbiased state): its share of the
-/// work stays near 1 %, and a covariance broken by rounding is caught
-/// within a few seconds.
+/// N³/6 multiply-adds: about 220 for the eleven unbiased states, 13,000
+/// with 32 pair biases): a small share of the work, and a covariance
+/// broken by rounding is caught within a few seconds.
 const FULL_CHECK_INTERVAL: usize = 64;
 
 /// The heading standard deviation a fit must reach for a body of one
