@@ -462,7 +462,7 @@ pub fn write_arrivals_calibrated(
 #[must_use]
 pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
     read_timed_rows(text, |[t, x, y, z, heading]| {
-        (t, Pose::new(x, y, z, heading))
+        Ok((t, Pose::new(x, y, z, heading)))
     })
 }
 
@@ -479,14 +479,14 @@ pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
 #[must_use]
 pub fn read_odometry(text: &str) -> (Vec<Odometry>, Vec<LogIssue>) {
     let (rows, issues) = read_timed_rows(text, |[time, speed, yaw_rate]| {
-        (
+        Ok((
             time,
             Odometry {
                 time,
                 speed,
                 yaw_rate,
             },
-        )
+        ))
     });
     (rows.into_iter().map(|(_, o)| o).collect(), issues)
 }
@@ -494,8 +494,53 @@ pub fn read_odometry(text: &str) -> (Vec<Odometry>, Vec<LogIssue>) {
 /// Reads a gyro log, rows `time_s,yaw_rate_radps`, as [`read_odometry`].
 #[must_use]
 pub fn read_gyro(text: &str) -> (Vec<Gyro>, Vec<LogIssue>) {
-    let (rows, issues) = read_timed_rows(text, |[time, yaw_rate]| (time, Gyro { time, yaw_rate }));
+    let (rows, issues) =
+        read_timed_rows(text, |[time, yaw_rate]| Ok((time, Gyro { time, yaw_rate })));
     (rows.into_iter().map(|(_, g)| g).collect(), issues)
+}
+
+/// Reads a wheel-speed log, rows `time_s,left_mps,right_mps` (a
+/// differential drive's wheel speeds at the ground, optional header, `#`
+/// comments), as odometry for wheels `track_width` metres apart
+/// ([`Odometry::from_wheels`]); skipped lines are reported as
+/// [`read_odometry`] reports them.
+///
+/// ```
+/// let text = "time_s,left_mps,right_mps\n0.00,0.25,0.75\n0.02,0.25,0.75\n";
+/// let (readings, issues) = usat::replay::read_wheel_speeds(text, 0.5)?;
+/// assert!(issues.is_empty());
+/// assert_eq!((readings[0].speed, readings[0].yaw_rate), (0.5, 1.0));
+/// # Ok::<(), usat::Error>(())
+/// ```
+///
+/// # Errors
+/// [`Error::InvalidSetting`](crate::Error::InvalidSetting) for a track
+/// width that is not finite and positive.
+pub fn read_wheel_speeds(
+    text: &str,
+    track_width: f64,
+) -> crate::Result<(Vec<Odometry>, Vec<LogIssue>)> {
+    // The width is checked once; a row whose speeds overflow is its line's issue.
+    Odometry::from_wheels(0.0, 0.0, 0.0, track_width)?;
+    let (rows, issues) = read_timed_rows(text, |[time, left, right]| {
+        Odometry::from_wheels(time, left, right, track_width)
+            .map(|o| (time, o))
+            .map_err(|e| e.to_string())
+    });
+    Ok((rows.into_iter().map(|(_, o)| o).collect(), issues))
+}
+
+/// Writes wheel speeds in the format [`read_wheel_speeds`] reads: rows of
+/// time, left and right speed, m/s.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_wheel_speeds(rows: &[(f64, f64, f64)], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "time_s,left_mps,right_mps")?;
+    for (time, left, right) in rows {
+        writeln!(out, "{time:?},{left:.9},{right:.9}")?;
+    }
+    Ok(())
 }
 
 /// Writes odometry readings in the format [`read_odometry`] reads.
@@ -526,7 +571,7 @@ pub fn write_gyro(readings: &[Gyro], out: &mut impl Write) -> io::Result<()> {
 /// `(time, T)`; every other line (but a first header) is reported.
 fn read_timed_rows<const K: usize, T>(
     text: &str,
-    make: impl Fn([f64; K]) -> (f64, T),
+    make: impl Fn([f64; K]) -> Result<(f64, T), String>,
 ) -> (Vec<(f64, T)>, Vec<LogIssue>) {
     let mut rows: Vec<(f64, T)> = Vec::new();
     let mut issues = Vec::new();
@@ -538,7 +583,17 @@ fn read_timed_rows<const K: usize, T>(
         }
         match fields::<K>(raw) {
             Ok(values) if values.iter().all(|v| v.is_finite()) => {
-                let (t, row) = make(values);
+                let (t, row) = match make(values) {
+                    Ok(made) => made,
+                    Err(what) => {
+                        issues.push(LogIssue {
+                            line,
+                            problem: LogProblem::Malformed(what),
+                        });
+                        header_allowed = false;
+                        continue;
+                    }
+                };
                 match rows.last() {
                     Some(&(previous, _)) if t <= previous => issues.push(LogIssue {
                         line,

@@ -312,3 +312,32 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
     eprintln!("full smoother heading NEES {nees:.2}");
     assert!((0.5..2.0).contains(&nees), "heading NEES {nees}");
 }
+
+/// A wheel-speed log reads as the odometry `Odometry::from_wheels` makes,
+/// what `write_wheel_speeds` writes reads back, a row whose speeds
+/// overflow is reported with its line, and a bad track width is an error.
+#[test]
+fn wheel_speed_logs_read_as_odometry() {
+    use usat::input::Odometry;
+    use usat::replay::{read_wheel_speeds, write_wheel_speeds};
+    let rows = [(0.0, 0.25, 0.75), (0.02, -0.5, 0.5), (0.04, 1.0, 1.0)];
+    let mut out = Vec::new();
+    write_wheel_speeds(&rows, &mut out).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    let (readings, issues) = read_wheel_speeds(&text, 0.5).unwrap();
+    assert!(issues.is_empty(), "{issues:?}");
+    let expected: Vec<Odometry> = rows
+        .iter()
+        .map(|&(t, l, r)| Odometry::from_wheels(t, l, r, 0.5).unwrap())
+        .collect();
+    assert_eq!(readings, expected);
+    assert_eq!((readings[1].speed, readings[1].yaw_rate), (0.0, 2.0));
+    let overflowing = format!("{text}0.06,1e308,1.5e308\n0.08,1.0,1.0\n");
+    let (readings, issues) = read_wheel_speeds(&overflowing, 0.5).unwrap();
+    assert_eq!(readings.len(), 4);
+    assert_eq!(issues.len(), 1);
+    assert_eq!(issues[0].line, 5);
+    for width in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(read_wheel_speeds(&text, width).is_err());
+    }
+}

@@ -4,7 +4,9 @@
 use std::io::Write;
 use std::time::Instant;
 
-use usat::replay::{ArrivalLog, read_gyro, read_odometry, read_truth, write_track};
+use usat::replay::{
+    ArrivalLog, read_gyro, read_odometry, read_truth, read_wheel_speeds, write_track,
+};
 use usat::setup::{FilterKind, Setup, SetupEstimator};
 use usat::sim::ErrorAccumulator;
 use usat::{Estimator, Input, PoseEstimate, TightEkf, TightEkfConfig};
@@ -45,6 +47,13 @@ pub struct Options {
     /// [sensors.gyro] model or the default one.
     #[arg(long)]
     gyro: Option<String>,
+    /// Wheel speeds to fuse as odometry (CSV rows time_s,left_mps,right_mps),
+    /// with --track-width.
+    #[arg(long, requires = "track_width")]
+    wheels: Option<String>,
+    /// The distance between the wheels of --wheels, metres.
+    #[arg(long)]
+    track_width: Option<f64>,
 }
 
 pub fn run(o: &Options) -> Result<(), Failure> {
@@ -181,6 +190,13 @@ fn read_sensors(o: &Options) -> Result<Vec<Input>, Failure> {
         println!("{path}: {} odometry readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Odometry));
     }
+    if let (Some(path), Some(width)) = (&o.wheels, o.track_width) {
+        let (readings, issues) =
+            read_wheel_speeds(&failure::read(path)?, width).map_err(Failure::content(path))?;
+        issues.iter().for_each(|i| println!("  {path}: {i}"));
+        println!("{path}: {} wheel-speed readings", readings.len());
+        inputs.extend(readings.into_iter().map(Input::Odometry));
+    }
     if let Some(path) = &o.gyro {
         let (readings, issues) = read_gyro(&failure::read(path)?);
         issues.iter().for_each(|i| println!("  {path}: {i}"));
@@ -212,10 +228,8 @@ fn with_sensors(
 fn sensor_config(setup: &Setup, o: &Options) -> Result<TightEkfConfig, Failure> {
     let config = setup.tight_config().map_err(Failure::content(&o.setup))?;
     Ok(TightEkfConfig {
-        odometry: o
-            .odometry
-            .as_ref()
-            .map(|_| config.odometry.unwrap_or_default()),
+        odometry: (o.odometry.is_some() || o.wheels.is_some())
+            .then(|| config.odometry.unwrap_or_default()),
         gyro: o.gyro.as_ref().map(|_| config.gyro.unwrap_or_default()),
         ..config
     })
