@@ -104,6 +104,15 @@ fn run(text: String, u: &mut Unstructured) -> arbitrary::Result<()> {
     let (again, issues) = read_odometry(std::str::from_utf8(&out).unwrap());
     assert!(issues.is_empty(), "{issues:?}");
     assert_eq!(again.len(), odometry.len());
+    let width = usat_fuzz::decade(u, -3, 2)?;
+    if let Ok((wheels, issues)) = usat::replay::read_wheel_speeds(&text, width) {
+        assert_eq!(wheels.len() + issues.len(), lines, "wheels");
+        assert!(
+            wheels
+                .iter()
+                .all(|o| o.speed.is_finite() && o.yaw_rate.is_finite())
+        );
+    }
     let (gyro, issues) = read_gyro(&text);
     assert_eq!(gyro.len() + issues.len(), lines, "gyro");
     let mut out = Vec::new();
