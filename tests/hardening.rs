@@ -169,7 +169,7 @@ proptest! {
         (x, y, z) in (-5.0..5.0f64, -5.0..5.0f64, -3.0..3.0f64),
         above in any::<bool>(),
         planar in any::<bool>(),
-        sigma in decades(-9..-2),
+        sigma in decades(-30..-2),
     ) {
         let mut layout: Vec<Transmitter> = layout
             .iter()
@@ -194,6 +194,9 @@ proptest! {
                 .zip(&ranges)
                 .map(|(t, d)| ((fix.position - t.position).norm() - d).abs())
                 .fold(0.0, f64::max);
+            // The gate's σ is floored at the ranges' rounding.
+            let longest = ranges.iter().copied().fold(0.0, f64::max);
+            let sigma = sigma.max(1e-12 * longest);
             prop_assert!(worst <= 3.0 * solver.residual_gate * sigma, "{worst} m off a range: {fix:?}");
         }
     }
@@ -858,6 +861,25 @@ fn least_squares_finds_the_fitting_point() {
         };
         let fix = solver.solve(layout, &ranges).unwrap();
         assert!(fix.residual_rms < 1e-8, "{fix:?}");
+    }
+    // A σ far below rounding: exact ranges still fit (the gate took σ as
+    // given and refused them: a residual of 4e-16 m against 1e-29 m).
+    let layout = usat::geometry::paper_layout_sloped();
+    for k in 0..100 {
+        let truth = Point3::new(
+            0.5 + 0.04 * k as f64,
+            4.5 - 0.037 * k as f64,
+            0.003 * k as f64,
+        );
+        let ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
+        for range_sigma in [1e-30, 1e-20] {
+            let solver = LeastSquares {
+                range_sigma,
+                ..LeastSquares::default()
+            };
+            let fix = solver.solve(&layout, &ranges);
+            assert!(fix.is_ok(), "{truth}: {fix:?}");
+        }
     }
 }
 

@@ -4,7 +4,8 @@ use crate::settings::Settings;
 use nalgebra::{Point3, Vector3};
 
 use super::{
-    FixDetails, PositionSolver, Side, check_inputs, check_max_range, check_sigma, finish_fix,
+    FixDetails, PositionSolver, RESIDUAL_GATE, Side, check_inputs, check_max_range,
+    check_residual_gate, check_sigma, finish_fix, residual_limit,
 };
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::Transmitter;
@@ -54,14 +55,8 @@ pub struct Geometric {
     /// whose triples are ill-conditioned) give
     /// [`Error::RangesDoNotFit`]. `f64::INFINITY` accepts any mean.
     /// Default 10.
-    #[cfg_attr(feature = "serde", serde(default = "default_residual_gate"))]
+    #[cfg_attr(feature = "serde", serde(default = "super::default_residual_gate"))]
     pub residual_gate: f64,
-}
-
-/// [`Geometric::residual_gate`]'s default.
-#[cfg(feature = "serde")]
-fn default_residual_gate() -> f64 {
-    Geometric::default().residual_gate
 }
 
 impl Default for Geometric {
@@ -71,7 +66,7 @@ impl Default for Geometric {
             delta_tolerance: 1e-3,
             side: Side::Below,
             max_range: 100.0,
-            residual_gate: 10.0,
+            residual_gate: RESIDUAL_GATE,
         }
     }
 }
@@ -81,12 +76,7 @@ impl Settings for Geometric {
     fn validate(&self) -> Result<()> {
         check_sigma(self.range_sigma)?;
         check_max_range(self.max_range)?;
-        if self.residual_gate.is_nan() || self.residual_gate <= 0.0 {
-            return Err(Error::InvalidSetting {
-                name: "residual_gate",
-                value: self.residual_gate,
-            });
-        }
+        check_residual_gate(self.residual_gate)?;
         if !(self.delta_tolerance >= 0.0 && self.delta_tolerance < 1.0) {
             return Err(Error::InvalidSetting {
                 name: "delta_tolerance",
@@ -348,8 +338,7 @@ impl PositionSolver for Geometric {
                 clamped: mean.clamped,
             },
         )?;
-        let longest = ranges.iter().copied().fold(0.0, f64::max);
-        let limit = self.residual_gate * self.effective_sigma(longest);
+        let limit = residual_limit(self.residual_gate, self.range_sigma, ranges);
         if fix.residual_rms > limit {
             return Err(Error::RangesDoNotFit {
                 residual_rms: fix.residual_rms,

@@ -4,8 +4,9 @@ use crate::settings::Settings;
 use nalgebra::{Matrix3, Point3, Vector3};
 
 use super::{
-    FixDetails, Geometric, InverseMatrix, Linearisation, PositionSolver, Side, check_inputs,
-    check_max_range, check_sigma, finish_fix, invert_gram, linearise,
+    FixDetails, Geometric, InverseMatrix, Linearisation, PositionSolver, RESIDUAL_GATE, Side,
+    check_inputs, check_max_range, check_residual_gate, check_sigma, finish_fix, invert_gram,
+    linearise, residual_limit,
 };
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::Transmitter;
@@ -53,12 +54,14 @@ pub struct LeastSquares {
     /// observe height and the mirror solutions lie close together. The
     /// covariance then has zero variance in z. Default `None`.
     pub known_height: Option<f64>,
-    /// Largest accepted residual RMS, in multiples of `range_sigma`. A
+    /// Largest accepted residual RMS, in multiples of `range_sigma` (floored
+    /// at 1e-12 of the longest range, the rounding of exact ranges). A
     /// minimum that fits its ranges worse is a local minimum or ranges that
     /// contradict each other (an echo): the solver restarts from other
     /// points, and if none fits, returns
     /// [`Error::RangesDoNotFit`]. `f64::INFINITY` accepts any minimum.
     /// Default 10 (Gaussian noise leaves a residual RMS below σ).
+    #[cfg_attr(feature = "serde", serde(default = "super::default_residual_gate"))]
     pub residual_gate: f64,
 }
 
@@ -71,7 +74,7 @@ impl Default for LeastSquares {
             side: Side::Below,
             max_range: 100.0,
             known_height: None,
-            residual_gate: 10.0,
+            residual_gate: RESIDUAL_GATE,
         }
     }
 }
@@ -95,12 +98,7 @@ impl Settings for LeastSquares {
                 value: z,
             });
         }
-        if self.residual_gate.is_nan() || self.residual_gate <= 0.0 {
-            return Err(Error::InvalidSetting {
-                name: "residual_gate",
-                value: self.residual_gate,
-            });
-        }
+        check_residual_gate(self.residual_gate)?;
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return Err(Error::InvalidSetting {
                 name: "tolerance",
@@ -126,11 +124,6 @@ impl LeastSquares {
             return position;
         }
         centroid_start(transmitters, ranges, self.side)
-    }
-
-    /// The largest residual RMS a fix may have, metres.
-    fn residual_limit(&self) -> f64 {
-        self.residual_gate * self.range_sigma
     }
 }
 
@@ -344,7 +337,7 @@ impl LeastSquares {
         step: Step,
     ) -> Result<(Point3<f64>, Linearisation, usize)> {
         let rms = |lin: &Linearisation| (lin.cost / ranges.len() as f64).sqrt();
-        let limit = self.residual_limit();
+        let limit = residual_limit(self.residual_gate, self.range_sigma, ranges);
         let mut best = self.minimise(transmitters, ranges, start, step)?;
         if rms(&best.1) <= limit {
             return Ok(best);

@@ -190,6 +190,36 @@ pub(crate) fn check_sigma(range_sigma: f64) -> Result<()> {
     crate::settings::length("range_sigma", range_sigma)
 }
 
+/// The default of the solvers' `residual_gate`: a fix's residual RMS may be
+/// at most ten range σs (Gaussian noise leaves less than one).
+pub(crate) const RESIDUAL_GATE: f64 = 10.0;
+
+/// [`RESIDUAL_GATE`], for serde's `default` of a field.
+#[cfg(feature = "serde")]
+pub(crate) fn default_residual_gate() -> f64 {
+    RESIDUAL_GATE
+}
+
+/// `Ok` for a positive residual gate (infinity turns the check off).
+pub(crate) fn check_residual_gate(gate: f64) -> Result<()> {
+    if gate.is_nan() || gate <= 0.0 {
+        Err(Error::InvalidSetting {
+            name: "residual_gate",
+            value: gate,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+/// The largest residual RMS a solver's fix may have, metres: `gate` range
+/// σs, σ floored at the rounding of the longest range (1e-12 of it), so
+/// that exact ranges with a σ far below rounding still fit.
+pub(crate) fn residual_limit(gate: f64, range_sigma: f64, ranges: &[f64]) -> f64 {
+    let longest = ranges.iter().copied().fold(0.0, f64::max);
+    gate * range_sigma.max(1e-12 * longest)
+}
+
 /// `(GᵀG)⁻¹` for the unit lines of sight from the transmitters to `position`.
 fn dop_matrix(transmitters: &[Transmitter], position: &Point3<f64>) -> Result<Matrix3<f64>> {
     let mut gram = Matrix3::zeros();

@@ -214,7 +214,7 @@ fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
 /// diagonal is non-negative: the failures that matter (NaN, blow-up, a
 /// variance driven below zero) show there first. A zero is allowed: a state
 /// held fixed by the model, such as the straight model's yaw rate. The
-/// property tests check the full eigenvalue condition.
+/// full condition is [`positive_semidefinite`], at O(N³).
 pub(crate) fn check_health<const N: usize>(
     x: &SVector<f64, N>,
     p: &SMatrix<f64, N, N>,

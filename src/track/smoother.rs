@@ -51,7 +51,8 @@ pub struct Smoothed {
     /// a thousand) and the forward estimate was kept: a few in a thousand
     /// by chance; many say the model does not fit the log (a wrong motion
     /// model, range errors that wander unmodelled). A smoother that kept
-    /// such combinations could be worse than the filter.
+    /// such combinations could be worse than the filter. Epochs whose
+    /// combination was not finite (spreads too far apart) count here too.
     pub disagreements: usize,
     /// Epochs both passes estimated.
     pub combined: usize,
