@@ -57,16 +57,36 @@ fn main() -> usat::Result<()> {
         s.transmitters.truncate(3);
         s
     };
+    // A floor robot's filter may be told its height (the paper's EKF
+    // assumes it): `known_height`.
     let rooms = [
-        ("paper room, 1 m/s", Scenario::paper(1.0), 0.0),
-        ("paper room, 1 m/s, three transmitters", paper_three, 0.0),
+        ("paper room, 1 m/s", Scenario::paper(1.0), 0.0, None),
+        (
+            "paper room, 1 m/s, height known",
+            Scenario::paper(1.0),
+            0.0,
+            Some(0.0),
+        ),
+        (
+            "paper room, 1 m/s, three transmitters",
+            paper_three,
+            0.0,
+            None,
+        ),
         (
             "one receiver, paper room, 0.5 m/s (heading from 0.5 s)",
             cases::one_receiver(Scenario::paper(0.5)),
             0.5,
+            None,
+        ),
+        (
+            "one receiver, paper room, 0.5 m/s, height known",
+            cases::one_receiver(Scenario::paper(0.5)),
+            0.5,
+            Some(0.0),
         ),
     ];
-    for (name, room, heading_from) in rooms {
+    for (name, room, heading_from, known_height) in rooms {
         println!("{name}");
         for (label, gyro, odometry) in [
             ("ranges only", false, false),
@@ -74,7 +94,8 @@ fn main() -> usat::Result<()> {
             ("gyro", true, false),
             ("odometry and gyro", true, true),
         ] {
-            let (scenario, config) = equipped(room.clone(), gyro, odometry);
+            let (scenario, mut config) = equipped(room.clone(), gyro, odometry);
+            config.known_height = known_height;
             let (p, h) = figures(&scenario, config, seeds, heading_from)?;
             println!("  {label:<20} {p:6.2} mm {h:6.3}°");
         }

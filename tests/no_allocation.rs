@@ -180,3 +180,43 @@ fn sensor_inputs_and_predictions_do_not_allocate() {
     });
     assert_eq!(count, 0);
 }
+
+/// A body of one receiver searches for its heading with several tracks at
+/// once (see `TightEkf`), and a late input replays them: all in storage
+/// sized when the filter is made.
+#[test]
+fn a_heading_search_does_not_allocate() {
+    use usat::sim::SimulatedOdometry;
+    use usat::sim::cases::one_receiver;
+    use usat::track::OdometryModel;
+    let mut scenario = one_receiver(Scenario::paper(0.5));
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    scenario.sensors.range_latency = 0.1;
+    scenario.sensors.out_of_order = 0.1;
+    let config = TightEkfConfig {
+        odometry: Some(OdometryModel::default()),
+        max_delay: 0.3,
+        ..TightEkfConfig::default()
+    };
+    let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+    let inputs = scenario.inputs(3).unwrap();
+    // Until the first estimate: the start's batch fit is not a step.
+    let started = inputs
+        .iter()
+        .position(|input| input.feed(&mut filter).unwrap().is_some())
+        .unwrap();
+    let measured = &inputs[started + 1..];
+    let count = allocations_during(|| {
+        for input in measured {
+            std::hint::black_box(input.feed(&mut filter).unwrap());
+        }
+    });
+    assert_eq!(count, 0);
+    // The search ran through the start of the motion, and ended.
+    let heading = filter.estimate().unwrap().covariance.unwrap()[(3, 3)];
+    assert!(
+        heading.sqrt() < 0.1,
+        "heading found: σ {} rad",
+        heading.sqrt()
+    );
+}

@@ -164,10 +164,12 @@ fn a_single_receiver_finds_its_heading_from_the_course() {
     // is the measurement's, not the goal.
     let nees = mean(&t, |t| t.heading_nees(0.5, f64::INFINITY));
     assert!((0.4..=2.0).contains(&nees), "heading NEES {nees}");
-    // The issue asks for 10 mm; measured 23 mm (20 seeds, `robustness`
-    // example). This bound guards what is reached, not the goal.
+    // The issue asks for 10 mm; measured 18.1 mm on these seeds (19.8 mm
+    // before the heading search; with the height known, 11.9 mm over 20
+    // seeds in `usat robustness`). This bound guards what is reached, not
+    // the goal.
     let rms = rms_from(&t, f64::NEG_INFINITY);
-    assert!(rms <= 0.030, "position RMS {rms} m");
+    assert!(rms <= 0.020, "position RMS {rms} m");
 }
 
 #[test]

@@ -47,6 +47,31 @@ fn odometry_sharpens_the_track_at_speed() {
     assert!(nees < 6.0, "NEES {nees}");
 }
 
+/// A tag of one receiver on a floor robot with odometry (the sensors
+/// issue's figures: position ≤ 8 mm, heading ≤ 2°, at 0.5 m/s in the
+/// paper's room). Standing still it cannot know its heading; when it sets
+/// off at 0.5 m/s, a filter holding a heading that may be anything drives
+/// the estimate off along it until the ranges pull it round: before the
+/// heading search, 21.4 mm RMS over that first second on these seeds (up
+/// to 112 mm in one firing) and 9.2 mm over the run; measured now 8.9 mm
+/// and 5.7 mm.
+#[test]
+fn one_receiver_with_odometry_sets_off_on_its_course() {
+    let mut scenario = cases::one_receiver(Scenario::paper(0.5));
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        known_height: Some(0.0),
+        ..with_odometry()
+    };
+    let t = traces(&scenario, config);
+    let setting_off = mean(&t, |t| t.position_rms(0.0, 1.0));
+    let whole = mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY));
+    let heading = mean(&t, |t| t.heading_rms(0.5, f64::INFINITY));
+    assert!(setting_off < 0.015, "first second moving: {setting_off} m");
+    assert!(whole <= 0.008, "whole run: {whole} m");
+    assert!(heading <= 2f64.to_radians(), "heading {heading} rad");
+}
+
 #[test]
 fn the_wheels_scale_errors_are_learnt_on_a_turn() {
     let mut scenario = cases::dropout_in_turn(100.0, 0.0);

@@ -9,10 +9,20 @@ use crate::error::{Error, Result};
 /// Outcome of one scalar measurement update.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum ScalarOutcome {
-    /// Applied; normalised innovation squared `ν²/S`.
-    Accepted(f64),
-    /// Rejected by the χ² gate; normalised innovation squared.
-    Rejected(f64),
+    /// Applied.
+    Accepted(Innovation),
+    /// Rejected by the χ² gate.
+    Rejected(Innovation),
+}
+
+/// What a scalar update saw of its measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Innovation {
+    /// Normalised innovation squared `ν²/S`.
+    pub nis: f64,
+    /// The innovation variance `S = H P Hᵀ + r` (before any Huber
+    /// weight): with `nis`, the measurement's likelihood.
+    pub variance: f64,
 }
 
 /// How a measurement update recomputes the covariance. A runtime choice:
@@ -68,7 +78,7 @@ pub(crate) struct ScalarMeasurement<const N: usize> {
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
 /// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
 /// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
-/// normalised innovation squared, or the rejection if it exceeds `gate`.
+/// innovation it saw, as a rejection if its NIS exceeds `gate`.
 /// With `huber = Some(k)`, an innovation beyond `k` of its standard
 /// deviation is down-weighted by Huber's rule (see the body).
 /// Only one triangle is computed and then mirrored, so P stays exactly
@@ -126,8 +136,9 @@ pub(crate) fn scalar_update<const N: usize>(
     if let Some(threshold) = gate
         && nis > threshold
     {
-        return Ok(ScalarOutcome::Rejected(nis));
+        return Ok(ScalarOutcome::Rejected(Innovation { nis, variance: s }));
     }
+    let innovation_variance = s;
     let mut s = s;
     if let Some(k) = huber.filter(|k| nis > k * k) {
         // Huber's weight k/|e| on a large normalised innovation e: the range
@@ -143,7 +154,10 @@ pub(crate) fn scalar_update<const N: usize>(
     }
     downdate_lower(p, &b, s, inv_s, form);
     mirror_lower(p);
-    Ok(ScalarOutcome::Accepted(nis))
+    Ok(ScalarOutcome::Accepted(Innovation {
+        nis,
+        variance: innovation_variance,
+    }))
 }
 
 /// `a · b`, summed as a balanced tree: a shorter dependency chain than a
@@ -505,10 +519,11 @@ mod tests {
                 unit: None,
             };
             let outcome = scalar_update(&mut x, &mut p, &m, None, None, form).unwrap();
-            let ScalarOutcome::Accepted(nis) = outcome else {
+            let ScalarOutcome::Accepted(seen) = outcome else {
                 panic!("no gate, yet {outcome:?}")
             };
-            assert!((nis - innovation * innovation / s).abs() < 1e-15);
+            assert!((seen.nis - innovation * innovation / s).abs() < 1e-15);
+            assert!((seen.variance - s).abs() < 1e-15);
             assert!((x - (x0 + b * (innovation / s))).abs().max() < 1e-12);
             assert!(max_difference(&p, &(p0 - b * b.transpose() / s)) < 1e-12);
             assert_eq!(p, p.transpose(), "exactly symmetric");

@@ -10,8 +10,10 @@ use crate::failure::Failure;
 ///
 /// Air not as the setup says (10 K either way, or no temperature at all),
 /// a robot lifted and put down 1 m away, 2 s without arrivals in a turn,
-/// air warming 5 K per minute, 10 % echoes, and one-receiver tags. Each
-/// figure is a mean over --runs seeds from 1, with the default settings.
+/// air warming 5 K per minute, 10 % echoes, and one-receiver tags (the
+/// height estimated, or known as on a floor robot, and with wheel
+/// odometry). Each figure is a mean over --runs seeds from 1, with the
+/// default settings otherwise.
 #[derive(clap::Args)]
 pub struct Options {
     /// Seeds per figure.
@@ -123,7 +125,7 @@ fn recovery(runs: u64) -> usat::Result<()> {
 }
 
 fn one_receiver(runs: u64) -> usat::Result<()> {
-    eprintln!("one receiver: 2 rooms × {runs} seeds …");
+    eprintln!("one receiver: 2 rooms × 3 settings × {runs} seeds …");
     let six = usat::setup::Setup::from_toml(include_str!(
         "../../../data/rooms/six_transmitters_s_path.toml"
     ))?;
@@ -135,16 +137,34 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
         ),
     ];
     for (name, room) in rooms {
-        let scenario = cases::one_receiver(room);
-        let t = traces(&scenario, Air::Given(20.0), runs)?;
-        let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
-        println!(
-            "One receiver, {name}: {:.2} mm RMS, heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
-            mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
-            mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),
-            mean(&t, |t| t.heading_nees(0.5, f64::INFINITY)),
-            estimates * 100.0
-        );
+        let floor = room.trajectory.state_at(0.0).pose.position.z;
+        let settings = [
+            ("height estimated", None, false),
+            ("height known", Some(floor), false),
+            ("height known, odometry", Some(floor), true),
+        ];
+        for (label, known_height, wheels) in settings {
+            let mut scenario = cases::one_receiver(room.clone());
+            let mut config = TightEkfConfig {
+                known_height,
+                ..config(Air::Given(20.0))?
+            };
+            if wheels {
+                scenario.sensors.odometry = Some(usat::sim::SimulatedOdometry::default());
+                config.odometry = Some(usat::track::OdometryModel::default());
+            }
+            let t = ErrorTrace::runs(&scenario, 1..=runs, || {
+                TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
+            })?;
+            let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
+            println!(
+                "One receiver, {name}, {label}: {:.2} mm RMS, heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
+                mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
+                mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),
+                mean(&t, |t| t.heading_nees(0.5, f64::INFINITY)),
+                estimates * 100.0
+            );
+        }
     }
     Ok(())
 }

@@ -11,6 +11,7 @@
 //! slots allocated then.
 
 use super::divergence::Divergence;
+use super::heading_search::HeadingSearch;
 use super::start::{Carried, RecentFirings, StartProblem};
 use super::track::Tracks;
 use super::{Counts, TightEkf};
@@ -38,6 +39,7 @@ pub(super) struct Saved {
     last_emission: f64,
     counts: Counts,
     heading_known: bool,
+    search: Option<Box<HeadingSearch>>,
 }
 
 impl Saved {
@@ -52,6 +54,7 @@ impl Saved {
             last_emission: filter.last_emission,
             counts: filter.counts,
             heading_known: filter.heading_known,
+            search: filter.search.clone(),
         }
     }
 
@@ -66,6 +69,8 @@ impl Saved {
         self.last_emission = filter.last_emission;
         self.counts = filter.counts;
         self.heading_known = filter.heading_known;
+        // Into the storage allocated with the history.
+        self.search.clone_from(&filter.search);
     }
 
     /// Puts the saved state back into `filter`.
@@ -78,6 +83,7 @@ impl Saved {
         filter.last_emission = self.last_emission;
         filter.counts = self.counts;
         filter.heading_known = self.heading_known;
+        filter.search.clone_from(&self.search);
     }
 }
 

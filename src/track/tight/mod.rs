@@ -8,6 +8,7 @@
 
 mod config;
 mod divergence;
+mod heading_search;
 mod history;
 mod model;
 mod sensors;
@@ -29,6 +30,7 @@ use crate::track::StateEstimate;
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use divergence::Divergence;
+use heading_search::HeadingSearch;
 use model::FilterModel;
 use sensors::Reading;
 pub use start::StartProblem;
@@ -49,7 +51,9 @@ use track::Tracks;
 /// starts from a batch fit of its whole motion state to the first cycle of
 /// ranges (each at its reception time, with its own covariance), and starts
 /// again the same way when a cycle of ranges mostly misfits (a robot lifted
-/// and put down elsewhere).
+/// and put down elsewhere). A body of one receiver, which cannot know its
+/// heading before it moves, runs a search over eight headings meanwhile
+/// (docs/maths.md §10.5a).
 ///
 /// ```
 /// use usat::{Estimator, TightEkf, TightEkfConfig};
@@ -80,6 +84,9 @@ pub struct TightEkf {
     /// Whether the track knows its heading: always with two receivers or
     /// more; with one, once it has moved far enough for its course to show.
     heading_known: bool,
+    /// For a body of one receiver (without pair biases), the headings
+    /// tried while the track's is unknown.
+    search: Option<Box<HeadingSearch>>,
     /// The recent inputs and saved states, with
     /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
     history: Option<Box<history::History>>,
@@ -192,8 +199,12 @@ impl TightEkf {
             last_emission: f64::NEG_INFINITY,
             counts: Counts::default(),
             heading_known: false,
+            search: None,
             history: None,
         };
+        if receivers == 1 && config.pair_bias.is_none() {
+            filter.search = Some(Box::new(HeadingSearch::new()));
+        }
         if config.max_delay > 0.0 {
             filter.history = Some(Box::new(history::History::new(&filter, config.max_delay)));
         }
@@ -326,6 +337,9 @@ impl TightEkf {
             }
         }
         self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
+        if let Some(search) = self.search.as_deref_mut() {
+            search.clear();
+        }
         self.divergence.clear();
         self.start_problem = None;
         self.counts.consecutive_manoeuvres = 0;
@@ -385,10 +399,23 @@ impl TightEkf {
         arrivals: &[Arrival],
         more_of_the_last: bool,
     ) -> Result<()> {
-        let Some(track) = self.track.core_mut() else {
+        if self.track.core().is_none() {
             return Ok(());
+        }
+        let fused = match self.search.as_deref_mut() {
+            Some(search) if !self.heading_known => search.fuse_firing(
+                &self.model,
+                &self.track,
+                transmitter,
+                arrivals,
+                &mut self.counts,
+            )?,
+            _ => {
+                let track = self.track.core_mut().expect("checked above");
+                track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts, false)?
+            }
         };
-        let fused = track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts)?;
+        let track = self.track.core_mut().expect("checked above");
         self.counts.firings += 1;
         // Each step checks the covariance's diagonal; this, the whole of it,
         // now and then, as rounding would break it slowly if at all.
@@ -422,12 +449,23 @@ impl TightEkf {
     }
 
     /// A track of one receiver: before its heading is known, the heading
-    /// stays unknown (the linearised update would otherwise claim one from
-    /// noise in a speed near zero) and is refitted from the recent firings
-    /// once a cycle, until a fit knows it; after, a speed clearly negative
+    /// search (see `heading_search`) runs; after, a speed clearly negative
     /// is the same course driven forward with the heading turned by π.
+    /// Without a search (a track with pair biases), the heading stays
+    /// unknown (the linearised update would otherwise claim one from noise
+    /// in a speed near zero) and is refitted from the recent firings once a
+    /// cycle, until a fit knows it.
     fn find_heading(&mut self) {
         if self.model.body.receiver_count() > 1 {
+            return;
+        }
+        if !self.heading_known
+            && let Some(search) = self.search.as_deref_mut()
+        {
+            // The speed's sign is measured only by odometry.
+            let reverse = self.model.config.odometry.is_none();
+            let found = HEADING_FOUND * HEADING_FOUND;
+            self.heading_known = search.settle(&mut self.track, found, reverse);
             return;
         }
         let Some(track) = self.track.core_mut() else {
@@ -483,7 +521,15 @@ impl TightEkf {
             // alone cannot.
             return Err(Error::TooFarAhead { ahead, max });
         }
-        if track.fuse_reading(&self.model, time, reading)? {
+        let taken = match self.search.as_deref_mut() {
+            Some(search) if !self.heading_known && search.is_seeded() => {
+                let taken = search.fuse_reading(&self.model, time, reading)?;
+                search.report(&mut self.track);
+                taken
+            }
+            _ => track.fuse_reading(&self.model, time, reading)?,
+        };
+        if taken {
             self.counts.readings += 1;
         } else {
             self.counts.rejected_readings += 1;

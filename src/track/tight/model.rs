@@ -102,7 +102,8 @@ impl FilterModel {
     }
 
     /// Fuses one firing into `track`, treating a coherent misfit as a
-    /// manoeuvre. On `Err` the track is unchanged.
+    /// manoeuvre; with `score`, also sums the ranges' log-likelihood (see
+    /// [`Fused::log_likelihood`]). On `Err` the track is unchanged.
     pub fn fuse_firing<M: Motion, const N: usize>(
         &self,
         motion: M,
@@ -110,12 +111,13 @@ impl FilterModel {
         arrivals: &[Arrival],
         track: &mut Track<N>,
         counts: &mut Counts,
+        score: bool,
     ) -> Result<Fused> {
         // The state before this firing: restored on any failure, and the
         // starting point again if the firing turns out to be a manoeuvre.
         let saved = *track;
         let n = arrivals.len();
-        let mut outcome = if track.at_rest {
+        let mut outcome = if track.at_rest || score {
             self.fuse_arrivals::<M, N, true>(motion, transmitter, arrivals, track)
         } else {
             self.fuse_arrivals::<M, N, false>(motion, transmitter, arrivals, track)
@@ -125,6 +127,7 @@ impl FilterModel {
                 accepted,
                 rejected,
                 nis,
+                ..
             }) => (
                 rejected >= 3.min(n).max(2),
                 // Held at rest, ranges that fit but all a little long or
@@ -137,7 +140,7 @@ impl FilterModel {
         if misfit || creeping {
             let unwidened = (*track, outcome);
             *track = saved;
-            let widened = self.fuse_widened(motion, transmitter, arrivals, track);
+            let widened = self.fuse_widened(motion, transmitter, arrivals, track, score);
             // Echoes (always too long, by far more than any motion change)
             // fit no better widened: then the firing stays as first fused.
             let first_rejected = unwidened.1.as_ref().map_or(0, |f| f.rejected);
@@ -166,14 +169,19 @@ impl FilterModel {
         transmitter: usize,
         arrivals: &[Arrival],
         track: &mut Track<N>,
+        score: bool,
     ) -> Result<Fused> {
         if track.at_rest {
             leave_rest::<M, N>(track, &self.config);
         }
         let elapsed = arrivals[0].received - track.time;
         widen_for_manoeuvre::<M, N>(track, self.config.manoeuvre_speed_sigma, elapsed);
-        // No longer at rest: no innovations to sum.
-        self.fuse_arrivals::<M, N, false>(motion, transmitter, arrivals, track)
+        // No longer at rest: innovations are summed only for a score.
+        if score {
+            self.fuse_arrivals::<M, N, true>(motion, transmitter, arrivals, track)
+        } else {
+            self.fuse_arrivals::<M, N, false>(motion, transmitter, arrivals, track)
+        }
     }
 
     /// The range row for an arrival `delta` seconds after the state's time:
@@ -232,9 +240,9 @@ impl FilterModel {
         (row, shared.expected)
     }
 
-    /// Fuses one firing's arrivals in order; with `SUM_NIS`, also sums
-    /// their normalised innovations squared.
-    fn fuse_arrivals<M: Motion, const N: usize, const SUM_NIS: bool>(
+    /// Fuses one firing's arrivals in order; with `SCORE`, also sums
+    /// their normalised innovations squared and their log-likelihood.
+    fn fuse_arrivals<M: Motion, const N: usize, const SCORE: bool>(
         &self,
         motion: M,
         transmitter: usize,
@@ -297,16 +305,25 @@ impl FilterModel {
                 self.config.huber,
                 self.config.covariance_update,
             )? {
-                ScalarOutcome::Accepted(nis) => {
+                ScalarOutcome::Accepted(seen) => {
                     fused.accepted += 1;
-                    // Only a body held at rest tests its innovations (a
-                    // compile-time choice: the sum, kept always, cost a sixth
-                    // of the firing).
-                    if SUM_NIS {
-                        fused.nis += nis;
+                    // Only a body held at rest and a heading hypothesis test
+                    // their innovations (a compile-time choice: the sum, kept
+                    // always, cost a sixth of the firing).
+                    if SCORE {
+                        fused.nis += seen.nis;
+                        fused.log_likelihood -= 0.5 * (seen.nis + seen.variance.ln());
                     }
                 }
-                ScalarOutcome::Rejected(_) => fused.rejected += 1,
+                ScalarOutcome::Rejected(seen) => {
+                    fused.rejected += 1;
+                    if SCORE {
+                        // A rejected range counts as if at the gate: an
+                        // echo costs every hypothesis the same.
+                        let gate = self.config.gate.unwrap_or(f64::INFINITY);
+                        fused.log_likelihood -= 0.5 * (seen.nis.min(gate) + seen.variance.ln());
+                    }
+                }
             }
         }
         // Angles are wrapped once, after the firing, so the differences
@@ -495,8 +512,12 @@ pub(super) struct Fused {
     /// Ranges the gate rejected.
     pub rejected: usize,
     /// Sum of the fused ranges' normalised innovations squared, for a
-    /// track held at rest (zero otherwise).
+    /// track held at rest or scored (zero otherwise).
     pub nis: f64,
+    /// For a scored firing, the log-likelihood of its ranges given the
+    /// track before it, up to a constant per range: `−½ Σ (ν²/S + ln S)`,
+    /// a rejected range counted at the gate (zero otherwise).
+    pub log_likelihood: f64,
 }
 
 /// Which of a model's own states a body at rest holds at zero: all but

@@ -95,6 +95,7 @@ pub(super) trait Core {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
+        score: bool,
     ) -> Result<Fused>;
 
     /// [`FilterModel::fuse_reading`].
@@ -124,6 +125,10 @@ pub(super) trait Core {
     /// Makes the heading unknown: variance `variance`, uncorrelated with
     /// the rest (what one receiver's ranges say of it before it moves).
     fn forget_heading(&mut self, variance: f64);
+
+    /// Sets the heading to `heading` with `variance`, uncorrelated with the
+    /// rest: a hypothesis of a heading search.
+    fn set_heading(&mut self, heading: f64, variance: f64);
 
     /// Ends a stationary hold (see [`Track::at_rest`]).
     fn leave_rest(&mut self, model: &FilterModel);
@@ -164,6 +169,7 @@ impl<const N: usize> Core for Track<N> {
         transmitter: usize,
         arrivals: &[Arrival],
         counts: &mut Counts,
+        score: bool,
     ) -> Result<Fused> {
         model.config.motion.visit(Fuse {
             model,
@@ -171,6 +177,7 @@ impl<const N: usize> Core for Track<N> {
             transmitter,
             arrivals,
             counts,
+            score,
         })
     }
 
@@ -249,6 +256,13 @@ impl<const N: usize> Core for Track<N> {
         self.p[(PSI, PSI)] = variance;
     }
 
+    fn set_heading(&mut self, heading: f64, variance: f64) {
+        self.forget_heading(variance);
+        self.x[PSI] = wrap_angle(heading);
+        self.sin_cos = self.x[PSI].sin_cos();
+        self.turns = 0;
+    }
+
     fn reverse_course(&mut self) {
         self.x[PSI] = wrap_angle(self.x[PSI] + std::f64::consts::PI);
         self.sin_cos = (-self.sin_cos.0, -self.sin_cos.1);
@@ -266,6 +280,7 @@ struct Fuse<'a, const N: usize> {
     transmitter: usize,
     arrivals: &'a [Arrival],
     counts: &'a mut Counts,
+    score: bool,
 }
 
 impl<const N: usize> MotionVisitor for Fuse<'_, N> {
@@ -279,6 +294,7 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
             self.arrivals,
             self.track,
             self.counts,
+            self.score,
         )
     }
 }

@@ -1,0 +1,368 @@
+//! Finding the heading of a body of one receiver once it moves.
+//!
+//! One receiver's ranges say nothing of the heading while the body stands
+//! still; once it moves, the heading shows only through the course the
+//! ranges trace. A single EKF, its heading unknown (σ ≈ 104°), linearises
+//! the motion about whatever heading it holds: with odometry saying
+//! 0.5 m/s it drives the estimate off that way (112 mm off 0.2 s after a
+//! start in the paper's room) until the ranges pull it round. The search
+//! instead runs the filter from [`HYPOTHESES`] headings around the circle
+//! at once, each within a sector's width of the truth for one of them, so
+//! its linearisation holds, and weighs them by how likely each made the
+//! ranges it then saw: a Gaussian-sum filter over the heading. A hypothesis
+//! far less likely than the best is dropped, and two that have come to the
+//! same course are one; the one left, once it knows its heading, is the
+//! track (docs/maths.md §10.5a).
+
+use std::f64::consts::{PI, TAU};
+
+use super::model::{FilterModel, Fused};
+use super::sensors::Reading;
+use super::track::Tracks;
+use super::{Arrival, Counts};
+use crate::error::{Error, Result};
+use crate::geometry::wrap_angle;
+use crate::track::motion::{FIRST_OWN, PSI, X, Y};
+
+/// Headings tried, evenly around the circle.
+pub(super) const HYPOTHESES: usize = 8;
+
+/// Each hypothesis's heading variance: half its sector's width as σ
+/// (22.5°), so neighbouring hypotheses overlap.
+const SECTOR_VARIANCE: f64 = (PI / HYPOTHESES as f64) * (PI / HYPOTHESES as f64);
+
+/// How much less log-likelihood than the best a hypothesis may have before
+/// it is dropped: a likelihood ratio of e⁻¹², which a heading 45° off
+/// reaches within a few ranges of a robot moving at walking pace, and the
+/// right one does not from noise.
+const DROP_BELOW_BEST: f64 = 12.0;
+
+/// Two hypotheses closer than this in heading, radians (10°) ...
+const SAME_HEADING: f64 = 0.175;
+/// ... and in position, metres, have come to the same course.
+const SAME_POSITION: f64 = 0.03;
+
+/// The hypotheses, their scores, and whether they are in use.
+#[derive(Debug, Clone)]
+pub(super) struct HeadingSearch {
+    tracks: [Tracks; HYPOTHESES],
+    /// Each hypothesis's log-likelihood since it was seeded; `None` once
+    /// dropped.
+    scores: [Option<f64>; HYPOTHESES],
+    seeded: bool,
+}
+
+impl HeadingSearch {
+    /// An idle search.
+    pub fn new() -> Self {
+        Self {
+            tracks: std::array::from_fn(|_| Tracks::Lost),
+            scores: [None; HYPOTHESES],
+            seeded: false,
+        }
+    }
+
+    /// Whether the hypotheses are running.
+    pub fn is_seeded(&self) -> bool {
+        self.seeded
+    }
+
+    /// Stops the search (the track knows its heading, or starts again).
+    pub fn clear(&mut self) {
+        self.seeded = false;
+    }
+
+    /// Starts the hypotheses from `track`: its state, with the heading set
+    /// around the circle from its own.
+    pub fn seed(&mut self, track: &Tracks) {
+        let Some(heading) = track.core().map(|c| c.entry(PSI).0) else {
+            return;
+        };
+        for (k, (hypothesis, score)) in self.tracks.iter_mut().zip(&mut self.scores).enumerate() {
+            hypothesis.copy_from(track);
+            let turn = TAU * k as f64 / HYPOTHESES as f64;
+            if let Some(core) = hypothesis.core_mut() {
+                core.set_heading(heading + turn, SECTOR_VARIANCE);
+                *score = Some(0.0);
+            }
+        }
+        self.seeded = true;
+    }
+
+    /// Fuses a firing into every hypothesis, seeding them from `main`
+    /// first if they are not running, and scores each by its ranges'
+    /// likelihood. Returns the likeliest's outcome, recorded in `counts`;
+    /// a hypothesis that cannot take the firing is dropped, and the error
+    /// returned if none can (the hypotheses, then, are left as they were
+    /// only in that none is used: the search stops).
+    pub fn fuse_firing(
+        &mut self,
+        model: &FilterModel,
+        main: &Tracks,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        counts: &mut Counts,
+    ) -> Result<Fused> {
+        if !self.seeded {
+            self.seed(main);
+        }
+        let mut outcomes = [(Fused::default(), Counts::default()); HYPOTHESES];
+        let mut error = None;
+        for ((hypothesis, score), outcome) in self
+            .tracks
+            .iter_mut()
+            .zip(&mut self.scores)
+            .zip(&mut outcomes)
+        {
+            let (Some(so_far), Some(core)) = (*score, hypothesis.core_mut()) else {
+                continue;
+            };
+            match core.fuse_firing(model, transmitter, arrivals, &mut outcome.1, true) {
+                Ok(fused) => {
+                    *score = Some(so_far + fused.log_likelihood);
+                    outcome.0 = fused;
+                }
+                Err(e) => {
+                    *score = None;
+                    error.get_or_insert(e);
+                }
+            }
+        }
+        let Some(best) = self.best() else {
+            self.seeded = false;
+            return Err(error.unwrap_or(Error::CovarianceNotPositive));
+        };
+        let (fused, seen) = outcomes[best];
+        counts.record(&fused, seen.manoeuvres > 0);
+        Ok(fused)
+    }
+
+    /// Fuses a reading of the robot's own sensors into every hypothesis
+    /// (unscored: the rates and speeds it reads do not depend on the
+    /// heading). Returns whether the likeliest took it.
+    pub fn fuse_reading(
+        &mut self,
+        model: &FilterModel,
+        time: f64,
+        reading: Reading,
+    ) -> Result<bool> {
+        let mut taken = [false; HYPOTHESES];
+        let mut error = None;
+        for ((hypothesis, score), taken) in
+            self.tracks.iter_mut().zip(&mut self.scores).zip(&mut taken)
+        {
+            let (Some(_), Some(core)) = (*score, hypothesis.core_mut()) else {
+                continue;
+            };
+            match core.fuse_reading(model, time, reading) {
+                Ok(t) => *taken = t,
+                Err(e) => {
+                    *score = None;
+                    error.get_or_insert(e);
+                }
+            }
+        }
+        match self.best() {
+            Some(best) => Ok(taken[best]),
+            None => {
+                self.seeded = false;
+                Err(error.unwrap_or(Error::CovarianceNotPositive))
+            }
+        }
+    }
+
+    /// After a firing: drops the unlikely hypotheses and the duplicates
+    /// (turning first, when the speed's sign is not measured, a course
+    /// driven backwards into the same course forwards), and puts the
+    /// likeliest into `main`. Returns whether the search is over: one
+    /// hypothesis left whose heading variance is below `found`. Until the
+    /// likeliest moves clearly, the hypotheses start again from it (no
+    /// range has yet told them apart).
+    pub fn settle(&mut self, main: &mut Tracks, found: f64, reverse: bool) -> bool {
+        let Some(best) = self.best() else {
+            self.seeded = false;
+            return false;
+        };
+        let top = self.scores[best].unwrap_or(0.0);
+        for (hypothesis, score) in self.tracks.iter_mut().zip(&mut self.scores) {
+            match (*score, hypothesis.core_mut()) {
+                (Some(s), Some(core)) if s >= top - DROP_BELOW_BEST => {
+                    let (speed, variance) = core.entry(FIRST_OWN);
+                    if reverse && speed < -3.0 * variance.sqrt() {
+                        core.reverse_course();
+                    }
+                }
+                _ => *score = None,
+            }
+        }
+        self.drop_duplicates();
+        let Some(best) = self.best() else {
+            self.seeded = false;
+            return false;
+        };
+        main.copy_from(&self.tracks[best]);
+        let Some((heading, speed)) = main.core().map(|c| (c.entry(PSI), c.entry(FIRST_OWN))) else {
+            return false;
+        };
+        let alive = self.scores.iter().flatten().count();
+        if alive == 1 && heading.1 < found {
+            self.seeded = false;
+            return true;
+        }
+        if speed.0.abs() <= 3.0 * speed.1.sqrt() {
+            self.seed(main);
+        }
+        self.report(main);
+        false
+    }
+
+    /// Puts the likeliest hypothesis into `main` (after a reading), its
+    /// heading reported as unknown while others are still likely.
+    pub fn report(&self, main: &mut Tracks) {
+        let Some(best) = self.best() else {
+            return;
+        };
+        main.copy_from(&self.tracks[best]);
+        if self.scores.iter().flatten().count() > 1
+            && let Some(core) = main.core_mut()
+        {
+            core.forget_heading(super::start::UNKNOWN_HEADING_VARIANCE);
+        }
+    }
+
+    /// The likeliest hypothesis still in use.
+    fn best(&self) -> Option<usize> {
+        self.scores
+            .iter()
+            .enumerate()
+            .filter_map(|(k, s)| Some((k, (*s)?)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(k, _)| k)
+    }
+
+    /// Drops the less likely of any two hypotheses on the same course.
+    fn drop_duplicates(&mut self) {
+        for i in 0..HYPOTHESES {
+            for j in i + 1..HYPOTHESES {
+                let (Some(a), Some(b)) = (self.scores[i], self.scores[j]) else {
+                    continue;
+                };
+                let (Some(p), Some(q)) = (self.tracks[i].core(), self.tracks[j].core()) else {
+                    continue;
+                };
+                let apart = |k: usize| p.entry(k).0 - q.entry(k).0;
+                let same = wrap_angle(apart(PSI)).abs() < SAME_HEADING
+                    && apart(X).hypot(apart(Y)) < SAME_POSITION;
+                if same {
+                    let worse = if a >= b { j } else { i };
+                    self.scores[worse] = None;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Body, paper_layout_sloped};
+    use crate::track::tight::start::{FitCovariance, FitState, Start};
+    use crate::track::tight::{TightEkf, TightEkfConfig};
+    use nalgebra::Vector3;
+
+    /// A one-receiver filter's model and a track at (2, 2, 0), heading
+    /// 0.3 rad, moving at 0.5 m/s.
+    fn moving_track() -> (FilterModel, Tracks) {
+        let body = Body::from_offsets(&[Vector3::zeros()]).unwrap();
+        let filter =
+            TightEkf::new(TightEkfConfig::default(), &paper_layout_sloped(), body).unwrap();
+        let mut x = FitState::zeros();
+        (x[X], x[Y], x[PSI], x[crate::track::motion::ALPHA]) = (2.0, 2.0, 0.3, 1.0);
+        x[FIRST_OWN] = 0.5;
+        let p = FitCovariance::identity() * 1e-4;
+        let start = Start { x, p, time: 0.0 };
+        let track = Tracks::from_start(&filter.model, &start, 0.0, false);
+        (filter.model, track)
+    }
+
+    fn heading(track: &Tracks) -> (f64, f64) {
+        track.core().unwrap().entry(PSI)
+    }
+
+    #[test]
+    fn the_hypotheses_go_round_the_circle_from_the_track() {
+        let (_, track) = moving_track();
+        let mut search = HeadingSearch::new();
+        search.seed(&track);
+        assert!(search.is_seeded());
+        for (k, hypothesis) in search.tracks.iter().enumerate() {
+            let (mean, variance) = heading(hypothesis);
+            let expected = wrap_angle(0.3 + TAU * k as f64 / HYPOTHESES as f64);
+            assert!(wrap_angle(mean - expected).abs() < 1e-12, "{k}: {mean}");
+            assert_eq!(variance, SECTOR_VARIANCE);
+        }
+        assert!(search.scores.iter().all(|s| *s == Some(0.0)));
+    }
+
+    #[test]
+    fn the_unlikely_and_the_duplicates_are_dropped() {
+        let (_, track) = moving_track();
+        let mut search = HeadingSearch::new();
+        search.seed(&track);
+        // Hypothesis 2 far less likely than the best (0); 1 on 0's course.
+        search.scores[2] = Some(-(DROP_BELOW_BEST + 1.0));
+        search.scores[1] = Some(-1.0);
+        search.tracks[1] = search.tracks[0].clone();
+        let mut main = Tracks::Lost;
+        let found = search.settle(&mut main, 1e-6, false);
+        assert!(!found, "six hypotheses left");
+        assert_eq!(search.scores[1], None, "the duplicate");
+        assert_eq!(search.scores[2], None, "the unlikely");
+        assert_eq!(search.scores.iter().flatten().count(), HYPOTHESES - 2);
+        // Reported: the best's position, the heading unknown.
+        assert_eq!(
+            main.core().unwrap().entry(X),
+            search.tracks[0].core().unwrap().entry(X)
+        );
+        assert!(heading(&main).1 > 1.0);
+    }
+
+    #[test]
+    fn the_search_ends_with_one_hypothesis_that_knows_its_heading() {
+        let (_, track) = moving_track();
+        let mut search = HeadingSearch::new();
+        search.seed(&track);
+        for score in &mut search.scores[1..] {
+            *score = Some(-100.0);
+        }
+        let mut main = Tracks::Lost;
+        // Its heading variance (22.5° as σ) is not yet below the bound.
+        assert!(!search.settle(&mut main, 0.01, false));
+        search.tracks[0].core_mut().unwrap().set_heading(0.3, 1e-4);
+        assert!(search.settle(&mut main, 0.01, false));
+        assert!(!search.is_seeded());
+        assert_eq!(heading(&main), (0.3, 1e-4));
+    }
+
+    #[test]
+    fn a_course_driven_backwards_is_turned_round_without_odometry() {
+        let (_, track) = moving_track();
+        let mut search = HeadingSearch::new();
+        search.seed(&track);
+        // Hypothesis 4 (heading 0.3 + π) reversed: the same course as 0.
+        search.tracks[4] = search.tracks[0].clone();
+        search.tracks[4].core_mut().unwrap().reverse_course();
+        search.scores[4] = Some(-0.5);
+        let mut main = Tracks::Lost;
+        search.settle(&mut main, 1e-6, false);
+        assert!(
+            search.scores[4].is_some(),
+            "kept: the speed's sign is measured"
+        );
+        search.settle(&mut main, 1e-6, true);
+        assert_eq!(
+            search.scores[4], None,
+            "turned round, then one course with 0"
+        );
+    }
+}
