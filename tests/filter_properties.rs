@@ -159,3 +159,92 @@ proptest! {
         }
     }
 }
+
+/// A step of a one-receiver robot's input stream after a clean start.
+#[derive(Debug, Clone)]
+enum Step {
+    /// A firing of a transmitter (or an unknown one) with its one range.
+    Firing(usize, RangeKind),
+    /// Odometry: speed and yaw rate.
+    Wheels(f64, f64),
+}
+
+fn one_receiver_stream() -> impl Strategy<Value = Vec<(f64, Step)>> {
+    let step = prop_oneof![
+        3 => (prop_oneof![9 => 0usize..4, 1 => 4usize..6], range_kind()).prop_map(|(t, k)| Step::Firing(t, k)),
+        2 => (-2.0..2.0f64, -2.0..2.0f64).prop_map(|(v, w)| Step::Wheels(v, w)),
+    ];
+    prop::collection::vec((time_step(), step), 0..150)
+}
+
+proptest! {
+    /// A body of one receiver runs a heading search through its start and
+    /// whenever its heading is unknown: over random streams of ranges and
+    /// odometry after a clean start (moving, so the search ends or is
+    /// running), with and without a history for late inputs, its estimate
+    /// stays finite and its state's covariance symmetric PSD.
+    #[test]
+    fn a_one_receiver_filter_stays_healthy(
+        steps in one_receiver_stream(),
+        motion in proptest::sample::select(MotionModel::ALL),
+        clean in 10usize..80,
+        late in any::<bool>(),
+    ) {
+        use usat::input::Odometry;
+        use usat::sim::{SimulatedOdometry, cases::one_receiver};
+        use usat::track::OdometryModel;
+        let mut scenario = one_receiver(Scenario::paper(0.5));
+        scenario.sensors.odometry = Some(SimulatedOdometry::default());
+        let config = TightEkfConfig {
+            motion,
+            odometry: Some(OdometryModel::default()),
+            max_delay: if late { 0.3 } else { 0.0 },
+            ..TightEkfConfig::default()
+        };
+        let mut filter = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let check = |f: &TightEkf| -> Result<(), TestCaseError> {
+            if let Some(e) = f.estimate() {
+                prop_assert!(e.pose.heading.is_finite());
+                let c = e.covariance.unwrap();
+                check_covariance(&[e.pose.position.x, e.pose.position.y, e.pose.position.z], DMatrix::from_iterator(4, 4, c.iter().copied()))?;
+            }
+            Ok(())
+        };
+        let inputs = scenario.inputs(7).unwrap();
+        // Up to the start of the motion at t = 0 and a little past it.
+        let mut time = 0.0;
+        for input in inputs.iter().take(clean * 4) {
+            time = input.input.time();
+            let _ = input.feed(&mut filter);
+            check(&filter)?;
+        }
+        let truth = scenario.trajectory.state_at(time).pose;
+        for (dt, step) in &steps {
+            time += dt;
+            let input = match *step {
+                Step::Firing(transmitter, ref kind) => {
+                    let mut event = MeasurementEvent::new(time, transmitter, 1).unwrap();
+                    let exact = scenario.transmitters.get(transmitter).map_or(3.0, |t| (truth.position - t.position).norm());
+                    let value = match kind {
+                        RangeKind::Good => Some(exact + 0.004),
+                        RangeKind::Missing => None,
+                        RangeKind::Nan => Some(f64::NAN),
+                        RangeKind::Negative => Some(-exact),
+                        RangeKind::Echo(e) => Some(exact + e),
+                        RangeKind::Huge => Some(1e12),
+                    };
+                    if let Some(v) = value {
+                        let _ = event.set_range(0, v);
+                    }
+                    usat::Input::Ranges(event)
+                }
+                Step::Wheels(v, w) => usat::Input::Odometry(Odometry::new(time, v, w).unwrap()),
+            };
+            let _ = filter.push(&input);
+            check(&filter)?;
+        }
+        if let Some(state) = filter.state() {
+            check_covariance(state.mean.as_slice(), state.covariance)?;
+        }
+    }
+}

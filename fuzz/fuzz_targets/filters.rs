@@ -92,7 +92,12 @@ fn tight_config(u: &mut Unstructured) -> arbitrary::Result<TightEkfConfig> {
 }
 
 fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
-    let scenario = Scenario::paper(0.5);
+    // A body of one receiver in one run of three: its heading search.
+    let scenario = if u.ratio(1, 3)? {
+        usat::sim::cases::one_receiver(Scenario::paper(0.5))
+    } else {
+        Scenario::paper(0.5)
+    };
     let (transmitters, body) = (&scenario.transmitters, scenario.body.clone());
     // Simulated firings first (so the filters start), then anything.
     let simulated: Vec<_> = scenario

@@ -71,13 +71,34 @@ pub(crate) struct ScalarMeasurement<const N: usize> {
     pub innovation: f64,
     /// Noise variance `r`.
     pub variance: f64,
-    /// `Some(k)` when the row is the unit vector of state `k`.
-    pub unit: Option<usize>,
+    /// Which entries of the row may be non-zero.
+    pub support: Support,
+}
+
+/// The entries of a measurement row that may be non-zero: what
+/// [`scalar_update`] needs to read of P to form `P hᵀ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Support {
+    /// Any (a range's row).
+    Dense,
+    /// Only entry `k`, which is 1: the row reads state `k` directly (a
+    /// virtual sensor, a compass).
+    Unit(usize),
+    /// Only entries `k < l` (a rate sensor reads a rate and its bias or
+    /// scale).
+    Pair(usize, usize),
+}
+
+impl Support {
+    /// [`Support::Unit`] for `Some(k)`, [`Support::Dense`] for `None`.
+    pub fn unit_or_dense(unit: Option<usize>) -> Self {
+        unit.map_or(Self::Dense, Self::Unit)
+    }
 }
 
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
-/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `unit =
-/// Some(k)` says the row is the unit vector of state `k` (a shortcut). Returns the
+/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `support`
+/// says which entries of the row may be non-zero (a shortcut). Returns the
 /// innovation it saw, as a rejection if its NIS exceeds `gate`.
 /// With `huber = Some(k)`, an innovation beyond `k` of its standard
 /// deviation is down-weighted by Huber's rule (see the body).
@@ -98,16 +119,26 @@ pub(crate) fn scalar_update<const N: usize>(
         ref row,
         innovation,
         variance: r,
-        unit,
+        support,
     } = measurement;
     // Plain column-major arrays (nalgebra's storage) with constant loop
     // bounds, so the compiler unrolls and vectorises these loops over rows.
     let h = &row.data.0[0];
     let columns = &mut p.data.0;
     // b = P hᵀ, a sum of the columns of P; a row that reads one state
-    // directly (`unit`, as the virtual sensors do) just picks that column.
-    let (b, s) = match unit {
-        Some(k) if k < N => (columns[k], columns[k][k] + r),
+    // directly (as the virtual sensors do) just picks that column, and one
+    // of two states sums two. Each gives the dense sum's value bit for bit
+    // (it only leaves out adding zeros).
+    let (b, s) = match support {
+        Support::Unit(k) if k < N => (columns[k], columns[k][k] + r),
+        Support::Pair(k, l) if k < l && l < N => {
+            let (hk, hl) = (h[k], h[l]);
+            let mut b = [0.0; N];
+            for (i, bi) in b.iter_mut().enumerate() {
+                *bi = columns[k][i] * hk + columns[l][i] * hl;
+            }
+            (b, (hk * b[k] + hl * b[l]) + r)
+        }
         _ => {
             // Two interleaved partial sums halve the chain of dependent additions.
             let mut parts = [[0.0; N]; 2];
@@ -503,6 +534,31 @@ mod tests {
         assert!((q - optimal).symmetric_eigenvalues().min() < -1e-3);
     }
 
+    /// A row's support is a shortcut only: the same update, bit for bit,
+    /// as the dense row's.
+    #[test]
+    fn sparse_supports_update_as_the_dense_row() {
+        let (p0, _, r) = example();
+        let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
+        let unit = Vector5::new(0.0, 0.0, 1.0, 0.0, 0.0);
+        let pair = Vector5::new(0.0, 1.3, 0.0, -0.7, 0.0);
+        for (row, support) in [(unit, Support::Unit(2)), (pair, Support::Pair(1, 3))] {
+            let update = |support| {
+                let (mut x, mut p) = (x0, p0);
+                let m = ScalarMeasurement {
+                    row,
+                    innovation: 0.1,
+                    variance: r,
+                    support,
+                };
+                let outcome =
+                    scalar_update(&mut x, &mut p, &m, None, None, CovarianceUpdate::Joseph);
+                (outcome.unwrap(), x, p)
+            };
+            assert_eq!(update(support), update(Support::Dense), "{support:?}");
+        }
+    }
+
     #[test]
     fn scalar_update_matches_the_kalman_equations() {
         let (p0, h, r) = example();
@@ -516,7 +572,7 @@ mod tests {
                 row: h,
                 innovation,
                 variance: r,
-                unit: None,
+                support: Support::Dense,
             };
             let outcome = scalar_update(&mut x, &mut p, &m, None, None, form).unwrap();
             let ScalarOutcome::Accepted(seen) = outcome else {

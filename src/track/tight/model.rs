@@ -9,8 +9,8 @@ use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
-    ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
-    scalar_update,
+    ScalarMeasurement, ScalarOutcome, Support, check_health, dot_arrays, noise_floor,
+    propagate_sparse, scalar_update,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -295,7 +295,7 @@ impl FilterModel {
                 row,
                 innovation: arrival.range - expected - carried,
                 variance: arrival.variance.max(floor),
-                unit: None,
+                support: Support::Dense,
             };
             match scalar_update(
                 &mut track.x,
@@ -408,7 +408,8 @@ impl FilterModel {
     ) -> Result<bool> {
         let mut widened = false;
         loop {
-            let Some((row, innovation, variance, unit)) = self.reading_row::<N>(track, reading, k)
+            let Some((row, innovation, variance, support)) =
+                self.reading_row::<N>(track, reading, k)
             else {
                 return Ok(true);
             };
@@ -416,7 +417,7 @@ impl FilterModel {
                 row,
                 innovation,
                 variance: variance.max(noise_floor(&track.p)),
-                unit,
+                support,
             };
             // The ranges' gate first, and never wider than READING_GATE: a
             // filter without a range gate still refuses an odometry speed
@@ -461,14 +462,14 @@ impl FilterModel {
 
     /// Row `k` of a reading (a gyro and a heading have one, odometry two):
     /// `∂h/∂x`, the innovation `z − h(x)` at the current state, the noise
-    /// variance, and the state the row reads if it reads just one; `None`
-    /// for a row the reading does not have.
+    /// variance, and the entries that may be non-zero; `None` for a row the
+    /// reading does not have.
     fn reading_row<const N: usize>(
         &self,
         track: &Track<N>,
         reading: Reading,
         k: usize,
-    ) -> Option<(State<N>, f64, f64, Option<usize>)> {
+    ) -> Option<(State<N>, f64, f64, Support)> {
         let x = &track.x;
         let slots = &self.sensors;
         let mut row = State::<N>::zeros();
@@ -478,14 +479,15 @@ impl FilterModel {
                 row[omega] = 1.0;
                 row[bias] = 1.0;
                 let variance = self.config.gyro?.sample_variance();
-                Some((row, rate - x[omega] - x[bias], variance, None))
+                Some((row, rate - x[omega] - x[bias], variance, pair(omega, bias)))
             }
             (Reading::Odometry { speed, .. }, 0) => {
                 let (v, scale) = (slots.speed, slots.speed_scale?);
                 row[v] = 1.0 + x[scale];
                 row[scale] = x[v];
                 let sigma = self.config.odometry?.speed_sigma;
-                Some((row, speed - (1.0 + x[scale]) * x[v], sigma * sigma, None))
+                let innovation = speed - (1.0 + x[scale]) * x[v];
+                Some((row, innovation, sigma * sigma, pair(v, scale)))
             }
             (Reading::Odometry { yaw_rate, .. }, 1) => {
                 let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
@@ -493,15 +495,21 @@ impl FilterModel {
                 row[scale] = x[omega];
                 let sigma = self.config.odometry?.yaw_rate_sigma;
                 let innovation = yaw_rate - (1.0 + x[scale]) * x[omega];
-                Some((row, innovation, sigma * sigma, None))
+                Some((row, innovation, sigma * sigma, pair(omega, scale)))
             }
             (Reading::Heading { heading, sigma }, 0) => {
                 row[PSI] = 1.0;
-                Some((row, wrap_angle(heading - x[PSI]), sigma * sigma, Some(PSI)))
+                let innovation = wrap_angle(heading - x[PSI]);
+                Some((row, innovation, sigma * sigma, Support::Unit(PSI)))
             }
             _ => None,
         }
     }
+}
+
+/// The support of a row that reads states `a` and `b` (distinct).
+fn pair(a: usize, b: usize) -> Support {
+    Support::Pair(a.min(b), a.max(b))
 }
 
 /// What one firing's arrivals did.
