@@ -220,3 +220,35 @@ fn a_heading_search_does_not_allocate() {
         heading.sqrt()
     );
 }
+
+/// A standing robot's track runs a copy held at rest (see `TightEkf`),
+/// dropped and made again as the ranges judge it: in storage kept from
+/// the first one, with pair biases too (whose track is on the heap).
+#[test]
+fn a_copy_held_at_rest_does_not_allocate() {
+    let scenario = Scenario::paper(0.0);
+    let firings: Vec<_> = scenario.simulate(6).unwrap().collect();
+    let (warm_up, measured) = firings.split_at(12);
+    let biased = TightEkfConfig {
+        pair_bias: Some(usat::track::PairBiasModel {
+            sigma: 0.006,
+            correlation_time: 1.0,
+        }),
+        ..TightEkfConfig::default()
+    };
+    for config in [TightEkfConfig::default(), biased] {
+        let mut filter =
+            TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        for firing in warm_up {
+            firing.feed(&mut filter).unwrap();
+        }
+        let count = allocations_during(|| {
+            for firing in measured {
+                std::hint::black_box(firing.feed(&mut filter).unwrap());
+            }
+        });
+        assert_eq!(count, 0);
+        // The copy was reported: speeds held at zero.
+        assert_eq!(filter.state_entry("speed").unwrap(), (0.0, 0.0));
+    }
+}

@@ -284,16 +284,65 @@ fn a_smoother_on_a_mis_modelled_log_is_no_worse_than_the_filter() {
 #[test]
 fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
     let still = Scenario::paper(0.0);
-    let held = TightEkfConfig {
-        stationary_start: true,
+    let free = TightEkfConfig {
+        detect_rest: false,
         ..TightEkfConfig::default()
     };
-    let free = rms_from(&traces(&still, TightEkfConfig::default()), 0.0);
-    let at_rest = rms_from(&traces(&still, held), 0.0);
-    assert!(at_rest < 0.95 * free, "held {at_rest} m, free {free} m");
-    // It still lets go when the robot sets off.
-    let moving = rms_from(&traces(&Scenario::paper(1.0), held), 0.0);
-    assert!(moving < 0.008, "held start at 1 m/s: {moving} m");
+    let held = TightEkfConfig {
+        stationary_start: true,
+        ..free
+    };
+    let free_rms = rms_from(&traces(&still, free), 0.0);
+    let held_rms = rms_from(&traces(&still, held), 0.0);
+    let detected = rms_from(&traces(&still, TightEkfConfig::default()), 0.0);
+    assert!(
+        held_rms < 0.95 * free_rms,
+        "held {held_rms} m, free {free_rms} m"
+    );
+    // Rest found at any time does better than a hold decided at the start
+    // (which a start that fits a speed of a few cm/s never makes): 0.82 of
+    // the free filter's RMS on these seeds, 0.70 over 100 in
+    // `reproduce_paper`.
+    assert!(
+        detected < 0.9 * free_rms,
+        "detected {detected} m, free {free_rms} m"
+    );
+    // Both let go when the robot sets off: the hold at some cost (7.9 mm
+    // against 7.6 here), the detected rest at less (none on these seeds,
+    // 1 % at 1 m/s over 100 in `reproduce_paper`).
+    let moving = Scenario::paper(1.0);
+    let moving_free = rms_from(&traces(&moving, free), 0.0);
+    let moving_held = rms_from(&traces(&moving, held), 0.0);
+    assert!(moving_held < 0.008, "held start at 1 m/s: {moving_held} m");
+    let moving_detected = rms_from(&traces(&moving, TightEkfConfig::default()), 0.0);
+    assert!(
+        moving_detected < 1.03 * moving_free,
+        "detected at 1 m/s: {moving_detected} m against {moving_free} m"
+    );
+}
+
+/// A robot that drives, then stops: the copy held at rest takes over
+/// wherever the stop is, not only at a start.
+#[test]
+fn a_robot_that_stops_has_its_ranges_added_up() {
+    let mut scenario = Scenario::paper(0.5);
+    // At (4, 4) after 8.5 s, then 3 s standing.
+    let stop = scenario.end_time;
+    scenario.end_time = stop + 3.0;
+    let free = TightEkfConfig {
+        detect_rest: false,
+        ..TightEkfConfig::default()
+    };
+    let standing = |config| {
+        let t = traces(&scenario, config);
+        mean(&t, |t| t.position_rms(stop + 1.0, f64::INFINITY))
+    };
+    let (moving_model, detected) = (standing(free), standing(TightEkfConfig::default()));
+    // Measured: 2.8 mm against 4.9 mm.
+    assert!(
+        detected < 0.8 * moving_model,
+        "standing after a drive: {detected} m, {moving_model} m without the held copy"
+    );
 }
 
 /// Six anchors barely out of one plane (0.30–0.35 m high) and a tag body

@@ -92,7 +92,17 @@ fn paper_ekf_beats_the_geometric_method_in_both_sensor_modes() {
 
 #[test]
 fn tight_filter_removes_the_motion_error() {
-    let rest = run(&Scenario::paper(0.0), tight);
+    // The same model at rest and at speed: without the copy held at rest,
+    // which at rest adds up a standing robot's ranges instead (3.5 mm here
+    // with it).
+    let moving_model = |s: &Scenario| {
+        let config = TightEkfConfig {
+            detect_rest: false,
+            ..TightEkfConfig::default()
+        };
+        TightEkf::new(config, &s.transmitters, s.body.clone())
+    };
+    let rest = run(&Scenario::paper(0.0), moving_model);
     let fast = run(&Scenario::paper(1.0), tight);
     assert!(
         fast.position.rms < 0.008,

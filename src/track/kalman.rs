@@ -63,6 +63,16 @@ pub(crate) fn noise_floor<const N: usize>(p: &SMatrix<f64, N, N>) -> f64 {
     MIN_NOISE_RATIO * largest
 }
 
+/// The χ² quantile of `k` degrees of freedom that chance exceeds with the
+/// upper-tail probability of the standard normal's `z` (3.09: once in a
+/// thousand; 2.33: once in a hundred), by the Wilson–Hilferty
+/// approximation: 3 % high at one degree of freedom, 1.4 % at four, less
+/// beyond.
+pub(crate) fn chi_square_quantile(k: usize, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k as f64);
+    k as f64 * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
 /// One scalar measurement for [`scalar_update`].
 pub(crate) struct ScalarMeasurement<const N: usize> {
     /// ∂h/∂x.

@@ -28,6 +28,7 @@ use std::ops::Range;
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, Vector4};
 
 use super::StateEstimate;
+use super::kalman::chi_square_quantile;
 use super::motion::PSI;
 
 use crate::error::{Error, Result};
@@ -153,9 +154,9 @@ fn states_agree(
 
 /// Whether the difference `d` between two independent estimates agrees
 /// with the covariance `s` of that difference: `dᵀ s⁻¹ d` below the χ²
-/// quantile that chance exceeds once in a thousand for `d`'s length (the
-/// Wilson–Hilferty approximation: 3 % high at one degree of freedom, 1.4 %
-/// at four, less beyond). A singular `s` agrees: nothing to test against.
+/// quantile that chance exceeds once in a thousand for `d`'s length
+/// ([`chi_square_quantile`]). A singular `s` agrees: nothing to test
+/// against.
 fn agree(d: &DVector<f64>, s: &DMatrix<f64>) -> bool {
     let k = d.len();
     if k == 0 {
@@ -166,10 +167,7 @@ fn agree(d: &DVector<f64>, s: &DMatrix<f64>) -> bool {
     };
     let statistic = d.dot(&cholesky.solve(d));
     // z of the upper 0.1 % tail of the standard normal.
-    let z = 3.090_232;
-    let a = 2.0 / (9.0 * k as f64);
-    let quantile = k as f64 * (1.0 - a + z * a.sqrt()).powi(3);
-    statistic <= quantile
+    statistic <= chi_square_quantile(k, 3.090_232)
 }
 
 /// Smooths `events` (in time order) with estimators made by `make`: one

@@ -94,6 +94,18 @@ pub struct TightEkfConfig {
     /// over-confident (NEES 58 in the first 0.1 s of a 1 m/s start): for
     /// robots that stand still for long, not for stop-and-go.
     pub stationary_start: bool,
+    /// Run a copy of the track held at rest while the track may be standing
+    /// (its speeds and rates within two standard deviations of zero), and
+    /// report it while the ranges favour it: a robot that stops, anywhere
+    /// in a run, has its ranges added up as in one static fit, and one that
+    /// sets off is followed by the track that kept moving. Default true. In
+    /// the paper's room (100 seeds, `reproduce_paper`) it takes the RMS at
+    /// rest from 6.20 to 4.34 mm and the heading from 0.35° to 0.10°; at the
+    /// paper's instant step to 0.4–1 m/s the copy is sometimes reported for
+    /// the one firing after the step, which costs 1–2 % of the moving RMS.
+    /// While the copy runs, the filter does a firing's work twice.
+    #[cfg_attr(feature = "serde", serde(default = "detect_rest_by_default"))]
+    pub detect_rest: bool,
     /// Speed standard deviation, m/s, added when a firing looks like a
     /// manoeuvre rather than echoes: when at least three of its arrivals (or
     /// all, if fewer) fail the gate, the firing is undone, the speed, heading
@@ -131,6 +143,12 @@ pub struct TightEkfConfig {
     pub covariance_update: CovarianceUpdate,
 }
 
+/// [`TightEkfConfig::detect_rest`]'s default, for a setting read without it.
+#[cfg(feature = "serde")]
+fn detect_rest_by_default() -> bool {
+    true
+}
+
 impl Default for TightEkfConfig {
     fn default() -> Self {
         Self {
@@ -152,6 +170,7 @@ impl Default for TightEkfConfig {
             gate: Some(10.83),
             huber: None,
             stationary_start: false,
+            detect_rest: true,
             side: Side::Below,
             max_gap: 5.0,
             manoeuvre_speed_sigma: 0.5,

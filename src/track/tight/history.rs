@@ -12,6 +12,7 @@
 
 use super::divergence::Divergence;
 use super::heading_search::HeadingSearch;
+use super::rest::Rest;
 use super::start::{Carried, RecentFirings, StartProblem};
 use super::track::Tracks;
 use super::{Counts, TightEkf};
@@ -40,6 +41,7 @@ pub(super) struct Saved {
     counts: Counts,
     heading_known: bool,
     search: Option<Box<HeadingSearch>>,
+    rest: Box<Rest>,
 }
 
 impl Saved {
@@ -55,6 +57,7 @@ impl Saved {
             counts: filter.counts,
             heading_known: filter.heading_known,
             search: filter.search.clone(),
+            rest: filter.rest.clone(),
         }
     }
 
@@ -71,6 +74,7 @@ impl Saved {
         self.heading_known = filter.heading_known;
         // Into the storage allocated with the history.
         self.search.clone_from(&filter.search);
+        self.rest.clone_from(&filter.rest);
     }
 
     /// Puts the saved state back into `filter`.
@@ -84,6 +88,7 @@ impl Saved {
         filter.counts = self.counts;
         filter.heading_known = self.heading_known;
         filter.search.clone_from(&self.search);
+        filter.rest.clone_from(&self.rest);
     }
 }
 

@@ -11,6 +11,7 @@ mod divergence;
 mod heading_search;
 mod history;
 mod model;
+mod rest;
 mod sensors;
 mod start;
 mod track;
@@ -32,6 +33,7 @@ use crate::track::smoother::{Reversible, SlotRole};
 use divergence::Divergence;
 use heading_search::HeadingSearch;
 use model::FilterModel;
+use rest::Rest;
 use sensors::Reading;
 pub use start::StartProblem;
 use start::{Carried, RecentFirings, Start};
@@ -53,7 +55,8 @@ use track::Tracks;
 /// again the same way when a cycle of ranges mostly misfits (a robot lifted
 /// and put down elsewhere). A body of one receiver, which cannot know its
 /// heading before it moves, runs a search over eight headings meanwhile
-/// (docs/maths.md §10.5a).
+/// (docs/maths.md §10.5a); a track that may be standing runs a copy held
+/// at rest beside it (§10.5b, [`TightEkfConfig::detect_rest`]).
 ///
 /// ```
 /// use usat::{Estimator, TightEkf, TightEkfConfig};
@@ -87,6 +90,9 @@ pub struct TightEkf {
     /// For a body of one receiver (without pair biases), the headings
     /// tried while the track's is unknown.
     search: Option<Box<HeadingSearch>>,
+    /// A copy of the track held at rest while it may be standing, reported
+    /// while the ranges favour it (see `rest`).
+    rest: Box<Rest>,
     /// The recent inputs and saved states, with
     /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
     history: Option<Box<history::History>>,
@@ -200,6 +206,7 @@ impl TightEkf {
             counts: Counts::default(),
             heading_known: false,
             search: None,
+            rest: Box::new(Rest::new()),
             history: None,
         };
         if receivers == 1 && config.pair_bias.is_none() {
@@ -286,7 +293,7 @@ impl TightEkf {
             states.clone().find(|s| s.name == name).map(|s| s.slot)
         };
         let k = self.model.config.motion.slot(name).or_else(sensor)?;
-        let (mean, variance) = self.track.core()?.entry(k);
+        let (mean, variance) = self.reported().core()?.entry(k);
         Some((mean, variance.sqrt()))
     }
 
@@ -302,8 +309,17 @@ impl TightEkf {
         }
         self.model.config.pair_bias?;
         let k = self.model.first_bias() + transmitter * receivers + receiver;
-        let (mean, variance) = self.track.core()?.entry(k);
+        let (mean, variance) = self.reported().core()?.entry(k);
         Some((mean, variance.sqrt()))
+    }
+
+    /// The track whose estimate is reported: the copy held at rest while
+    /// the ranges favour it, else the track.
+    fn reported(&self) -> &Tracks {
+        if matches!(self.track, Tracks::Lost) {
+            return &self.track;
+        }
+        self.rest.leading().unwrap_or(&self.track)
     }
 
     /// Starts the track from `start`, pair biases (if any) at zero with
@@ -340,6 +356,7 @@ impl TightEkf {
         if let Some(search) = self.search.as_deref_mut() {
             search.clear();
         }
+        self.rest.clear();
         self.divergence.clear();
         self.start_problem = None;
         self.counts.consecutive_manoeuvres = 0;
@@ -383,6 +400,7 @@ impl TightEkf {
         if time - track.time() > self.model.config.max_gap {
             self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.track = Tracks::Lost;
+            self.rest.clear();
             self.recent.keep_last(1);
             self.counts.restarts += 1;
         }
@@ -411,8 +429,20 @@ impl TightEkf {
                 &mut self.counts,
             )?,
             _ => {
+                self.rest.consider(&self.model, &self.track);
+                // Scored only to weigh it against the held copy.
+                let score = self.rest.is_active();
                 let track = self.track.core_mut().expect("checked above");
-                track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts, false)?
+                let fused = track.fuse_firing(
+                    &self.model,
+                    transmitter,
+                    arrivals,
+                    &mut self.counts,
+                    score,
+                )?;
+                self.rest
+                    .fuse_firing(&self.model, transmitter, arrivals, &fused);
+                fused
             }
         };
         let track = self.track.core_mut().expect("checked above");
@@ -439,6 +469,7 @@ impl TightEkf {
             // that cycle rather than coast on a wrong state.
             self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.track = Tracks::Lost;
+            self.rest.clear();
             self.recent.keep_last(self.divergence.firings());
             self.counts.restarts += 1;
             self.try_start();
@@ -527,7 +558,11 @@ impl TightEkf {
                 search.report(&mut self.track);
                 taken
             }
-            _ => track.fuse_reading(&self.model, time, reading)?,
+            _ => {
+                let taken = track.fuse_reading(&self.model, time, reading)?;
+                self.rest.fuse_reading(&self.model, time, reading);
+                taken
+            }
         };
         if taken {
             self.counts.readings += 1;
@@ -675,7 +710,10 @@ impl Estimator for TightEkf {
 
     fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
         let estimate = check_query(time, self.estimate(), || self.no_estimate())?;
-        let track = self.track.core().expect("checked: there is an estimate");
+        let track = self
+            .reported()
+            .core()
+            .expect("checked: there is an estimate");
         let (ahead, max) = (time - estimate.time, self.model.config.max_gap);
         if ahead > max {
             // The filter itself starts again after such a gap.
@@ -701,7 +739,7 @@ impl Estimator for TightEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        Some(self.track.core()?.pose())
+        Some(self.reported().core()?.pose())
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {
@@ -726,7 +764,7 @@ impl Estimator for TightEkf {
 impl Reversible for TightEkf {
     fn predicted_state(&self, time: f64) -> Option<StateEstimate> {
         let len = self.model.state_len();
-        let track = self.track.core()?;
+        let track = self.reported().core()?;
         // No prediction across a gap the filter itself would not bridge.
         if time - track.time() > self.model.config.max_gap {
             return None;

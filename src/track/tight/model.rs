@@ -537,7 +537,7 @@ fn held_at_rest(slot: &StateSlot) -> bool {
 /// Holds the body at rest: its speeds and rates zero and certain (a
 /// zero-velocity update), so the ranges of the hold add up as in one
 /// static fit.
-fn hold_at_rest<M: Motion, const N: usize>(track: &mut Track<N>) {
+pub(super) fn hold_at_rest<M: Motion, const N: usize>(track: &mut Track<N>) {
     for (i, slot) in M::STATES.iter().enumerate() {
         if held_at_rest(slot) {
             let k = FIRST_OWN + i;

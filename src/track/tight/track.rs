@@ -133,6 +133,13 @@ pub(super) trait Core {
     /// Ends a stationary hold (see [`Track::at_rest`]).
     fn leave_rest(&mut self, model: &FilterModel);
 
+    /// Starts a stationary hold: speeds and rates zero and certain.
+    fn hold(&mut self, model: &FilterModel);
+
+    /// Whether every speed and rate is within two standard deviations of
+    /// zero, and the speed below `speed` m/s: a body that may be standing.
+    fn still(&self, model: &FilterModel, speed: f64) -> bool;
+
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
 
@@ -240,6 +247,19 @@ impl<const N: usize> Core for Track<N> {
 
     fn leave_rest(&mut self, model: &FilterModel) {
         model.config.motion.visit(LeaveRest { model, track: self });
+    }
+
+    fn hold(&mut self, model: &FilterModel) {
+        model.config.motion.visit(Hold { track: self });
+    }
+
+    fn still(&self, model: &FilterModel, speed: f64) -> bool {
+        let own = model.own_states();
+        let within = own.iter().enumerate().all(|(i, slot)| {
+            let k = FIRST_OWN + i;
+            slot.angle || self.x[k].abs() <= 2.0 * self.p[(k, k)].sqrt()
+        });
+        within && self.x[SPEED].abs() < speed
     }
 
     fn at_rest(&self) -> bool {
@@ -389,6 +409,20 @@ impl<const N: usize> MotionVisitor for LeaveRest<'_, N> {
 
     fn visit<M: Motion>(self, _motion: M) {
         super::model::leave_rest::<M, N>(self.track, &self.model.config);
+    }
+}
+
+/// [`super::model::hold_at_rest`] with the configured motion model.
+struct Hold<'a, const N: usize> {
+    track: &'a mut Track<N>,
+}
+
+impl<const N: usize> MotionVisitor for Hold<'_, N> {
+    type Output = ();
+
+    fn visit<M: Motion>(self, _motion: M) {
+        super::model::hold_at_rest::<M, N>(self.track);
+        self.track.at_rest = true;
     }
 }
 

@@ -1,0 +1,173 @@
+//! Telling a robot at rest from a slow one: a second track, held at rest.
+//!
+//! The motion model lets a standing robot's speed wander with its
+//! acceleration noise (a robot may set off at any moment), so at rest the
+//! track follows the ranges' noise: 6.2 mm RMS in the paper's room, where
+//! the same ranges fitted with the body known to stand reach about 1 mm.
+//! While the track's speeds and rates are all within two standard
+//! deviations of zero, a copy of it runs held at rest (speeds and rates
+//! zero and certain, no motion process noise: a zero-velocity update), and
+//! every firing's ranges score the two by their likelihood. The held copy
+//! is reported while the ranges favour it. When the robot sets off they
+//! stop favouring it within a firing or two (at 1 m/s a range moves ten
+//! times its noise in one firing interval), and the moving track, which
+//! ran all along, is reported again; the copy is dropped once it is
+//! clearly less likely (docs/maths.md §10.5b).
+
+use super::model::{FilterModel, Fused};
+use super::sensors::Reading;
+use super::track::Tracks;
+use super::{Arrival, Counts};
+use crate::track::kalman::chi_square_quantile;
+
+/// The most the held copy's log-likelihood may lead the moving track's
+/// by: the margin a start must overcome before the moving track is
+/// reported again (one firing at walking pace).
+const MAX_LEAD: f64 = 6.0;
+
+/// How much less likely than the moving track the latest firing may have
+/// made the held copy for it still to be reported.
+const HIDE_BELOW: f64 = 3.0;
+
+/// How far the held copy may fall behind before it is dropped.
+const DROP_BELOW: f64 = -8.0;
+
+/// The fastest speed at which a track may be standing, m/s.
+const STILL_SPEED: f64 = 0.05;
+
+/// The held copy and how the ranges judge it against the moving track.
+#[derive(Debug)]
+pub(super) struct Rest {
+    track: Tracks,
+    /// Log-likelihood of the ranges since the copy was made, held copy
+    /// minus moving track, within [`DROP_BELOW`, `MAX_LEAD`].
+    lead: f64,
+    /// The latest firing's part of it.
+    last: f64,
+    /// Whether the latest firing's ranges fitted the held copy (their NIS
+    /// below the χ² quantile chance exceeds once in a hundred).
+    fits: bool,
+    active: bool,
+}
+
+impl Clone for Rest {
+    fn clone(&self) -> Self {
+        Self {
+            track: self.track.clone(),
+            lead: self.lead,
+            last: self.last,
+            fits: self.fits,
+            active: self.active,
+        }
+    }
+
+    /// Into the storage already held (a history's checkpoint).
+    fn clone_from(&mut self, source: &Self) {
+        self.track.copy_from(&source.track);
+        self.lead = source.lead;
+        self.last = source.last;
+        self.fits = source.fits;
+        self.active = source.active;
+    }
+}
+
+impl Rest {
+    /// No held copy yet.
+    pub fn new() -> Self {
+        Self {
+            track: Tracks::Lost,
+            lead: 0.0,
+            last: 0.0,
+            fits: true,
+            active: false,
+        }
+    }
+
+    /// Whether a held copy is running (the moving track is then scored).
+    pub fn is_active(&self) -> bool {
+        self.active
+    }
+
+    /// The held copy, when the ranges favour it over the moving track, and
+    /// the latest firing's ranges neither fitted it badly nor clearly
+    /// favoured the moving track: the first firing after a sudden start
+    /// seldom refutes the hold at once, but it does one of these.
+    pub fn leading(&self) -> Option<&Tracks> {
+        let favoured = self.lead > 0.0 && self.last > -HIDE_BELOW && self.fits;
+        (self.active && favoured).then_some(&self.track)
+    }
+
+    /// Drops the held copy (the track starts again, or moves).
+    pub fn clear(&mut self) {
+        self.active = false;
+    }
+
+    /// Before a firing: starts a held copy of `main` if none runs and
+    /// `main` may be standing.
+    pub fn consider(&mut self, model: &FilterModel, main: &Tracks) {
+        if self.active || !model.config.detect_rest {
+            return;
+        }
+        let Some(core) = main.core() else {
+            return;
+        };
+        if core.at_rest() || !core.still(model, STILL_SPEED) {
+            return;
+        }
+        self.track.copy_from(main);
+        if let Some(held) = self.track.core_mut() {
+            held.hold(model);
+            self.lead = 0.0;
+            self.last = 0.0;
+            self.fits = true;
+            self.active = true;
+        }
+    }
+
+    /// Fuses the firing the moving track has just taken (scored, as
+    /// `moving`) into the held copy, and weighs the two. A copy that cannot
+    /// take it, that the ranges no longer hold at rest, or that falls
+    /// clearly behind is dropped.
+    pub fn fuse_firing(
+        &mut self,
+        model: &FilterModel,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        moving: &Fused,
+    ) {
+        if !self.active {
+            return;
+        }
+        let Some(held) = self.track.core_mut() else {
+            self.active = false;
+            return;
+        };
+        let mut counts = Counts::default();
+        match held.fuse_firing(model, transmitter, arrivals, &mut counts, true) {
+            // Ranges the moving track takes and the held copy refuses: the
+            // body has moved.
+            Ok(fused) if held.at_rest() && fused.rejected <= moving.rejected => {
+                self.last = fused.log_likelihood - moving.log_likelihood;
+                self.lead = (self.lead + self.last).min(MAX_LEAD);
+                let tested = fused.accepted;
+                self.fits = tested == 0 || fused.nis <= chi_square_quantile(tested, 2.326);
+                self.active = self.lead > DROP_BELOW;
+            }
+            _ => self.active = false,
+        }
+    }
+
+    /// Fuses a reading of the robot's own sensors into the held copy; one
+    /// that shows the body moving (the wheels turning) drops it.
+    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) {
+        if !self.active {
+            return;
+        }
+        let Some(held) = self.track.core_mut() else {
+            self.active = false;
+            return;
+        };
+        let taken = held.fuse_reading(model, time, reading);
+        self.active = taken.is_ok() && held.at_rest();
+    }
+}
