@@ -158,18 +158,18 @@ fn a_single_receiver_finds_its_heading_from_the_course() {
     // Estimates from the first cycle on, and an honest heading once moving.
     let coverage = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
     assert!(coverage >= 0.95, "estimates for {coverage} of firings");
-    // The issue asks for [0.5, 2]: measured 0.49 on these 8 seeds, 0.54 on
-    // 20 (the heading variance is about twice the error's, whatever the
+    // The issue asks for [0.5, 2]: measured 0.50 on these 8 seeds, 0.56 on
+    // 100 (the heading variance is about twice the error's, whatever the
     // process noise): under-confident, at the issue's edge. The bound below
     // is the measurement's, not the goal.
     let nees = mean(&t, |t| t.heading_nees(0.5, f64::INFINITY));
     assert!((0.4..=2.0).contains(&nees), "heading NEES {nees}");
-    // The issue asks for 10 mm; measured 18.1 mm on these seeds (19.8 mm
-    // before the heading search; with the height known, 11.9 mm over 20
-    // seeds in `usat robustness`). This bound guards what is reached, not
-    // the goal.
+    // The issue asks for 10 mm; measured 16.6 mm on these seeds (19.8 mm
+    // before the heading search and the copy held at rest; with the height
+    // known, 11.4 mm over 100 seeds in `usat robustness`). This bound
+    // guards what is reached, not the goal.
     let rms = rms_from(&t, f64::NEG_INFINITY);
-    assert!(rms <= 0.020, "position RMS {rms} m");
+    assert!(rms <= 0.019, "position RMS {rms} m");
 }
 
 #[test]

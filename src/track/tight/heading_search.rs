@@ -175,9 +175,12 @@ impl HeadingSearch {
     /// (turning first, when the speed's sign is not measured, a course
     /// driven backwards into the same course forwards), and puts the
     /// likeliest into `main`. Returns whether the search is over: one
-    /// hypothesis left whose heading variance is below `found`. Until the
-    /// likeliest moves clearly, the hypotheses start again from it (no
-    /// range has yet told them apart).
+    /// hypothesis left whose heading variance is below `found`. A body
+    /// standing still keeps every hypothesis (its ranges fit them alike),
+    /// each learning that its speed is zero; restarting them from the
+    /// likeliest at every firing instead would forget, with the heading's
+    /// correlations, what the ranges said of the speed (a one-receiver
+    /// track standing at the start then kept a speed of 0.4 m/s).
     pub fn settle(&mut self, main: &mut Tracks, found: f64, reverse: bool) -> bool {
         let Some(best) = self.best() else {
             self.seeded = false;
@@ -201,16 +204,13 @@ impl HeadingSearch {
             return false;
         };
         main.copy_from(&self.tracks[best]);
-        let Some((heading, speed)) = main.core().map(|c| (c.entry(PSI), c.entry(FIRST_OWN))) else {
+        let Some(heading) = main.core().map(|c| c.entry(PSI)) else {
             return false;
         };
         let alive = self.scores.iter().flatten().count();
         if alive == 1 && heading.1 < found {
             self.seeded = false;
             return true;
-        }
-        if speed.0.abs() <= 3.0 * speed.1.sqrt() {
-            self.seed(main);
         }
         self.report(main);
         false

@@ -420,6 +420,7 @@ impl TightEkf {
         if self.track.core().is_none() {
             return Ok(());
         }
+        self.rest.consider(&self.model, &self.track);
         let fused = match self.search.as_deref_mut() {
             Some(search) if !self.heading_known => search.fuse_firing(
                 &self.model,
@@ -429,22 +430,14 @@ impl TightEkf {
                 &mut self.counts,
             )?,
             _ => {
-                self.rest.consider(&self.model, &self.track);
                 // Scored only to weigh it against the held copy.
                 let score = self.rest.is_active();
                 let track = self.track.core_mut().expect("checked above");
-                let fused = track.fuse_firing(
-                    &self.model,
-                    transmitter,
-                    arrivals,
-                    &mut self.counts,
-                    score,
-                )?;
-                self.rest
-                    .fuse_firing(&self.model, transmitter, arrivals, &fused);
-                fused
+                track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts, score)?
             }
         };
+        self.rest
+            .fuse_firing(&self.model, transmitter, arrivals, &fused);
         let track = self.track.core_mut().expect("checked above");
         self.counts.firings += 1;
         // Each step checks the covariance's diagonal; this, the whole of it,
@@ -558,12 +551,9 @@ impl TightEkf {
                 search.report(&mut self.track);
                 taken
             }
-            _ => {
-                let taken = track.fuse_reading(&self.model, time, reading)?;
-                self.rest.fuse_reading(&self.model, time, reading);
-                taken
-            }
+            _ => track.fuse_reading(&self.model, time, reading)?,
         };
+        self.rest.fuse_reading(&self.model, time, reading);
         if taken {
             self.counts.readings += 1;
         } else {
