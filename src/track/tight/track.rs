@@ -254,12 +254,16 @@ impl<const N: usize> Core for Track<N> {
     }
 
     fn still(&self, model: &FilterModel, speed: f64) -> bool {
+        // The speed first: a moving track (every firing of one) stops here.
+        if self.x[SPEED].abs() >= speed {
+            return false;
+        }
         let own = model.own_states();
-        let within = own.iter().enumerate().all(|(i, slot)| {
+        own.iter().enumerate().all(|(i, slot)| {
             let k = FIRST_OWN + i;
-            slot.angle || self.x[k].abs() <= 2.0 * self.p[(k, k)].sqrt()
-        });
-        within && self.x[SPEED].abs() < speed
+            // |x| ≤ 2σ, without a square root.
+            slot.angle || self.x[k] * self.x[k] <= 4.0 * self.p[(k, k)]
+        })
     }
 
     fn at_rest(&self) -> bool {
