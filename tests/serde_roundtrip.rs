@@ -142,6 +142,7 @@ fn settings(a: f64, b: f64, n: usize) {
         }),
         huber: Some(2.0),
         side: Side::Above,
+        detect_rest: n.is_multiple_of(2),
         ..TightEkfConfig::default()
     });
     round_trip(&PaperEkfConfig {

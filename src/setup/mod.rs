@@ -30,6 +30,7 @@
 //! motion = "constant-turn-rate"  # | "straight" | "holonomic" | "sideslip" | "constant-acceleration"
 //! gate = 10.83                   # χ² threshold per range, or "off"
 //! # known_height_m = 0.0         # planar motion on a level floor
+//! # detect_rest = true           # a copy held at rest while the robot stands
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
 //!
@@ -311,6 +312,9 @@ pub struct FilterSpec {
     /// Huber threshold of the tight filter's range update, in standard
     /// deviations (see [`TightEkfConfig::huber`]). Default: none.
     pub huber: Option<f64>,
+    /// Whether the tight filter runs a copy held at rest while the robot
+    /// may be standing (see [`TightEkfConfig::detect_rest`]). Default true.
+    pub detect_rest: bool,
 }
 
 impl Default for FilterSpec {
@@ -331,6 +335,7 @@ impl Default for FilterSpec {
             pair_bias_sigma_m: None,
             pair_bias_time_s: 1.0,
             huber: tight.huber,
+            detect_rest: tight.detect_rest,
         }
     }
 }
@@ -847,6 +852,7 @@ impl Setup {
                 defaults.alpha_prior_sigma
             },
             huber: spec.huber,
+            detect_rest: spec.detect_rest,
             known_height: spec.known_height_m,
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,
@@ -1039,6 +1045,21 @@ mod tests {
         assert!(Setup::from_toml(&typo).is_err(), "unknown keys are refused");
         let bad = format!("{PAPER}\n[sensors.gyro]\nnoise_density = -1.0\n");
         assert!(Setup::from_toml(&bad).is_err(), "bad values are refused");
+    }
+
+    #[test]
+    fn the_filter_section_turns_rest_detection_off() {
+        assert!(
+            Setup::from_toml(PAPER)
+                .unwrap()
+                .tight_config()
+                .unwrap()
+                .detect_rest
+        );
+        let text = PAPER.replacen("[filter]\n", "[filter]\ndetect_rest = false\n", 1);
+        assert_ne!(text, PAPER, "the sample has a [filter] section");
+        let config = Setup::from_toml(&text).unwrap().tight_config().unwrap();
+        assert!(!config.detect_rest);
     }
 
     #[test]
