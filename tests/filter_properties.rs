@@ -22,6 +22,21 @@ enum RangeKind {
     Huge,
 }
 
+impl RangeKind {
+    /// The range reported for a true range of `exact` metres; `None` for a
+    /// missed arrival.
+    fn range(&self, exact: f64) -> Option<f64> {
+        match *self {
+            RangeKind::Good => Some(exact + 0.004),
+            RangeKind::Missing => None,
+            RangeKind::Nan => Some(f64::NAN),
+            RangeKind::Negative => Some(-exact),
+            RangeKind::Echo(e) => Some(exact + e),
+            RangeKind::Huge => Some(1e12),
+        }
+    }
+}
+
 fn range_kind() -> impl Strategy<Value = RangeKind> {
     prop_oneof![
         12 => Just(RangeKind::Good),
@@ -92,14 +107,7 @@ fn drive(
             let exact = scenario.transmitters.get(*transmitter).map_or(3.0, |t| {
                 (scenario.body.receiver_position(&truth, j) - t.position).norm()
             });
-            let value = match kind {
-                RangeKind::Good => Some(exact + 0.004),
-                RangeKind::Missing => None,
-                RangeKind::Nan => Some(f64::NAN),
-                RangeKind::Negative => Some(-exact),
-                RangeKind::Echo(e) => Some(exact + e),
-                RangeKind::Huge => Some(1e12),
-            };
+            let value = kind.range(exact);
             // The event takes exactly the finite, positive ranges.
             if let Some(v) = value {
                 prop_assert_eq!(event.set_range(j, v).is_ok(), v.is_finite() && v > 0.0);
@@ -225,15 +233,7 @@ proptest! {
                 Step::Firing(transmitter, ref kind) => {
                     let mut event = MeasurementEvent::new(time, transmitter, 1).unwrap();
                     let exact = scenario.transmitters.get(transmitter).map_or(3.0, |t| (truth.position - t.position).norm());
-                    let value = match kind {
-                        RangeKind::Good => Some(exact + 0.004),
-                        RangeKind::Missing => None,
-                        RangeKind::Nan => Some(f64::NAN),
-                        RangeKind::Negative => Some(-exact),
-                        RangeKind::Echo(e) => Some(exact + e),
-                        RangeKind::Huge => Some(1e12),
-                    };
-                    if let Some(v) = value {
+                    if let Some(v) = kind.range(exact) {
                         let _ = event.set_range(0, v);
                     }
                     usat::Input::Ranges(event)
