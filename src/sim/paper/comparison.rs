@@ -54,7 +54,9 @@ impl Comparison {
     /// of the paper's speeds ([`Scenario::paper`], firing every
     /// `firing_interval` seconds): the inverse-matrix and geometric
     /// snapshots, the paper's EKF with its virtual sensors as the paper
-    /// simulated them and from the geometric fixes, and the tight filter.
+    /// simulated them and from the geometric fixes, and the tight filter,
+    /// estimating the height and told it (`ekf_tight_planar`, as the
+    /// paper's EKF is).
     ///
     /// # Errors
     /// Those of the scenario and the estimators (for example a bad firing
@@ -73,6 +75,16 @@ impl Comparison {
         let tight = sweep.of(|s: &Scenario| {
             TightEkf::new(TightEkfConfig::default(), &s.transmitters, s.body.clone())
         })?;
+        // The tight filter told the height, as the paper's EKF is: a robot
+        // on a level floor.
+        let planar = sweep.of(|s: &Scenario| {
+            let floor = s.trajectory.state_at(0.0).pose.position.z;
+            let config = TightEkfConfig {
+                known_height: Some(floor),
+                ..TightEkfConfig::default()
+            };
+            TightEkf::new(config, &s.transmitters, s.body.clone())
+        })?;
         let mut cells = Vec::new();
         axis_cells(
             "inverse_matrix",
@@ -86,6 +98,7 @@ impl Comparison {
         pose_cells("ekf_paper", &ekf_readings, &TABLE_2_EKF, &mut cells);
         pose_cells("ekf_paper_geometric", &ekf_fixes, &TABLE_2_EKF, &mut cells);
         pose_cells("ekf_tight", &tight, &TABLE_2_EKF, &mut cells);
+        pose_cells("ekf_tight_planar", &planar, &TABLE_2_EKF, &mut cells);
         let nees = |metrics: &[RunMetrics]| metrics.iter().map(|m| m.nees).collect();
         let consistency = vec![
             ("ekf_paper", nees(&ekf_readings)),
