@@ -10,12 +10,7 @@
 //! when the filter is made: recording an input and saving a state copy into
 //! slots allocated then.
 
-use super::divergence::Divergence;
-use super::heading_search::HeadingSearch;
-use super::rest::Rest;
-use super::start::{Carried, RecentFirings, StartProblem};
-use super::track::Tracks;
-use super::{Counts, TightEkf};
+use super::{Live, TightEkf};
 use crate::input::Input;
 
 /// Inputs the history holds: a second of a 100 Hz gyro, 50 Hz odometry and
@@ -32,63 +27,26 @@ pub(super) struct Saved {
     /// The time from which this state is the filter's before any input at
     /// or after it.
     pub time: f64,
-    track: Tracks,
-    recent: RecentFirings,
-    carried: Option<Carried>,
-    start_problem: Option<StartProblem>,
-    divergence: Divergence,
-    last_emission: f64,
-    counts: Counts,
-    heading_known: bool,
-    search: Option<Box<HeadingSearch>>,
-    rest: Box<Rest>,
+    live: Live,
 }
 
 impl Saved {
     fn of(filter: &TightEkf, time: f64) -> Self {
         Self {
             time,
-            track: filter.track.clone(),
-            recent: filter.recent.clone(),
-            carried: filter.carried,
-            start_problem: filter.start_problem,
-            divergence: filter.divergence.clone(),
-            last_emission: filter.last_emission,
-            counts: filter.counts,
-            heading_known: filter.heading_known,
-            search: filter.search.clone(),
-            rest: filter.rest.clone(),
+            live: filter.live.clone(),
         }
     }
 
     /// Saves `filter` into this slot, reusing its storage.
     fn save(&mut self, filter: &TightEkf, time: f64) {
         self.time = time;
-        self.track.copy_from(&filter.track);
-        self.recent.copy_from(&filter.recent);
-        self.carried = filter.carried;
-        self.start_problem = filter.start_problem;
-        self.divergence.copy_from(&filter.divergence);
-        self.last_emission = filter.last_emission;
-        self.counts = filter.counts;
-        self.heading_known = filter.heading_known;
-        // Into the storage allocated with the history.
-        self.search.clone_from(&filter.search);
-        self.rest.clone_from(&filter.rest);
+        self.live.copy_from(&filter.live);
     }
 
     /// Puts the saved state back into `filter`.
     fn restore(&self, filter: &mut TightEkf) {
-        filter.track.copy_from(&self.track);
-        filter.recent.copy_from(&self.recent);
-        filter.carried = self.carried;
-        filter.start_problem = self.start_problem;
-        filter.divergence.copy_from(&self.divergence);
-        filter.last_emission = self.last_emission;
-        filter.counts = self.counts;
-        filter.heading_known = self.heading_known;
-        filter.search.clone_from(&self.search);
-        filter.rest.clone_from(&self.rest);
+        filter.live.copy_from(&self.live);
     }
 }
 

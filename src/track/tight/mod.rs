@@ -74,6 +74,16 @@ use track::Tracks;
 #[derive(Debug, Clone)]
 pub struct TightEkf {
     model: FilterModel,
+    live: Live,
+    /// The recent inputs and saved states, with
+    /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
+    history: Option<Box<history::History>>,
+}
+
+/// What changes as the filter runs: everything but its fixed model and its
+/// history, and so what a checkpoint of the history saves.
+#[derive(Debug, Clone)]
+struct Live {
     track: Tracks,
     /// The latest firings, for a start or a restart.
     recent: RecentFirings,
@@ -93,9 +103,23 @@ pub struct TightEkf {
     /// A copy of the track held at rest while it may be standing, reported
     /// while the ranges favour it (see `rest`).
     rest: Box<Rest>,
-    /// The recent inputs and saved states, with
-    /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
-    history: Option<Box<history::History>>,
+}
+
+impl Live {
+    /// Copies `other` in, reusing the storage this one holds (a
+    /// checkpoint's, made with the history): no allocation.
+    fn copy_from(&mut self, other: &Self) {
+        self.track.copy_from(&other.track);
+        self.recent.copy_from(&other.recent);
+        self.carried = other.carried;
+        self.start_problem = other.start_problem;
+        self.divergence.copy_from(&other.divergence);
+        self.last_emission = other.last_emission;
+        self.counts = other.counts;
+        self.heading_known = other.heading_known;
+        self.search.clone_from(&other.search);
+        self.rest.clone_from(&other.rest);
+    }
 }
 
 /// One range of a firing, ready to fuse.
@@ -195,23 +219,23 @@ impl TightEkf {
                 transmitters: transmitters.to_vec(),
                 body,
             },
-            track: Tracks::Lost,
-            recent: RecentFirings::new(2 * cycle),
-            carried: None,
-            start_problem: None,
-            // A cycle, or more firings when a cycle holds too few ranges to
-            // judge (a body of one receiver).
-            divergence: Divergence::new(cycle.max(divergence::MIN_RANGES.div_ceil(receivers))),
-            last_emission: f64::NEG_INFINITY,
-            counts: Counts::default(),
-            heading_known: false,
-            search: None,
-            rest: Box::new(Rest::new()),
+            live: Live {
+                track: Tracks::Lost,
+                recent: RecentFirings::new(2 * cycle),
+                carried: None,
+                start_problem: None,
+                // A cycle, or more firings when a cycle holds too few ranges
+                // to judge (a body of one receiver).
+                divergence: Divergence::new(cycle.max(divergence::MIN_RANGES.div_ceil(receivers))),
+                last_emission: f64::NEG_INFINITY,
+                counts: Counts::default(),
+                heading_known: false,
+                search: (receivers == 1 && config.pair_bias.is_none())
+                    .then(|| Box::new(HeadingSearch::new())),
+                rest: Box::new(Rest::new()),
+            },
             history: None,
         };
-        if receivers == 1 && config.pair_bias.is_none() {
-            filter.search = Some(Box::new(HeadingSearch::new()));
-        }
         if config.max_delay > 0.0 {
             filter.history = Some(Box::new(history::History::new(&filter, config.max_delay)));
         }
@@ -221,13 +245,13 @@ impl TightEkf {
     /// Ranges rejected by the χ² gate so far.
     #[must_use]
     pub fn rejected_ranges(&self) -> usize {
-        self.counts.rejected
+        self.live.counts.rejected
     }
 
     /// Ranges fused so far.
     #[must_use]
     pub fn accepted_ranges(&self) -> usize {
-        self.counts.accepted
+        self.live.counts.accepted
     }
 
     /// Times the filter lost track (a window of firings that mostly
@@ -235,14 +259,14 @@ impl TightEkf {
     /// [`TightEkfConfig::max_gap`]) and started again from fresh ranges.
     #[must_use]
     pub fn restarts(&self) -> usize {
-        self.counts.restarts
+        self.live.counts.restarts
     }
 
     /// Sensor readings (gyro, odometry, heading) fused so far, refused by
     /// the gate, and received before the filter had started (not fused).
     #[must_use]
     pub fn readings(&self) -> (usize, usize, usize) {
-        let c = &self.counts;
+        let c = &self.live.counts;
         (c.readings, c.rejected_readings, c.readings_waiting)
     }
 
@@ -250,7 +274,7 @@ impl TightEkf {
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
     pub fn manoeuvres(&self) -> usize {
-        self.counts.manoeuvres
+        self.live.counts.manoeuvres
     }
 
     /// The names of the state's entries in slot order: the motion model's
@@ -316,10 +340,10 @@ impl TightEkf {
     /// The track whose estimate is reported: the copy held at rest while
     /// the ranges favour it, else the track.
     fn reported(&self) -> &Tracks {
-        if matches!(self.track, Tracks::Lost) {
-            return &self.track;
+        if matches!(self.live.track, Tracks::Lost) {
+            return &self.live.track;
         }
-        self.rest.leading().unwrap_or(&self.track)
+        self.live.rest.leading().unwrap_or(&self.live.track)
     }
 
     /// Starts the track from `start`, pair biases (if any) at zero with
@@ -344,23 +368,23 @@ impl TightEkf {
         // bias and the wheels' scales do not change with the robot's place.
         let learnt = self.model.sensor_states.map(|state| {
             let slot = state?.slot;
-            Some((slot, self.track.core()?.entry(slot)))
+            Some((slot, self.live.track.core()?.entry(slot)))
         });
-        self.track = Tracks::from_start(&self.model, &start, bias_variance, at_rest);
-        if let Some(track) = self.track.core_mut() {
+        self.live.track = Tracks::from_start(&self.model, &start, bias_variance, at_rest);
+        if let Some(track) = self.live.track.core_mut() {
             for (slot, (mean, variance)) in learnt.into_iter().flatten() {
                 track.set_entry(slot, mean, variance);
             }
         }
-        self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
-        if let Some(search) = self.search.as_deref_mut() {
+        self.live.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
+        if let Some(search) = self.live.search.as_deref_mut() {
             search.clear();
         }
-        self.rest.clear();
-        self.divergence.clear();
-        self.start_problem = None;
-        self.counts.consecutive_manoeuvres = 0;
-        self.counts.since_heading_fit = 0;
+        self.live.rest.clear();
+        self.live.divergence.clear();
+        self.live.start_problem = None;
+        self.live.counts.consecutive_manoeuvres = 0;
+        self.live.counts.since_heading_fit = 0;
     }
 
     /// Whether a start finds the body at rest, to hold it there (with
@@ -381,28 +405,28 @@ impl TightEkf {
     /// Tries to start from the recent firings, once they hold a cycle of
     /// every transmitter.
     fn try_start(&mut self) {
-        let (heard, _) = self.recent.coverage();
+        let (heard, _) = self.live.recent.coverage();
         if heard < self.model.transmitters.len() {
             return;
         }
-        match start::fit(&self.model, &self.recent, self.carried) {
+        match start::fit(&self.model, &self.live.recent, self.live.carried) {
             Ok(start) => self.initialise(&start),
-            Err(problem) => self.start_problem = Some(problem),
+            Err(problem) => self.live.start_problem = Some(problem),
         }
     }
 
     /// Starts again from this firing on when ranges come back after more
     /// than [`TightEkfConfig::max_gap`].
     fn restart_after_gap(&mut self, time: f64) {
-        let Some(track) = self.track.core() else {
+        let Some(track) = self.live.track.core() else {
             return;
         };
         if time - track.time() > self.model.config.max_gap {
-            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
-            self.track = Tracks::Lost;
-            self.rest.clear();
-            self.recent.keep_last(1);
-            self.counts.restarts += 1;
+            self.live.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
+            self.live.track = Tracks::Lost;
+            self.live.rest.clear();
+            self.live.recent.keep_last(1);
+            self.live.counts.restarts += 1;
         }
     }
 
@@ -417,42 +441,53 @@ impl TightEkf {
         arrivals: &[Arrival],
         more_of_the_last: bool,
     ) -> Result<()> {
-        if self.track.core().is_none() {
+        if self.live.track.core().is_none() {
             return Ok(());
         }
-        self.rest.consider(&self.model, &self.track);
-        let fused = match self.search.as_deref_mut() {
-            Some(search) if !self.heading_known => search.fuse_firing(
+        self.live.rest.consider(&self.model, &self.live.track);
+        let fused = match self.live.search.as_deref_mut() {
+            Some(search) if !self.live.heading_known => search.fuse_firing(
                 &self.model,
-                &self.track,
+                &self.live.track,
                 transmitter,
                 arrivals,
-                &mut self.counts,
+                &mut self.live.counts,
             )?,
             _ => {
                 // Scored only to weigh it against the held copy.
-                let score = self.rest.is_active();
-                let track = self.track.core_mut().expect("checked above");
-                track.fuse_firing(&self.model, transmitter, arrivals, &mut self.counts, score)?
+                let score = self.live.rest.is_active();
+                let track = self.live.track.core_mut().expect("checked above");
+                track.fuse_firing(
+                    &self.model,
+                    transmitter,
+                    arrivals,
+                    &mut self.live.counts,
+                    score,
+                )?
             }
         };
-        self.rest
+        self.live
+            .rest
             .fuse_firing(&self.model, transmitter, arrivals, &fused);
-        let track = self.track.core_mut().expect("checked above");
-        self.counts.firings += 1;
+        let track = self.live.track.core_mut().expect("checked above");
+        self.live.counts.firings += 1;
         // Each step checks the covariance's diagonal; this, the whole of it,
         // now and then, as rounding would break it slowly if at all.
-        let unsound =
-            self.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL) && !track.covariance_is_sound();
-        let manoeuvring = self.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
+        let unsound = self.live.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL)
+            && !track.covariance_is_sound();
+        let manoeuvring =
+            self.live.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
         let ranges = fused.accepted + fused.rejected;
         let diverged = if more_of_the_last {
-            self.divergence
+            self.live
+                .divergence
                 .record_more(ranges, fused.rejected, fused.nis)
         } else {
-            self.divergence.record(ranges, fused.rejected, fused.nis)
+            self.live
+                .divergence
+                .record(ranges, fused.rejected, fused.nis)
         };
-        if track.at_rest() && self.divergence.misfits() {
+        if track.at_rest() && self.live.divergence.misfits() {
             // A cycle of ranges a little off: the body creeps away.
             track.leave_rest(&self.model);
         }
@@ -460,11 +495,11 @@ impl TightEkf {
             // No motion change explains a cycle of misfits (or the
             // covariance no longer describes any state): start again from
             // that cycle rather than coast on a wrong state.
-            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
-            self.track = Tracks::Lost;
-            self.rest.clear();
-            self.recent.keep_last(self.divergence.firings());
-            self.counts.restarts += 1;
+            self.live.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
+            self.live.track = Tracks::Lost;
+            self.live.rest.clear();
+            self.live.recent.keep_last(self.live.divergence.firings());
+            self.live.counts.restarts += 1;
             self.try_start();
         } else {
             self.find_heading();
@@ -483,19 +518,19 @@ impl TightEkf {
         if self.model.body.receiver_count() > 1 {
             return;
         }
-        if !self.heading_known
-            && let Some(search) = self.search.as_deref_mut()
+        if !self.live.heading_known
+            && let Some(search) = self.live.search.as_deref_mut()
         {
             // The speed's sign is measured only by odometry.
             let reverse = self.model.config.odometry.is_none();
             let found = HEADING_FOUND * HEADING_FOUND;
-            self.heading_known = search.settle(&mut self.track, found, reverse);
+            self.live.heading_known = search.settle(&mut self.live.track, found, reverse);
             return;
         }
-        let Some(track) = self.track.core_mut() else {
+        let Some(track) = self.live.track.core_mut() else {
             return;
         };
-        if self.heading_known {
+        if self.live.heading_known {
             let (speed, variance) = track.entry(FIRST_OWN);
             if speed < -3.0 * variance.sqrt() {
                 track.reverse_course();
@@ -503,13 +538,13 @@ impl TightEkf {
             return;
         }
         track.forget_heading(start::UNKNOWN_HEADING_VARIANCE);
-        self.counts.since_heading_fit += 1;
-        if self.counts.since_heading_fit < self.model.transmitters.len() {
+        self.live.counts.since_heading_fit += 1;
+        if self.live.counts.since_heading_fit < self.model.transmitters.len() {
             return;
         }
-        self.counts.since_heading_fit = 0;
+        self.live.counts.since_heading_fit = 0;
         let carried = Carried::from_track(track.entry(ALPHA), track.entry(Z));
-        if let Some(start) = start::fit(&self.model, &self.recent, Some(carried))
+        if let Some(start) = start::fit(&self.model, &self.live.recent, Some(carried))
             .ok()
             .filter(|s| s.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND)
         {
@@ -529,8 +564,8 @@ impl TightEkf {
                 value: f64::NAN,
             });
         }
-        let Some(track) = self.track.core_mut() else {
-            self.counts.readings_waiting += 1;
+        let Some(track) = self.live.track.core_mut() else {
+            self.live.counts.readings_waiting += 1;
             return Ok(None);
         };
         if time < track.time() - READING_LAG {
@@ -545,19 +580,19 @@ impl TightEkf {
             // alone cannot.
             return Err(Error::TooFarAhead { ahead, max });
         }
-        let taken = match self.search.as_deref_mut() {
-            Some(search) if !self.heading_known && search.is_seeded() => {
+        let taken = match self.live.search.as_deref_mut() {
+            Some(search) if !self.live.heading_known && search.is_seeded() => {
                 let taken = search.fuse_reading(&self.model, time, reading)?;
-                search.report(&mut self.track);
+                search.report(&mut self.live.track);
                 taken
             }
             _ => track.fuse_reading(&self.model, time, reading)?,
         };
-        self.rest.fuse_reading(&self.model, time, reading);
+        self.live.rest.fuse_reading(&self.model, time, reading);
         if taken {
-            self.counts.readings += 1;
+            self.live.counts.readings += 1;
         } else {
-            self.counts.rejected_readings += 1;
+            self.live.counts.rejected_readings += 1;
         }
         Ok(self.estimate())
     }
@@ -641,22 +676,24 @@ impl TightEkf {
     fn fuse_event(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
         check_event(
             event,
-            self.last_emission,
+            self.live.last_emission,
             self.model.transmitters.len(),
             self.model.body.receiver_count(),
         )?;
-        self.last_emission = event.emitted_at();
+        self.live.last_emission = event.emitted_at();
         let mut arrivals = [Arrival::default(); MAX_RECEIVERS];
         let n = self.sorted_arrivals(event, &mut arrivals);
-        self.recent
+        self.live
+            .recent
             .forget_before(event.emitted_at() - self.model.config.max_gap);
         let more_of_the_last =
-            self.recent
+            self.live
+                .recent
                 .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);
         if n > 0 {
             self.restart_after_gap(event.emitted_at());
         }
-        if matches!(self.track, Tracks::Lost) {
+        if matches!(self.live.track, Tracks::Lost) {
             self.try_start();
         } else {
             self.fuse(event.transmitter(), &arrivals[..n], more_of_the_last)?;
@@ -733,15 +770,15 @@ impl Estimator for TightEkf {
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {
-        if self.track.core().is_some() {
+        if self.live.track.core().is_some() {
             return None;
         }
-        if self.last_emission == f64::NEG_INFINITY {
+        if self.live.last_emission == f64::NEG_INFINITY {
             return Some(NoEstimate::NoEvents);
         }
         let transmitters = self.model.transmitters.len();
-        let (heard, _) = self.recent.coverage();
-        Some(match self.start_problem {
+        let (heard, _) = self.live.recent.coverage();
+        Some(match self.live.start_problem {
             Some(problem) if heard >= transmitters => NoEstimate::StartFailed(problem),
             _ => NoEstimate::Starting {
                 heard,
