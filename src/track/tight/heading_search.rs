@@ -92,9 +92,9 @@ impl HeadingSearch {
     /// Fuses a firing into every hypothesis, seeding them from `main`
     /// first if they are not running, and scores each by its ranges'
     /// likelihood. Returns the likeliest's outcome, recorded in `counts`;
-    /// a hypothesis that cannot take the firing is dropped, and the error
-    /// returned if none can (the hypotheses, then, are left as they were
-    /// only in that none is used: the search stops).
+    /// a hypothesis that cannot take the firing is dropped. If none can,
+    /// the search stops (the next firing seeds it again from `main`, which
+    /// this call leaves unchanged) and the first error is returned.
     pub fn fuse_firing(
         &mut self,
         model: &FilterModel,
@@ -203,12 +203,12 @@ impl HeadingSearch {
             self.seeded = false;
             return false;
         };
-        main.copy_from(&self.tracks[best]);
-        let Some(heading) = main.core().map(|c| c.entry(PSI)) else {
-            return false;
-        };
         let alive = self.scores.iter().flatten().count();
-        if alive == 1 && heading.1 < found {
+        let known = self.tracks[best]
+            .core()
+            .is_some_and(|c| c.entry(PSI).1 < found);
+        if alive == 1 && known {
+            main.copy_from(&self.tracks[best]);
             self.seeded = false;
             return true;
         }

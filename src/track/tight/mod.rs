@@ -394,12 +394,8 @@ impl TightEkf {
         if !self.model.config.stationary_start {
             return false;
         }
-        let own = self.model.own_states();
-        let still = own.iter().enumerate().all(|(i, slot)| {
-            let k = FIRST_OWN + i;
-            slot.angle || start.x[k].abs() <= 2.0 * start.p[(k, k)].sqrt()
-        });
-        still && start.x[FIRST_OWN].abs() < 0.05
+        self.model
+            .may_be_standing(|k| start.x[k], |k| start.p[(k, k)])
     }
 
     /// Tries to start from the recent firings, once they hold a cycle of

@@ -41,6 +41,9 @@ pub(super) struct FilterModel {
 /// them.
 pub(super) const UNBIASED: usize = MAX_MOTION_STATES + MAX_SENSOR_STATES;
 
+/// The fastest speed at which a body may be standing, m/s.
+const STILL_SPEED: f64 = 0.05;
+
 /// The mean normalised innovation squared of a firing (of three ranges or
 /// more) that ends a stationary hold at once: a robot setting off. Four
 /// ranges at rest exceed it once in ten thousand firings; a slow start is
@@ -57,6 +60,24 @@ impl FilterModel {
     /// states.
     pub fn first_bias(&self) -> usize {
         self.config.motion.state_len() + self.sensors.count
+    }
+
+    /// Whether a state of these means and variances (by slot) may be of a
+    /// body standing: the speed below [`STILL_SPEED`] and every speed and
+    /// rate within two standard deviations of zero (compared squared: no
+    /// square root on a moving track's firing, which the speed ends first).
+    pub fn may_be_standing(
+        &self,
+        mean: impl Fn(usize) -> f64,
+        variance: impl Fn(usize) -> f64,
+    ) -> bool {
+        if mean(FIRST_OWN).abs() >= STILL_SPEED {
+            return false;
+        }
+        self.own_states().iter().enumerate().all(|(i, slot)| {
+            let k = FIRST_OWN + i;
+            slot.angle || mean(k) * mean(k) <= 4.0 * variance(k)
+        })
     }
 
     /// The number of transmitter–receiver pairs.

@@ -32,9 +32,6 @@ const HIDE_BELOW: f64 = 3.0;
 /// How far the held copy may fall behind before it is dropped.
 const DROP_BELOW: f64 = -8.0;
 
-/// The fastest speed at which a track may be standing, m/s.
-const STILL_SPEED: f64 = 0.05;
-
 /// The held copy and how the ranges judge it against the moving track.
 #[derive(Debug)]
 pub(super) struct Rest {
@@ -111,7 +108,7 @@ impl Rest {
         let Some(core) = main.core() else {
             return;
         };
-        if core.at_rest() || !core.still(model, STILL_SPEED) {
+        if core.at_rest() || !core.still(model) {
             return;
         }
         self.track.copy_from(main);

@@ -136,9 +136,8 @@ pub(super) trait Core {
     /// Starts a stationary hold: speeds and rates zero and certain.
     fn hold(&mut self, model: &FilterModel);
 
-    /// Whether every speed and rate is within two standard deviations of
-    /// zero, and the speed below `speed` m/s: a body that may be standing.
-    fn still(&self, model: &FilterModel, speed: f64) -> bool;
+    /// [`FilterModel::may_be_standing`] of this track.
+    fn still(&self, model: &FilterModel) -> bool;
 
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
@@ -253,17 +252,8 @@ impl<const N: usize> Core for Track<N> {
         model.config.motion.visit(Hold { track: self });
     }
 
-    fn still(&self, model: &FilterModel, speed: f64) -> bool {
-        // The speed first: a moving track (every firing of one) stops here.
-        if self.x[SPEED].abs() >= speed {
-            return false;
-        }
-        let own = model.own_states();
-        own.iter().enumerate().all(|(i, slot)| {
-            let k = FIRST_OWN + i;
-            // |x| ≤ 2σ, without a square root.
-            slot.angle || self.x[k] * self.x[k] <= 4.0 * self.p[(k, k)]
-        })
+    fn still(&self, model: &FilterModel) -> bool {
+        model.may_be_standing(|k| self.x[k], |k| self.p[(k, k)])
     }
 
     fn at_rest(&self) -> bool {
