@@ -345,6 +345,46 @@ fn a_robot_that_stops_has_its_ranges_added_up() {
     );
 }
 
+/// Standing, the filter that estimates the height and α reaches the
+/// Cramér–Rao bound of the pose (its position part): the bound, not the
+/// filter, is what keeps it above the 1.6 mm of a filter told the height
+/// (`examples/standing_bound.rs` prints both over time).
+#[test]
+fn a_standing_robot_is_tracked_at_the_cramer_rao_bound() {
+    use usat::sim::bound::StandingBound;
+    let still = Scenario::paper(0.0);
+    let truth = still.trajectory.state_at(0.0).pose;
+    let make = || {
+        TightEkf::new(
+            TightEkfConfig::default(),
+            &still.transmitters,
+            still.body.clone(),
+        )
+    };
+    let traces = ErrorTrace::runs(&still, 1..=100, make).unwrap();
+    let (mut error, mut bound, mut n) = (0.0, 0.0, 0);
+    for point in traces.iter().flat_map(|t| t.between(2.0, f64::INFINITY)) {
+        let firings =
+            ((point.time - still.start_time) / still.firing_interval).round() as usize + 1;
+        let cycles = firings / still.transmitters.len();
+        let at = StandingBound {
+            cycles,
+            ..StandingBound::default()
+        }
+        .at(&still.transmitters, &still.body, &truth)
+        .unwrap();
+        error += point.position_error.powi(2);
+        bound += at.position.p.powi(2);
+        n += 1;
+    }
+    let ratio = (error / bound).sqrt();
+    // Measured: 1.05 (4.0 mm against 3.8 mm, 3-D, from 2 s to 5 s).
+    assert!(
+        n > 5000 && (0.85..1.2).contains(&ratio),
+        "{ratio} over {n} estimates"
+    );
+}
+
 /// Six anchors barely out of one plane (0.30–0.35 m high) and a tag body
 /// of three receivers moving at `height` m.
 fn nearly_coplanar(height: f64) -> Scenario {

@@ -5,6 +5,7 @@
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
 pub mod accuracy;
+pub mod bound;
 pub mod cases;
 mod channel;
 mod metrics;
