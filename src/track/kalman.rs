@@ -74,42 +74,66 @@ pub(crate) fn chi_square_quantile(k: usize, z: f64) -> f64 {
 }
 
 /// One scalar measurement for [`scalar_update`].
-pub(crate) struct ScalarMeasurement<const N: usize> {
+pub(crate) struct ScalarMeasurement<'a, const N: usize> {
     /// ∂h/∂x.
-    pub row: SVector<f64, N>,
+    pub row: Row<'a, N>,
     /// `z − h(x̂)`.
     pub innovation: f64,
     /// Noise variance `r`.
     pub variance: f64,
-    /// Which entries of the row may be non-zero.
-    pub support: Support,
 }
 
-/// The entries of a measurement row that may be non-zero: what
-/// [`scalar_update`] needs to read of P to form `P hᵀ`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Support {
-    /// Any (a range's row).
-    Dense,
+/// A measurement row ∂h/∂x, in the form that says which of its entries may
+/// be non-zero: what [`scalar_update`] needs to read of P to form `P hᵀ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Row<'a, const N: usize> {
+    /// Any entries (a range's row).
+    Dense(&'a SVector<f64, N>),
     /// Only entry `k`, which is 1: the row reads state `k` directly (a
     /// virtual sensor, a compass).
     Unit(usize),
-    /// Only entries `k < l` (a rate sensor reads a rate and its bias or
-    /// scale).
-    Pair(usize, usize),
+    /// Only entries `k < l`, of weights `hk` and `hl` (a rate sensor reads
+    /// a rate and its bias or scale).
+    Pair {
+        k: usize,
+        hk: f64,
+        l: usize,
+        hl: f64,
+    },
 }
 
-impl Support {
-    /// [`Support::Unit`] for `Some(k)`, [`Support::Dense`] for `None`.
-    pub fn unit_or_dense(unit: Option<usize>) -> Self {
-        unit.map_or(Self::Dense, Self::Unit)
+impl<'a, const N: usize> Row<'a, N> {
+    /// [`Row::Unit`] for `Some(k)`, else `row` as [`Row::Dense`].
+    pub fn unit_or_dense(unit: Option<usize>, row: &'a SVector<f64, N>) -> Self {
+        unit.map_or(Self::Dense(row), Self::Unit)
+    }
+
+    /// The row reading states `a` and `b` (distinct) with weights `ha` and
+    /// `hb`, in either order.
+    pub fn pair((a, ha): (usize, f64), (b, hb): (usize, f64)) -> Self {
+        if a < b {
+            Self::Pair {
+                k: a,
+                hk: ha,
+                l: b,
+                hl: hb,
+            }
+        } else {
+            Self::Pair {
+                k: b,
+                hk: hb,
+                l: a,
+                hl: ha,
+            }
+        }
     }
 }
 
 /// One scalar Kalman update `z = h(x) + n`, `n ~ N(0, r)`, with measurement
-/// row `row` (∂h/∂x) and innovation `innovation = z − h(x̂)`; `support`
-/// says which entries of the row may be non-zero (a shortcut). Returns the
-/// innovation it saw, as a rejection if its NIS exceeds `gate`.
+/// row `row` (∂h/∂x, dense or sparse) and innovation `innovation = z −
+/// h(x̂)`. Returns the innovation it saw, as a rejection if its NIS exceeds
+/// `gate`. A sparse row gives its dense form's update bit for bit (it only
+/// leaves out adding zeros).
 /// With `huber = Some(k)`, an innovation beyond `k` of its standard
 /// deviation is down-weighted by Huber's rule (see the body).
 /// Only one triangle is computed and then mirrored, so P stays exactly
@@ -126,30 +150,27 @@ pub(crate) fn scalar_update<const N: usize>(
     form: CovarianceUpdate,
 ) -> Result<ScalarOutcome> {
     let &ScalarMeasurement {
-        ref row,
+        row,
         innovation,
         variance: r,
-        support,
     } = measurement;
     // Plain column-major arrays (nalgebra's storage) with constant loop
     // bounds, so the compiler unrolls and vectorises these loops over rows.
-    let h = &row.data.0[0];
     let columns = &mut p.data.0;
     // b = P hᵀ, a sum of the columns of P; a row that reads one state
     // directly (as the virtual sensors do) just picks that column, and one
-    // of two states sums two. Each gives the dense sum's value bit for bit
-    // (it only leaves out adding zeros).
-    let (b, s) = match support {
-        Support::Unit(k) if k < N => (columns[k], columns[k][k] + r),
-        Support::Pair(k, l) if k < l && l < N => {
-            let (hk, hl) = (h[k], h[l]);
+    // of two states sums two.
+    let (b, s) = match row {
+        Row::Unit(k) if k < N => (columns[k], columns[k][k] + r),
+        Row::Pair { k, hk, l, hl } if k < l && l < N => {
             let mut b = [0.0; N];
             for (i, bi) in b.iter_mut().enumerate() {
                 *bi = columns[k][i] * hk + columns[l][i] * hl;
             }
             (b, (hk * b[k] + hl * b[l]) + r)
         }
-        _ => {
+        Row::Dense(row) => {
+            let h = &row.data.0[0];
             // Two interleaved partial sums halve the chain of dependent additions.
             let mut parts = [[0.0; N]; 2];
             for (j, (column, &weight)) in columns.iter().zip(h).enumerate() {
@@ -168,6 +189,8 @@ pub(crate) fn scalar_update<const N: usize>(
             }
             (b, dot_arrays(h, &b) + r)
         }
+        // A sparse row naming a state the filter does not have.
+        Row::Unit(_) | Row::Pair { .. } => return Err(Error::CovarianceNotPositive),
     };
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
@@ -552,21 +575,36 @@ mod tests {
         let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
         let unit = Vector5::new(0.0, 0.0, 1.0, 0.0, 0.0);
         let pair = Vector5::new(0.0, 1.3, 0.0, -0.7, 0.0);
-        for (row, support) in [(unit, Support::Unit(2)), (pair, Support::Pair(1, 3))] {
-            let update = |support| {
+        let sparse = [(unit, Row::Unit(2)), (pair, Row::pair((3, -0.7), (1, 1.3)))];
+        for (dense, row) in sparse {
+            let update = |row| {
                 let (mut x, mut p) = (x0, p0);
                 let m = ScalarMeasurement {
                     row,
                     innovation: 0.1,
                     variance: r,
-                    support,
                 };
                 let outcome =
                     scalar_update(&mut x, &mut p, &m, None, None, CovarianceUpdate::Joseph);
                 (outcome.unwrap(), x, p)
             };
-            assert_eq!(update(support), update(Support::Dense), "{support:?}");
+            assert_eq!(update(row), update(Row::Dense(&dense)), "{row:?}");
         }
+        let (mut x, mut p) = (x0, p0);
+        let outside = ScalarMeasurement {
+            row: Row::<5>::Unit(5),
+            innovation: 0.1,
+            variance: r,
+        };
+        let refused = scalar_update(
+            &mut x,
+            &mut p,
+            &outside,
+            None,
+            None,
+            CovarianceUpdate::Joseph,
+        );
+        assert!(refused.is_err() && x == x0 && p == p0);
     }
 
     #[test]
@@ -579,10 +617,9 @@ mod tests {
         for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
             let (mut x, mut p) = (x0, p0);
             let m = ScalarMeasurement {
-                row: h,
+                row: Row::Dense(&h),
                 innovation,
                 variance: r,
-                support: Support::Dense,
             };
             let outcome = scalar_update(&mut x, &mut p, &m, None, None, form).unwrap();
             let ScalarOutcome::Accepted(seen) = outcome else {

@@ -3,7 +3,7 @@
 use nalgebra::{Matrix4, Matrix6, Point3, SVector, Vector3, Vector6};
 
 use super::kalman::{
-    CovarianceUpdate, RowGroups, ScalarMeasurement, ScalarOutcome, Support, check_health,
+    CovarianceUpdate, Row, RowGroups, ScalarMeasurement, ScalarOutcome, check_health,
     check_health_fully, propagate_sparse, scalar_update,
 };
 use super::range_row::range_row;
@@ -516,10 +516,9 @@ impl PaperEkf {
                 Some(READING_GATE)
             };
             let measurement = ScalarMeasurement {
-                row,
+                row: Row::unit_or_dense(unit, &row),
                 innovation: nu,
                 variance,
-                support: Support::unit_or_dense(unit),
             };
             if let ScalarOutcome::Rejected(_) = scalar_update(
                 &mut state.x,

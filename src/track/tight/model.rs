@@ -9,8 +9,8 @@ use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
-    ScalarMeasurement, ScalarOutcome, Support, check_health, dot_arrays, noise_floor,
-    propagate_sparse, scalar_update,
+    Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
+    scalar_update,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -313,10 +313,9 @@ impl FilterModel {
                 dot_arrays(&row.data.0[0], &moved.data.0[0])
             };
             let measurement = ScalarMeasurement {
-                row,
+                row: Row::Dense(&row),
                 innovation: arrival.range - expected - carried,
                 variance: arrival.variance.max(floor),
-                support: Support::Dense,
             };
             match scalar_update(
                 &mut track.x,
@@ -395,7 +394,7 @@ impl FilterModel {
         }
         let prior_heading = track.x[PSI];
         let mut accepted = true;
-        for k in 0..2 {
+        for k in 0..reading.rows() {
             match self.fuse_reading_row(track, reading, k) {
                 Ok(fused) => accepted &= fused,
                 Err(e) => {
@@ -427,110 +426,124 @@ impl FilterModel {
         reading: Reading,
         k: usize,
     ) -> Result<bool> {
-        let mut widened = false;
-        loop {
-            let Some((row, innovation, variance, support)) =
-                self.reading_row::<N>(track, reading, k)
-            else {
-                return Ok(true);
-            };
-            let measurement = ScalarMeasurement {
-                row,
-                innovation,
-                variance: variance.max(noise_floor(&track.p)),
-                support,
-            };
-            // The ranges' gate first, and never wider than READING_GATE: a
-            // filter without a range gate still refuses an odometry speed
-            // of 1e32 m/s (the filters' fuzz target found one taken).
-            let gate = match self.config.gate {
-                Some(g) if !widened => Some(g.min(READING_GATE)),
-                _ => Some(READING_GATE),
-            };
-            let outcome = scalar_update(
-                &mut track.x,
-                &mut track.p,
-                &measurement,
-                gate,
-                None,
-                self.config.covariance_update,
-            )?;
-            match (outcome, reading, k) {
-                (ScalarOutcome::Accepted(_), ..) => return Ok(true),
-                (ScalarOutcome::Rejected(_), _, _) if widened => return Ok(false),
-                (ScalarOutcome::Rejected(_), Reading::Odometry { .. }, 0) => {
-                    // The speed changed since the last reading, and the
-                    // position has run ahead of the model by up to that
-                    // change times the interval.
-                    let (v, sigma) = (self.sensors.speed, self.config.manoeuvre_speed_sigma);
-                    track.p[(v, v)] += sigma * sigma;
-                    let spread = sigma * self.config.odometry.map_or(0.0, |o| o.interval);
-                    for k in [X, Y] {
-                        track.p[(k, k)] += spread * spread;
-                    }
-                }
-                (ScalarOutcome::Rejected(_), Reading::Gyro(_) | Reading::Odometry { .. }, _) => {
-                    let Some(omega) = self.sensors.yaw_rate else {
-                        return Ok(false);
-                    };
-                    track.p[(omega, omega)] += MANOEUVRE_YAW_RATE_SIGMA.powi(2);
-                }
-                (ScalarOutcome::Rejected(_), Reading::Heading { .. }, _) => return Ok(false),
-            }
-            widened = true;
+        // The ranges' gate first, and never wider than READING_GATE: a
+        // filter without a range gate still refuses an odometry speed of
+        // 1e32 m/s (the filters' fuzz target found one taken).
+        let gate = self
+            .config
+            .gate
+            .map_or(READING_GATE, |g| g.min(READING_GATE));
+        match self.update_reading_row(track, reading, k, gate)? {
+            Some(ScalarOutcome::Rejected(_)) => self.fuse_reading_row_widened(track, reading, k),
+            Some(ScalarOutcome::Accepted(_)) | None => Ok(true),
         }
     }
 
+    /// [`fuse_reading_row`](Self::fuse_reading_row) after its first try
+    /// was refused: the rate the reading measures widened as for a
+    /// manoeuvre, and the reading fused again at [`READING_GATE`]. Apart,
+    /// and cold, so the common path stays short.
+    #[cold]
+    #[inline(never)]
+    fn fuse_reading_row_widened<const N: usize>(
+        &self,
+        track: &mut Track<N>,
+        reading: Reading,
+        k: usize,
+    ) -> Result<bool> {
+        match (reading, k) {
+            (Reading::Odometry { .. }, 0) => {
+                // The speed changed since the last reading, and the
+                // position has run ahead of the model by up to that change
+                // times the interval.
+                let (v, sigma) = (self.sensors.speed, self.config.manoeuvre_speed_sigma);
+                track.p[(v, v)] += sigma * sigma;
+                let spread = sigma * self.config.odometry.map_or(0.0, |o| o.interval);
+                for k in [X, Y] {
+                    track.p[(k, k)] += spread * spread;
+                }
+            }
+            (Reading::Gyro(_) | Reading::Odometry { .. }, _) => {
+                let Some(omega) = self.sensors.yaw_rate else {
+                    return Ok(false);
+                };
+                track.p[(omega, omega)] += MANOEUVRE_YAW_RATE_SIGMA.powi(2);
+            }
+            (Reading::Heading { .. }, _) => return Ok(false),
+        }
+        let outcome = self.update_reading_row(track, reading, k, READING_GATE)?;
+        Ok(!matches!(outcome, Some(ScalarOutcome::Rejected(_))))
+    }
+
+    /// One scalar update of row `k` of a reading, gated at `gate`; `None`
+    /// for a row the reading does not have.
+    #[inline(always)]
+    fn update_reading_row<const N: usize>(
+        &self,
+        track: &mut Track<N>,
+        reading: Reading,
+        k: usize,
+        gate: f64,
+    ) -> Result<Option<ScalarOutcome>> {
+        let Some((row, innovation, variance)) = self.reading_row::<N>(track, reading, k) else {
+            return Ok(None);
+        };
+        let measurement = ScalarMeasurement {
+            row,
+            innovation,
+            variance: variance.max(noise_floor(&track.p)),
+        };
+        scalar_update(
+            &mut track.x,
+            &mut track.p,
+            &measurement,
+            Some(gate),
+            None,
+            self.config.covariance_update,
+        )
+        .map(Some)
+    }
+
     /// Row `k` of a reading (a gyro and a heading have one, odometry two):
-    /// `∂h/∂x`, the innovation `z − h(x)` at the current state, the noise
-    /// variance, and the entries that may be non-zero; `None` for a row the
-    /// reading does not have.
+    /// `∂h/∂x` in its sparse form, the innovation `z − h(x)` at the current
+    /// state and the noise variance; `None` for a row the reading does not
+    /// have.
     fn reading_row<const N: usize>(
         &self,
         track: &Track<N>,
         reading: Reading,
         k: usize,
-    ) -> Option<(State<N>, f64, f64, Support)> {
+    ) -> Option<(Row<'static, N>, f64, f64)> {
         let x = &track.x;
         let slots = &self.sensors;
-        let mut row = State::<N>::zeros();
         match (reading, k) {
             (Reading::Gyro(rate), 0) => {
                 let (omega, bias) = (slots.yaw_rate?, slots.gyro_bias?);
-                row[omega] = 1.0;
-                row[bias] = 1.0;
                 let variance = self.config.gyro?.sample_variance();
-                Some((row, rate - x[omega] - x[bias], variance, pair(omega, bias)))
+                let row = Row::pair((omega, 1.0), (bias, 1.0));
+                Some((row, rate - x[omega] - x[bias], variance))
             }
             (Reading::Odometry { speed, .. }, 0) => {
                 let (v, scale) = (slots.speed, slots.speed_scale?);
-                row[v] = 1.0 + x[scale];
-                row[scale] = x[v];
                 let sigma = self.config.odometry?.speed_sigma;
                 let innovation = speed - (1.0 + x[scale]) * x[v];
-                Some((row, innovation, sigma * sigma, pair(v, scale)))
+                let row = Row::pair((v, 1.0 + x[scale]), (scale, x[v]));
+                Some((row, innovation, sigma * sigma))
             }
             (Reading::Odometry { yaw_rate, .. }, 1) => {
                 let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
-                row[omega] = 1.0 + x[scale];
-                row[scale] = x[omega];
                 let sigma = self.config.odometry?.yaw_rate_sigma;
                 let innovation = yaw_rate - (1.0 + x[scale]) * x[omega];
-                Some((row, innovation, sigma * sigma, pair(omega, scale)))
+                let row = Row::pair((omega, 1.0 + x[scale]), (scale, x[omega]));
+                Some((row, innovation, sigma * sigma))
             }
             (Reading::Heading { heading, sigma }, 0) => {
-                row[PSI] = 1.0;
                 let innovation = wrap_angle(heading - x[PSI]);
-                Some((row, innovation, sigma * sigma, Support::Unit(PSI)))
+                Some((Row::Unit(PSI), innovation, sigma * sigma))
             }
             _ => None,
         }
     }
-}
-
-/// The support of a row that reads states `a` and `b` (distinct).
-fn pair(a: usize, b: usize) -> Support {
-    Support::Pair(a.min(b), a.max(b))
 }
 
 /// What one firing's arrivals did.

@@ -244,6 +244,15 @@ pub(crate) enum Reading {
 }
 
 impl Reading {
+    /// How many scalar rows the reading has (odometry's second, the yaw
+    /// rate, only on a motion model with one).
+    pub fn rows(&self) -> usize {
+        match self {
+            Self::Odometry { .. } => 2,
+            Self::Gyro(_) | Self::Heading { .. } => 1,
+        }
+    }
+
     /// Whether every value is finite (the inputs' fields are public).
     pub fn is_finite(&self) -> bool {
         match *self {
