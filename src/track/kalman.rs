@@ -317,31 +317,6 @@ pub(crate) fn check_health<const N: usize>(
     }
 }
 
-/// [`check_health`] reading only the state and the variances, for a step
-/// that keeps P positive semi-definite up to rounding (a prediction, scalar
-/// updates) from a P that passed the full check. For such a P every entry
-/// obeys `|P_ij| ≤ √(P_ii P_jj)`, so none can overflow without a variance
-/// overflowing too, and a NaN needs an infinity (or a non-finite input,
-/// which the state shows) first: the variances show every failure that
-/// matters, at a tenth of the reads.
-pub(crate) fn check_state_and_variances<const N: usize>(
-    x: &SVector<f64, N>,
-    p: &SMatrix<f64, N, N>,
-) -> Result<()> {
-    let columns = &p.data.0;
-    let mut sums = x.data.0[0];
-    let mut negative = false;
-    for (i, (sum, column)) in sums.iter_mut().zip(columns).enumerate() {
-        *sum += column[i];
-        negative |= column[i] < 0.0;
-    }
-    if tree_sum(sums).is_finite() && !negative {
-        Ok(())
-    } else {
-        Err(Error::CovarianceNotPositive)
-    }
-}
-
 /// [`check_health`] and the full [`positive_semidefinite`] test: for a
 /// small state (the paper EKF's six) at every step.
 pub(crate) fn check_health_fully<const N: usize>(
@@ -590,34 +565,6 @@ mod tests {
         downdate_lower(&mut q, &b.data.0[0], s, 1.2 / s, CovarianceUpdate::Standard);
         mirror_lower(&mut q);
         assert!((q - optimal).symmetric_eigenvalues().min() < -1e-3);
-    }
-
-    /// The state-and-variances check refuses what the full one does when
-    /// the failure shows in the state or on the diagonal, as it must after
-    /// any step that keeps P positive semi-definite.
-    #[test]
-    fn the_variance_check_sees_bad_states_and_variances() {
-        let (p0, _, _) = example();
-        let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
-        assert!(check_state_and_variances(&x0, &p0).is_ok());
-        let bad_states = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
-        for (k, bad) in bad_states.into_iter().enumerate() {
-            let mut x = x0;
-            x[k] = bad;
-            assert!(check_state_and_variances(&x, &p0).is_err());
-            assert!(check_health(&x, &p0).is_err());
-        }
-        for bad in [f64::NAN, f64::INFINITY, -1e-300] {
-            let mut p = p0;
-            p[(2, 2)] = bad;
-            assert!(check_state_and_variances(&x0, &p).is_err(), "{bad}");
-            assert!(check_health(&x0, &p).is_err(), "{bad}");
-        }
-        // A zero variance is a state held fixed, and allowed.
-        let mut held = p0;
-        held.row_mut(1).fill(0.0);
-        held.column_mut(1).fill(0.0);
-        assert!(check_state_and_variances(&x0, &held).is_ok());
     }
 
     /// A row's support is a shortcut only: the same update, bit for bit,

@@ -9,8 +9,8 @@ use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
-    Row, ScalarMeasurement, ScalarOutcome, check_health, check_state_and_variances, dot_arrays,
-    noise_floor, propagate_sparse, scalar_update,
+    Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
+    scalar_update,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -404,7 +404,7 @@ impl FilterModel {
             }
         }
         track.heading_changed_by(track.x[PSI] - prior_heading);
-        if let Err(e) = check_state_and_variances(&track.x, &track.p) {
+        if let Err(e) = check_health(&track.x, &track.p) {
             *track = saved;
             return Err(e);
         }
