@@ -69,6 +69,16 @@ pub const MIN_INTERVAL: f64 = 1e-6;
 /// correlation time, an interval): an hour.
 pub const MAX_DURATION: f64 = 3600.0;
 
+/// The smallest spread a setting may give, in the setting's own SI unit (a
+/// standard deviation, a noise density): 10⁻⁹, a nanometre or a
+/// nanoradian, far below any sensor. Variances then stay above 10⁻¹⁸, and
+/// the products a filter forms of them far from the underflow near
+/// 10⁻³⁰⁸, where arithmetic turns subnormal (many times slower) and
+/// eigen-solvers fail: the filters' fuzz target found a pair-bias σ of
+/// 1.3e-71 m leaving covariance entries of 1e-285, sound by the filter's
+/// own test but with eigenvalues nalgebra returned as NaN.
+pub const MIN_SPREAD: f64 = 1e-9;
+
 /// Settings that can say whether they are usable.
 pub trait Settings {
     /// Checks every value.
@@ -95,6 +105,12 @@ pub(crate) fn at_most(name: &'static str, value: f64, max: f64) -> Result<()> {
     } else {
         Err(Error::InvalidSetting { name, value })
     }
+}
+
+/// `Ok` when `value` is a spread in [[`MIN_SPREAD`], `max`], else the
+/// setting `name`'s error.
+pub(crate) fn spread(name: &'static str, value: f64, max: f64) -> Result<()> {
+    between(name, value, (MIN_SPREAD, max))
 }
 
 /// `Ok` when `value` lies in `[min, max]`, else the setting `name`'s error.

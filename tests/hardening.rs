@@ -322,6 +322,30 @@ proptest! {
     }
 }
 
+proptest! {
+    /// Spreads that would become state variances near the underflow are
+    /// refused when built: below `MIN_SPREAD` a pair-bias σ of 1.3e-71 m
+    /// left covariance entries of 1e-285 (the filters' fuzz target).
+    #[test]
+    fn undersized_spreads_are_refused(sigma in prop_oneof![decades(-300..-9), Just(f64::MIN_POSITIVE), Just(0.0)]) {
+        use usat::track::{GyroModel, OdometryModel};
+        let sigma = sigma.min(0.999 * usat::settings::MIN_SPREAD);
+        let configs = [
+            TightEkfConfig { pair_bias: Some(PairBiasModel { sigma, correlation_time: 1.0 }), ..TightEkfConfig::default() },
+            TightEkfConfig { acceleration_noise: sigma, ..TightEkfConfig::default() },
+            TightEkfConfig { alpha_prior_sigma: sigma, ..TightEkfConfig::default() },
+            TightEkfConfig { gyro: Some(GyroModel { bias_sigma: sigma, ..GyroModel::default() }), ..TightEkfConfig::default() },
+            TightEkfConfig { odometry: Some(OdometryModel { speed_scale_sigma: sigma, ..OdometryModel::default() }), ..TightEkfConfig::default() },
+        ];
+        for config in configs {
+            prop_assert!(matches!(config.validate(), Err(Error::InvalidSetting { .. })), "{config:?}");
+        }
+        let mut paper = PaperEkfConfig::default();
+        paper.process.alpha = sigma;
+        prop_assert!(paper.validate().is_err());
+    }
+}
+
 #[test]
 fn settings_within_the_bounds_are_accepted() {
     let config = TightEkfConfig {
@@ -350,6 +374,17 @@ fn settings_within_the_bounds_are_accepted() {
         ..TightEkfConfig::default()
     };
     assert!(noisiest.validate().is_ok());
+    let tiny = usat::settings::MIN_SPREAD;
+    let quietest = TightEkfConfig {
+        acceleration_noise: tiny,
+        alpha_prior_sigma: tiny,
+        pair_bias: Some(PairBiasModel {
+            sigma: tiny,
+            correlation_time: 1.0,
+        }),
+        ..TightEkfConfig::default()
+    };
+    assert!(quietest.validate().is_ok());
     for speed_of_sound in [PROPAGATION_SPEEDS.0, PROPAGATION_SPEEDS.1] {
         assert!(
             TightEkfConfig {

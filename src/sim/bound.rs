@@ -11,7 +11,7 @@ use nalgebra::{SMatrix, SVector};
 use super::accuracy::AxisErrors;
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::{Body, Pose, Transmitter};
-use crate::settings::{MAX_RATIO, Settings, at_most, length};
+use crate::settings::{MAX_RATIO, Settings, length, spread};
 
 /// What the bound assumes: the range noise, how many cycles of ranges, and
 /// which of the height and `α` are known.
@@ -68,7 +68,7 @@ impl Settings for StandingBound {
             });
         }
         self.alpha_prior_sigma.map_or(Ok(()), |sigma| {
-            at_most("alpha_prior_sigma", sigma, MAX_RATIO)
+            spread("alpha_prior_sigma", sigma, MAX_RATIO)
         })
     }
 }

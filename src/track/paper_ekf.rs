@@ -14,7 +14,7 @@ use crate::geometry::{Body, Pose, Transmitter, wrap_angle};
 use crate::input::{Input, InputKind};
 use crate::settings::{
     MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL,
-    Settings, at_most, between, gate,
+    Settings, at_most, between, gate, spread,
 };
 use crate::solver::Geometric;
 
@@ -158,15 +158,20 @@ impl Settings for PaperEkfConfig {
             ("measurement.heading", m.heading, MAX_ANGLE),
             ("measurement.range", m.range, MAX_LENGTH),
             ("measurement.speed", m.speed, MAX_RATE),
+        ] {
+            at_most(name, value, max)?;
+        }
+        // Process noises become state variances: kept off the underflow.
+        for (name, value, max) in [
             ("process.position", q.position, MAX_NOISE_DENSITY),
             ("process.heading", q.heading, MAX_ANGLE),
             ("process.alpha", q.alpha, MAX_RATIO),
             ("process.speed", q.speed, MAX_RATE),
-            ("max_range", self.max_range, MAX_LENGTH),
-            ("max_gap", self.max_gap, MAX_DURATION),
         ] {
-            at_most(name, value, max)?;
+            spread(name, value, max)?;
         }
+        at_most("max_range", self.max_range, MAX_LENGTH)?;
+        at_most("max_gap", self.max_gap, MAX_DURATION)?;
         between(
             "firing_interval",
             self.firing_interval,

@@ -5,7 +5,7 @@ use super::sensors::{GyroModel, OdometryModel, SensorSlots};
 use crate::error::{Error, Result};
 use crate::settings::{
     MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO,
-    PROPAGATION_SPEEDS, Settings, at_most, between, gate, length, positive,
+    PROPAGATION_SPEEDS, Settings, at_most, between, gate, length, positive, spread,
 };
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
@@ -288,13 +288,13 @@ impl Settings for TightEkfConfig {
                 self.manoeuvre_speed_sigma,
                 MAX_RATE,
             ),
-            ("max_range", self.max_range, MAX_LENGTH),
-            ("max_gap", self.max_gap, MAX_DURATION),
         ] {
-            at_most(name, value, max)?;
+            spread(name, value, max)?;
         }
+        at_most("max_range", self.max_range, MAX_LENGTH)?;
+        at_most("max_gap", self.max_gap, MAX_DURATION)?;
         if let Some(bias) = self.pair_bias {
-            length("pair_bias.sigma", bias.sigma)?;
+            spread("pair_bias.sigma", bias.sigma, MAX_LENGTH)?;
             at_most(
                 "pair_bias.correlation_time",
                 bias.correlation_time,

@@ -21,6 +21,7 @@ use super::TightEkfConfig;
 use crate::error::{Error, Result};
 use crate::settings::{
     MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, Settings, at_most, between,
+    spread,
 };
 use crate::track::motion::FIRST_OWN;
 
@@ -55,10 +56,10 @@ impl Default for GyroModel {
 
 impl Settings for GyroModel {
     fn validate(&self) -> Result<()> {
-        at_most("gyro.noise_density", self.noise_density, MAX_NOISE_DENSITY)?;
+        spread("gyro.noise_density", self.noise_density, MAX_NOISE_DENSITY)?;
         at_most("gyro.sample_rate", self.sample_rate, 1.0 / MIN_INTERVAL)?;
-        at_most("gyro.bias_sigma", self.bias_sigma, MAX_RATE)?;
-        at_most("gyro.bias_drift", self.bias_drift, MAX_NOISE_DENSITY)
+        spread("gyro.bias_sigma", self.bias_sigma, MAX_RATE)?;
+        spread("gyro.bias_drift", self.bias_drift, MAX_NOISE_DENSITY)
     }
 }
 
@@ -108,19 +109,19 @@ impl Default for OdometryModel {
 
 impl Settings for OdometryModel {
     fn validate(&self) -> Result<()> {
-        at_most("odometry.speed_sigma", self.speed_sigma, MAX_RATE)?;
-        at_most("odometry.yaw_rate_sigma", self.yaw_rate_sigma, MAX_RATE)?;
-        at_most(
+        spread("odometry.speed_sigma", self.speed_sigma, MAX_RATE)?;
+        spread("odometry.yaw_rate_sigma", self.yaw_rate_sigma, MAX_RATE)?;
+        spread(
             "odometry.speed_scale_sigma",
             self.speed_scale_sigma,
             MAX_RATIO,
         )?;
-        at_most(
+        spread(
             "odometry.yaw_rate_scale_sigma",
             self.yaw_rate_scale_sigma,
             MAX_RATIO,
         )?;
-        at_most("odometry.scale_drift", self.scale_drift, MAX_NOISE_DENSITY)?;
+        spread("odometry.scale_drift", self.scale_drift, MAX_NOISE_DENSITY)?;
         between(
             "odometry.interval",
             self.interval,

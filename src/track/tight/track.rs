@@ -204,7 +204,7 @@ impl<const N: usize> Core for Track<N> {
                 position: Point3::new(x[0], x[1], x[2]),
                 heading: x[PSI],
             },
-            covariance: Some(Matrix4::from_fn(|i, j| p[(i, j)])),
+            covariance: Some(p.fixed_view::<4, 4>(0, 0).into_owned()),
         }
     }
 
