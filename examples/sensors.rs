@@ -113,6 +113,20 @@ fn main() -> usat::Result<()> {
         let label = if gyro { "gyro" } else { "ranges only" };
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
     }
+    // What limits the trolley: the wandering part of its range error (60 mm
+    // over ~1 s), which no motion sensor sees. The same filter and gyro
+    // with less of it:
+    for wandering in [0.03, 0.0] {
+        let (mut scenario, config) = equipped(room.clone(), true, false);
+        scenario.noise.correlated_sigma = wandering;
+        let config = TightEkfConfig {
+            gyro: config.gyro,
+            ..trolley.tight_config()?
+        };
+        let (p, h) = figures(&scenario, config, seeds, 0.0)?;
+        let label = format!("gyro, wander {:.0} mm", wandering * 1e3);
+        println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+    }
     println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");
     for odometry in [false, true] {
         let (on_time, config) = equipped(Scenario::paper(1.0), false, odometry);

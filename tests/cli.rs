@@ -133,6 +133,47 @@ fn accuracy_csv_has_its_header_and_rows() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The pose bound in a setup's room: one row per height setting and cycle
+/// count, the bound shrinking as the root of the cycles, and a point given
+/// as x,y,z.
+#[test]
+fn the_pose_bound_of_a_setups_room() {
+    let dir = scratch("pose-bound");
+    let setup = sample("setup.toml");
+    let args = [
+        "accuracy", "pose", "--setup", &setup, "--point", "2.5,2,0", "--cycles", "1,4", "--format",
+        "csv",
+    ];
+    let out = usat(&dir, &args);
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(
+        text.lines().next(),
+        Some("height,cycles,x_mm,y_mm,z_mm,p_mm,heading_deg,alpha")
+    );
+    assert_eq!(rows.len(), 4);
+    let x = |row: &Vec<&str>| row[2].parse::<f64>().unwrap();
+    // Height known: α's prior counts as much in one cycle as in four, so
+    // the horizontal bound shrinks by nearly, not exactly, 2.
+    let (one, four) = (x(&rows[2]), x(&rows[3]));
+    assert!(
+        rows[2][0] == "known" && (1.8..2.01).contains(&(one / four)),
+        "{rows:?}"
+    );
+    assert_eq!(rows[2][4], "0.0000");
+    let short = usat(
+        &dir,
+        &["accuracy", "pose", "--setup", &setup, "--point", "2.5,2"],
+    );
+    assert_eq!(short.status.code(), Some(1), "{short:?}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn simulated_odometry_and_gyro_logs_are_tracked() {
     let dir = scratch("sensors");

@@ -15,6 +15,7 @@ use crate::failure::Failure;
 pub enum Command {
     Static(StaticOptions),
     Toa(ToaOptions),
+    Pose(PoseOptions),
 }
 
 /// Static accuracy of the three solvers against the Cramér–Rao bound.
@@ -32,7 +33,7 @@ pub struct StaticOptions {
     #[arg(long, value_parser = ["text", "csv"], default_value = "text")]
     format: String,
     /// The receiver's position, metres: x,y,z.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [1.0, 1.0, 0.0])]
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 1.0, 0.0])]
     point: Vec<f64>,
     /// Range noise σ, metres.
     #[arg(long, default_value_t = 0.006)]
@@ -64,11 +65,124 @@ pub struct ToaOptions {
     trials: u64,
 }
 
+/// The Cramér–Rao bound of a standing robot's pose in a setup's room.
+///
+/// The setup's transmitters and receivers, the robot standing at --point
+/// with --heading, every transmitter ranging every receiver once a cycle
+/// with the setup filter's range σ (or --range-sigma). Prints the bound on
+/// x, y, z, the heading and α after each of --cycles, with the height and
+/// α estimated (α's prior from the setup filter) and with the height known:
+/// how well any filter can do there, and what telling it the floor is
+/// worth.
+///
+/// CSV rows: height,cycles,x_mm,y_mm,z_mm,p_mm,heading_deg,alpha with
+/// height `estimated` or `known` (heading empty when no range depends on
+/// it, α empty when the setup's filter does not estimate it).
+#[derive(clap::Args)]
+pub struct PoseOptions {
+    /// Setup file (TOML): transmitters, receivers, filter.
+    #[arg(long)]
+    setup: String,
+    /// Output format.
+    #[arg(long, value_parser = ["text", "csv"], default_value = "text")]
+    format: String,
+    /// The body's reference point, metres: x,y,z.
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 1.0, 0.0])]
+    point: Vec<f64>,
+    /// The body's heading, degrees counter-clockwise from +x.
+    #[arg(long, default_value_t = 45.0)]
+    heading: f64,
+    /// Range noise σ, metres (default: the setup filter's).
+    #[arg(long)]
+    range_sigma: Option<f64>,
+    /// Cycle counts to report.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 4, 25, 100])]
+    cycles: Vec<usize>,
+}
+
 pub fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Static(o) => run_static(o),
         Command::Toa(o) => run_toa(o),
+        Command::Pose(o) => run_pose(o),
     }
+}
+
+fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
+    use usat::geometry::Pose;
+    use usat::sim::bound::StandingBound;
+    let [x, y, z] = o.point[..] else {
+        return Err(Failure::Run("--point needs x,y,z".into()));
+    };
+    let setup = crate::failure::setup(&o.setup)?;
+    let (transmitters, body) = (setup.transmitters(), setup.body()?);
+    let filter = setup.tight_config()?;
+    let pose = Pose::new(x, y, z, o.heading.to_radians());
+    let range_sigma = o.range_sigma.unwrap_or(filter.range_sigma);
+    let alpha_prior_sigma = filter.estimate_alpha.then_some(filter.alpha_prior_sigma);
+    let csv = o.format == "csv";
+    if csv {
+        println!("height,cycles,x_mm,y_mm,z_mm,p_mm,heading_deg,alpha");
+    } else {
+        println!(
+            "Cramér–Rao bound of a body standing at ({x}, {y}, {z}) m, heading {}°, σ_d = {} mm, {} transmitters × {} receivers a cycle",
+            o.heading,
+            range_sigma * 1e3,
+            transmitters.len(),
+            body.receiver_count()
+        );
+    }
+    for known_height in [false, true] {
+        let label = if known_height { "known" } else { "estimated" };
+        if !csv {
+            println!(
+                "
+height {label}"
+            );
+            println!(
+                "{:>8}{:>10}{:>10}{:>10}{:>10}{:>12}{:>10}",
+                "cycles", "x mm", "y mm", "z mm", "3-D mm", "heading °", "α"
+            );
+        }
+        for &cycles in &o.cycles {
+            let bound = StandingBound {
+                range_sigma,
+                cycles,
+                alpha_prior_sigma,
+                known_height,
+            }
+            .at(&transmitters, &body, &pose)?;
+            let p = bound.position;
+            if csv {
+                // An unseen heading (one receiver on the body's axis) and
+                // a known α leave their cells empty.
+                let heading = bound
+                    .heading
+                    .map_or(String::new(), |h| format!("{:.5}", h.to_degrees()));
+                let alpha = bound.alpha.map_or(String::new(), |a| format!("{a:.6}"));
+                println!(
+                    "{label},{cycles},{:.4},{:.4},{:.4},{:.4},{heading},{alpha}",
+                    p.x * 1e3,
+                    p.y * 1e3,
+                    p.z * 1e3,
+                    p.p * 1e3
+                );
+            } else {
+                let heading = bound
+                    .heading
+                    .map_or("unseen".into(), |h| format!("{:.4}", h.to_degrees()));
+                let alpha = bound.alpha.map_or("known".into(), |a| format!("{a:.5}"));
+                println!(
+                    "{cycles:>8}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{heading:>12}{alpha:>10}",
+                    p.x * 1e3,
+                    p.y * 1e3,
+                    p.z * 1e3,
+                    p.p * 1e3
+                );
+            }
+        }
+    }
+    Ok(())
 }
 
 fn run_static(o: &StaticOptions) -> Result<(), Failure> {

@@ -44,6 +44,7 @@ const EXAMPLES: &str = "Examples (from a checkout of the repository):
   usat robustness --runs 100
   usat accuracy static --point 2.5,2.5,0
   usat accuracy toa --trials 2000
+  usat accuracy pose --setup data/sample/setup.toml --point 2.5,2.5,0
 
 Exit codes: 0 success, 1 the estimation or simulation failed (a log with no
 estimate at all, say), 2 a usage error, 3 a file could not be read or
