@@ -125,16 +125,25 @@ fn recovery(runs: u64) -> usat::Result<()> {
 }
 
 fn one_receiver(runs: u64) -> usat::Result<()> {
-    eprintln!("one receiver: 2 rooms × 3 settings × {runs} seeds …");
+    eprintln!("one receiver: 3 rooms × 3 settings × {runs} seeds …");
     let six = usat::setup::Setup::from_toml(include_str!(
         "../../../data/rooms/six_transmitters_s_path.toml"
     ))?;
+    let s_path = six.scenario()?.expect("a [simulation] section");
+    // The S-path is a polygon whose heading steps at each waypoint, which
+    // simulated wheels read as rate spikes; the same room driven on a
+    // smooth arc shows what odometry does on a real curve.
+    let mut arc = s_path.clone();
+    arc.trajectory = usat::sim::Trajectory::Arc {
+        start: usat::geometry::Pose::new(2.5, 1.5, 0.0, 0.0),
+        speed: 0.5,
+        yaw_rate: 0.4,
+    };
+    arc.end_time = 15.0;
     let rooms = [
         ("paper room, 0.5 m/s line", Scenario::paper(0.5)),
-        (
-            "six transmitters, 0.5 m/s S-path",
-            six.scenario()?.expect("a [simulation] section"),
-        ),
+        ("six transmitters, 0.5 m/s S-path", s_path),
+        ("six transmitters, 0.5 m/s arc at 0.4 rad/s", arc),
     ];
     for (name, room) in rooms {
         let floor = room.trajectory.state_at(0.0).pose.position.z;
