@@ -72,6 +72,67 @@ fn one_receiver_with_odometry_sets_off_on_its_course() {
     assert!(heading <= 2f64.to_radians(), "heading {heading} rad");
 }
 
+/// One receiver with odometry on a curve: the heading search's hypotheses
+/// hold the wheels' yaw-rate scale fixed (each would explain its turn to
+/// the course as a scale error), so the track that wins has an honest
+/// heading. Before: 1.43° RMS with a heading NEES of 5.2 over 100 seeds
+/// (`usat robustness`); now 0.73° and 1.16.
+#[test]
+fn one_receiver_with_odometry_on_a_curve_is_sure_of_its_heading_only_as_it_should_be() {
+    use usat::geometry::Pose;
+    let mut scenario = cases::one_receiver(Scenario::paper(0.5));
+    scenario.trajectory = usat::sim::Trajectory::Arc {
+        start: Pose::new(2.5, 1.5, 0.0, 0.0),
+        speed: 0.5,
+        yaw_rate: 0.4,
+    };
+    scenario.end_time = 12.0;
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        known_height: Some(0.0),
+        ..with_odometry()
+    };
+    let t = ErrorTrace::runs(&scenario, 1..=12, || {
+        TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
+    })
+    .unwrap();
+    let heading = mean(&t, |t| t.heading_rms(0.5, f64::INFINITY));
+    let nees = mean(&t, |t| t.heading_nees(0.5, f64::INFINITY));
+    assert!(
+        heading < 1f64.to_radians(),
+        "heading {} deg",
+        heading.to_degrees()
+    );
+    assert!((0.5..2.0).contains(&nees), "heading NEES {nees}");
+}
+
+/// On a straight course the wheels' yaw-rate reading `(1 + s)·ω` says
+/// nothing of the scale `s`, and a linearised filter drifted toward
+/// `s = −1`, where zero readings fit any ω: one of 100 one-receiver runs
+/// on the paper's line then turned away at 1.1 rad/s and erred by 0.2 m.
+/// The scales are held within three of their priors' σ.
+#[test]
+fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
+    let mut scenario = cases::one_receiver(Scenario::paper(0.5));
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        known_height: Some(0.0),
+        ..with_odometry()
+    };
+    let bound = 3.0 * OdometryModel::default().yaw_rate_scale_sigma;
+    for seed in [21, 1, 2] {
+        let mut filter =
+            TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let trace = ErrorTrace::run(&scenario, seed, &mut filter).unwrap();
+        let (scale, _) = filter.state_entry("yaw_rate_scale").unwrap();
+        let rms = trace
+            .position_rms(f64::NEG_INFINITY, f64::INFINITY)
+            .unwrap();
+        assert!(scale.abs() <= bound + 0.01, "seed {seed}: scale {scale}");
+        assert!(rms < 0.01, "seed {seed}: {rms} m");
+    }
+}
+
 #[test]
 fn the_wheels_scale_errors_are_learnt_on_a_turn() {
     let mut scenario = cases::dropout_in_turn(100.0, 0.0);

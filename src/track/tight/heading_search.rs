@@ -50,6 +50,10 @@ pub(super) struct HeadingSearch {
     /// dropped.
     scores: [Option<f64>; HYPOTHESES],
     seeded: bool,
+    /// The rate sensors' states (the gyro's bias, the wheels' yaw-rate
+    /// scale) as the track held them before the search: slot, mean and
+    /// variance. The hypotheses hold them fixed; see [`thaw`](Self::thaw).
+    frozen: [Option<(usize, f64, f64)>; 2],
 }
 
 impl HeadingSearch {
@@ -59,6 +63,7 @@ impl HeadingSearch {
             tracks: std::array::from_fn(|_| Tracks::Lost),
             scores: [None; HYPOTHESES],
             seeded: false,
+            frozen: [None; 2],
         }
     }
 
@@ -67,22 +72,52 @@ impl HeadingSearch {
         self.seeded
     }
 
-    /// Stops the search (the track knows its heading, or starts again).
-    pub fn clear(&mut self) {
+    /// Stops the search (the track knows its heading, or starts again),
+    /// giving `main` back the rate sensors' states.
+    pub fn clear(&mut self, main: &mut Tracks) {
+        self.thaw(main);
         self.seeded = false;
     }
 
+    /// Puts the rate sensors' states held fixed during the search back
+    /// into `main`, as they were before it. A hypothesis that turns to its
+    /// course would explain the turn as a gyro bias or a yaw-rate scale
+    /// (the wheels' scale was learnt as −0.08 to −0.35 against a true
+    /// +0.1, sure to ±0.03), so the hypotheses learn neither.
+    pub fn thaw(&mut self, main: &mut Tracks) {
+        if let Some(core) = main.core_mut() {
+            for &(slot, mean, variance) in self.frozen.iter().flatten() {
+                core.set_entry(slot, mean, variance);
+            }
+        }
+        self.frozen = [None; 2];
+    }
+
     /// Starts the hypotheses from `track`: its state, with the heading set
-    /// around the circle from its own.
-    pub fn seed(&mut self, track: &Tracks) {
-        let Some(heading) = track.core().map(|c| c.entry(PSI).0) else {
+    /// around the circle from its own, and the rate sensors' states fixed.
+    pub fn seed(&mut self, model: &FilterModel, track: &Tracks) {
+        let Some(core) = track.core() else {
             return;
         };
+        let heading = core.entry(PSI).0;
+        // A search seeded again (every hypothesis lost) keeps what the
+        // track held before the first.
+        if self.frozen.iter().all(Option::is_none) {
+            let slots = [model.sensors.gyro_bias, model.sensors.yaw_rate_scale];
+            self.frozen = slots.map(|slot| {
+                let slot = slot?;
+                let (mean, variance) = core.entry(slot);
+                Some((slot, mean, variance))
+            });
+        }
         for (k, (hypothesis, score)) in self.tracks.iter_mut().zip(&mut self.scores).enumerate() {
             hypothesis.copy_from(track);
             let turn = TAU * k as f64 / HYPOTHESES as f64;
             if let Some(core) = hypothesis.core_mut() {
                 core.set_heading(heading + turn, SECTOR_VARIANCE);
+                for &(slot, mean, _) in self.frozen.iter().flatten() {
+                    core.set_entry(slot, mean, 0.0);
+                }
                 *score = Some(0.0);
             }
         }
@@ -104,7 +139,7 @@ impl HeadingSearch {
         counts: &mut Counts,
     ) -> Result<Fused> {
         if !self.seeded {
-            self.seed(main);
+            self.seed(model, main);
         }
         let mut outcomes = [(Fused::default(), Counts::default()); HYPOTHESES];
         let mut error = None;
@@ -209,6 +244,7 @@ impl HeadingSearch {
             .is_some_and(|c| c.entry(PSI).1 < found);
         if alive == 1 && known {
             main.copy_from(&self.tracks[best]);
+            self.thaw(main);
             self.seeded = false;
             return true;
         }
@@ -291,9 +327,9 @@ mod tests {
 
     #[test]
     fn the_hypotheses_go_round_the_circle_from_the_track() {
-        let (_, track) = moving_track();
+        let (model, track) = moving_track();
         let mut search = HeadingSearch::new();
-        search.seed(&track);
+        search.seed(&model, &track);
         assert!(search.is_seeded());
         for (k, hypothesis) in search.tracks.iter().enumerate() {
             let (mean, variance) = heading(hypothesis);
@@ -306,9 +342,9 @@ mod tests {
 
     #[test]
     fn the_unlikely_and_the_duplicates_are_dropped() {
-        let (_, track) = moving_track();
+        let (model, track) = moving_track();
         let mut search = HeadingSearch::new();
-        search.seed(&track);
+        search.seed(&model, &track);
         // Hypothesis 2 far less likely than the best (0); 1 on 0's course.
         search.scores[2] = Some(-(DROP_BELOW_BEST + 1.0));
         search.scores[1] = Some(-1.0);
@@ -329,9 +365,9 @@ mod tests {
 
     #[test]
     fn the_search_ends_with_one_hypothesis_that_knows_its_heading() {
-        let (_, track) = moving_track();
+        let (model, track) = moving_track();
         let mut search = HeadingSearch::new();
-        search.seed(&track);
+        search.seed(&model, &track);
         for score in &mut search.scores[1..] {
             *score = Some(-100.0);
         }
@@ -346,9 +382,9 @@ mod tests {
 
     #[test]
     fn a_course_driven_backwards_is_turned_round_without_odometry() {
-        let (_, track) = moving_track();
+        let (model, track) = moving_track();
         let mut search = HeadingSearch::new();
-        search.seed(&track);
+        search.seed(&model, &track);
         // Hypothesis 4 (heading 0.3 + π) reversed: the same course as 0.
         search.tracks[4] = search.tracks[0].clone();
         search.tracks[4].core_mut().unwrap().reverse_course();

@@ -364,6 +364,11 @@ impl TightEkf {
                 }
             }
         }
+        // A search running gives the track back the rate sensors' states
+        // its hypotheses held fixed.
+        if let Some(search) = self.live.search.as_deref_mut() {
+            search.clear(&mut self.live.track);
+        }
         // What the sensors' states learnt survives a restart: a gyro's
         // bias and the wheels' scales do not change with the robot's place.
         let learnt = self.model.sensor_states.map(|state| {
@@ -377,9 +382,6 @@ impl TightEkf {
             }
         }
         self.live.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
-        if let Some(search) = self.live.search.as_deref_mut() {
-            search.clear();
-        }
         self.live.rest.clear();
         self.live.divergence.clear();
         self.live.start_problem = None;

@@ -364,6 +364,10 @@ impl FilterModel {
 /// (a failed sensor, a unit error) is refused.
 const READING_GATE: f64 = 1e4;
 
+/// How many of its prior's standard deviations a wheel scale error may
+/// reach (see [`FilterModel::bound_scales`]).
+const SCALE_BOUND: f64 = 3.0;
+
 /// The yaw-rate spread of a sudden turn seen by a rate sensor, rad/s.
 const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
 
@@ -404,6 +408,7 @@ impl FilterModel {
             }
         }
         track.heading_changed_by(track.x[PSI] - prior_heading);
+        self.bound_scales(track);
         if let Err(e) = check_health(&track.x, &track.p) {
             *track = saved;
             return Err(e);
@@ -412,6 +417,30 @@ impl FilterModel {
             hold_at_rest::<M, N>(track);
         }
         Ok(accepted)
+    }
+
+    /// Keeps the wheels' scale errors within [`SCALE_BOUND`] of their
+    /// priors' spreads. The yaw-rate reading `(1 + s_ω)·ω` is bilinear:
+    /// on a straight course (ω ≈ 0) the linearised filter drifts toward
+    /// `s_ω = −1`, where the wheels would see no turn at all, which then
+    /// explains every reading of zero whatever ω is (one receiver on the
+    /// paper's line learnt −0.96 in 5 s, truth +0.1, and lost its heading
+    /// at the next noisy reading). A scale beyond that bound is the
+    /// linearisation's, not the wheels'.
+    fn bound_scales<const N: usize>(&self, track: &mut Track<N>) {
+        let Some(odometry) = self.config.odometry else {
+            return;
+        };
+        let scales = [
+            (self.sensors.speed_scale, odometry.speed_scale_sigma),
+            (self.sensors.yaw_rate_scale, odometry.yaw_rate_scale_sigma),
+        ];
+        for (slot, sigma) in scales {
+            if let Some(k) = slot {
+                let bound = SCALE_BOUND * sigma;
+                track.x[k] = track.x[k].clamp(-bound, bound);
+            }
+        }
     }
 
     /// Fuses row `k` of a reading; whether it was taken. A rate reading the
