@@ -52,36 +52,27 @@ fn main() -> usat::Result<()> {
     println!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
     // A body of one receiver reports its heading as unknown until it has
     // moved: its heading is scored from 0.5 s.
-    let paper_three = {
-        let mut s = Scenario::paper(1.0);
-        s.transmitters.truncate(3);
-        s
-    };
+    let (fast, one) = (
+        Scenario::paper(1.0),
+        cases::one_receiver(Scenario::paper(0.5)),
+    );
+    let mut three = fast.clone();
+    three.transmitters.truncate(3);
     // A floor robot's filter may be told its height (the paper's EKF
     // assumes it): `known_height`.
     let rooms = [
-        ("paper room, 1 m/s", Scenario::paper(1.0), 0.0, None),
-        (
-            "paper room, 1 m/s, height known",
-            Scenario::paper(1.0),
-            0.0,
-            Some(0.0),
-        ),
-        (
-            "paper room, 1 m/s, three transmitters",
-            paper_three,
-            0.0,
-            None,
-        ),
+        ("paper room, 1 m/s", fast.clone(), 0.0, None),
+        ("paper room, 1 m/s, height known", fast, 0.0, Some(0.0)),
+        ("paper room, 1 m/s, three transmitters", three, 0.0, None),
         (
             "one receiver, paper room, 0.5 m/s (heading from 0.5 s)",
-            cases::one_receiver(Scenario::paper(0.5)),
+            one.clone(),
             0.5,
             None,
         ),
         (
             "one receiver, paper room, 0.5 m/s, height known",
-            cases::one_receiver(Scenario::paper(0.5)),
+            one,
             0.5,
             Some(0.0),
         ),
@@ -103,28 +94,29 @@ fn main() -> usat::Result<()> {
     let trolley = Setup::from_toml(include_str!("../data/rooms/trolley_uwb.toml"))?;
     let room = trolley.scenario()?.expect("a [simulation] section");
     println!("trolley analog (UWB, pair biases, sideslip), 120 s");
-    for gyro in [false, true] {
-        let (scenario, mut config) = equipped(room.clone(), gyro, false);
-        config = TightEkfConfig {
-            gyro: config.gyro,
-            ..trolley.tight_config()?
-        };
-        let (p, h) = figures(&scenario, config, seeds, 0.0)?;
-        let label = if gyro { "gyro" } else { "ranges only" };
-        println!("  {label:<20} {p:6.2} mm {h:6.3}°");
-    }
-    // What limits the trolley: the wandering part of its range error (60 mm
-    // over ~1 s), which no motion sensor sees. The same filter and gyro
-    // with less of it:
-    for wandering in [0.03, 0.0] {
-        let (mut scenario, config) = equipped(room.clone(), true, false);
-        scenario.noise.correlated_sigma = wandering;
+    // The last two rows show what limits it: the wandering part of its
+    // range error (60 mm over ~1 s), which no motion sensor sees, cut.
+    let cases = [
+        (false, None),
+        (true, None),
+        (true, Some(0.03)),
+        (true, Some(0.0)),
+    ];
+    for (gyro, wandering) in cases {
+        let (mut scenario, config) = equipped(room.clone(), gyro, false);
         let config = TightEkfConfig {
             gyro: config.gyro,
             ..trolley.tight_config()?
         };
+        let label = match wandering {
+            Some(sigma) => {
+                scenario.noise.correlated_sigma = sigma;
+                format!("gyro, wander {:.0} mm", sigma * 1e3)
+            }
+            None if gyro => "gyro".into(),
+            None => "ranges only".into(),
+        };
         let (p, h) = figures(&scenario, config, seeds, 0.0)?;
-        let label = format!("gyro, wander {:.0} mm", wandering * 1e3);
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
     }
     println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");

@@ -128,6 +128,9 @@ fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
         let rms = trace
             .position_rms(f64::NEG_INFINITY, f64::INFINITY)
             .unwrap();
+        // Held at the bound after each reading; the ranges between may
+        // move it a little (seed 2 ends at −0.60003). Unbounded, seed 21
+        // ends at −0.998.
         assert!(scale.abs() <= bound + 0.01, "seed {seed}: scale {scale}");
         assert!(rms < 0.01, "seed {seed}: {rms} m");
     }

@@ -80,7 +80,8 @@ impl HeadingSearch {
     }
 
     /// Puts the rate sensors' states held fixed during the search back
-    /// into `main`, as they were before it. A hypothesis that turns to its
+    /// into `main`, as they were before it (their mean and variance,
+    /// uncorrelated with the rest). A hypothesis that turns to its
     /// course would explain the turn as a gyro bias or a yaw-rate scale
     /// (the wheels' scale was learnt as −0.08 to −0.35 against a true
     /// +0.1, sure to ±0.03), so the hypotheses learn neither.
@@ -309,9 +310,13 @@ mod tests {
     /// A one-receiver filter's model and a track at (2, 2, 0), heading
     /// 0.3 rad, moving at 0.5 m/s.
     fn moving_track() -> (FilterModel, Tracks) {
+        moving_track_of(TightEkfConfig::default())
+    }
+
+    /// [`moving_track`] for a filter of `config`.
+    fn moving_track_of(config: TightEkfConfig) -> (FilterModel, Tracks) {
         let body = Body::from_offsets(&[Vector3::zeros()]).unwrap();
-        let filter =
-            TightEkf::new(TightEkfConfig::default(), &paper_layout_sloped(), body).unwrap();
+        let filter = TightEkf::new(config, &paper_layout_sloped(), body).unwrap();
         let mut x = FitState::zeros();
         (x[X], x[Y], x[PSI], x[crate::track::motion::ALPHA]) = (2.0, 2.0, 0.3, 1.0);
         x[FIRST_OWN] = 0.5;
@@ -378,6 +383,36 @@ mod tests {
         assert!(search.settle(&mut main, 0.01, false));
         assert!(!search.is_seeded());
         assert_eq!(heading(&main), (0.3, 1e-4));
+    }
+
+    /// The hypotheses hold the wheels' yaw-rate scale fixed, and the
+    /// track gets it back as it was when the search ends.
+    #[test]
+    fn the_hypotheses_do_not_learn_the_yaw_rate_scale() {
+        let config = TightEkfConfig {
+            odometry: Some(crate::track::OdometryModel::default()),
+            ..TightEkfConfig::default()
+        };
+        let (model, mut track) = moving_track_of(config);
+        let slot = model.sensors.yaw_rate_scale.unwrap();
+        track.core_mut().unwrap().set_entry(slot, 0.05, 0.01);
+        let mut search = HeadingSearch::new();
+        search.seed(&model, &track);
+        for hypothesis in &search.tracks {
+            assert_eq!(hypothesis.core().unwrap().entry(slot), (0.05, 0.0));
+        }
+        // What a hypothesis came to believe of it is not kept.
+        search.tracks[0]
+            .core_mut()
+            .unwrap()
+            .set_entry(slot, -0.3, 1e-4);
+        search.tracks[0].core_mut().unwrap().set_heading(0.3, 1e-4);
+        for score in &mut search.scores[1..] {
+            *score = Some(-100.0);
+        }
+        let mut main = Tracks::Lost;
+        assert!(search.settle(&mut main, 0.01, false));
+        assert_eq!(main.core().unwrap().entry(slot), (0.05, 0.01));
     }
 
     #[test]
