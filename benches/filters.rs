@@ -101,8 +101,8 @@ fn filters(c: &mut Criterion) {
 }
 
 /// One input of the robot's own sensors on a warmed-up tight filter with a
-/// gyro and odometry (a fresh copy per input, as `bench_step`), and
-/// `pose_at` 50 ms ahead.
+/// gyro and odometry, streamed (a run of readings on one filter) and on a
+/// fresh copy per input (as `bench_step`), and `pose_at` 50 ms ahead.
 fn sensors(c: &mut Criterion) {
     let mut s = Scenario::paper(1.0);
     s.sensors.gyro = Some(SimulatedGyro::default());
@@ -128,28 +128,25 @@ fn sensors(c: &mut Criterion) {
             .filter(|i| i.kind() == kind)
             .take(20)
             .collect();
-        // One filter taking every later input of the run (all kinds, as on
-        // the robot); the time per input of this kind.
-        let stream: Vec<Input> = rest.iter().map(|i| i.input).collect();
+        // One filter taking the readings of this kind one after another, as
+        // between two firings, timed a run of them at a time: a clock read
+        // per reading (20-27 ns on this machine) would weigh as much as a
+        // tenth of what it times. Each run starts again from the warmed-up
+        // filter (outside the timing): the 20 readings after it, 0.2 s of
+        // gyro or 0.4 s of odometry.
         c.bench_function(&format!("{name}_stream"), |b| {
             b.iter_custom(|iters| {
                 let mut elapsed = Duration::ZERO;
                 let mut remaining = iters;
                 while remaining > 0 {
                     let mut f = filter.clone();
-                    for input in &stream {
-                        if input.kind() == kind {
-                            if remaining == 0 {
-                                break;
-                            }
-                            let start = Instant::now();
-                            let _ = black_box(f.push(black_box(input)));
-                            elapsed += start.elapsed();
-                            remaining -= 1;
-                        } else {
-                            let _ = f.push(input);
-                        }
+                    let run = remaining.min(samples.len() as u64);
+                    let start = Instant::now();
+                    for input in &samples[..run as usize] {
+                        let _ = black_box(f.push(black_box(input)));
                     }
+                    elapsed += start.elapsed();
+                    remaining -= run;
                 }
                 elapsed
             })

@@ -135,11 +135,9 @@ impl<'a, const N: usize> Row<'a, N> {
 /// `gate`. A sparse row gives its dense form's update bit for bit (it only
 /// leaves out adding zeros).
 /// With `huber = Some(k)`, an innovation beyond `k` of its standard
-/// deviation is down-weighted by Huber's rule (see the body).
+/// deviation is down-weighted by Huber's rule (see [`weigh`]).
 /// Only one triangle is computed and then mirrored, so P stays exactly
-/// symmetric.
-// Index loops over fixed bounds: the form the vectoriser handles best here.
-#[allow(clippy::needless_range_loop)]
+/// symmetric. On `Err` nothing is changed.
 #[inline(always)]
 pub(crate) fn scalar_update<const N: usize>(
     x: &mut SVector<f64, N>,
@@ -149,25 +147,106 @@ pub(crate) fn scalar_update<const N: usize>(
     huber: Option<f64>,
     form: CovarianceUpdate,
 ) -> Result<ScalarOutcome> {
-    let &ScalarMeasurement {
-        row,
-        innovation,
-        variance: r,
-    } = measurement;
+    let (b, hph) = project(&p.data.0, measurement.row)?;
+    let weighed = weigh(measurement, hph, gate, huber, form)?;
+    if let ScalarOutcome::Accepted(_) = weighed.outcome {
+        for (xi, bi) in x.iter_mut().zip(&b) {
+            *xi += bi * weighed.step;
+        }
+        downdate_lower(p, &b, weighed.gamma);
+        mirror_lower(p);
+    }
+    Ok(weighed.outcome)
+}
+
+/// Two scalar updates in turn, as two calls of [`scalar_update`], the
+/// second's measurement formed by `second` from the state the first left
+/// (`None`: there is none), in one pass over P. After the first update
+/// `P' = P − γ₁ b₁ b₁ᵀ`, so the second's `P' h₂ᵀ` is `b₂ − γ₁ (h₂·b₁) b₁`
+/// with `b₂ = P h₂ᵀ`: both read P before either changes it, and P is
+/// downdated by both and mirrored once. The same update up to rounding,
+/// without the second reading back what the first just stored, one
+/// entry at a time in the mirroring (a stall on every load).
+///
+/// Returns the first's outcome and the second's; a first one rejected
+/// ends it there, with nothing changed, so the caller can retry it. On
+/// `Err` nothing is changed.
+// Index loops over fixed bounds: the form the vectoriser handles best here.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+pub(crate) fn scalar_update_two<'a, const N: usize>(
+    x: &mut SVector<f64, N>,
+    p: &mut SMatrix<f64, N, N>,
+    first: &ScalarMeasurement<N>,
+    second: impl FnOnce(&SVector<f64, N>) -> Option<ScalarMeasurement<'a, N>>,
+    gate: Option<f64>,
+    form: CovarianceUpdate,
+) -> Result<(ScalarOutcome, Option<ScalarOutcome>)> {
+    let (b1, hph1) = project(&p.data.0, first.row)?;
+    let one = weigh(first, hph1, gate, None, form)?;
+    if let ScalarOutcome::Rejected(_) = one.outcome {
+        return Ok((one.outcome, None));
+    }
+    let mut x1 = *x;
+    for (xi, bi) in x1.iter_mut().zip(&b1) {
+        *xi += bi * one.step;
+    }
+    let only_the_first = |x: &mut SVector<f64, N>, p: &mut SMatrix<f64, N, N>| {
+        *x = x1;
+        downdate_lower(p, &b1, one.gamma);
+        mirror_lower(p);
+    };
+    let Some(measurement) = second(&x1) else {
+        only_the_first(x, p);
+        return Ok((one.outcome, None));
+    };
+    let (mut b2, _) = project(&p.data.0, measurement.row)?;
+    let scale = one.gamma * row_dot(measurement.row, &b1);
+    for i in 0..N {
+        b2[i] -= b1[i] * scale;
+    }
+    let two = weigh(
+        &measurement,
+        row_dot(measurement.row, &b2),
+        gate,
+        None,
+        form,
+    )?;
+    if let ScalarOutcome::Rejected(_) = two.outcome {
+        only_the_first(x, p);
+        return Ok((one.outcome, Some(two.outcome)));
+    }
+    for (xi, (x1i, bi)) in x.iter_mut().zip(x1.iter().zip(&b2)) {
+        *xi = x1i + bi * two.step;
+    }
+    let columns = &mut p.data.0;
+    for (j, column) in columns.iter_mut().enumerate() {
+        let (scale1, scale2) = (b1[j] * one.gamma, b2[j] * two.gamma);
+        for i in j..N {
+            column[i] = (column[i] - b1[i] * scale1) - b2[i] * scale2;
+        }
+    }
+    mirror_lower(p);
+    Ok((one.outcome, Some(two.outcome)))
+}
+
+/// `P hᵀ` and `h P hᵀ` for a row in any form: a sum of the columns of P.
+/// A row that reads one state directly (as the virtual sensors do) just
+/// picks that column, and one of two states sums two.
+// Index loops over fixed bounds: the form the vectoriser handles best here.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn project<const N: usize>(columns: &[[f64; N]; N], row: Row<N>) -> Result<([f64; N], f64)> {
     // Plain column-major arrays (nalgebra's storage) with constant loop
     // bounds, so the compiler unrolls and vectorises these loops over rows.
-    let columns = &mut p.data.0;
-    // b = P hᵀ, a sum of the columns of P; a row that reads one state
-    // directly (as the virtual sensors do) just picks that column, and one
-    // of two states sums two.
-    let (b, s) = match row {
-        Row::Unit(k) if k < N => (columns[k], columns[k][k] + r),
+    match row {
+        Row::Unit(k) if k < N => Ok((columns[k], columns[k][k])),
         Row::Pair { k, hk, l, hl } if k < l && l < N => {
             let mut b = [0.0; N];
             for (i, bi) in b.iter_mut().enumerate() {
                 *bi = columns[k][i] * hk + columns[l][i] * hl;
             }
-            (b, (hk * b[k] + hl * b[l]) + r)
+            Ok((b, row_dot(row, &b)))
         }
         Row::Dense(row) => {
             let h = &row.data.0[0];
@@ -187,22 +266,57 @@ pub(crate) fn scalar_update<const N: usize>(
             for i in 0..N {
                 b[i] += parts[1][i];
             }
-            (b, dot_arrays(h, &b) + r)
+            Ok((b, dot_arrays(h, &b)))
         }
         // A sparse row naming a state the filter does not have.
-        Row::Unit(_) | Row::Pair { .. } => return Err(Error::CovarianceNotPositive),
-    };
+        Row::Unit(_) | Row::Pair { .. } => Err(Error::CovarianceNotPositive),
+    }
+}
+
+/// `h · v` for a row in any form (checked by [`project`] first).
+#[inline(always)]
+fn row_dot<const N: usize>(row: Row<N>, v: &[f64; N]) -> f64 {
+    match row {
+        Row::Unit(k) => v[k],
+        Row::Pair { k, hk, l, hl } => hk * v[k] + hl * v[l],
+        Row::Dense(row) => dot_arrays(&row.data.0[0], v),
+    }
+}
+
+/// What a scalar update does with a measurement, before it changes
+/// anything: accepted, the state moves by `step · b` and P by `−γ b bᵀ`.
+struct Weighed {
+    outcome: ScalarOutcome,
+    step: f64,
+    gamma: f64,
+}
+
+/// Gates and weighs `measurement` of projected variance `hph = h P hᵀ`.
+#[inline(always)]
+fn weigh<const N: usize>(
+    measurement: &ScalarMeasurement<N>,
+    hph: f64,
+    gate: Option<f64>,
+    huber: Option<f64>,
+    form: CovarianceUpdate,
+) -> Result<Weighed> {
+    let (innovation, r) = (measurement.innovation, measurement.variance);
+    let s = hph + r;
     if !(s.is_finite() && s > 0.0 && innovation.is_finite()) {
         return Err(Error::CovarianceNotPositive);
     }
     let mut inv_s = 1.0 / s;
     let nis = innovation * innovation * inv_s;
+    let seen = Innovation { nis, variance: s };
     if let Some(threshold) = gate
         && nis > threshold
     {
-        return Ok(ScalarOutcome::Rejected(Innovation { nis, variance: s }));
+        return Ok(Weighed {
+            outcome: ScalarOutcome::Rejected(seen),
+            step: 0.0,
+            gamma: 0.0,
+        });
     }
-    let innovation_variance = s;
     let mut s = s;
     if let Some(k) = huber.filter(|k| nis > k * k) {
         // Huber's weight k/|e| on a large normalised innovation e: the range
@@ -212,16 +326,17 @@ pub(crate) fn scalar_update<const N: usize>(
         s += r * (nis.sqrt() / k - 1.0);
         inv_s = 1.0 / s;
     }
-    let step = innovation * inv_s;
-    for (xi, bi) in x.iter_mut().zip(&b) {
-        *xi += bi * step;
-    }
-    downdate_lower(p, &b, s, inv_s, form);
-    mirror_lower(p);
-    Ok(ScalarOutcome::Accepted(Innovation {
-        nis,
-        variance: innovation_variance,
-    }))
+    // The covariance form (see [`CovarianceUpdate`]): `P − γ b bᵀ` with
+    // `γ = κ` (standard) or `κ (2 − sκ)` (Joseph), κ the computed 1/s.
+    let gamma = match form {
+        CovarianceUpdate::Standard => inv_s,
+        CovarianceUpdate::Joseph => inv_s * (2.0 - s * inv_s),
+    };
+    Ok(Weighed {
+        outcome: ScalarOutcome::Accepted(seen),
+        step: innovation * inv_s,
+        gamma,
+    })
 }
 
 /// `a · b`, summed as a balanced tree: a shorter dependency chain than a
@@ -250,23 +365,12 @@ pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
     if N == 0 { 0.0 } else { terms[0] }
 }
 
-/// The covariance change of one scalar update with `b = P hᵀ` and
-/// innovation variance `s` (`inv_s` its computed reciprocal κ), in `form`
-/// (see [`CovarianceUpdate`]): `P − γ b bᵀ` with `γ = κ` (standard) or
-/// `κ (2 − sκ)` (Joseph), on the lower triangle only (entry i ≥ j of column
-/// j): half the work, and [`mirror_lower`] then makes P exactly symmetric.
+/// The covariance change `P − γ b bᵀ` of one scalar update with
+/// `b = P hᵀ` (γ from [`weigh`]), on the lower triangle only (entry i ≥ j
+/// of column j): half the work, and [`mirror_lower`] then makes P exactly
+/// symmetric.
 #[inline(always)]
-fn downdate_lower<const N: usize>(
-    p: &mut SMatrix<f64, N, N>,
-    b: &[f64; N],
-    s: f64,
-    inv_s: f64,
-    form: CovarianceUpdate,
-) {
-    let gamma = match form {
-        CovarianceUpdate::Standard => inv_s,
-        CovarianceUpdate::Joseph => inv_s * (2.0 - s * inv_s),
-    };
+fn downdate_lower<const N: usize>(p: &mut SMatrix<f64, N, N>, b: &[f64; N], gamma: f64) {
     let columns = &mut p.data.0;
     for (j, column) in columns.iter_mut().enumerate() {
         let scale = b[j] * gamma;
@@ -551,7 +655,7 @@ mod tests {
         // The computed 1/s, and gains 20 % too small and too large.
         for kappa in [1.0 / s, 0.8 / s, 1.2 / s] {
             let mut q = p;
-            downdate_lower(&mut q, &b.data.0[0], s, kappa, CovarianceUpdate::Joseph);
+            downdate_lower(&mut q, &b.data.0[0], kappa * (2.0 - s * kappa));
             mirror_lower(&mut q);
             let expected = joseph_product(&p, &h, r, &(b * kappa));
             assert!(max_difference(&q, &expected) < 1e-12, "κ s = {}", kappa * s);
@@ -562,7 +666,7 @@ mod tests {
         }
         // The standard form with a wrong gain over-corrects, to first order.
         let mut q = p;
-        downdate_lower(&mut q, &b.data.0[0], s, 1.2 / s, CovarianceUpdate::Standard);
+        downdate_lower(&mut q, &b.data.0[0], 1.2 / s);
         mirror_lower(&mut q);
         assert!((q - optimal).symmetric_eigenvalues().min() < -1e-3);
     }
@@ -630,6 +734,75 @@ mod tests {
             assert!((x - (x0 + b * (innovation / s))).abs().max() < 1e-12);
             assert!(max_difference(&p, &(p0 - b * b.transpose() / s)) < 1e-12);
             assert_eq!(p, p.transpose(), "exactly symmetric");
+        }
+    }
+
+    /// Two updates in one pass are the two in turn, up to rounding, in
+    /// every case: both taken, the second refused, the first refused
+    /// (nothing changed), the second absent; the second's measurement is
+    /// formed at the state the first left, as in turn.
+    #[test]
+    fn two_updates_in_one_pass_are_the_two_in_turn() {
+        let (p0, _, r) = example();
+        let x0 = Vector5::new(1.0, 2.0, 3.0, 4.0, 5.0);
+        let first = |x: &Vector5<f64>, z: f64| ScalarMeasurement {
+            row: Row::pair((1, 1.0 + x[4]), (4, x[1])),
+            innovation: z - (1.0 + x[4]) * x[1],
+            variance: r,
+        };
+        let second = |x: &Vector5<f64>, z: f64| ScalarMeasurement {
+            row: Row::Unit(2),
+            innovation: z - x[2],
+            variance: r,
+        };
+        // (speed reading, second reading or none, gate): both fit; the
+        // second off by far; the first off by far; no second.
+        let cases = [
+            (2.1, Some(3.05), 9.0),
+            (2.1, Some(40.0), 9.0),
+            (60.0, Some(3.05), 9.0),
+            (2.1, None, 9.0),
+        ];
+        for form in [CovarianceUpdate::Joseph, CovarianceUpdate::Standard] {
+            for (z1, z2, gate) in cases {
+                let (mut x, mut p) = (x0, p0);
+                let (one, two) = scalar_update_two(
+                    &mut x,
+                    &mut p,
+                    &first(&x0, z1),
+                    |x| z2.map(|z| second(x, z)),
+                    Some(gate),
+                    form,
+                )
+                .unwrap();
+                let (mut xs, mut ps) = (x0, p0);
+                let one_in_turn =
+                    scalar_update(&mut xs, &mut ps, &first(&x0, z1), Some(gate), None, form)
+                        .unwrap();
+                assert_eq!(one, one_in_turn);
+                let two_in_turn = match (one, z2) {
+                    (ScalarOutcome::Accepted(_), Some(z)) => {
+                        let m = second(&xs, z);
+                        Some(scalar_update(&mut xs, &mut ps, &m, Some(gate), None, form).unwrap())
+                    }
+                    _ => None,
+                };
+                match (two, two_in_turn) {
+                    (Some(ScalarOutcome::Accepted(a)), Some(ScalarOutcome::Accepted(b)))
+                    | (Some(ScalarOutcome::Rejected(a)), Some(ScalarOutcome::Rejected(b))) => {
+                        assert!((a.nis - b.nis).abs() < 1e-12 * b.nis.max(1.0));
+                        assert!((a.variance - b.variance).abs() < 1e-12);
+                    }
+                    (None, None) => {}
+                    other => panic!("{z1} {z2:?}: {other:?}"),
+                }
+                assert!((x - xs).abs().max() < 1e-12, "{z1} {z2:?}");
+                assert!(max_difference(&p, &ps) < 1e-12, "{z1} {z2:?}");
+                assert_eq!(p, p.transpose(), "exactly symmetric");
+                if matches!(one, ScalarOutcome::Rejected(_)) {
+                    assert_eq!((x, p), (x0, p0), "a refused first changes nothing");
+                }
+            }
         }
     }
 }

@@ -10,7 +10,7 @@ use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
-    scalar_update,
+    scalar_update, scalar_update_two,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -398,13 +398,16 @@ impl FilterModel {
         }
         let prior_heading = track.x[PSI];
         let mut accepted = true;
-        for k in 0..reading.rows() {
-            match self.fuse_reading_row(track, reading, k) {
-                Ok(fused) => accepted &= fused,
-                Err(e) => {
-                    *track = saved;
-                    return Err(e);
-                }
+        let fused = if reading.rows() == 2 {
+            self.fuse_both_rows(track, reading)
+        } else {
+            self.fuse_reading_row(track, reading, 0)
+        };
+        match fused {
+            Ok(taken) => accepted &= taken,
+            Err(e) => {
+                *track = saved;
+                return Err(e);
             }
         }
         track.heading_changed_by(track.x[PSI] - prior_heading);
@@ -455,17 +458,73 @@ impl FilterModel {
         reading: Reading,
         k: usize,
     ) -> Result<bool> {
-        // The ranges' gate first, and never wider than READING_GATE: a
-        // filter without a range gate still refuses an odometry speed of
-        // 1e32 m/s (the filters' fuzz target found one taken).
-        let gate = self
-            .config
-            .gate
-            .map_or(READING_GATE, |g| g.min(READING_GATE));
-        match self.update_reading_row(track, reading, k, gate)? {
+        match self.update_reading_row(track, reading, k, self.reading_gate())? {
             Some(ScalarOutcome::Rejected(_)) => self.fuse_reading_row_widened(track, reading, k),
             Some(ScalarOutcome::Accepted(_)) | None => Ok(true),
         }
+    }
+
+    /// The gate a reading meets first: the ranges', and never wider than
+    /// [`READING_GATE`] (a filter without a range gate still refuses an
+    /// odometry speed of 1e32 m/s: the filters' fuzz target found one
+    /// taken).
+    fn reading_gate(&self) -> f64 {
+        self.config
+            .gate
+            .map_or(READING_GATE, |g| g.min(READING_GATE))
+    }
+
+    /// Both rows of a reading (odometry's speed and yaw rate) as
+    /// [`fuse_reading_row`](Self::fuse_reading_row) fuses them in turn, in
+    /// one update (see [`scalar_update_two`]); a row the gate refuses is
+    /// retried widened, as there. Both rows' noise is floored by P before
+    /// the reading.
+    fn fuse_both_rows<const N: usize>(
+        &self,
+        track: &mut Track<N>,
+        reading: Reading,
+    ) -> Result<bool> {
+        let floor = noise_floor(&track.p);
+        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor) else {
+            return self.fuse_reading_row(track, reading, 1);
+        };
+        let outcomes = scalar_update_two(
+            &mut track.x,
+            &mut track.p,
+            &first,
+            |x| self.reading_measurement(x, reading, 1, floor),
+            Some(self.reading_gate()),
+            self.config.covariance_update,
+        )?;
+        match outcomes {
+            (ScalarOutcome::Rejected(_), _) => {
+                // Nothing changed: row by row, the first widened.
+                let speed = self.fuse_reading_row_widened(track, reading, 0)?;
+                Ok(self.fuse_reading_row(track, reading, 1)? && speed)
+            }
+            (_, Some(ScalarOutcome::Rejected(_))) => {
+                self.fuse_reading_row_widened(track, reading, 1)
+            }
+            _ => Ok(true),
+        }
+    }
+
+    /// Row `k` of a reading at state `x` as a measurement, its noise
+    /// floored at `floor`; `None` for a row the reading does not have.
+    #[inline(always)]
+    fn reading_measurement<const N: usize>(
+        &self,
+        x: &State<N>,
+        reading: Reading,
+        k: usize,
+        floor: f64,
+    ) -> Option<ScalarMeasurement<'static, N>> {
+        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k)?;
+        Some(ScalarMeasurement {
+            row,
+            innovation,
+            variance: variance.max(floor),
+        })
     }
 
     /// [`fuse_reading_row`](Self::fuse_reading_row) after its first try
@@ -514,13 +573,9 @@ impl FilterModel {
         k: usize,
         gate: f64,
     ) -> Result<Option<ScalarOutcome>> {
-        let Some((row, innovation, variance)) = self.reading_row::<N>(track, reading, k) else {
+        let floor = noise_floor(&track.p);
+        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor) else {
             return Ok(None);
-        };
-        let measurement = ScalarMeasurement {
-            row,
-            innovation,
-            variance: variance.max(noise_floor(&track.p)),
         };
         scalar_update(
             &mut track.x,
@@ -539,11 +594,10 @@ impl FilterModel {
     /// have.
     fn reading_row<const N: usize>(
         &self,
-        track: &Track<N>,
+        x: &State<N>,
         reading: Reading,
         k: usize,
     ) -> Option<(Row<'static, N>, f64, f64)> {
-        let x = &track.x;
         let slots = &self.sensors;
         match (reading, k) {
             (Reading::Gyro(rate), 0) => {
