@@ -3,6 +3,7 @@
 
 use usat::input::{Gyro, Heading, Odometry};
 use usat::sim::cases::{self, ErrorTrace};
+use usat::sim::path_bound::PathBound;
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
 use usat::{Error, Estimator, Input, MotionModel, TightEkf, TightEkfConfig};
@@ -70,6 +71,45 @@ fn one_receiver_with_odometry_sets_off_on_its_course() {
     assert!(setting_off < 0.015, "first second moving: {setting_off} m");
     assert!(whole <= 0.008, "whole run: {whole} m");
     assert!(heading <= 2f64.to_radians(), "heading {heading} rad");
+}
+
+/// One receiver with odometry and the height estimated, in air whose
+/// speed of sound is as uncertain as the filter's α prior says (0.5 %,
+/// spread over eight seeds by the normal's quantiles; the simulator's air
+/// is otherwise exactly as configured, which the prior's mean then knows
+/// better than its spread admits). The bound of an estimator that knew
+/// the path exactly (`sim::path_bound`) is 14.5 mm over the run, most of
+/// it in the first two seconds, before the course shows the heading and
+/// with the height and α trading under the ceiling: no estimator reaches
+/// 8 mm here without the height. The filter is within a quarter of it
+/// (1.12 over these eight seeds, 1.24 over 40), and not below it (the
+/// bound holds).
+#[test]
+fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
+    let mut scenario = cases::one_receiver(Scenario::paper(0.5));
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = with_odometry();
+    let bound = PathBound {
+        alpha_prior_sigma: Some(config.alpha_prior_sigma),
+        known_height: false,
+    };
+    let quantiles = [-1.534, -0.887, -0.489, -0.157, 0.157, 0.489, 0.887, 1.534];
+    let (mut filter, mut known) = (0.0, 0.0);
+    for (seed, z) in (1..).zip(quantiles) {
+        let mut air = scenario.clone();
+        air.noise.alpha = 1.0 + config.alpha_prior_sigma * z;
+        let mut f = TightEkf::new(config, &air.transmitters, air.body.clone()).unwrap();
+        let trace = ErrorTrace::run(&air, seed, &mut f).unwrap();
+        let along = bound.along(&air, seed).unwrap();
+        let times = trace.points.iter().map(|p| p.time);
+        known += along.position_rms(times).unwrap();
+        filter += trace
+            .position_rms(f64::NEG_INFINITY, f64::INFINITY)
+            .unwrap();
+    }
+    let (ratio, known) = (filter / known, known / quantiles.len() as f64);
+    assert!(known > 0.010, "the bound: {known} m");
+    assert!((0.9..1.4).contains(&ratio), "filter / bound {ratio}");
 }
 
 /// One receiver with odometry on a curve: the heading search's hypotheses

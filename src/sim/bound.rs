@@ -87,10 +87,34 @@ pub struct PoseBound {
 }
 
 /// The states of the bound: x, y, z, ψ, α.
-const STATES: usize = 5;
-const Z: usize = 2;
-const PSI: usize = 3;
-const ALPHA: usize = 4;
+pub(super) const STATES: usize = 5;
+pub(super) const Z: usize = 2;
+pub(super) const PSI: usize = 3;
+pub(super) const ALPHA: usize = 4;
+
+/// The bound `J⁻¹` of information `J` with the states `known` flags as
+/// known taken out: each one's row and column cleared and a one on the
+/// diagonal, which inverts to itself and leaves the others' block as if
+/// the state were absent.
+///
+/// # Errors
+/// [`Error::DegenerateLayout`] when the rest does not invert.
+pub(super) fn remove_known(
+    information: SMatrix<f64, STATES, STATES>,
+    known: &[(usize, bool)],
+) -> Result<SMatrix<f64, STATES, STATES>> {
+    let mut reduced = information;
+    for (k, _) in known.iter().filter(|(_, is_known)| *is_known) {
+        reduced.row_mut(*k).fill(0.0);
+        reduced.column_mut(*k).fill(0.0);
+        reduced[(*k, *k)] = 1.0;
+    }
+    reduced
+        .cholesky()
+        .map(|c| c.inverse())
+        .filter(|c| c.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| singular(&reduced))
+}
 
 impl StandingBound {
     /// The bound for `body` standing at `pose` among `transmitters`.
@@ -109,25 +133,13 @@ impl StandingBound {
         }
         let information = self.information(transmitters, body, pose);
         let heading_seen = information[(PSI, PSI)] > 0.0;
-        // A known state (or an unseen heading) is taken out: its row and
-        // column cleared and a one on the diagonal, which inverts to itself
-        // and leaves the others' block as if the state were absent.
-        let mut reduced = information;
+        // A known state (or an unseen heading) is taken out.
         let known = [
             (Z, self.known_height),
             (PSI, !heading_seen),
             (ALPHA, self.alpha_prior_sigma.is_none()),
         ];
-        for (k, _) in known.iter().filter(|(_, is_known)| *is_known) {
-            reduced.row_mut(*k).fill(0.0);
-            reduced.column_mut(*k).fill(0.0);
-            reduced[(*k, *k)] = 1.0;
-        }
-        let covariance = reduced
-            .cholesky()
-            .map(|c| c.inverse())
-            .filter(|c| c.iter().all(|v| v.is_finite()))
-            .ok_or_else(|| singular(&reduced))?;
+        let covariance = remove_known(information, &known)?;
         let variance = |k: usize, is_known: bool| if is_known { 0.0 } else { covariance[(k, k)] };
         let position = AxisErrors::from_variances(nalgebra::Vector3::new(
             covariance[(0, 0)],

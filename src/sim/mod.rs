@@ -11,6 +11,7 @@ mod channel;
 mod metrics;
 mod monte_carlo;
 pub mod paper;
+pub mod path_bound;
 mod scenario;
 mod sensors;
 mod trajectory;

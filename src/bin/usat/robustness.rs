@@ -2,6 +2,7 @@
 
 use usat::sim::Scenario;
 use usat::sim::cases::{self, ErrorTrace};
+use usat::sim::path_bound::PathBound;
 use usat::{TightEkf, TightEkfConfig};
 
 use crate::failure::Failure;
@@ -166,9 +167,22 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
                 TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
             })?;
             let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
+            // The bound with the path known (perfect wheels), at the same
+            // estimates: what no estimator beats.
+            let bound = PathBound {
+                alpha_prior_sigma: config.estimate_alpha.then_some(config.alpha_prior_sigma),
+                known_height: known_height.is_some(),
+            };
+            let mut bounds = Vec::with_capacity(t.len());
+            for (seed, trace) in (1..=runs).zip(&t) {
+                let along = bound.along(&scenario, seed)?;
+                bounds.push(along.position_rms(trace.points.iter().map(|p| p.time)));
+            }
+            let bound_rms = bounds.iter().flatten().sum::<f64>() / bounds.len() as f64;
             println!(
-                "One receiver, {name}, {label}: {:.2} mm RMS, heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
+                "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
                 mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
+                bound_rms * 1e3,
                 mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),
                 mean(&t, |t| t.heading_nees(0.5, f64::INFINITY)),
                 estimates * 100.0

@@ -1,0 +1,264 @@
+//! The Cramér–Rao bound of a moving body whose path relative to its start
+//! is known (docs/maths.md §10.6a): perfect odometry. The unknowns are
+//! where the body started (x, y and its height z), which way it faced (ψ)
+//! and `α`; every range of a simulated run bears on all of them, seen from
+//! wherever the body then was. Real odometry knows the path less well, and
+//! ranges alone less still, so no estimator with or without wheels beats
+//! this bound: a figure below it is out of reach, one above it shows how
+//! much the motion's uncertainty costs.
+
+use nalgebra::{Matrix3x5, SMatrix, SVector, Vector3};
+
+use super::accuracy::AxisErrors;
+use super::bound::{ALPHA, PSI, STATES, Z, remove_known};
+use super::scenario::Scenario;
+use crate::error::Result;
+use crate::settings::{MAX_RATIO, Settings, spread};
+
+/// What the bound assumes beside the path: which of the height and `α`
+/// are known. The ranges' noise is the scenario's.
+///
+/// ```
+/// use usat::sim::path_bound::PathBound;
+/// use usat::sim::{cases, Scenario};
+///
+/// let one = cases::one_receiver(Scenario::paper(0.5));
+/// let free = PathBound::default().along(&one, 1)?;
+/// let floor = PathBound { known_height: true, ..PathBound::default() }.along(&one, 1)?;
+/// // One receiver under ceiling transmitters, one second in: the height
+/// // and α trade against each other, and the course has shown little.
+/// let (a, b) = (free.at(1.0).unwrap(), floor.at(1.0).unwrap());
+/// assert!(a.position.p > 4.0 * b.position.p);
+/// assert!(free.at(one.end_time).unwrap().position.p < 0.2 * a.position.p);
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PathBound {
+    /// `α`'s spread before any range; `None` when it is known exactly.
+    pub alpha_prior_sigma: Option<f64>,
+    /// The height is known (a robot on a level floor).
+    pub known_height: bool,
+}
+
+impl Default for PathBound {
+    /// `α` known to ±0.5 % and the height unknown: what the tight filter
+    /// assumes by default.
+    fn default() -> Self {
+        Self {
+            alpha_prior_sigma: Some(0.005),
+            known_height: false,
+        }
+    }
+}
+
+impl Settings for PathBound {
+    fn validate(&self) -> Result<()> {
+        self.alpha_prior_sigma.map_or(Ok(()), |sigma| {
+            spread("alpha_prior_sigma", sigma, MAX_RATIO)
+        })
+    }
+}
+
+/// The bound after one firing: on the body's position and heading at its
+/// emission time, from every range up to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PathBoundPoint {
+    /// The firing's emission time, seconds.
+    pub time: f64,
+    /// Position, metres (z is 0 when the height is known).
+    pub position: AxisErrors,
+    /// Heading, radians; `None` while no range depends on it (one receiver
+    /// that has not moved).
+    pub heading: Option<f64>,
+}
+
+/// The bound along one run, firing by firing, from the first firing whose
+/// ranges fix the unknowns.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BoundAlongPath {
+    points: Vec<PathBoundPoint>,
+}
+
+impl BoundAlongPath {
+    /// The bound after each firing, in time order.
+    #[must_use]
+    pub fn points(&self) -> &[PathBoundPoint] {
+        &self.points
+    }
+
+    /// The bound in force at `time`: after the last firing emitted at or
+    /// before it (`None` before the first).
+    #[must_use]
+    pub fn at(&self, time: f64) -> Option<&PathBoundPoint> {
+        let after = self.points.partition_point(|p| p.time <= time);
+        after.checked_sub(1).map(|k| &self.points[k])
+    }
+
+    /// The root mean square of the 3-D position bound at `times` (an
+    /// estimator's estimate times, to set beside its RMS error over them);
+    /// `None` if no time has a bound.
+    #[must_use]
+    pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
+        let (sum, n) = times
+            .into_iter()
+            .filter_map(|t| self.at(t))
+            .fold((0.0, 0usize), |(sum, n), p| {
+                (sum + p.position.p * p.position.p, n + 1)
+            });
+        (n > 0).then(|| (sum / n as f64).sqrt())
+    }
+}
+
+impl PathBound {
+    /// The bound along run `seed` of `scenario`: its true poses at each
+    /// firing and the ranges the simulation delivers (a missed one adds
+    /// nothing), each of the scenario's range noise.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidSetting`] for a bad setting; the
+    /// simulation's errors.
+    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<BoundAlongPath> {
+        self.validate()?;
+        let variance = scenario.noise.range_sigma.powi(2);
+        let mut information = SMatrix::<f64, STATES, STATES>::zeros();
+        if let Some(sigma) = self.alpha_prior_sigma {
+            information[(ALPHA, ALPHA)] = 1.0 / (sigma * sigma);
+        }
+        let mut start = None;
+        let mut points = Vec::new();
+        for firing in scenario.simulate(seed)? {
+            let pose = firing.truth.pose;
+            let start = *start.get_or_insert(pose.position);
+            let transmitter = &scenario.transmitters[firing.event.transmitter()];
+            for (offset, range) in scenario.body.offsets().iter().zip(firing.event.ranges()) {
+                if range.is_none() {
+                    continue;
+                }
+                let receiver = pose.transform(offset);
+                let d = receiver - transmitter.position;
+                let distance = d.norm();
+                if distance == 0.0 {
+                    continue;
+                }
+                let u = d / distance;
+                // Turning the start turns the whole path about it: the
+                // receiver moves at right angles to its lever from there.
+                let lever = receiver - start;
+                let turned = Vector3::new(-lever.y, lever.x, 0.0);
+                let g = SVector::<f64, STATES>::from([u.x, u.y, u.z, u.dot(&turned), distance]);
+                information += g * g.transpose() / variance;
+            }
+            let heading_seen = information[(PSI, PSI)] > 0.0;
+            let known = [
+                (Z, self.known_height),
+                (PSI, !heading_seen),
+                (ALPHA, self.alpha_prior_sigma.is_none()),
+            ];
+            let Ok(covariance) = remove_known(information, &known) else {
+                continue;
+            };
+            // The body's position now, as a function of the unknowns.
+            let moved = pose.position - start;
+            let mut jacobian = Matrix3x5::zeros();
+            jacobian[(0, 0)] = 1.0;
+            jacobian[(1, 1)] = 1.0;
+            jacobian[(2, Z)] = if self.known_height { 0.0 } else { 1.0 };
+            if heading_seen {
+                jacobian[(0, PSI)] = -moved.y;
+                jacobian[(1, PSI)] = moved.x;
+            }
+            let position = jacobian * covariance * jacobian.transpose();
+            points.push(PathBoundPoint {
+                time: firing.event.emitted_at(),
+                position: AxisErrors::from_variances(position.diagonal()),
+                heading: heading_seen.then(|| covariance[(PSI, PSI)].sqrt()),
+            });
+        }
+        Ok(BoundAlongPath { points })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Pose;
+    use crate::sim::bound::StandingBound;
+    use crate::sim::cases;
+
+    /// A body that stands still knows its path: after whole cycles the
+    /// bound is the standing body's.
+    #[test]
+    fn a_standing_body_has_the_standing_bound() {
+        let scenario = Scenario::paper(0.0);
+        let bound = PathBound::default().along(&scenario, 3).unwrap();
+        let firings: Vec<_> = scenario.simulate(3).unwrap().collect();
+        let transmitters = scenario.transmitters.len();
+        let pose: Pose = scenario.trajectory.state_at(0.0).pose;
+        for cycles in [2usize, 5, 10] {
+            // The firings go round the transmitters, and none misses.
+            let last = &firings[cycles * transmitters - 1];
+            let point = bound.at(last.event.emitted_at()).unwrap();
+            let standing = StandingBound {
+                range_sigma: scenario.noise.range_sigma,
+                cycles,
+                ..StandingBound::default()
+            }
+            .at(&scenario.transmitters, &scenario.body, &pose)
+            .unwrap();
+            assert!(
+                (point.position.p / standing.position.p - 1.0).abs() < 1e-9,
+                "{cycles} cycles: {point:?} against {standing:?}"
+            );
+            assert!((point.heading.unwrap() / standing.heading.unwrap() - 1.0).abs() < 1e-9);
+        }
+    }
+
+    /// One receiver moving along a line: the heading comes from the course
+    /// (none until it has moved), and knowing the height or α only helps.
+    #[test]
+    fn one_receiver_learns_its_heading_from_its_course() {
+        let scenario = cases::one_receiver(Scenario::paper(0.5));
+        let free = PathBound::default().along(&scenario, 1).unwrap();
+        let first = free.points()[0];
+        let last = *free.points().last().unwrap();
+        assert!(last.heading.unwrap() < 0.01, "{last:?}");
+        assert!(
+            first
+                .heading
+                .is_none_or(|h| h > 10.0 * last.heading.unwrap())
+        );
+        for told in [
+            PathBound {
+                known_height: true,
+                ..PathBound::default()
+            },
+            PathBound {
+                alpha_prior_sigma: None,
+                ..PathBound::default()
+            },
+        ] {
+            let b = told.along(&scenario, 1).unwrap();
+            let end = b.at(last.time).unwrap();
+            assert!(end.position.p < last.position.p);
+        }
+        let times = free.points().iter().map(|p| p.time);
+        let rms = free.position_rms(times).unwrap();
+        assert!(rms > last.position.p && rms.is_finite());
+        assert_eq!(free.at(first.time - 1e-6), None);
+        assert_eq!(free.position_rms([first.time - 1.0]), None);
+    }
+
+    #[test]
+    fn bad_settings_are_errors() {
+        let scenario = Scenario::paper(0.5);
+        for sigma in [0.0, f64::NAN, f64::INFINITY] {
+            let bad = PathBound {
+                alpha_prior_sigma: Some(sigma),
+                ..PathBound::default()
+            };
+            assert!(bad.along(&scenario, 1).is_err());
+        }
+    }
+}
