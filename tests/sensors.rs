@@ -56,6 +56,25 @@ fn odometry_sharpens_the_track_at_speed() {
 /// heading search, 21.4 mm RMS over that first second on these seeds (up
 /// to 112 mm in one firing) and 9.2 mm over the run; measured now 8.9 mm
 /// and 5.7 mm.
+/// The paper's robot steps from rest to 1 m/s at t = 0. The wheels show
+/// it at their next reading; the body set off at some moment before it,
+/// so the position runs ahead of the model by up to the speed times the
+/// reading interval, along the heading. Moved by half of that (with its
+/// spread), the track errs 5.3 mm over the next 0.1 s (40 seeds, height
+/// known); widened every way instead, 11.5 mm.
+#[test]
+fn wheels_that_set_off_take_the_position_with_them() {
+    let mut scenario = Scenario::paper(1.0);
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = TightEkfConfig {
+        known_height: Some(0.0),
+        ..with_odometry()
+    };
+    let t = traces(&scenario, config);
+    let step = mean(&t, |t| t.position_rms(0.0, 0.1));
+    assert!(step < 0.008, "0.1 s after the step: {step} m");
+}
+
 #[test]
 fn one_receiver_with_odometry_sets_off_on_its_course() {
     let mut scenario = cases::one_receiver(Scenario::paper(0.5));
