@@ -691,9 +691,8 @@ pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config
 }
 
 /// The wheels showed the speed changed by `change` (as their reading,
-/// widened, was fused: a reading refused even so changes nothing) at an
-/// unknown moment of the last `elapsed` seconds, all moments alike: beside
-/// the model's
+/// widened, was fused) at an unknown moment of the last `elapsed` seconds,
+/// all moments alike (docs/maths.md §10.5d): beside the model's
 /// prediction the body has gone `change·u` along its heading, u uniform on
 /// [0, elapsed]. Its position moves by half of `change·elapsed` = `r`, and
 /// gains that run's variance `r²/3` along the heading and, as far as the
