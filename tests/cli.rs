@@ -174,6 +174,45 @@ fn the_pose_bound_of_a_setups_room() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The bound along a setup's simulated run: rows in pairs (height
+/// estimated, known), the height's knowledge never hurting, the bound
+/// shrinking as the ranges add up; a bad --every is refused.
+#[test]
+fn the_path_bound_along_a_setups_run() {
+    let dir = scratch("path-bound");
+    let setup = sample("setup.toml");
+    let args = [
+        "accuracy", "path", "--setup", &setup, "--every", "1", "--format", "csv",
+    ];
+    let out = usat(&dir, &args);
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    assert_eq!(
+        text.lines().next(),
+        Some("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg")
+    );
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert!(rows.len() >= 8 && rows.len().is_multiple_of(2), "{rows:?}");
+    let p = |row: &Vec<&str>| row[5].parse::<f64>().unwrap();
+    for pair in rows.chunks(2) {
+        assert_eq!((pair[0][1], pair[1][1]), ("estimated", "known"));
+        assert_eq!(pair[0][0], pair[1][0]);
+        assert!(p(&pair[1]) <= p(&pair[0]), "{pair:?}");
+    }
+    let (first, last) = (&rows[0], &rows[rows.len() - 2]);
+    assert!(p(last) < 0.5 * p(first), "{first:?} {last:?}");
+    let bad = usat(
+        &dir,
+        &["accuracy", "path", "--setup", &setup, "--every", "0"],
+    );
+    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn simulated_odometry_and_gyro_logs_are_tracked() {
     let dir = scratch("sensors");

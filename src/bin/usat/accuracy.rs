@@ -16,6 +16,7 @@ pub enum Command {
     Static(StaticOptions),
     Toa(ToaOptions),
     Pose(PoseOptions),
+    Path(PathOptions),
 }
 
 /// Static accuracy of the three solvers against the Cramér–Rao bound.
@@ -100,12 +101,142 @@ pub struct PoseOptions {
     cycles: Vec<usize>,
 }
 
+/// The Cramér–Rao bound along a setup's simulated run, path known.
+///
+/// The setup's [simulation] run --seed, as a robot whose path relative to
+/// its start is known exactly (perfect wheels) would see it: after each
+/// firing, the bound on its position and heading then, from every range
+/// so far, with the height estimated and known (α's prior from the setup
+/// filter). Printed every --every seconds, and as the RMS over all
+/// firings: no estimator with odometry or without beats it on that run.
+///
+/// CSV rows: time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg (heading empty
+/// while no range depends on it).
+#[derive(clap::Args)]
+pub struct PathOptions {
+    /// Setup file (TOML) with a [simulation] section.
+    #[arg(long)]
+    setup: String,
+    /// Output format.
+    #[arg(long, value_parser = ["text", "csv"], default_value = "text")]
+    format: String,
+    /// Seed of the simulated run.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Seconds between the printed points.
+    #[arg(long, default_value_t = 0.5)]
+    every: f64,
+}
+
 pub fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Static(o) => run_static(o),
         Command::Toa(o) => run_toa(o),
         Command::Pose(o) => run_pose(o),
+        Command::Path(o) => run_path(o),
     }
+}
+
+fn run_path(o: &PathOptions) -> Result<(), Failure> {
+    use usat::sim::path_bound::PathBound;
+    if !(o.every.is_finite() && o.every > 0.0) {
+        return Err(Failure::Run(
+            "--every needs a positive number of seconds".into(),
+        ));
+    }
+    let setup = crate::failure::setup(&o.setup)?;
+    let Some(scenario) = setup.scenario()? else {
+        return Err(Failure::Run(format!(
+            "{}: no [simulation] section",
+            o.setup
+        )));
+    };
+    let filter = setup.tight_config()?;
+    let alpha_prior_sigma = filter.estimate_alpha.then_some(filter.alpha_prior_sigma);
+    let along = |known_height| {
+        PathBound {
+            alpha_prior_sigma,
+            known_height,
+        }
+        .along(&scenario, o.seed)
+    };
+    let (estimated, known) = (along(false)?, along(true)?);
+    // From the firing that completes the first cycle: before it a few
+    // ranges fix the unknowns only barely (one transmitter's ranges to
+    // the body put its bound in kilometres), and no estimator starts.
+    let cycle = scenario.transmitters.len();
+    let from = scenario
+        .simulate(o.seed)?
+        .nth(cycle - 1)
+        .map_or(f64::INFINITY, |f| f.event.emitted_at());
+    let csv = o.format == "csv";
+    if csv {
+        println!("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg");
+    } else {
+        println!(
+            "Cramér–Rao bound along the run of {} (seed {}), path known: position mm, heading °",
+            o.setup, o.seed
+        );
+        println!(
+            "{:>8}{:>10}{:>10}{:>10}{:>10}{:>11}   {:>16}{:>11}",
+            "t s", "x", "y", "z", "3-D", "heading", "3-D, height known", "heading"
+        );
+    }
+    let degrees =
+        |h: Option<f64>, none: &str| h.map_or(none.into(), |h| format!("{:.4}", h.to_degrees()));
+    let mut next = from;
+    for (a, b) in estimated.points().iter().zip(known.points()) {
+        if a.time < next {
+            continue;
+        }
+        next = a.time + o.every;
+        if csv {
+            for (label, p) in [("estimated", a), ("known", b)] {
+                let e = p.position;
+                println!(
+                    "{:.4},{label},{:.4},{:.4},{:.4},{:.4},{}",
+                    p.time,
+                    e.x * 1e3,
+                    e.y * 1e3,
+                    e.z * 1e3,
+                    e.p * 1e3,
+                    degrees(p.heading, "")
+                );
+            }
+        } else {
+            let e = a.position;
+            println!(
+                "{:>8.3}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{:>11}   {:>16.2}{:>11}",
+                a.time,
+                e.x * 1e3,
+                e.y * 1e3,
+                e.z * 1e3,
+                e.p * 1e3,
+                degrees(a.heading, "unseen"),
+                b.position.p * 1e3,
+                degrees(b.heading, "unseen")
+            );
+        }
+    }
+    if !csv {
+        let times = || {
+            estimated
+                .points()
+                .iter()
+                .map(|p| p.time)
+                .filter(|&t| t >= from)
+        };
+        let rms = |bound: &usat::sim::path_bound::BoundAlongPath| {
+            bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3)
+        };
+        println!(
+            "RMS over the {} firings from the first full cycle: {:.2} mm, height known {:.2} mm",
+            times().count(),
+            rms(&estimated),
+            rms(&known)
+        );
+    }
+    Ok(())
 }
 
 fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
