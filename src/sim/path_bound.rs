@@ -75,7 +75,10 @@ pub struct PathBoundPoint {
 }
 
 /// The bound along one run, firing by firing, from the first firing whose
-/// ranges fix the unknowns.
+/// ranges fix the unknowns. Fixing them barely, the first firings' bound
+/// can be huge (one transmitter's ranges to a body of four receivers: a
+/// kilometre), as it should: pool it over an estimator's own estimates
+/// ([`position_rms`](Self::position_rms)), which no filter gives so early.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BoundAlongPath {
     points: Vec<PathBoundPoint>,
