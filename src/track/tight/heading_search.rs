@@ -23,6 +23,7 @@ use super::{Arrival, Counts};
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
 use crate::track::motion::{FIRST_OWN, PSI, X, Y};
+use nalgebra::{Matrix3, Vector3};
 
 /// Headings tried, evenly around the circle.
 pub(super) const HYPOTHESES: usize = 8;
@@ -253,17 +254,45 @@ impl HeadingSearch {
         false
     }
 
-    /// Puts the likeliest hypothesis into `main` (after a reading), its
-    /// heading reported as unknown while others are still likely.
+    /// Puts the likeliest hypothesis into `main` (after a reading). While
+    /// others are still likely its heading is reported as unknown and its
+    /// position as the hypotheses' mixture: their mean weighted by their
+    /// likelihoods, and its covariance (each one's, and their spread about
+    /// the mean). As a robot of one receiver sets off, hypotheses on
+    /// different courses run apart; the likeliest alone, which may change
+    /// from firing to firing, erred by up to 55 mm in the six-transmitter
+    /// room.
     pub fn report(&self, main: &mut Tracks) {
         let Some(best) = self.best() else {
             return;
         };
         main.copy_from(&self.tracks[best]);
-        if self.scores.iter().flatten().count() > 1
-            && let Some(core) = main.core_mut()
-        {
+        if self.scores.iter().flatten().count() <= 1 {
+            return;
+        }
+        let top = self.scores[best].unwrap_or(0.0);
+        let hypotheses = || {
+            self.tracks
+                .iter()
+                .zip(&self.scores)
+                .filter_map(move |(track, score)| {
+                    let weight = (score.as_ref()? - top).exp();
+                    let (m, p) = track.core()?.position();
+                    Some((weight, m, p))
+                })
+        };
+        let total: f64 = hypotheses().map(|(w, _, _)| w).sum();
+        let mean = hypotheses().fold(Vector3::zeros(), |sum, (w, m, _)| sum + w * m) / total;
+        let covariance = hypotheses().fold(Matrix3::zeros(), |sum, (w, m, p)| {
+            let d = m - mean;
+            sum + w * (p + d * d.transpose())
+        }) / total;
+        if let Some(core) = main.core_mut() {
             core.forget_heading(super::start::UNKNOWN_HEADING_VARIANCE);
+            let finite = mean.iter().chain(covariance.iter()).all(|v| v.is_finite());
+            if finite {
+                core.set_position(mean, covariance);
+            }
         }
     }
 
@@ -360,12 +389,40 @@ mod tests {
         assert_eq!(search.scores[1], None, "the duplicate");
         assert_eq!(search.scores[2], None, "the unlikely");
         assert_eq!(search.scores.iter().flatten().count(), HYPOTHESES - 2);
-        // Reported: the best's position, the heading unknown.
+        // Reported: the hypotheses' position (all at the best's here), the
+        // heading unknown.
         assert_eq!(
             main.core().unwrap().entry(X),
             search.tracks[0].core().unwrap().entry(X)
         );
         assert!(heading(&main).1 > 1.0);
+    }
+
+    /// While hypotheses on different courses are alive, the position
+    /// reported is their mixture's: between them by their likelihoods, and
+    /// its variance holds their spread.
+    #[test]
+    fn the_reported_position_is_the_hypotheses_mixture() {
+        let (model, track) = moving_track();
+        let mut search = HeadingSearch::new();
+        search.seed(&model, &track);
+        for score in &mut search.scores[2..] {
+            *score = None;
+        }
+        // Hypothesis 1 run 0.1 m ahead in x, and e times less likely.
+        let (x, variance) = search.tracks[0].core().unwrap().entry(X);
+        let ahead = search.tracks[1].core_mut().unwrap();
+        ahead.set_entry(X, x + 0.1, variance);
+        search.scores[1] = Some(-1.0);
+        let mut main = Tracks::Lost;
+        search.report(&mut main);
+        let (mean, reported) = main.core().unwrap().entry(X);
+        let w = (-1.0f64).exp() / (1.0 + (-1.0f64).exp());
+        assert!((mean - (x + 0.1 * w)).abs() < 1e-12, "{mean}");
+        let spread = w * (1.0 - w) * 0.01;
+        assert!((reported - (variance + spread)).abs() < 1e-12, "{reported}");
+        assert!(heading(&main).1 > 1.0, "the heading unknown");
+        assert!(main.core().unwrap().covariance_is_sound());
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The tight filter's estimate between firings, sized once for its model.
 
-use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vector3};
 
 use super::model::{FilterModel, Fused, UNBIASED};
 use super::sensors::Reading;
@@ -122,6 +122,13 @@ pub(super) trait Core {
     /// Sets state `k` to `mean` with `variance`, uncorrelated with the rest.
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64);
 
+    /// The position's mean and covariance.
+    fn position(&self) -> (Vector3<f64>, Matrix3<f64>);
+
+    /// Sets the position to `mean` with `covariance`, uncorrelated with
+    /// the rest.
+    fn set_position(&mut self, mean: Vector3<f64>, covariance: Matrix3<f64>);
+
     /// Makes the heading unknown: variance `variance`, uncorrelated with
     /// the rest (what one receiver's ranges say of it before it moves).
     fn forget_heading(&mut self, variance: f64);
@@ -242,6 +249,22 @@ impl<const N: usize> Core for Track<N> {
         self.p.row_mut(k).fill(0.0);
         self.p.column_mut(k).fill(0.0);
         self.p[(k, k)] = variance;
+    }
+
+    fn position(&self) -> (Vector3<f64>, Matrix3<f64>) {
+        (
+            self.x.fixed_view::<3, 1>(0, 0).into_owned(),
+            self.p.fixed_view::<3, 3>(0, 0).into_owned(),
+        )
+    }
+
+    fn set_position(&mut self, mean: Vector3<f64>, covariance: Matrix3<f64>) {
+        for k in 0..3 {
+            self.p.row_mut(k).fill(0.0);
+            self.p.column_mut(k).fill(0.0);
+        }
+        self.x.fixed_view_mut::<3, 1>(0, 0).copy_from(&mean);
+        self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&covariance);
     }
 
     fn leave_rest(&mut self, model: &FilterModel) {
