@@ -48,14 +48,6 @@ fn odometry_sharpens_the_track_at_speed() {
     assert!(nees < 6.0, "NEES {nees}");
 }
 
-/// A tag of one receiver on a floor robot with odometry (the sensors
-/// issue's figures: position ≤ 8 mm, heading ≤ 2°, at 0.5 m/s in the
-/// paper's room). Standing still it cannot know its heading; when it sets
-/// off at 0.5 m/s, a filter holding a heading that may be anything drives
-/// the estimate off along it until the ranges pull it round: before the
-/// heading search, 21.4 mm RMS over that first second on these seeds (up
-/// to 112 mm in one firing) and 9.2 mm over the run; measured now 8.9 mm
-/// and 5.7 mm.
 /// The paper's robot steps from rest to 1 m/s at t = 0. The wheels show
 /// it at their next reading; the body set off at some moment before it,
 /// so the position runs ahead of the model by up to the speed times the
@@ -75,6 +67,14 @@ fn wheels_that_set_off_take_the_position_with_them() {
     assert!(step < 0.008, "0.1 s after the step: {step} m");
 }
 
+/// A tag of one receiver on a floor robot with odometry (the sensors
+/// issue's figures: position ≤ 8 mm, heading ≤ 2°, at 0.5 m/s in the
+/// paper's room). Standing still it cannot know its heading; when it sets
+/// off at 0.5 m/s, a filter holding a heading that may be anything drives
+/// the estimate off along it until the ranges pull it round: before the
+/// heading search, 21.4 mm RMS over that first second on these seeds (up
+/// to 112 mm in one firing) and 9.2 mm over the run; measured now 8.5 mm
+/// and 5.2 mm.
 #[test]
 fn one_receiver_with_odometry_sets_off_on_its_course() {
     let mut scenario = cases::one_receiver(Scenario::paper(0.5));
@@ -97,12 +97,12 @@ fn one_receiver_with_odometry_sets_off_on_its_course() {
 /// spread over eight seeds by the normal's quantiles; the simulator's air
 /// is otherwise exactly as configured, which the prior's mean then knows
 /// better than its spread admits). The bound of an estimator that knew
-/// the path exactly (`sim::path_bound`) is 14.5 mm over the run, most of
-/// it in the first two seconds, before the course shows the heading and
-/// with the height and α trading under the ceiling: no estimator reaches
-/// 8 mm here without the height. The filter is within a quarter of it
-/// (1.12 over these eight seeds, 1.24 over 40), and not below it (the
-/// bound holds).
+/// the path exactly (`sim::path_bound`) is 17.2 mm over these runs' estimates
+/// (mean per seed), most of it in the first two seconds, before the course
+/// shows the heading and with the height and α trading under the ceiling:
+/// no estimator reaches 8 mm here without the height. The filter is
+/// within a quarter of it (1.11 over these eight seeds; 1.23 pooled over
+/// 40 seeds of α drawn from the prior), and not below it (the bound holds).
 #[test]
 fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
     let mut scenario = cases::one_receiver(Scenario::paper(0.5));

@@ -176,9 +176,9 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
             let mut bounds = Vec::with_capacity(t.len());
             for (seed, trace) in (1..=runs).zip(&t) {
                 let along = bound.along(&scenario, seed)?;
-                bounds.push(along.position_rms(trace.points.iter().map(|p| p.time)));
+                bounds.extend(along.position_rms(trace.points.iter().map(|p| p.time)));
             }
-            let bound_rms = bounds.iter().flatten().sum::<f64>() / bounds.len() as f64;
+            let bound_rms = bounds.iter().sum::<f64>() / bounds.len() as f64;
             println!(
                 "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
                 mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,

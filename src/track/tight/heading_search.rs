@@ -277,8 +277,9 @@ impl HeadingSearch {
                 .zip(&self.scores)
                 .filter_map(move |(track, score)| {
                     let weight = (score.as_ref()? - top).exp();
-                    let (m, p) = track.core()?.position();
-                    Some((weight, m, p))
+                    let pose = track.core()?.pose();
+                    let p = pose.covariance?.fixed_view::<3, 3>(0, 0).into_owned();
+                    Some((weight, pose.pose.position.coords, p))
                 })
         };
         let total: f64 = hypotheses().map(|(w, _, _)| w).sum();

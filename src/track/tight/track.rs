@@ -122,9 +122,6 @@ pub(super) trait Core {
     /// Sets state `k` to `mean` with `variance`, uncorrelated with the rest.
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64);
 
-    /// The position's mean and covariance.
-    fn position(&self) -> (Vector3<f64>, Matrix3<f64>);
-
     /// Sets the position to `mean` with `covariance`, uncorrelated with
     /// the rest.
     fn set_position(&mut self, mean: Vector3<f64>, covariance: Matrix3<f64>);
@@ -249,13 +246,6 @@ impl<const N: usize> Core for Track<N> {
         self.p.row_mut(k).fill(0.0);
         self.p.column_mut(k).fill(0.0);
         self.p[(k, k)] = variance;
-    }
-
-    fn position(&self) -> (Vector3<f64>, Matrix3<f64>) {
-        (
-            self.x.fixed_view::<3, 1>(0, 0).into_owned(),
-            self.p.fixed_view::<3, 3>(0, 0).into_owned(),
-        )
     }
 
     fn set_position(&mut self, mean: Vector3<f64>, covariance: Matrix3<f64>) {
