@@ -176,7 +176,8 @@ fn the_pose_bound_of_a_setups_room() {
 
 /// The bound along a setup's simulated run: rows in pairs (height
 /// estimated, known), the height's knowledge never hurting, the bound
-/// shrinking as the ranges add up; a bad --every is refused.
+/// shrinking as the ranges add up, looser for wheels of unknown scale; a
+/// bad --every or scale spread is refused.
 #[test]
 fn the_path_bound_along_a_setups_run() {
     let dir = scratch("path-bound");
@@ -205,11 +206,31 @@ fn the_path_bound_along_a_setups_run() {
     }
     let (first, last) = (&rows[0], &rows[rows.len() - 2]);
     assert!(p(last) < 0.5 * p(first), "{first:?} {last:?}");
-    let bad = usat(
-        &dir,
-        &["accuracy", "path", "--setup", &setup, "--every", "0"],
-    );
-    assert_eq!(bad.status.code(), Some(1), "{bad:?}");
+    // Wheels of unknown scale: the bound is looser by the end of the run.
+    let scaled: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--speed-scale-sigma", "0.05"])
+        .collect();
+    let out = usat(&dir, &scaled);
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    let last_scaled: Vec<&str> = text.lines().rev().nth(1).unwrap().split(',').collect();
+    assert_eq!(last_scaled[0], last[0]);
+    assert!(p(&last_scaled) > p(last), "{last_scaled:?} {last:?}");
+    for bad_args in [
+        &["accuracy", "path", "--setup", &setup, "--every", "0"][..],
+        &[
+            "accuracy",
+            "path",
+            "--setup",
+            &setup,
+            "--speed-scale-sigma=-1",
+        ][..],
+    ] {
+        let bad = usat(&dir, bad_args);
+        assert_eq!(bad.status.code(), Some(1), "{bad:?}");
+    }
     std::fs::remove_dir_all(dir).ok();
 }
 

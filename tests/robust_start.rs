@@ -308,8 +308,8 @@ fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
         "detected {detected} m, free {free_rms} m"
     );
     // Both let go when the robot sets off: the hold at some cost (7.9 mm
-    // against 7.6 here), the detected rest at less (none on these seeds,
-    // 1 % at 1 m/s over 100 in `reproduce_paper`).
+    // against 7.6 here), the detected rest at none (it does better, 7.5 mm:
+    // the firing that ends it is fused again with the speed unknown).
     let moving = Scenario::paper(1.0);
     let moving_free = rms_from(&traces(&moving, free), 0.0);
     let moving_held = rms_from(&traces(&moving, held), 0.0);
@@ -318,6 +318,35 @@ fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
     assert!(
         moving_detected < 1.03 * moving_free,
         "detected at 1 m/s: {moving_detected} m against {moving_free} m"
+    );
+}
+
+/// A robot that sets off at 1 m/s from a stand: the moving track, which
+/// stood beside the held copy, has the small speed spread of a robot
+/// standing. The firing that ends the copy's lead is fused again with the
+/// speed as unknown as when a hold ends, and the track follows the start
+/// at once: 8.7 mm RMS over the first half second on these seeds (height
+/// known), against 10.0 mm before, when it took that firing as it came
+/// (as a filter that never holds a copy still does).
+#[test]
+fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
+    let moving = Scenario::paper(1.0);
+    let floor = TightEkfConfig {
+        known_height: Some(0.0),
+        ..TightEkfConfig::default()
+    };
+    let without_copy = TightEkfConfig {
+        detect_rest: false,
+        ..floor
+    };
+    let setting_off = |config| {
+        let t = traces(&moving, config);
+        mean(&t, |t| t.position_rms(0.0, 0.5))
+    };
+    let (detected, free) = (setting_off(floor), setting_off(without_copy));
+    assert!(
+        detected < 0.93 * free,
+        "first half second: {detected} m, {free} m without the held copy"
     );
 }
 

@@ -111,6 +111,7 @@ fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
     let bound = PathBound {
         alpha_prior_sigma: Some(config.alpha_prior_sigma),
         known_height: false,
+        speed_scale_sigma: None,
     };
     let quantiles = [-1.534, -0.887, -0.489, -0.157, 0.157, 0.489, 0.887, 1.534];
     let (mut filter, mut known) = (0.0, 0.0);
@@ -129,6 +130,42 @@ fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
     let (ratio, known) = (filter / known, known / quantiles.len() as f64);
     assert!(known > 0.010, "the bound: {known} m");
     assert!((0.9..1.4).contains(&ratio), "filter / bound {ratio}");
+}
+
+/// The paper's robot with wheels 2 % fast, at 1 m/s: the filter learns the
+/// scale from the ranges, and no estimator can learn it faster than they
+/// tell it. The bound of an estimator that knew the path but for its
+/// length (the scale's prior the filter's, ±5 %) is 4.74 mm RMS from
+/// t = 0; the filter's RMS, pooled over 40 seeds, is within 1 % of it
+/// (4.78 mm). With the length known too the bound is 3.99 mm: the
+/// sensors issue's 4.5 mm asks for less than the ranges can tell.
+#[test]
+fn odometry_of_unknown_scale_is_tracked_at_the_bound() {
+    let mut scenario = Scenario::paper(1.0);
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let config = with_odometry();
+    let bound = PathBound {
+        alpha_prior_sigma: Some(config.alpha_prior_sigma),
+        known_height: false,
+        speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
+    };
+    let (mut filter, mut known, mut n) = (0.0, 0.0, 0);
+    for seed in 1..=40 {
+        let mut f = TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        let trace = ErrorTrace::run(&scenario, seed, &mut f).unwrap();
+        let along = bound.along(&scenario, seed).unwrap();
+        for p in trace.between(0.0, f64::INFINITY) {
+            filter += p.position_error.powi(2);
+            known += along.at(p.time).unwrap().position.p.powi(2);
+            n += 1;
+        }
+    }
+    let (filter, known) = ((filter / n as f64).sqrt(), (known / n as f64).sqrt());
+    assert!(known > 0.0045, "the bound: {known} m");
+    assert!(
+        (0.95..1.1).contains(&(filter / known)),
+        "filter {filter} m, bound {known} m"
+    );
 }
 
 /// One receiver with odometry on a curve: the heading search's hypotheses

@@ -99,10 +99,10 @@ pub(super) const ALPHA: usize = 4;
 ///
 /// # Errors
 /// [`Error::DegenerateLayout`] when the rest does not invert.
-pub(super) fn remove_known(
-    information: SMatrix<f64, STATES, STATES>,
+pub(super) fn remove_known<const N: usize>(
+    information: SMatrix<f64, N, N>,
     known: &[(usize, bool)],
-) -> Result<SMatrix<f64, STATES, STATES>> {
+) -> Result<SMatrix<f64, N, N>> {
     let mut reduced = information;
     for (k, _) in known.iter().filter(|(_, is_known)| *is_known) {
         reduced.row_mut(*k).fill(0.0);
@@ -195,8 +195,11 @@ impl StandingBound {
 
 /// The error for an information matrix that does not invert, with its
 /// condition number.
-fn singular(information: &SMatrix<f64, STATES, STATES>) -> Error {
-    let eigenvalues = information.symmetric_eigenvalues();
+fn singular<const N: usize>(information: &SMatrix<f64, N, N>) -> Error {
+    // Sized at run time: the eigen-solver's bounds do not hold for every
+    // const size, and this is an error's path, not a hot one.
+    let eigenvalues =
+        nalgebra::DMatrix::from_column_slice(N, N, information.as_slice()).symmetric_eigenvalues();
     let (low, high) = (eigenvalues.min(), eigenvalues.max());
     Error::DegenerateLayout {
         degeneracy: Degeneracy::SingularGeometry,

@@ -5,15 +5,22 @@
 //! wherever the body then was. Real odometry knows the path less well, and
 //! ranges alone less still, so no estimator with or without wheels beats
 //! this bound: a figure below it is out of reach, one above it shows how
-//! much the motion's uncertainty costs.
+//! much the motion's uncertainty costs. Wheels whose scale error is learnt
+//! know the path but for its length: [`PathBound::speed_scale_sigma`] adds
+//! that scale as a sixth unknown, the bound such a filter can reach.
 
-use nalgebra::{Matrix3x5, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3x6, SMatrix, SVector, Vector3};
 
 use super::accuracy::AxisErrors;
-use super::bound::{ALPHA, PSI, STATES, Z, remove_known};
+use super::bound::{ALPHA, PSI, Z, remove_known};
 use super::scenario::Scenario;
 use crate::error::Result;
 use crate::settings::{MAX_RATIO, Settings, spread};
+
+/// The unknowns: the standing bound's five, of the start, and the path's
+/// length scale.
+const UNKNOWNS: usize = 6;
+const SCALE: usize = 5;
 
 /// What the bound assumes beside the path: which of the height and `α`
 /// are known. The ranges' noise is the scenario's.
@@ -39,6 +46,12 @@ pub struct PathBound {
     pub alpha_prior_sigma: Option<f64>,
     /// The height is known (a robot on a level floor).
     pub known_height: bool,
+    /// The path's length scale is unknown, with this spread before any
+    /// range (0.05: wheels that read within ±5 %, as
+    /// [`OdometryModel`](crate::track::OdometryModel) assumes by default);
+    /// `None` when it is known (perfect wheels).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub speed_scale_sigma: Option<f64>,
 }
 
 impl Default for PathBound {
@@ -48,15 +61,23 @@ impl Default for PathBound {
         Self {
             alpha_prior_sigma: Some(0.005),
             known_height: false,
+            speed_scale_sigma: None,
         }
     }
 }
 
 impl Settings for PathBound {
     fn validate(&self) -> Result<()> {
-        self.alpha_prior_sigma.map_or(Ok(()), |sigma| {
-            spread("alpha_prior_sigma", sigma, MAX_RATIO)
-        })
+        let spreads = [
+            ("alpha_prior_sigma", self.alpha_prior_sigma),
+            ("speed_scale_sigma", self.speed_scale_sigma),
+        ];
+        for (name, sigma) in spreads {
+            if let Some(sigma) = sigma {
+                spread(name, sigma, MAX_RATIO)?;
+            }
+        }
+        Ok(())
     }
 }
 
@@ -125,9 +146,12 @@ impl PathBound {
     pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<BoundAlongPath> {
         self.validate()?;
         let variance = scenario.noise.range_sigma.powi(2);
-        let mut information = SMatrix::<f64, STATES, STATES>::zeros();
+        let mut information = SMatrix::<f64, UNKNOWNS, UNKNOWNS>::zeros();
         if let Some(sigma) = self.alpha_prior_sigma {
             information[(ALPHA, ALPHA)] = 1.0 / (sigma * sigma);
+        }
+        if let Some(sigma) = self.speed_scale_sigma {
+            information[(SCALE, SCALE)] = 1.0 / (sigma * sigma);
         }
         let mut start = None;
         let mut points = Vec::new();
@@ -150,7 +174,17 @@ impl PathBound {
                 // receiver moves at right angles to its lever from there.
                 let lever = receiver - start;
                 let turned = Vector3::new(-lever.y, lever.x, 0.0);
-                let g = SVector::<f64, STATES>::from([u.x, u.y, u.z, u.dot(&turned), distance]);
+                // Scaling the path stretches the body's way from the start
+                // (its receivers' levers about it are the body's own).
+                let moved = pose.position - start;
+                let g = SVector::<f64, UNKNOWNS>::from([
+                    u.x,
+                    u.y,
+                    u.z,
+                    u.dot(&turned),
+                    distance,
+                    u.dot(&moved),
+                ]);
                 information += g * g.transpose() / variance;
             }
             let heading_seen = information[(PSI, PSI)] > 0.0;
@@ -158,19 +192,23 @@ impl PathBound {
                 (Z, self.known_height),
                 (PSI, !heading_seen),
                 (ALPHA, self.alpha_prior_sigma.is_none()),
+                (SCALE, self.speed_scale_sigma.is_none()),
             ];
             let Ok(covariance) = remove_known(information, &known) else {
                 continue;
             };
             // The body's position now, as a function of the unknowns.
             let moved = pose.position - start;
-            let mut jacobian = Matrix3x5::zeros();
+            let mut jacobian = Matrix3x6::zeros();
             jacobian[(0, 0)] = 1.0;
             jacobian[(1, 1)] = 1.0;
             jacobian[(2, Z)] = if self.known_height { 0.0 } else { 1.0 };
             if heading_seen {
                 jacobian[(0, PSI)] = -moved.y;
                 jacobian[(1, PSI)] = moved.x;
+            }
+            if self.speed_scale_sigma.is_some() {
+                jacobian.set_column(SCALE, &moved);
             }
             let position = jacobian * covariance * jacobian.transpose();
             points.push(PathBoundPoint {
@@ -253,12 +291,43 @@ mod tests {
         assert_eq!(free.position_rms([first.time - 1.0]), None);
     }
 
+    /// Wheels of unknown scale know the path less well, by more the
+    /// farther the body has gone; standing, not at all.
+    #[test]
+    fn a_path_known_but_for_its_length_bounds_more_loosely() {
+        let scale = |sigma| PathBound {
+            speed_scale_sigma: sigma,
+            ..PathBound::default()
+        };
+        let moving = Scenario::paper(1.0);
+        let (known, stretched) = (
+            scale(None).along(&moving, 2).unwrap(),
+            scale(Some(0.05)).along(&moving, 2).unwrap(),
+        );
+        let standing = |b: &BoundAlongPath| b.at(-0.01).unwrap().position.p;
+        assert!((standing(&stretched) / standing(&known) - 1.0).abs() < 1e-9);
+        let end = |b: &BoundAlongPath| b.points().last().unwrap().position.p;
+        assert!(
+            end(&stretched) > 1.3 * end(&known),
+            "{} {}",
+            end(&stretched),
+            end(&known)
+        );
+        let tighter = scale(Some(0.001)).along(&moving, 2).unwrap();
+        assert!(end(&tighter) < end(&stretched) && end(&tighter) >= end(&known));
+    }
+
     #[test]
     fn bad_settings_are_errors() {
         let scenario = Scenario::paper(0.5);
         for sigma in [0.0, f64::NAN, f64::INFINITY] {
             let bad = PathBound {
                 alpha_prior_sigma: Some(sigma),
+                ..PathBound::default()
+            };
+            assert!(bad.along(&scenario, 1).is_err());
+            let bad = PathBound {
+                speed_scale_sigma: Some(sigma),
                 ..PathBound::default()
             };
             assert!(bad.along(&scenario, 1).is_err());

@@ -109,6 +109,8 @@ pub struct PoseOptions {
 /// so far, with the height estimated and known (α's prior from the setup
 /// filter). Printed every --every seconds, and as the RMS over all
 /// firings: no estimator with odometry or without beats it on that run.
+/// With --speed-scale-sigma the path's length is known only to that
+/// fraction (wheels whose scale error the filter learns).
 ///
 /// CSV rows: time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg (heading empty
 /// while no range depends on it).
@@ -126,6 +128,10 @@ pub struct PathOptions {
     /// Seconds between the printed points.
     #[arg(long, default_value_t = 0.5)]
     every: f64,
+    /// The path's length scale is unknown, to this fraction (0.05: wheels
+    /// within ±5 %); by default it is known.
+    #[arg(long)]
+    speed_scale_sigma: Option<f64>,
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -157,6 +163,7 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
         PathBound {
             alpha_prior_sigma,
             known_height,
+            speed_scale_sigma: o.speed_scale_sigma,
         }
         .along(&scenario, o.seed)
     };
@@ -173,8 +180,11 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
     if csv {
         println!("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg");
     } else {
+        let path = o.speed_scale_sigma.map_or("path known".into(), |s| {
+            format!("path known but for its length (±{:.1} %)", s * 100.0)
+        });
         println!(
-            "Cramér–Rao bound along the run of {} (seed {}), path known: position mm, heading °",
+            "Cramér–Rao bound along the run of {} (seed {}), {path}: position mm, heading °",
             o.setup, o.seed
         );
         println!(

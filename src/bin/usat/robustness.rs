@@ -167,11 +167,13 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
                 TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
             })?;
             let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
-            // The bound with the path known (perfect wheels), at the same
-            // estimates: what no estimator beats.
+            // The bound with the path known (perfect wheels; with wheels, up
+            // to the scale error the filter learns), at the same estimates:
+            // what no estimator beats.
             let bound = PathBound {
                 alpha_prior_sigma: config.estimate_alpha.then_some(config.alpha_prior_sigma),
                 known_height: known_height.is_some(),
+                speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
             };
             let mut bounds = Vec::with_capacity(t.len());
             for (seed, trace) in (1..=runs).zip(&t) {
@@ -180,7 +182,8 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
             }
             let bound_rms = bounds.iter().sum::<f64>() / bounds.len() as f64;
             println!(
-                "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
+                "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known{} {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
+                if wheels { " but for its length" } else { "" },
                 mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
                 bound_rms * 1e3,
                 mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),

@@ -443,8 +443,9 @@ impl TightEkf {
             return Ok(());
         }
         self.live.rest.consider(&self.model, &self.live.track);
+        let searching = self.live.search.is_some() && !self.live.heading_known;
         let fused = match self.live.search.as_deref_mut() {
-            Some(search) if !self.live.heading_known => search.fuse_firing(
+            Some(search) if searching => search.fuse_firing(
                 &self.model,
                 &self.live.track,
                 transmitter,
@@ -452,21 +453,19 @@ impl TightEkf {
                 &mut self.live.counts,
             )?,
             _ => {
-                // Scored only to weigh it against the held copy.
-                let score = self.live.rest.is_active();
-                let track = self.live.track.core_mut().expect("checked above");
-                track.fuse_firing(
-                    &self.model,
-                    transmitter,
-                    arrivals,
-                    &mut self.live.counts,
-                    score,
-                )?
+                self.live.rest.remember(&self.live.track);
+                let counts = self.live.counts;
+                let fused = self.fuse_track(transmitter, arrivals, false)?;
+                self.live
+                    .rest
+                    .fuse_firing(&self.model, transmitter, arrivals, &fused);
+                if self.live.rest.set_off() {
+                    self.fuse_set_off(transmitter, arrivals, fused, counts)
+                } else {
+                    fused
+                }
             }
         };
-        self.live
-            .rest
-            .fuse_firing(&self.model, transmitter, arrivals, &fused);
         let track = self.live.track.core_mut().expect("checked above");
         self.live.counts.firings += 1;
         // Each step checks the covariance's diagonal; this, the whole of it,
@@ -503,6 +502,62 @@ impl TightEkf {
             self.find_heading();
         }
         Ok(())
+    }
+
+    /// Fuses again a firing that ended the held copy's lead, from the
+    /// moving track before it with its speed as unknown as when a hold ends
+    /// (the robot may have set off). Kept if the ranges favour it over
+    /// `first`, the firing as the moving track first took it, and it shows
+    /// the robot clearly moving; else the first take stands. `counts`: the
+    /// filter's counts before the firing (docs/maths.md §10.5b).
+    fn fuse_set_off(
+        &mut self,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        first: model::Fused,
+        counts: Counts,
+    ) -> model::Fused {
+        let first_counts = self.live.counts;
+        self.live.rest.swap_before(&mut self.live.track);
+        self.live.counts = counts;
+        let track = self.live.track.core_mut().expect("the caller checked");
+        track.leave_rest(&self.model);
+        match self.fuse_track(transmitter, arrivals, true) {
+            Ok(widened)
+                if widened.log_likelihood > first.log_likelihood
+                    && self
+                        .live
+                        .track
+                        .core()
+                        .is_some_and(|t| t.clearly_moving(&self.model)) =>
+            {
+                widened
+            }
+            _ => {
+                self.live.rest.swap_before(&mut self.live.track);
+                self.live.counts = first_counts;
+                first
+            }
+        }
+    }
+
+    /// Fuses a firing into the moving track, scored if `score` or while a
+    /// held copy runs (to weigh the two).
+    fn fuse_track(
+        &mut self,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        score: bool,
+    ) -> Result<model::Fused> {
+        let score = score || self.live.rest.is_active();
+        let track = self.live.track.core_mut().expect("the caller checked");
+        track.fuse_firing(
+            &self.model,
+            transmitter,
+            arrivals,
+            &mut self.live.counts,
+            score,
+        )
     }
 
     /// A track of one receiver: before its heading is known, the heading

@@ -80,6 +80,20 @@ impl FilterModel {
         })
     }
 
+    /// Whether a state of these means and variances (by slot) is of a body
+    /// clearly moving: some velocity beyond three standard deviations of
+    /// zero.
+    pub fn clearly_moving(
+        &self,
+        mean: impl Fn(usize) -> f64,
+        variance: impl Fn(usize) -> f64,
+    ) -> bool {
+        self.own_states().iter().enumerate().any(|(i, slot)| {
+            let k = FIRST_OWN + i;
+            slot.velocity && mean(k) * mean(k) > 9.0 * variance(k)
+        })
+    }
+
     /// The number of transmitter–receiver pairs.
     pub fn pairs(&self) -> usize {
         self.transmitters.len() * self.body.receiver_count()

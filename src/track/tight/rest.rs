@@ -36,6 +36,12 @@ const DROP_BELOW: f64 = -8.0;
 #[derive(Debug)]
 pub(super) struct Rest {
     track: Tracks,
+    /// The moving track before the latest firing, kept while the held copy
+    /// was reported: the state to fuse that firing from again if it turns
+    /// out to be the robot setting off.
+    before: Tracks,
+    /// Whether `before` holds the moving track of the latest firing.
+    remembered: bool,
     /// Log-likelihood of the ranges since the copy was made, held copy
     /// minus moving track, within [`DROP_BELOW`, `MAX_LEAD`].
     lead: f64,
@@ -51,6 +57,8 @@ impl Clone for Rest {
     fn clone(&self) -> Self {
         Self {
             track: self.track.clone(),
+            before: self.before.clone(),
+            remembered: self.remembered,
             lead: self.lead,
             last: self.last,
             fits: self.fits,
@@ -61,6 +69,8 @@ impl Clone for Rest {
     /// Into the storage already held (a history's checkpoint).
     fn clone_from(&mut self, source: &Self) {
         self.track.copy_from(&source.track);
+        self.before.copy_from(&source.before);
+        self.remembered = source.remembered;
         self.lead = source.lead;
         self.last = source.last;
         self.fits = source.fits;
@@ -73,6 +83,8 @@ impl Rest {
     pub fn new() -> Self {
         Self {
             track: Tracks::Lost,
+            before: Tracks::Lost,
+            remembered: false,
             lead: 0.0,
             last: 0.0,
             fits: true,
@@ -97,6 +109,31 @@ impl Rest {
     /// Drops the held copy (the track starts again, or moves).
     pub fn clear(&mut self) {
         self.active = false;
+        self.remembered = false;
+    }
+
+    /// Before a firing: keeps `main`, the moving track, while the held copy
+    /// is reported (see [`set_off`](Self::set_off)).
+    pub fn remember(&mut self, main: &Tracks) {
+        self.remembered = self.leading().is_some();
+        if self.remembered {
+            self.before.copy_from(main);
+        }
+    }
+
+    /// After a firing: whether the held copy was reported before it and is
+    /// no longer (the moving track as it was then is kept). That firing is the first to
+    /// show the robot setting off, and the moving track, which has stood
+    /// for as long as the copy was held, took it with the small speed
+    /// spread of a robot standing: fused again from here with the speed
+    /// widened, it follows the start at once (docs/maths.md §10.5b).
+    pub fn set_off(&self) -> bool {
+        self.remembered && self.leading().is_none()
+    }
+
+    /// Swaps `main` with the moving track kept before the latest firing.
+    pub fn swap_before(&mut self, main: &mut Tracks) {
+        std::mem::swap(&mut self.before, main);
     }
 
     /// Before a firing: starts a held copy of `main` if none runs and

@@ -143,6 +143,9 @@ pub(super) trait Core {
     /// [`FilterModel::may_be_standing`] of this track.
     fn still(&self, model: &FilterModel) -> bool;
 
+    /// [`FilterModel::clearly_moving`] of this track.
+    fn clearly_moving(&self, model: &FilterModel) -> bool;
+
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
 
@@ -267,6 +270,10 @@ impl<const N: usize> Core for Track<N> {
 
     fn still(&self, model: &FilterModel) -> bool {
         model.may_be_standing(|k| self.x[k], |k| self.p[(k, k)])
+    }
+
+    fn clearly_moving(&self, model: &FilterModel) -> bool {
+        model.clearly_moving(|k| self.x[k], |k| self.p[(k, k)])
     }
 
     fn at_rest(&self) -> bool {
