@@ -350,6 +350,34 @@ fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
     );
 }
 
+/// A tag of one receiver standing still: no range says which way it
+/// faces, so its heading search runs for as long as it stands, and the copy
+/// held at rest is weighed against the search's likeliest hypothesis. Its
+/// ranges add up as a standing robot's do: 3.2 mm RMS from 1 s to 4 s on
+/// these seeds (height known), against 8.2 mm when the copy waited for the
+/// heading (as a filter without it still does).
+#[test]
+fn a_standing_tag_of_one_receiver_adds_up_its_ranges() {
+    let still = cases::one_receiver(Scenario::paper(0.0));
+    let floor = TightEkfConfig {
+        known_height: Some(0.0),
+        ..TightEkfConfig::default()
+    };
+    let free = TightEkfConfig {
+        detect_rest: false,
+        ..floor
+    };
+    let standing = |config| {
+        let t = traces(&still, config);
+        mean(&t, |t| t.position_rms(1.0, 4.0))
+    };
+    let (held, moving_model) = (standing(floor), standing(free));
+    assert!(
+        held < 0.6 * moving_model,
+        "standing tag: {held} m, {moving_model} m without the held copy"
+    );
+}
+
 /// A robot that drives, then stops: the copy held at rest takes over
 /// wherever the stop is, not only at a start.
 #[test]

@@ -181,9 +181,9 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
                 bounds.extend(along.position_rms(trace.points.iter().map(|p| p.time)));
             }
             let bound_rms = bounds.iter().sum::<f64>() / bounds.len() as f64;
+            let length = if wheels { " but for its length" } else { "" };
             println!(
-                "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known{} {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
-                if wheels { " but for its length" } else { "" },
+                "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known{length} {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
                 mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
                 bound_rms * 1e3,
                 mean(&t, |t| t.heading_rms(0.5, f64::INFINITY)).to_degrees(),

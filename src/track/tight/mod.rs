@@ -445,13 +445,21 @@ impl TightEkf {
         self.live.rest.consider(&self.model, &self.live.track);
         let searching = self.live.search.is_some() && !self.live.heading_known;
         let fused = match self.live.search.as_deref_mut() {
-            Some(search) if searching => search.fuse_firing(
-                &self.model,
-                &self.live.track,
-                transmitter,
-                arrivals,
-                &mut self.live.counts,
-            )?,
+            Some(search) if searching => {
+                let fused = search.fuse_firing(
+                    &self.model,
+                    &self.live.track,
+                    transmitter,
+                    arrivals,
+                    &mut self.live.counts,
+                )?;
+                // Standing, the heading no range sees does not matter: the
+                // held copy is weighed against the likeliest hypothesis.
+                self.live
+                    .rest
+                    .fuse_firing(&self.model, transmitter, arrivals, &fused);
+                fused
+            }
             _ => {
                 self.live.rest.remember(&self.live.track);
                 let counts = self.live.counts;
