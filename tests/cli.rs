@@ -276,3 +276,31 @@ fn simulated_odometry_and_gyro_logs_are_tracked() {
     assert!(heading(&with_sensors) < 0.8 * ranges_only);
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// The hard cases' report: every one-receiver row gives its RMS and the
+/// bound beside it as numbers where they belong, the bound below twice the
+/// RMS (a filter comes below it only where the simulated air is exactly
+/// as its α prior's mean says, and then by little).
+#[test]
+fn robustness_reports_each_one_receiver_row_with_its_bound() {
+    let dir = scratch("robustness");
+    let out = usat(&dir, &["robustness", "--runs", "2"]);
+    assert!(out.status.success(), "{out:?}");
+    let text = stdout(&out);
+    let rows: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("One receiver"))
+        .collect();
+    assert_eq!(rows.len(), 9, "{text}");
+    for row in rows {
+        let number_before = |marker: &str| -> f64 {
+            let head = &row[..row.find(marker).unwrap_or_else(|| panic!("{row}"))];
+            let word = head.rsplit(' ').next().unwrap();
+            word.parse().unwrap_or_else(|_| panic!("{row}"))
+        };
+        let rms = number_before(" mm RMS");
+        let bound = number_before("), heading");
+        assert!(rms > 0.0 && bound > 0.0 && bound < 2.0 * rms, "{row}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
