@@ -330,23 +330,10 @@ fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
 /// (as a filter that never holds a copy still does).
 #[test]
 fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
-    let moving = Scenario::paper(1.0);
-    let floor = TightEkfConfig {
-        known_height: Some(0.0),
-        ..TightEkfConfig::default()
-    };
-    let without_copy = TightEkfConfig {
-        detect_rest: false,
-        ..floor
-    };
-    let setting_off = |config| {
-        let t = traces(&moving, config);
-        mean(&t, |t| t.position_rms(0.0, 0.5))
-    };
-    let (detected, free) = (setting_off(floor), setting_off(without_copy));
+    let (held, free) = with_and_without_the_held_copy(&Scenario::paper(1.0), 0.0, 0.5);
     assert!(
-        detected < 0.93 * free,
-        "first half second: {detected} m, {free} m without the held copy"
+        held < 0.93 * free,
+        "first half second: {held} m, {free} m without the held copy"
     );
 }
 
@@ -359,23 +346,27 @@ fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
 #[test]
 fn a_standing_tag_of_one_receiver_adds_up_its_ranges() {
     let still = cases::one_receiver(Scenario::paper(0.0));
+    let (held, free) = with_and_without_the_held_copy(&still, 1.0, 4.0);
+    assert!(
+        held < 0.6 * free,
+        "standing tag: {held} m, {free} m without the held copy"
+    );
+}
+
+/// The mean position RMS from `from` to `to` seconds of a floor robot's
+/// filter (height known) over `scenario`'s runs, with the copy held at rest
+/// and without it.
+fn with_and_without_the_held_copy(scenario: &Scenario, from: f64, to: f64) -> (f64, f64) {
     let floor = TightEkfConfig {
         known_height: Some(0.0),
         ..TightEkfConfig::default()
     };
+    let rms = |config| mean(&traces(scenario, config), |t| t.position_rms(from, to));
     let free = TightEkfConfig {
         detect_rest: false,
         ..floor
     };
-    let standing = |config| {
-        let t = traces(&still, config);
-        mean(&t, |t| t.position_rms(1.0, 4.0))
-    };
-    let (held, moving_model) = (standing(floor), standing(free));
-    assert!(
-        held < 0.6 * moving_model,
-        "standing tag: {held} m, {moving_model} m without the held copy"
-    );
+    (rms(floor), rms(free))
 }
 
 /// A robot that drives, then stops: the copy held at rest takes over
