@@ -353,6 +353,35 @@ fn a_standing_tag_of_one_receiver_adds_up_its_ranges() {
     );
 }
 
+/// The same tag setting off at 0.5 m/s: the firing that ends the held
+/// copy's lead shows the start, and every heading hypothesis, which stood
+/// beside the copy with a standing tag's speed spread, has its speed made
+/// as unknown as when a hold ends. Over its first second moving: 16.1 mm
+/// RMS over 100 seeds (height known), against 17.6 mm before and without
+/// the held copy (on the first 8 seeds alone the two are within 2 %).
+#[test]
+fn a_tag_of_one_receiver_setting_off_takes_up_its_speed() {
+    let tag = cases::one_receiver(Scenario::paper(0.5));
+    let floor = TightEkfConfig {
+        known_height: Some(0.0),
+        ..TightEkfConfig::default()
+    };
+    let first_second = |config| {
+        let make = || TightEkf::new(config, &tag.transmitters, tag.body.clone());
+        let t = ErrorTrace::runs(&tag, 1..=100, make).unwrap();
+        mean(&t, |t| t.position_rms(0.0, 1.0))
+    };
+    let held = first_second(floor);
+    let free = first_second(TightEkfConfig {
+        detect_rest: false,
+        ..floor
+    });
+    assert!(
+        held < 0.95 * free,
+        "first second: {held} m, {free} m without the held copy"
+    );
+}
+
 /// The mean position RMS from `from` to `to` seconds of a floor robot's
 /// filter (height known) over `scenario`'s runs, with the copy held at rest
 /// and without it.

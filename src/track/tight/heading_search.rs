@@ -174,6 +174,16 @@ impl HeadingSearch {
         Ok(fused)
     }
 
+    /// The robot has set off from a stand: every hypothesis's speeds as
+    /// unknown as when a hold ends.
+    pub fn set_off(&mut self, model: &FilterModel) {
+        for (hypothesis, score) in self.tracks.iter_mut().zip(&self.scores) {
+            if let (Some(_), Some(core)) = (score, hypothesis.core_mut()) {
+                core.leave_rest(model);
+            }
+        }
+    }
+
     /// Fuses a reading of the robot's own sensors into every hypothesis
     /// (unscored: the rates and speeds it reads do not depend on the
     /// heading). Returns whether the likeliest took it.

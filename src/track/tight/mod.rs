@@ -446,6 +446,7 @@ impl TightEkf {
         let searching = self.live.search.is_some() && !self.live.heading_known;
         let fused = match self.live.search.as_deref_mut() {
             Some(search) if searching => {
+                let was_leading = self.live.rest.leading().is_some();
                 let fused = search.fuse_firing(
                     &self.model,
                     &self.live.track,
@@ -458,6 +459,12 @@ impl TightEkf {
                 self.live
                     .rest
                     .fuse_firing(&self.model, transmitter, arrivals, &fused);
+                if was_leading && self.live.rest.leading().is_none() {
+                    // The firing that ends the copy's lead shows the tag
+                    // setting off: each hypothesis has stood beside it, its
+                    // speed spread a standing tag's.
+                    search.set_off(&self.model);
+                }
                 fused
             }
             _ => {
