@@ -180,6 +180,15 @@ const READING_LAG: f64 = 0.1;
 /// broken by rounding is caught within a few seconds.
 const FULL_CHECK_INTERVAL: usize = 64;
 
+/// A prediction longer than this (seconds, many firing intervals) is
+/// followed by a full check of the covariance too: across a long gap the
+/// process noise grows the variances by many orders of magnitude, and the
+/// firing after it shrinks them again, where rounding can leave the
+/// covariance indefinite with every variance still positive (after 661 s
+/// with the largest accepted noise densities and ranges of 10⁻⁸ m, an
+/// eigenvalue of −38 beside one of 66,000).
+const LONG_PREDICTION: f64 = 1.0;
+
 /// The heading standard deviation a fit must reach for a body of one
 /// receiver to know its heading, radians: 10°.
 const HEADING_FOUND: f64 = 0.175;
@@ -443,6 +452,11 @@ impl TightEkf {
             return Ok(());
         }
         self.live.rest.consider(&self.model, &self.live.track);
+        // An event may bring no usable range (an arrival delivered apart).
+        let predicted_for = match (self.live.track.core(), arrivals.first()) {
+            (Some(track), Some(first)) => first.received - track.time(),
+            _ => 0.0,
+        };
         let searching = self.live.search.is_some() && !self.live.heading_known;
         let fused = match self.live.search.as_deref_mut() {
             Some(search) if searching => {
@@ -485,7 +499,8 @@ impl TightEkf {
         self.live.counts.firings += 1;
         // Each step checks the covariance's diagonal; this, the whole of it,
         // now and then, as rounding would break it slowly if at all.
-        let unsound = self.live.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL)
+        let unsound = (self.live.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL)
+            || predicted_for > LONG_PREDICTION)
             && !track.covariance_is_sound();
         let manoeuvring =
             self.live.counts.consecutive_manoeuvres > 2 * self.model.transmitters.len();
