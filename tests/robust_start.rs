@@ -330,7 +330,7 @@ fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
 /// (as a filter that never holds a copy still does).
 #[test]
 fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
-    let (held, free) = with_and_without_the_held_copy(&Scenario::paper(1.0), 0.0, 0.5);
+    let (held, free) = with_and_without_the_held_copy(&Scenario::paper(1.0), SEEDS, 0.0, 0.5);
     assert!(
         held < 0.93 * free,
         "first half second: {held} m, {free} m without the held copy"
@@ -346,7 +346,7 @@ fn a_robot_setting_off_from_a_stand_is_followed_at_once() {
 #[test]
 fn a_standing_tag_of_one_receiver_adds_up_its_ranges() {
     let still = cases::one_receiver(Scenario::paper(0.0));
-    let (held, free) = with_and_without_the_held_copy(&still, 1.0, 4.0);
+    let (held, free) = with_and_without_the_held_copy(&still, SEEDS, 1.0, 4.0);
     assert!(
         held < 0.6 * free,
         "standing tag: {held} m, {free} m without the held copy"
@@ -362,20 +362,7 @@ fn a_standing_tag_of_one_receiver_adds_up_its_ranges() {
 #[test]
 fn a_tag_of_one_receiver_setting_off_takes_up_its_speed() {
     let tag = cases::one_receiver(Scenario::paper(0.5));
-    let floor = TightEkfConfig {
-        known_height: Some(0.0),
-        ..TightEkfConfig::default()
-    };
-    let first_second = |config| {
-        let make = || TightEkf::new(config, &tag.transmitters, tag.body.clone());
-        let t = ErrorTrace::runs(&tag, 1..=100, make).unwrap();
-        mean(&t, |t| t.position_rms(0.0, 1.0))
-    };
-    let held = first_second(floor);
-    let free = first_second(TightEkfConfig {
-        detect_rest: false,
-        ..floor
-    });
+    let (held, free) = with_and_without_the_held_copy(&tag, 1..=100, 0.0, 1.0);
     assert!(
         held < 0.95 * free,
         "first second: {held} m, {free} m without the held copy"
@@ -383,14 +370,23 @@ fn a_tag_of_one_receiver_setting_off_takes_up_its_speed() {
 }
 
 /// The mean position RMS from `from` to `to` seconds of a floor robot's
-/// filter (height known) over `scenario`'s runs, with the copy held at rest
-/// and without it.
-fn with_and_without_the_held_copy(scenario: &Scenario, from: f64, to: f64) -> (f64, f64) {
+/// filter (height known) over `scenario`'s runs of `seeds`, with the copy
+/// held at rest and without it.
+fn with_and_without_the_held_copy(
+    scenario: &Scenario,
+    seeds: std::ops::RangeInclusive<u64>,
+    from: f64,
+    to: f64,
+) -> (f64, f64) {
     let floor = TightEkfConfig {
         known_height: Some(0.0),
         ..TightEkfConfig::default()
     };
-    let rms = |config| mean(&traces(scenario, config), |t| t.position_rms(from, to));
+    let rms = |config| {
+        let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+        let t = ErrorTrace::runs(scenario, seeds.clone(), make).unwrap();
+        mean(&t, |t| t.position_rms(from, to))
+    };
     let free = TightEkfConfig {
         detect_rest: false,
         ..floor

@@ -22,8 +22,8 @@ use crate::settings::{MAX_RATIO, Settings, spread};
 const UNKNOWNS: usize = 6;
 const SCALE: usize = 5;
 
-/// What the bound assumes beside the path: which of the height and `α`
-/// are known. The ranges' noise is the scenario's.
+/// What the bound assumes beside the path: which of the height, `α` and
+/// the path's length are known. The ranges' noise is the scenario's.
 ///
 /// ```
 /// use usat::sim::path_bound::PathBound;
@@ -159,6 +159,9 @@ impl PathBound {
             let pose = firing.truth.pose;
             let start = *start.get_or_insert(pose.position);
             let transmitter = &scenario.transmitters[firing.event.transmitter()];
+            // The body's way from the start: scaling the path stretches it
+            // (its receivers' levers about it are the body's own).
+            let moved = pose.position - start;
             for (offset, range) in scenario.body.offsets().iter().zip(firing.event.ranges()) {
                 if range.is_none() {
                     continue;
@@ -174,9 +177,6 @@ impl PathBound {
                 // receiver moves at right angles to its lever from there.
                 let lever = receiver - start;
                 let turned = Vector3::new(-lever.y, lever.x, 0.0);
-                // Scaling the path stretches the body's way from the start
-                // (its receivers' levers about it are the body's own).
-                let moved = pose.position - start;
                 let g = SVector::<f64, UNKNOWNS>::from([
                     u.x,
                     u.y,
@@ -198,7 +198,6 @@ impl PathBound {
                 continue;
             };
             // The body's position now, as a function of the unknowns.
-            let moved = pose.position - start;
             let mut jacobian = Matrix3x6::zeros();
             jacobian[(0, 0)] = 1.0;
             jacobian[(1, 1)] = 1.0;
@@ -292,7 +291,8 @@ mod tests {
     }
 
     /// Wheels of unknown scale know the path less well, by more the
-    /// farther the body has gone; standing, not at all.
+    /// farther the body has gone (3.6 mm against 1.9 mm at the end of the
+    /// paper's line at 1 m/s); standing, not at all.
     #[test]
     fn a_path_known_but_for_its_length_bounds_more_loosely() {
         let scale = |sigma| PathBound {

@@ -458,9 +458,11 @@ impl TightEkf {
             _ => 0.0,
         };
         let searching = self.live.search.is_some() && !self.live.heading_known;
+        // A firing that ends the held copy's lead shows the robot setting
+        // off (docs/maths.md §10.5b).
+        let was_leading = self.live.rest.leading().is_some();
         let fused = match self.live.search.as_deref_mut() {
             Some(search) if searching => {
-                let was_leading = self.live.rest.leading().is_some();
                 let fused = search.fuse_firing(
                     &self.model,
                     &self.live.track,
@@ -482,13 +484,15 @@ impl TightEkf {
                 fused
             }
             _ => {
-                self.live.rest.remember(&self.live.track);
+                if was_leading {
+                    self.live.rest.keep_before(&self.live.track);
+                }
                 let counts = self.live.counts;
                 let fused = self.fuse_track(transmitter, arrivals, false)?;
                 self.live
                     .rest
                     .fuse_firing(&self.model, transmitter, arrivals, &fused);
-                if self.live.rest.set_off() {
+                if was_leading && self.live.rest.leading().is_none() {
                     self.fuse_set_off(transmitter, arrivals, fused, counts)
                 } else {
                     fused

@@ -40,8 +40,6 @@ pub(super) struct Rest {
     /// was reported: the state to fuse that firing from again if it turns
     /// out to be the robot setting off.
     before: Tracks,
-    /// Whether `before` holds the moving track of the latest firing.
-    remembered: bool,
     /// Log-likelihood of the ranges since the copy was made, held copy
     /// minus moving track, within [`DROP_BELOW`, `MAX_LEAD`].
     lead: f64,
@@ -58,7 +56,6 @@ impl Clone for Rest {
         Self {
             track: self.track.clone(),
             before: self.before.clone(),
-            remembered: self.remembered,
             lead: self.lead,
             last: self.last,
             fits: self.fits,
@@ -70,7 +67,6 @@ impl Clone for Rest {
     fn clone_from(&mut self, source: &Self) {
         self.track.copy_from(&source.track);
         self.before.copy_from(&source.before);
-        self.remembered = source.remembered;
         self.lead = source.lead;
         self.last = source.last;
         self.fits = source.fits;
@@ -84,7 +80,6 @@ impl Rest {
         Self {
             track: Tracks::Lost,
             before: Tracks::Lost,
-            remembered: false,
             lead: 0.0,
             last: 0.0,
             fits: true,
@@ -109,29 +104,20 @@ impl Rest {
     /// Drops the held copy (the track starts again, or moves).
     pub fn clear(&mut self) {
         self.active = false;
-        self.remembered = false;
     }
 
-    /// Before a firing: keeps `main`, the moving track, while the held copy
-    /// is reported (see [`set_off`](Self::set_off)).
-    pub fn remember(&mut self, main: &Tracks) {
-        self.remembered = self.leading().is_some();
-        if self.remembered {
-            self.before.copy_from(main);
-        }
+    /// Before a firing the held copy leads: keeps `main`, the moving track.
+    /// If the firing ends the lead, it is the first to show the robot
+    /// setting off, and the moving track, which has stood for as long as the
+    /// copy was held, took it with the small speed spread of a robot
+    /// standing: fused again from here with the speed widened, it follows
+    /// the start at once (docs/maths.md §10.5b).
+    pub fn keep_before(&mut self, main: &Tracks) {
+        self.before.copy_from(main);
     }
 
-    /// After a firing: whether the held copy was reported before it and is
-    /// no longer (the moving track as it was then is kept). That firing is the first to
-    /// show the robot setting off, and the moving track, which has stood
-    /// for as long as the copy was held, took it with the small speed
-    /// spread of a robot standing: fused again from here with the speed
-    /// widened, it follows the start at once (docs/maths.md §10.5b).
-    pub fn set_off(&self) -> bool {
-        self.remembered && self.leading().is_none()
-    }
-
-    /// Swaps `main` with the moving track kept before the latest firing.
+    /// Swaps `main` with the moving track kept by
+    /// [`keep_before`](Self::keep_before).
     pub fn swap_before(&mut self, main: &mut Tracks) {
         std::mem::swap(&mut self.before, main);
     }
