@@ -266,13 +266,28 @@ fn simulated_odometry_and_gyro_logs_are_tracked() {
             .and_then(|deg| deg.parse::<f64>().ok())
             .unwrap_or_else(|| panic!("no heading RMS in {text}"))
     };
-    let track = [
-        "track", "--setup", &setup, "--log", "a.csv", "--truth", "t.csv",
-    ];
-    let ranges_only = heading(&track);
-    let mut with_sensors = track.to_vec();
-    with_sensors.extend(["--odometry", "o.csv", "--gyro", "g.csv"]);
-    // The sample run measured: 0.327° from the ranges, 0.187° with both.
+    // The filter with sensors runs the configured motion model alone (the
+    // sensors measure what the motion mix guesses at): so does the filter
+    // it is compared with.
+    let text = std::fs::read_to_string(&setup).unwrap();
+    let unmixed = dir.join("unmixed.toml");
+    std::fs::write(
+        &unmixed,
+        text.replacen("[filter]\n", "[filter]\nmotion_mix = false\n", 1),
+    )
+    .unwrap();
+    let unmixed = unmixed.to_string_lossy().into_owned();
+    let track = |setup: &str| {
+        [
+            "track", "--setup", setup, "--log", "a.csv", "--truth", "t.csv",
+        ]
+        .map(str::to_owned)
+    };
+    let ranges_only = heading(&track(&unmixed).each_ref().map(String::as_str));
+    let mut with_sensors = track(&setup).to_vec();
+    with_sensors.extend(["--odometry", "o.csv", "--gyro", "g.csv"].map(str::to_owned));
+    let with_sensors: Vec<&str> = with_sensors.iter().map(String::as_str).collect();
+    // The sample run measured: 0.327° from the ranges, 0.210° with both.
     assert!(heading(&with_sensors) < 0.8 * ranges_only);
     std::fs::remove_dir_all(dir).ok();
 }

@@ -739,9 +739,9 @@ proptest! {
     /// before), and a propagation speed of 10⁻¹⁰ m/s made flight times of
     /// 10¹⁰ s.
     #[test]
-    fn settings_beyond_their_bounds_are_refused(over in decades(-6..300), which in 0usize..24) {
+    fn settings_beyond_their_bounds_are_refused(over in decades(-6..300), which in 0usize..26) {
         use usat::settings::{MAX_ANGLE, MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, PROPAGATION_SPEEDS};
-        use usat::track::{GyroModel, OdometryModel};
+        use usat::track::{GyroModel, MotionMix, OdometryModel};
         let above = |bound: f64| bound * (1.0 + over);
         let t = TightEkfConfig::default();
         let p = PaperEkfConfig::default();
@@ -771,6 +771,8 @@ proptest! {
             20 => TightEkfConfig { odometry: Some(OdometryModel { interval: MIN_INTERVAL / (1.0 + over), ..odometry }), ..t }.validate(),
             21 => PaperEkfConfig { firing_interval: MIN_INTERVAL / (1.0 + over), ..p }.validate(),
             22 => PaperEkfConfig { firing_interval: above(MAX_DURATION), ..p }.validate(),
+            23 => TightEkfConfig { motion_mix: Some(MotionMix { smooth_ratio: above(1.0), ..MotionMix::default() }), ..t }.validate(),
+            24 => TightEkfConfig { motion_mix: Some(MotionMix { mean_sojourn: above(MAX_DURATION), ..MotionMix::default() }), ..t }.validate(),
             _ => PaperEkfConfig { process: usat::track::PaperProcessNoise { position: above(MAX_NOISE_DENSITY), ..p.process }, ..p }.validate(),
         };
         prop_assert!(matches!(refused, Err(Error::InvalidSetting { .. })), "{which}: {refused:?}");

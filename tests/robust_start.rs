@@ -92,6 +92,36 @@ fn the_start_is_consistent_from_the_first_estimate() {
     }
 }
 
+/// The paper's straight line at 1 m/s: the smooth manner of the motion mix
+/// follows the cruise, the agile one the set-off, and the mixture knows
+/// how good it is from the start.
+#[test]
+fn a_cruising_robot_is_followed_by_the_smooth_manner() {
+    let line = Scenario::paper(1.0);
+    let unmixed = TightEkfConfig {
+        motion_mix: None,
+        ..TightEkfConfig::default()
+    };
+    let (mixed, alone) = (
+        traces(&line, TightEkfConfig::default()),
+        traces(&line, unmixed),
+    );
+    let rms = |t: &[ErrorTrace]| mean(t, |t| t.position_rms(0.0, f64::INFINITY));
+    let heading = |t: &[ErrorTrace]| mean(t, |t| t.heading_rms(0.0, f64::INFINITY));
+    // Measured (40 seeds): 6.65 → 5.66 mm, 0.34° → 0.23°.
+    assert!(
+        rms(&mixed) < 0.93 * rms(&alone),
+        "{} m mixed, {} m alone",
+        rms(&mixed),
+        rms(&alone)
+    );
+    assert!(heading(&mixed) < heading(&alone));
+    for (from, to) in [(f64::NEG_INFINITY, 2.0), (f64::NEG_INFINITY, f64::INFINITY)] {
+        let nees = mean(&mixed, |t| t.mean_nees(from, to));
+        assert!((2.0..=6.0).contains(&nees), "NEES {nees} up to {to} s");
+    }
+}
+
 #[test]
 fn a_kidnapped_robot_is_found_again_within_a_second() {
     let t = traces(&cases::kidnap(1.0, 2.0), TightEkfConfig::default());
@@ -284,8 +314,10 @@ fn a_smoother_on_a_mis_modelled_log_is_no_worse_than_the_filter() {
 #[test]
 fn holding_a_standing_robot_at_rest_adds_up_its_ranges() {
     let still = Scenario::paper(0.0);
+    // Without the motion mix, whose smooth track stands almost as still.
     let free = TightEkfConfig {
         detect_rest: false,
+        motion_mix: None,
         ..TightEkfConfig::default()
     };
     let held = TightEkfConfig {
@@ -402,15 +434,21 @@ fn a_robot_that_stops_has_its_ranges_added_up() {
     // At (4, 4) after 8.5 s, then 3 s standing.
     let stop = scenario.end_time;
     scenario.end_time = stop + 3.0;
+    // Without the motion mix, whose smooth track stands almost as still
+    // (with it: 2.9 mm against 3.4 mm).
+    let unmixed = TightEkfConfig {
+        motion_mix: None,
+        ..TightEkfConfig::default()
+    };
     let free = TightEkfConfig {
         detect_rest: false,
-        ..TightEkfConfig::default()
+        ..unmixed
     };
     let standing = |config| {
         let t = traces(&scenario, config);
         mean(&t, |t| t.position_rms(stop + 1.0, f64::INFINITY))
     };
-    let (moving_model, detected) = (standing(free), standing(TightEkfConfig::default()));
+    let (moving_model, detected) = (standing(free), standing(unmixed));
     // Measured: 2.8 mm against 4.9 mm.
     assert!(
         detected < 0.8 * moving_model,

@@ -21,6 +21,16 @@ fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
     cases::mean_over(traces, f).unwrap()
 }
 
+/// The filter without the motion mix: with wheels or a gyro the tight
+/// filter runs its configured motion model alone, so the filter the sensors
+/// are weighed against does too.
+fn unmixed() -> TightEkfConfig {
+    TightEkfConfig {
+        motion_mix: None,
+        ..TightEkfConfig::default()
+    }
+}
+
 fn with_odometry() -> TightEkfConfig {
     TightEkfConfig {
         odometry: Some(OdometryModel::default()),
@@ -34,10 +44,7 @@ fn odometry_sharpens_the_track_at_speed() {
     let mut wheels = plain.clone();
     // The paper's speed noise, and wheels 2 % fast and turning 10 % fast.
     wheels.sensors.odometry = Some(SimulatedOdometry::default());
-    let (a, b) = (
-        traces(&plain, TightEkfConfig::default()),
-        traces(&wheels, with_odometry()),
-    );
+    let (a, b) = (traces(&plain, unmixed()), traces(&wheels, with_odometry()));
     let settled = |t: &ErrorTrace| t.position_rms(2.0, f64::INFINITY);
     let heading = |t: &ErrorTrace| t.heading_rms(0.0, f64::INFINITY);
     // Measured (4 seeds): 5.8 → 3.1 mm after 2 s, 0.32° → 0.20° over the run.
@@ -263,7 +270,7 @@ fn the_wheels_scale_errors_are_learnt_on_a_turn() {
 fn a_gyro_bias_is_learnt_and_the_heading_gains() {
     let mut scenario = cases::dropout_in_turn(100.0, 0.0);
     scenario.end_time = 20.0;
-    let plain = traces(&scenario, TightEkfConfig::default());
+    let plain = traces(&scenario, unmixed());
     scenario.sensors.gyro = Some(SimulatedGyro::default());
     let config = TightEkfConfig {
         gyro: Some(GyroModel::default()),

@@ -31,6 +31,7 @@
 //! gate = 10.83                   # χ² threshold per range, or "off"
 //! # known_height_m = 0.0         # planar motion on a level floor
 //! # detect_rest = true           # a copy held at rest while the robot stands
+//! # motion_mix = true            # a smooth manner of motion mixed with the agile one
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
 //!
@@ -84,7 +85,8 @@ use crate::replay::PairCalibration;
 #[cfg(feature = "sim")]
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
 use crate::track::{
-    CovarianceUpdate, GyroModel, MotionModel, OdometryModel, PairBiasModel, TightEkfConfig,
+    CovarianceUpdate, GyroModel, MotionMix, MotionModel, OdometryModel, PairBiasModel,
+    TightEkfConfig,
 };
 
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
@@ -315,6 +317,10 @@ pub struct FilterSpec {
     /// Whether the tight filter runs a copy held at rest while the robot
     /// may be standing (see [`TightEkfConfig::detect_rest`]). Default true.
     pub detect_rest: bool,
+    /// Whether the tight filter mixes a smooth manner of motion with the
+    /// configured one (see [`TightEkfConfig::motion_mix`]), with its
+    /// default settings. Default true.
+    pub motion_mix: bool,
 }
 
 impl Default for FilterSpec {
@@ -336,6 +342,7 @@ impl Default for FilterSpec {
             pair_bias_time_s: 1.0,
             huber: tight.huber,
             detect_rest: tight.detect_rest,
+            motion_mix: tight.motion_mix.is_some(),
         }
     }
 }
@@ -853,6 +860,7 @@ impl Setup {
             },
             huber: spec.huber,
             detect_rest: spec.detect_rest,
+            motion_mix: spec.motion_mix.then(MotionMix::default),
             known_height: spec.known_height_m,
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,

@@ -33,7 +33,7 @@ pub use smoother::{
     smooth_states, smooth_states_inputs,
 };
 pub use tight::{
-    GyroModel, MAX_BIASED_PAIRS, OdometryModel, PairBiasModel, StartProblem, TightEkf,
+    GyroModel, MAX_BIASED_PAIRS, MotionMix, OdometryModel, PairBiasModel, StartProblem, TightEkf,
     TightEkfConfig,
 };
 

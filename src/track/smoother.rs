@@ -279,6 +279,16 @@ pub trait Reversible: Estimator + Clone {
     /// The propagation speed the ranges were made with, m/s: a backward
     /// pass is exact only when flights are instantaneous by comparison.
     fn propagation_speed(&self) -> f64;
+
+    /// The filter as [`smooth_states`] runs its passes: one Gaussian track
+    /// each, whose full states it can combine. A filter that mixes several
+    /// tracks (the tight filter's
+    /// [`motion_mix`](crate::TightEkfConfig::motion_mix)) gives the mix up;
+    /// by default the filter as it is.
+    #[must_use]
+    fn single_track(self) -> Self {
+        self
+    }
 }
 
 /// What a state is, for combining two passes' estimates of it.
@@ -361,7 +371,7 @@ pub fn smooth_states_inputs<F: Reversible>(
     let events = inputs;
     check_order(events)?;
     let epochs = epochs(events);
-    let backward = make()?;
+    let backward = make()?.single_track();
     let speed = backward.propagation_speed();
     if speed < MIN_REVERSIBLE_SPEED {
         return Err(Error::NotReversible {
@@ -373,7 +383,7 @@ pub fn smooth_states_inputs<F: Reversible>(
     let roles: Vec<SlotRole> = (0..MAX_STATE_LEN).map(|k| backward.slot_role(k)).collect();
     let (checkpoints, refused_backward) = backward_checkpoints(backward, events, &epochs);
 
-    let mut forward = make()?;
+    let mut forward = make()?.single_track();
     let mut refused_forward = 0;
     let mut merge = Merge::default();
     let mut predictions = Vec::with_capacity(CHUNK);

@@ -4,7 +4,7 @@ use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use super::sensors::{GyroModel, OdometryModel, SensorSlots};
 use crate::error::{Error, Result};
 use crate::settings::{
-    MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO,
+    MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL,
     PROPAGATION_SPEEDS, Settings, at_most, between, gate, length, positive, spread,
 };
 use crate::solver::Side;
@@ -141,12 +141,51 @@ pub struct TightEkfConfig {
     pub max_delay: f64,
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
+    /// A second, smooth manner of motion beside the configured one, the two
+    /// mixed by how well each explains the ranges (an interacting multiple
+    /// model filter, docs/maths.md §10.5e): a robot cruising is followed with
+    /// little process noise, and one that sets off, stops or turns with the
+    /// configured noise. `None` runs the configured model alone. Default
+    /// `None`.
+    #[cfg_attr(feature = "serde", serde(default = "motion_mix_by_default"))]
+    pub motion_mix: Option<MotionMix>,
+}
+
+/// Two manners of motion mixed ([`TightEkfConfig::motion_mix`]): the
+/// configured one (agile) and one whose speeds and rates change less.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct MotionMix {
+    /// The smooth model's acceleration noise densities (of every speed and
+    /// rate the motion model has) as a fraction of the configured ones, in
+    /// (0, 1].
+    pub smooth_ratio: f64,
+    /// How long, on average, the robot keeps to either manner of motion,
+    /// seconds: the chance of a switch between two firings `dt` apart is
+    /// `1 − exp(−dt / mean_sojourn)`.
+    pub mean_sojourn: f64,
+}
+
+impl Default for MotionMix {
+    fn default() -> Self {
+        Self {
+            smooth_ratio: 0.05,
+            mean_sojourn: 5.0,
+        }
+    }
 }
 
 /// [`TightEkfConfig::detect_rest`]'s default, for a setting read without it.
 #[cfg(feature = "serde")]
 fn detect_rest_by_default() -> bool {
     true
+}
+
+/// [`TightEkfConfig::motion_mix`]'s default, for a setting read without it.
+#[cfg(feature = "serde")]
+#[allow(clippy::unnecessary_wraps)] // serde's default must return the field's type
+fn motion_mix_by_default() -> Option<MotionMix> {
+    Some(MotionMix::default())
 }
 
 impl Default for TightEkfConfig {
@@ -180,6 +219,7 @@ impl Default for TightEkfConfig {
             odometry: None,
             max_delay: 0.0,
             covariance_update: CovarianceUpdate::Joseph,
+            motion_mix: Some(MotionMix::default()),
         }
     }
 }
@@ -203,6 +243,19 @@ impl TightEkfConfig {
             Some(i) => own.get(i).map_or(0.0, |slot| (slot.noise)(self)),
         })
         .map(|sigma| sigma * sigma)
+    }
+
+    /// [`process_noise_densities`](Self::process_noise_densities) for the
+    /// smooth model of [`motion_mix`](Self::motion_mix) (the configured
+    /// ones without it): every speed's and rate's scaled by the square of
+    /// its ratio.
+    pub(super) fn smooth_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
+        let mut noise = self.process_noise_densities();
+        let ratio = self.motion_mix.map_or(1.0, |mix| mix.smooth_ratio);
+        for density in &mut noise[FIRST_OWN..] {
+            *density *= ratio * ratio;
+        }
+        noise
     }
 
     /// [`process_noise_densities`](Self::process_noise_densities) for a
@@ -299,6 +352,14 @@ impl Settings for TightEkfConfig {
                 "pair_bias.correlation_time",
                 bias.correlation_time,
                 MAX_DURATION,
+            )?;
+        }
+        if let Some(mix) = self.motion_mix {
+            spread("motion_mix.smooth_ratio", mix.smooth_ratio, 1.0)?;
+            between(
+                "motion_mix.mean_sojourn",
+                mix.mean_sojourn,
+                (MIN_INTERVAL, MAX_DURATION),
             )?;
         }
         if let Some(k) = self.huber {

@@ -10,13 +10,14 @@ mod config;
 mod divergence;
 mod heading_search;
 mod history;
+mod mix;
 mod model;
 mod rest;
 mod sensors;
 mod start;
 mod track;
 
-pub use config::{MAX_BIASED_PAIRS, PairBiasModel, TightEkfConfig};
+pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasModel, TightEkfConfig};
 pub use sensors::{GyroModel, OdometryModel};
 
 use crate::error::{Error, Result};
@@ -32,6 +33,7 @@ use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use divergence::Divergence;
 use heading_search::HeadingSearch;
+use mix::Mix;
 use model::FilterModel;
 use rest::Rest;
 use sensors::Reading;
@@ -103,6 +105,9 @@ struct Live {
     /// A copy of the track held at rest while it may be standing, reported
     /// while the ranges favour it (see `rest`).
     rest: Box<Rest>,
+    /// With [`TightEkfConfig::motion_mix`], the track moved by the smooth
+    /// model beside this one's (see `mix`).
+    mix: Option<Box<Mix>>,
 }
 
 impl Live {
@@ -119,6 +124,7 @@ impl Live {
         self.heading_known = other.heading_known;
         self.search.clone_from(&other.search);
         self.rest.clone_from(&other.rest);
+        self.mix.clone_from(&other.mix);
     }
 }
 
@@ -223,6 +229,7 @@ impl TightEkf {
                 config,
                 process_noise: config.process_noise_densities(),
                 rest_noise: config.rest_noise_densities(),
+                smooth_noise: config.smooth_noise_densities(),
                 sensors,
                 sensor_states: sensors.states(&config),
                 transmitters: transmitters.to_vec(),
@@ -242,6 +249,12 @@ impl TightEkf {
                 search: (receivers == 1 && config.pair_bias.is_none())
                     .then(|| Box::new(HeadingSearch::new())),
                 rest: Box::new(Rest::new()),
+                // Wheels or a gyro measure the motion the mix would guess
+                // at from the ranges alone (docs/maths.md §10.5e).
+                mix: config
+                    .motion_mix
+                    .filter(|_| config.gyro.is_none() && config.odometry.is_none())
+                    .map(|mix| Box::new(Mix::new(mix))),
             },
             history: None,
         };
@@ -326,8 +339,19 @@ impl TightEkf {
             states.clone().find(|s| s.name == name).map(|s| s.slot)
         };
         let k = self.model.config.motion.slot(name).or_else(sensor)?;
-        let (mean, variance) = self.reported().core()?.entry(k);
+        let (mean, variance) = self.reported_entry(k)?;
         Some((mean, variance.sqrt()))
+    }
+
+    /// The reported mean and variance of state `k` (see
+    /// [`reported`](Self::reported)), mixed with the smooth track's while
+    /// a motion mix runs.
+    fn reported_entry(&self, k: usize) -> Option<(f64, f64)> {
+        let own = self.reported().core()?.entry(k);
+        Some(match self.reported_mix() {
+            Some(mix) => mix.entry(own, k, self.slot_role(k).angle),
+            None => own,
+        })
     }
 
     /// The estimated bias of the range from `transmitter` to `receiver`
@@ -342,8 +366,17 @@ impl TightEkf {
         }
         self.model.config.pair_bias?;
         let k = self.model.first_bias() + transmitter * receivers + receiver;
-        let (mean, variance) = self.reported().core()?.entry(k);
+        let (mean, variance) = self.reported_entry(k)?;
         Some((mean, variance.sqrt()))
+    }
+
+    /// The motion mix, while its mixture is reported: not while the copy
+    /// held at rest leads.
+    fn reported_mix(&self) -> Option<&Mix> {
+        if self.live.rest.leading().is_some() {
+            return None;
+        }
+        self.live.mix.as_deref()
     }
 
     /// The track whose estimate is reported: the copy held at rest while
@@ -392,6 +425,7 @@ impl TightEkf {
         }
         self.live.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
         self.live.rest.clear();
+        self.park_mix();
         self.live.divergence.clear();
         self.live.start_problem = None;
         self.live.counts.consecutive_manoeuvres = 0;
@@ -432,6 +466,7 @@ impl TightEkf {
             self.live.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.live.track = Tracks::Lost;
             self.live.rest.clear();
+            self.park_mix();
             self.live.recent.keep_last(1);
             self.live.counts.restarts += 1;
         }
@@ -463,6 +498,9 @@ impl TightEkf {
         let was_leading = self.live.rest.leading().is_some();
         let fused = match self.live.search.as_deref_mut() {
             Some(search) if searching => {
+                if let Some(mix) = self.live.mix.as_deref_mut() {
+                    mix.park();
+                }
                 let fused = search.fuse_firing(
                     &self.model,
                     &self.live.track,
@@ -488,7 +526,11 @@ impl TightEkf {
                     self.live.rest.keep_before(&self.live.track);
                 }
                 let counts = self.live.counts;
-                let fused = self.fuse_track(transmitter, arrivals, false)?;
+                let mixing = self.mix_before(arrivals, was_leading);
+                let fused = self.fuse_track(transmitter, arrivals, mixing)?;
+                if let Some(mix) = self.live.mix.as_deref_mut().filter(|_| mixing) {
+                    mix.fuse_firing(&self.model, transmitter, arrivals, &fused);
+                }
                 self.live
                     .rest
                     .fuse_firing(&self.model, transmitter, arrivals, &fused);
@@ -529,6 +571,7 @@ impl TightEkf {
             self.live.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
             self.live.track = Tracks::Lost;
             self.live.rest.clear();
+            self.park_mix();
             self.live.recent.keep_last(self.live.divergence.firings());
             self.live.counts.restarts += 1;
             self.try_start();
@@ -536,6 +579,34 @@ impl TightEkf {
             self.find_heading();
         }
         Ok(())
+    }
+
+    /// Before a firing into the moving track: runs the motion mix, if there
+    /// is one, when the track moves and is reported (not held, not just
+    /// set off), else parks it; whether it runs.
+    fn mix_before(&mut self, arrivals: &[Arrival], was_leading: bool) -> bool {
+        let Some(mix) = self.live.mix.as_deref_mut() else {
+            return false;
+        };
+        let moving = self.live.track.core().is_some_and(|t| !t.at_rest());
+        match arrivals.first() {
+            Some(first) if moving && !was_leading => {
+                mix.interact(&self.model, &mut self.live.track, first.received);
+                true
+            }
+            _ => {
+                mix.park();
+                false
+            }
+        }
+    }
+
+    /// Stops the motion mix (see `mix`): what is done next to the track is
+    /// done to it alone.
+    fn park_mix(&mut self) {
+        if let Some(mix) = self.live.mix.as_deref_mut() {
+            mix.park();
+        }
     }
 
     /// Fuses again a firing that ended the held copy's lead, from the
@@ -621,6 +692,7 @@ impl TightEkf {
             let (speed, variance) = track.entry(FIRST_OWN);
             if speed < -3.0 * variance.sqrt() {
                 track.reverse_course();
+                self.park_mix();
             }
             return;
         }
@@ -669,11 +741,20 @@ impl TightEkf {
         }
         let taken = match self.live.search.as_deref_mut() {
             Some(search) if !self.live.heading_known && search.is_seeded() => {
+                if let Some(mix) = self.live.mix.as_deref_mut() {
+                    mix.park();
+                }
                 let taken = search.fuse_reading(&self.model, time, reading)?;
                 search.report(&mut self.live.track);
                 taken
             }
-            _ => track.fuse_reading(&self.model, time, reading)?,
+            _ => {
+                let taken = track.fuse_reading(&self.model, time, reading)?;
+                if let Some(mix) = self.live.mix.as_deref_mut() {
+                    mix.fuse_reading(&self.model, time, reading);
+                }
+                taken
+            }
         };
         self.live.rest.fuse_reading(&self.model, time, reading);
         if taken {
@@ -834,6 +915,10 @@ impl Estimator for TightEkf {
             return Err(Error::TooFarAhead { ahead, max });
         }
         let pose = track.pose_at(&self.model, time);
+        let pose = match self.reported_mix() {
+            Some(mix) => mix.pose(pose, |t| Some(t.core()?.pose_at(&self.model, time))),
+            None => pose,
+        };
         let finite = pose.pose.position.coords.iter().all(|v| v.is_finite())
             && pose
                 .covariance
@@ -853,7 +938,11 @@ impl Estimator for TightEkf {
     }
 
     fn estimate(&self) -> Option<PoseEstimate> {
-        Some(self.reported().core()?.pose())
+        let own = self.reported().core()?.pose();
+        Some(match self.reported_mix() {
+            Some(mix) => mix.pose(own, |t| Some(t.core()?.pose())),
+            None => own,
+        })
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {
@@ -883,7 +972,16 @@ impl Reversible for TightEkf {
         if time - track.time() > self.model.config.max_gap {
             return None;
         }
-        Some(track.state(&self.model, len, time)).filter(|s| {
+        let own = track.state(&self.model, len, time);
+        let state = match self.reported_mix() {
+            Some(mix) => mix.state(
+                own,
+                |t| Some(t.core()?.state(&self.model, len, time)),
+                |k| self.slot_role(k).angle,
+            ),
+            None => own,
+        };
+        Some(state).filter(|s| {
             s.mean
                 .iter()
                 .chain(s.covariance.iter())
@@ -927,6 +1025,15 @@ impl Reversible for TightEkf {
     fn propagation_speed(&self) -> f64 {
         self.model.config.speed_of_sound
     }
+
+    /// On the trolley analog the full-state smoother's passes, each a
+    /// mixture, disagreed beyond their covariances on more epochs and lost
+    /// a third of the smoothed heading: a pass runs the configured model
+    /// alone.
+    fn single_track(mut self) -> Self {
+        self.live.mix = None;
+        self
+    }
 }
 
 #[cfg(test)]
@@ -947,6 +1054,59 @@ mod tests {
             Body::paper(),
         )
         .unwrap()
+    }
+
+    /// The interaction of two tracks (docs/maths.md §10.5e): each moves
+    /// toward the other by its share, its covariance takes in the other's
+    /// and the spread between them, and it stays sound; tracks of two sizes
+    /// are left as they are.
+    #[cfg(feature = "sim")]
+    #[test]
+    fn two_tracks_interact_by_their_shares() {
+        let mut f = filter(MotionModel::ConstantTurnRate);
+        let scenario = crate::sim::Scenario::paper(1.0);
+        for firing in scenario.simulate(3).unwrap().take(40) {
+            f.update(&firing.event).unwrap();
+        }
+        let agile = f.live.track.clone();
+        let mut smooth = agile.clone();
+        let k = FIRST_OWN;
+        let (v, pv) = agile.core().unwrap().entry(k);
+        smooth.core_mut().unwrap().set_entry(k, v + 0.1, 4.0 * pv);
+        smooth.core_mut().unwrap().set_smooth();
+        let weights = mix::Weights {
+            agile_from_smooth: 0.2,
+            smooth_from_agile: 0.3,
+        };
+        let (mut a, mut s) = (agile.clone(), smooth.clone());
+        assert!(a.interact(&mut s, &f.model, weights));
+        let (a, s) = (a.core().unwrap(), s.core().unwrap());
+        let d: f64 = -0.1;
+        assert_relative_eq!(a.entry(k).0, v - 0.2 * d, epsilon = 1e-12);
+        assert_relative_eq!(s.entry(k).0, v + 0.1 + 0.3 * d, epsilon = 1e-12);
+        let spread = |w: f64| w * (1.0 - w) * d * d;
+        assert_relative_eq!(
+            a.entry(k).1,
+            0.8 * pv + 0.2 * 4.0 * pv + spread(0.2),
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            s.entry(k).1,
+            0.7 * 4.0 * pv + 0.3 * pv + spread(0.3),
+            epsilon = 1e-12
+        );
+        // The rest of the state, alike in both, is unchanged.
+        let x = crate::track::motion::X;
+        assert_relative_eq!(
+            a.entry(x).0,
+            agile.core().unwrap().entry(x).0,
+            epsilon = 1e-12
+        );
+        assert!(a.covariance_is_sound() && s.covariance_is_sound());
+        let mut lost = Tracks::Lost;
+        let mut a = agile.clone();
+        assert!(!a.interact(&mut lost, &f.model, weights));
+        assert_eq!(a.core().unwrap().entry(k), agile.core().unwrap().entry(k));
     }
 
     /// [`FilterModel::arrival_row`] with the filter's motion model.

@@ -31,6 +31,9 @@ pub(super) struct FilterModel {
     /// The same while the body is held at rest: only the air and the
     /// height still change.
     pub rest_noise: [f64; MAX_MOTION_STATES],
+    /// The same for the smooth model of
+    /// [`TightEkfConfig::motion_mix`].
+    pub smooth_noise: [f64; MAX_MOTION_STATES],
     /// Where the sensor states sit, after the motion states.
     pub sensors: SensorSlots,
     /// The sensor states, with their priors and random walks.
@@ -105,6 +108,19 @@ impl FilterModel {
         self.first_bias() + self.config.pair_bias.map_or(0, |_| self.pairs())
     }
 
+    /// The process noise densities of a track held at rest, of the smooth
+    /// model, or of the configured one.
+    #[inline]
+    pub fn noise_of(&self, at_rest: bool, smooth: bool) -> &[f64; MAX_MOTION_STATES] {
+        if at_rest {
+            &self.rest_noise
+        } else if smooth {
+            &self.smooth_noise
+        } else {
+            &self.process_noise
+        }
+    }
+
     /// Propagates the track by `dt` seconds with `motion` (the model the
     /// settings name).
     #[inline]
@@ -118,12 +134,9 @@ impl FilterModel {
         track.x[PSI] = wrap_angle(track.x[PSI]);
         track.sin_cos = heading;
         propagate_sparse(&mut track.p, M::JACOBIAN, jacobian.as_ref(), &M::ROW_GROUPS);
-        let noise = if track.at_rest {
-            &self.rest_noise
-        } else {
-            &self.process_noise
-        };
-        let q = noise.map(|density| density * dt);
+        let q = self
+            .noise_of(track.at_rest, track.smooth)
+            .map(|density| density * dt);
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
         }

@@ -2,6 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vector3};
 
+use super::mix::{Weights, interact};
 use super::model::{FilterModel, Fused, UNBIASED};
 use super::sensors::Reading;
 use super::start::Start;
@@ -37,6 +38,9 @@ pub(super) struct Track<const N: usize> {
     /// Held at rest (the stationary hold of a start): no process noise on
     /// the motion, speeds and rates at zero, until the ranges say it moves.
     pub at_rest: bool,
+    /// Moved by the smooth model of a motion mix (see `mix`), not the
+    /// configured one.
+    pub smooth: bool,
 }
 
 impl<const N: usize> Track<N> {
@@ -67,6 +71,7 @@ impl<const N: usize> Track<N> {
             sin_cos: x[PSI].sin_cos(),
             turns: 0,
             at_rest,
+            smooth: false,
         }
     }
 
@@ -155,6 +160,9 @@ pub(super) trait Core {
     /// Turns the heading by π and negates the speed: the same course, and
     /// the same ranges for a body of one receiver at its reference point.
     fn reverse_course(&mut self);
+
+    /// Makes the track move by the smooth model of a motion mix.
+    fn set_smooth(&mut self);
 }
 
 impl<const N: usize> Track<N> {
@@ -297,6 +305,10 @@ impl<const N: usize> Core for Track<N> {
         self.turns = 0;
     }
 
+    fn set_smooth(&mut self) {
+        self.smooth = true;
+    }
+
     fn reverse_course(&mut self) {
         self.x[PSI] = wrap_angle(self.x[PSI] + std::f64::consts::PI);
         self.sin_cos = (-self.sin_cos.0, -self.sin_cos.1);
@@ -392,11 +404,7 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
                 }
             }
         }
-        let noise = if self.track.at_rest {
-            &self.model.rest_noise
-        } else {
-            &self.model.process_noise
-        };
+        let noise = self.model.noise_of(self.track.at_rest, self.track.smooth);
         for k in 0..POSE {
             covariance[(k, k)] += noise[k] * dt;
         }
@@ -507,6 +515,22 @@ impl Tracks {
             (Self::Biased(to), Self::Biased(from)) => **to = **from,
             (to, from) => *to = from.clone(),
         }
+    }
+
+    /// Mixes this track and `smooth`, of the same size, by `weights` (see
+    /// `mix`); `false`, both unchanged, if their sizes differ.
+    pub fn interact(&mut self, smooth: &mut Tracks, model: &FilterModel, weights: Weights) -> bool {
+        match (self, smooth) {
+            (Self::Six(a), Self::Six(s)) => interact(a, s, model, weights),
+            (Self::Seven(a), Self::Seven(s)) => interact(a, s, model, weights),
+            (Self::Eight(a), Self::Eight(s)) => interact(a, s, model, weights),
+            (Self::Nine(a), Self::Nine(s)) => interact(a, s, model, weights),
+            (Self::Ten(a), Self::Ten(s)) => interact(a, s, model, weights),
+            (Self::Eleven(a), Self::Eleven(s)) => interact(a, s, model, weights),
+            (Self::Biased(a), Self::Biased(s)) => interact(a, s, model, weights),
+            _ => return false,
+        }
+        true
     }
 
     /// The track, whatever its size; `None` while lost.

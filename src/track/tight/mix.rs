@@ -1,0 +1,352 @@
+//! Two manners of motion mixed by the ranges: an interacting multiple
+//! model filter (docs/maths.md §10.5e).
+//!
+//! The filter's own track moves by the configured (agile) motion model; a
+//! second track beside it moves by a smooth one, whose speeds and rates
+//! change less. Before each firing the two are mixed by the chance that
+//! the robot switched between the manners since the last; each then takes
+//! the firing, and the chance of each manner is weighed by how well it
+//! foresaw the ranges. The estimate reported is the mixture of the two.
+
+use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
+
+use super::config::MotionMix;
+use super::model::{FilterModel, Fused};
+use super::sensors::Reading;
+use super::track::{Track, Tracks};
+use super::{Arrival, Counts};
+use crate::estimator::PoseEstimate;
+use crate::geometry::{Pose, wrap_angle};
+use crate::track::StateEstimate;
+use crate::track::motion::{FIRST_OWN, PSI};
+
+/// The chance the smooth manner is given when the mix starts: the two
+/// tracks are then the same, and the ranges soon tell them apart.
+const START_PROBABILITY: f64 = 0.5;
+
+/// The least chance either manner keeps, so that a long stretch of one
+/// never makes the other unreachable through rounding.
+const FLOOR_PROBABILITY: f64 = 1e-6;
+
+/// The smooth track beside the filter's own, and the chance that the robot
+/// moves smoothly.
+#[derive(Debug)]
+pub(super) struct Mix {
+    settings: MotionMix,
+    /// The track moved by the smooth model; it follows the filter's own
+    /// track only while `running`.
+    smooth: Tracks,
+    running: bool,
+    /// The chance of the smooth manner, given the ranges so far.
+    smooth_probability: f64,
+    /// The same foreseen for the firing being fused: after the chance of
+    /// a switch, before its ranges.
+    foreseen: f64,
+}
+
+impl Clone for Mix {
+    fn clone(&self) -> Self {
+        Self {
+            settings: self.settings,
+            smooth: self.smooth.clone(),
+            running: self.running,
+            smooth_probability: self.smooth_probability,
+            foreseen: self.foreseen,
+        }
+    }
+
+    /// Reuses the smooth track's storage (a checkpoint's): no allocation.
+    fn clone_from(&mut self, source: &Self) {
+        self.settings = source.settings;
+        self.smooth.copy_from(&source.smooth);
+        self.running = source.running;
+        self.smooth_probability = source.smooth_probability;
+        self.foreseen = source.foreseen;
+    }
+}
+
+impl Mix {
+    pub fn new(settings: MotionMix) -> Self {
+        Self {
+            settings,
+            smooth: Tracks::Lost,
+            running: false,
+            smooth_probability: START_PROBABILITY,
+            foreseen: START_PROBABILITY,
+        }
+    }
+
+    /// Stops the mix: the filter's own track is reported alone until the
+    /// mix starts again from it (a hold, a heading search, a restart, a
+    /// set-off: anything done to the own track alone).
+    pub fn park(&mut self) {
+        self.running = false;
+    }
+
+    /// The smooth track and the chance of its manner, while the mix runs.
+    fn smooth(&self) -> Option<(&Tracks, f64)> {
+        self.running
+            .then_some((&self.smooth, self.smooth_probability))
+    }
+
+    /// Before a firing received from `time` on: mixes `agile` (the filter's
+    /// own track) and the smooth track by the chance of a switch since
+    /// their time; if the mix does not run yet, starts it as a copy of
+    /// `agile`.
+    pub fn interact(&mut self, model: &FilterModel, agile: &mut Tracks, time: f64) {
+        let Some(own) = agile.core() else {
+            self.park();
+            return;
+        };
+        if !self.running {
+            self.smooth.copy_from(agile);
+            if let Some(track) = self.smooth.core_mut() {
+                track.set_smooth();
+            }
+            self.running = true;
+            self.smooth_probability = START_PROBABILITY;
+            self.foreseen = START_PROBABILITY;
+            return;
+        }
+        let dt = (time - own.time()).max(0.0);
+        let switch = -(-dt / self.settings.mean_sojourn).exp_m1();
+        let mu = self.smooth_probability;
+        let foreseen = (1.0 - switch) * mu + switch * (1.0 - mu);
+        // Where each manner's track starts from: the share of the other's
+        // in it, as in the chance that the robot came from there.
+        let weights = Weights {
+            agile_from_smooth: switch * mu / (1.0 - foreseen),
+            smooth_from_agile: switch * (1.0 - mu) / foreseen,
+        };
+        if agile.interact(&mut self.smooth, model, weights) {
+            self.foreseen = foreseen;
+        } else {
+            self.park();
+        }
+    }
+
+    /// Fuses the firing into the smooth track, and weighs the two manners
+    /// by how well each foresaw it (`agile`: the own track's take).
+    pub fn fuse_firing(
+        &mut self,
+        model: &FilterModel,
+        transmitter: usize,
+        arrivals: &[Arrival],
+        agile: &Fused,
+    ) {
+        let Some(track) = self.smooth.core_mut().filter(|_| self.running) else {
+            return;
+        };
+        // Its counts are the own track's to keep.
+        let mut counts = Counts::default();
+        match track.fuse_firing(model, transmitter, arrivals, &mut counts, true) {
+            Ok(smooth) => {
+                // μ' = μ L_s / (μ L_s + (1 − μ) L_a), in logs.
+                let odds = ((1.0 - self.foreseen) / self.foreseen).ln() + agile.log_likelihood
+                    - smooth.log_likelihood;
+                let mu = 1.0 / (1.0 + odds.exp());
+                self.smooth_probability = if mu.is_finite() {
+                    mu.clamp(FLOOR_PROBABILITY, 1.0 - FLOOR_PROBABILITY)
+                } else {
+                    self.foreseen
+                };
+            }
+            Err(_) => self.park(),
+        }
+    }
+
+    /// Fuses a reading of the robot's own sensors into the smooth track.
+    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) {
+        let Some(track) = self.smooth.core_mut().filter(|_| self.running) else {
+            return;
+        };
+        if track.fuse_reading(model, time, reading).is_err() {
+            self.park();
+        }
+    }
+
+    /// The mixture of `own` (the filter's own pose) with the smooth track's
+    /// `smooth` pose, while the mix runs.
+    pub fn pose(
+        &self,
+        own: PoseEstimate,
+        smooth: impl Fn(&Tracks) -> Option<PoseEstimate>,
+    ) -> PoseEstimate {
+        let Some((tracks, mu)) = self.smooth() else {
+            return own;
+        };
+        let Some(other) = smooth(tracks) else {
+            return own;
+        };
+        mixed_pose(&own, &other, mu)
+    }
+
+    /// The mixture of `own` (the filter's own state) with the smooth
+    /// track's, while the mix runs; `angle` tells which slots are angles.
+    pub fn state(
+        &self,
+        own: StateEstimate,
+        smooth: impl Fn(&Tracks) -> Option<StateEstimate>,
+        angle: impl Fn(usize) -> bool,
+    ) -> StateEstimate {
+        let Some(other) = self
+            .smooth()
+            .and_then(|(tracks, mu)| Some((smooth(tracks)?, mu)))
+        else {
+            return own;
+        };
+        let (other, mu) = other;
+        if other.mean.len() != own.mean.len() {
+            return own;
+        }
+        let mut d: DVector<f64> = &own.mean - &other.mean;
+        for (k, v) in d.iter_mut().enumerate() {
+            if angle(k) {
+                *v = wrap_angle(*v);
+            }
+        }
+        let mut mean = &own.mean - &d * mu;
+        for (k, v) in mean.iter_mut().enumerate() {
+            if angle(k) {
+                *v = wrap_angle(*v);
+            }
+        }
+        let covariance: DMatrix<f64> = &own.covariance * (1.0 - mu)
+            + &other.covariance * mu
+            + (&d * d.transpose()) * (mu * (1.0 - mu));
+        StateEstimate {
+            time: own.time,
+            mean,
+            covariance,
+        }
+    }
+
+    /// The mixture of the own track's entry `(mean, variance)` with the
+    /// smooth track's entry `k`, while the mix runs.
+    pub fn entry(&self, own: (f64, f64), k: usize, angle: bool) -> (f64, f64) {
+        let Some((Some(track), mu)) = self.smooth().map(|(t, mu)| (t.core(), mu)) else {
+            return own;
+        };
+        let (mean, variance) = track.entry(k);
+        let mut d = own.0 - mean;
+        if angle {
+            d = wrap_angle(d);
+        }
+        let mixed = own.0 - mu * d;
+        (
+            if angle { wrap_angle(mixed) } else { mixed },
+            (1.0 - mu) * own.1 + mu * variance + mu * (1.0 - mu) * d * d,
+        )
+    }
+}
+
+/// The mixture of two poses, `mu` of the second.
+fn mixed_pose(own: &PoseEstimate, other: &PoseEstimate, mu: f64) -> PoseEstimate {
+    let (a, b) = (own.pose, other.pose);
+    let d = SVector::<f64, 4>::new(
+        a.position.x - b.position.x,
+        a.position.y - b.position.y,
+        a.position.z - b.position.z,
+        wrap_angle(a.heading - b.heading),
+    );
+    let covariance = match (own.covariance, other.covariance) {
+        (Some(pa), Some(pb)) => {
+            Some(pa * (1.0 - mu) + pb * mu + (d * d.transpose()) * (mu * (1.0 - mu)))
+        }
+        _ => None::<Matrix4<f64>>,
+    };
+    PoseEstimate {
+        time: own.time,
+        pose: Pose {
+            position: Point3::new(
+                a.position.x - mu * d.x,
+                a.position.y - mu * d.y,
+                a.position.z - mu * d.z,
+            ),
+            heading: wrap_angle(a.heading - mu * d.w),
+        },
+        covariance,
+    }
+}
+
+/// The shares of the other manner's track in where each starts a firing.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Weights {
+    pub agile_from_smooth: f64,
+    pub smooth_from_agile: f64,
+}
+
+/// The interaction of two tracks of one size (docs/maths.md §10.5e): each
+/// moves toward the other by its weight, and its covariance takes in the
+/// other's and the spread between them.
+pub(super) fn interact<const N: usize>(
+    agile: &mut Track<N>,
+    smooth: &mut Track<N>,
+    model: &FilterModel,
+    weights: Weights,
+) {
+    let mut d: SVector<f64, N> = agile.x - smooth.x;
+    d[PSI] = wrap_angle(d[PSI]);
+    let own = model.own_states();
+    for (i, slot) in own.iter().enumerate() {
+        if slot.angle && FIRST_OWN + i < N {
+            d[FIRST_OWN + i] = wrap_angle(d[FIRST_OWN + i]);
+        }
+    }
+    let spread: SMatrix<f64, N, N> = d * d.transpose();
+    let (wa, ws) = (weights.agile_from_smooth, weights.smooth_from_agile);
+    let (pa, ps) = (agile.p, smooth.p);
+    agile.p = pa * (1.0 - wa) + ps * wa + spread * (wa * (1.0 - wa));
+    smooth.p = ps * (1.0 - ws) + pa * ws + spread * (ws * (1.0 - ws));
+    agile.x -= d * wa;
+    smooth.x += d * ws;
+    agile.heading_changed_by(-wa * d[PSI]);
+    smooth.heading_changed_by(ws * d[PSI]);
+    for (i, slot) in own.iter().enumerate() {
+        if slot.angle && FIRST_OWN + i < N {
+            agile.x[FIRST_OWN + i] = wrap_angle(agile.x[FIRST_OWN + i]);
+            smooth.x[FIRST_OWN + i] = wrap_angle(smooth.x[FIRST_OWN + i]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn pose(x: f64, heading: f64, variance: f64) -> PoseEstimate {
+        PoseEstimate {
+            time: 1.0,
+            pose: Pose {
+                position: Point3::new(x, 2.0, 0.0),
+                heading,
+            },
+            covariance: Some(Matrix4::identity() * variance),
+        }
+    }
+
+    /// The mixture's mean lies between the two, on the circle for the
+    /// heading, and its covariance takes in the spread between them.
+    #[test]
+    fn a_mixture_of_two_poses_spans_both() {
+        let pi = std::f64::consts::PI;
+        let (a, b) = (pose(1.0, pi - 0.01, 1e-4), pose(1.1, -pi + 0.03, 4e-4));
+        let m = mixed_pose(&a, &b, 0.25);
+        assert_relative_eq!(m.pose.position.x, 1.025, epsilon = 1e-12);
+        // 0.04 rad apart across ±π: a quarter of the way from a to b.
+        assert_relative_eq!(
+            m.pose.heading,
+            wrap_angle(pi - 0.01 + 0.01),
+            epsilon = 1e-12
+        );
+        let c = m.covariance.unwrap();
+        assert_relative_eq!(c[(0, 0)], 0.75e-4 + 1e-4 + 0.1875 * 0.01, epsilon = 1e-12);
+        assert_relative_eq!(c[(3, 3)], 0.75e-4 + 1e-4 + 0.1875 * 0.0016, epsilon = 1e-12);
+        assert_relative_eq!(c[(0, 3)], 0.1875 * -0.1 * -0.04, epsilon = 1e-12);
+        // All of one is that one.
+        let same = mixed_pose(&a, &b, 0.0);
+        assert_eq!(same.pose, a.pose);
+        assert_eq!(same.covariance, a.covariance);
+    }
+}
