@@ -98,6 +98,13 @@ fn filters(c: &mut Criterion) {
             tight,
         );
     }
+    // The configured motion model alone, as with wheels or a gyro.
+    let config = TightEkfConfig {
+        motion_mix: None,
+        ..TightEkfConfig::default()
+    };
+    let unmixed = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();
+    bench_stream(c, "tight_ekf_firing_4_ranges_stream/unmixed", unmixed);
 }
 
 /// One input of the robot's own sensors on a warmed-up tight filter with a

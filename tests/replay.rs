@@ -228,9 +228,9 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
 
 #[test]
 fn smoothing_the_trolley_log_beats_filtering_it() {
-    // The first 40 s of the analog, seed 1 (measured: filter 22.1 mm /
-    // 3.81°, pose-level smoother 20.4 mm / 2.29° (21.0 mm / 2.75° with
-    // unmixed passes), full-state smoother 18.8 mm / 1.96°).
+    // The first 40 s of the analog, seed 1 (measured: filter 22.4 mm /
+    // 3.79°, pose-level smoother 20.4 mm / 2.76° (21.0 mm / 2.75° with
+    // unmixed passes), full-state smoother 18.4 mm / 1.96°).
     let setup = Setup::from_toml(TROLLEY).unwrap();
     let mut scenario = setup.scenario().unwrap().unwrap();
     scenario.end_time = 40.0;
@@ -276,8 +276,9 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
 
     // The full-state smoother weighs the passes' shared bias errors
     // correctly: better still, and its heading σ matches its error. Its
-    // passes run the configured model alone (`Reversible::single_track`),
-    // so it is compared with the pose-level smoother of such passes.
+    // backward pass runs the configured model alone
+    // (`Reversible::single_track`), so it is compared with the pose-level
+    // smoother of such passes too.
     let full = usat::track::smooth_states(&events, make).unwrap();
     assert_eq!(full.refused, (0, 0));
     assert_eq!(full.estimates.len(), filtered.len());

@@ -280,11 +280,12 @@ pub trait Reversible: Estimator + Clone {
     /// pass is exact only when flights are instantaneous by comparison.
     fn propagation_speed(&self) -> f64;
 
-    /// The filter as [`smooth_states`] runs its passes: one Gaussian track
-    /// each, whose full states it can combine. A filter that mixes several
-    /// tracks (the tight filter's
+    /// The filter as [`smooth_states`] runs its backward pass: one Gaussian
+    /// track. A filter that mixes several tracks (the tight filter's
     /// [`motion_mix`](crate::TightEkfConfig::motion_mix)) gives the mix up;
-    /// by default the filter as it is.
+    /// by default the filter as it is. The forward pass is the filter as
+    /// made, so that where the passes disagree the estimate kept is the
+    /// filter's own.
     #[must_use]
     fn single_track(self) -> Self {
         self
@@ -383,7 +384,7 @@ pub fn smooth_states_inputs<F: Reversible>(
     let roles: Vec<SlotRole> = (0..MAX_STATE_LEN).map(|k| backward.slot_role(k)).collect();
     let (checkpoints, refused_backward) = backward_checkpoints(backward, events, &epochs);
 
-    let mut forward = make()?.single_track();
+    let mut forward = make()?;
     let mut refused_forward = 0;
     let mut merge = Merge::default();
     let mut predictions = Vec::with_capacity(CHUNK);

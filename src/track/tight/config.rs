@@ -152,13 +152,17 @@ pub struct TightEkfConfig {
 }
 
 /// Two manners of motion mixed ([`TightEkfConfig::motion_mix`]): the
-/// configured one (agile) and one whose speeds and rates change less.
+/// configured one (agile) and one whose speed changes less (a cruise); both
+/// turn alike.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MotionMix {
-    /// The smooth model's acceleration noise densities (of every speed and
-    /// rate the motion model has) as a fraction of the configured ones, in
-    /// (0, 1].
+    /// The smooth model's acceleration noise density (of the speed along
+    /// the course, and across it in the holonomic model) as a fraction of
+    /// the configured one, in (0, 1]. Turn rates, accelerations and
+    /// sideslip change as configured in both: on a one-receiver S-path a
+    /// smooth turn rate too made the heading over-confident (NEES 3.9
+    /// against 1.5).
     pub smooth_ratio: f64,
     /// How long, on average, the robot keeps to either manner of motion,
     /// seconds: the chance of a switch between two firings `dt` apart is
@@ -247,13 +251,15 @@ impl TightEkfConfig {
 
     /// [`process_noise_densities`](Self::process_noise_densities) for the
     /// smooth model of [`motion_mix`](Self::motion_mix) (the configured
-    /// ones without it): every speed's and rate's scaled by the square of
-    /// its ratio.
+    /// ones without it): the speeds' scaled by the square of its ratio.
     pub(super) fn smooth_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
         let mut noise = self.process_noise_densities();
         let ratio = self.motion_mix.map_or(1.0, |mix| mix.smooth_ratio);
-        for density in &mut noise[FIRST_OWN..] {
-            *density *= ratio * ratio;
+        let own = self.motion.own_states();
+        for (density, slot) in noise[FIRST_OWN..].iter_mut().zip(own) {
+            if slot.velocity {
+                *density *= ratio * ratio;
+            }
         }
         noise
     }

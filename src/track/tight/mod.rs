@@ -1028,8 +1028,8 @@ impl Reversible for TightEkf {
 
     /// On the trolley analog the full-state smoother's passes, each a
     /// mixture, disagreed beyond their covariances on more epochs and lost
-    /// a third of the smoothed heading: a pass runs the configured model
-    /// alone.
+    /// a third of the smoothed heading: its backward pass runs the
+    /// configured model alone.
     fn single_track(mut self) -> Self {
         self.live.mix = None;
         self
