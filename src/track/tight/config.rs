@@ -160,8 +160,9 @@ pub struct MotionMix {
     /// The smooth model's acceleration noise density (of the speed along
     /// the course, and across it in the holonomic model) as a fraction of
     /// the configured one, in (0, 1]. Turn rates, accelerations and
-    /// sideslip change as configured in both: on a one-receiver S-path a
-    /// smooth turn rate too made the heading over-confident (NEES 3.9
+    /// sideslip change as configured in both: a smooth turn rate too took
+    /// the paper's line from 0.34° to 0.23° of heading, but on a
+    /// one-receiver S-path made the heading over-confident (NEES 3.9
     /// against 1.5).
     pub smooth_ratio: f64,
     /// How long, on average, the robot keeps to either manner of motion,
