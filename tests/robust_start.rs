@@ -108,8 +108,8 @@ fn a_cruising_robot_is_followed_by_the_smooth_manner() {
     );
     let rms = |t: &[ErrorTrace]| mean(t, |t| t.position_rms(0.0, f64::INFINITY));
     let heading = |t: &[ErrorTrace]| mean(t, |t| t.heading_rms(0.0, f64::INFINITY));
-    // Measured (100 seeds, `reproduce_paper`): 6.75 → 5.88 mm, the heading
-    // 0.34° either way.
+    // Measured (100 seeds, `reproduce_paper`): 6.75 → 5.83 mm, 0.34° →
+    // 0.23°.
     assert!(
         rms(&mixed) < 0.93 * rms(&alone),
         "{} m mixed, {} m alone",
@@ -117,7 +117,7 @@ fn a_cruising_robot_is_followed_by_the_smooth_manner() {
         rms(&alone)
     );
     assert!(
-        heading(&mixed) < 1.01 * heading(&alone),
+        heading(&mixed) < 0.85 * heading(&alone),
         "heading {} mixed, {} alone",
         heading(&mixed),
         heading(&alone)

@@ -152,18 +152,19 @@ pub struct TightEkfConfig {
 }
 
 /// Two manners of motion mixed ([`TightEkfConfig::motion_mix`]): the
-/// configured one (agile) and one whose speed changes less (a cruise); both
-/// turn alike.
+/// configured one (agile) and one whose speed and turn rate change less (a
+/// cruise).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MotionMix {
-    /// The smooth model's acceleration noise density (of the speed along
-    /// the course, and across it in the holonomic model) as a fraction of
-    /// the configured one, in (0, 1]. Turn rates, accelerations and
-    /// sideslip change as configured in both: a smooth turn rate too took
-    /// the paper's line from 0.34° to 0.23° of heading, but on a
-    /// one-receiver S-path made the heading over-confident (NEES 3.9
-    /// against 1.5).
+    /// The smooth model's noise densities of the speeds and rates (along
+    /// the course and across it, and the turn rate) as a fraction of the
+    /// configured ones, in (0, 1]; accelerations and sideslip change as
+    /// configured in both. A body of one receiver, which sees its heading
+    /// only through its course, keeps the configured turn rate in both: a
+    /// turn its smooth track did not foresee stays in the heading until the
+    /// course shows it (on a six-transmitter S-path the heading's NEES was
+    /// 3.9, against 1.5 with the turn rate agile).
     pub smooth_ratio: f64,
     /// How long, on average, the robot keeps to either manner of motion,
     /// seconds: the chance of a switch between two firings `dt` apart is
@@ -252,13 +253,17 @@ impl TightEkfConfig {
 
     /// [`process_noise_densities`](Self::process_noise_densities) for the
     /// smooth model of [`motion_mix`](Self::motion_mix) (the configured
-    /// ones without it): the speeds' scaled by the square of its ratio.
-    pub(super) fn smooth_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
+    /// ones without it) on a body of `receivers`: the speeds' and rates'
+    /// scaled by the square of its ratio, but a body of one receiver's turn
+    /// rate (see [`MotionMix::smooth_ratio`]).
+    pub(super) fn smooth_noise_densities(&self, receivers: usize) -> [f64; MAX_MOTION_STATES] {
         let mut noise = self.process_noise_densities();
         let ratio = self.motion_mix.map_or(1.0, |mix| mix.smooth_ratio);
         let own = self.motion.own_states();
         for (density, slot) in noise[FIRST_OWN..].iter_mut().zip(own) {
-            if slot.velocity {
+            // The states that reverse with time are the speeds and rates.
+            let rate = slot.reverses && !slot.angle;
+            if slot.velocity || (rate && receivers > 1) {
                 *density *= ratio * ratio;
             }
         }

@@ -229,7 +229,7 @@ impl TightEkf {
                 config,
                 process_noise: config.process_noise_densities(),
                 rest_noise: config.rest_noise_densities(),
-                smooth_noise: config.smooth_noise_densities(),
+                smooth_noise: config.smooth_noise_densities(body.receiver_count()),
                 sensors,
                 sensor_states: sensors.states(&config),
                 transmitters: transmitters.to_vec(),
