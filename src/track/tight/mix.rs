@@ -8,7 +8,7 @@
 //! the firing, and the chance of each manner is weighed by how well it
 //! foresaw the ranges. The estimate reported is the mixture of the two.
 
-use nalgebra::{DMatrix, DVector, Matrix4, Point3, SMatrix, SVector};
+use nalgebra::{DMatrix, DVector, Matrix4, Point3, SVector};
 
 use super::config::MotionMix;
 use super::model::{FilterModel, Fused};
@@ -42,6 +42,8 @@ pub(super) struct Mix {
     /// The same foreseen for the firing being fused: after the chance of
     /// a switch, before its ranges.
     foreseen: f64,
+    /// The latest interval between firings and the chance of a switch in it.
+    switch: (f64, f64),
 }
 
 impl Clone for Mix {
@@ -52,6 +54,7 @@ impl Clone for Mix {
             running: self.running,
             smooth_probability: self.smooth_probability,
             foreseen: self.foreseen,
+            switch: self.switch,
         }
     }
 
@@ -62,6 +65,7 @@ impl Clone for Mix {
         self.running = source.running;
         self.smooth_probability = source.smooth_probability;
         self.foreseen = source.foreseen;
+        self.switch = source.switch;
     }
 }
 
@@ -73,6 +77,7 @@ impl Mix {
             running: false,
             smooth_probability: START_PROBABILITY,
             foreseen: START_PROBABILITY,
+            switch: (0.0, 0.0),
         }
     }
 
@@ -109,7 +114,11 @@ impl Mix {
             return;
         }
         let dt = (time - own.time()).max(0.0);
-        let switch = -(-dt / self.settings.mean_sojourn).exp_m1();
+        // Firings come at one interval, mostly: the chance is kept for it.
+        if dt != self.switch.0 {
+            self.switch = (dt, -(-dt / self.settings.mean_sojourn).exp_m1());
+        }
+        let switch = self.switch.1;
         let mu = self.smooth_probability;
         let foreseen = (1.0 - switch) * mu + switch * (1.0 - mu);
         // Where each manner's track starts from: the share of the other's
@@ -141,10 +150,10 @@ impl Mix {
         let mut counts = Counts::default();
         match track.fuse_firing(model, transmitter, arrivals, &mut counts, true) {
             Ok(smooth) => {
-                // μ' = μ L_s / (μ L_s + (1 − μ) L_a), in logs.
-                let odds = ((1.0 - self.foreseen) / self.foreseen).ln() + agile.log_likelihood
-                    - smooth.log_likelihood;
-                let mu = 1.0 / (1.0 + odds.exp());
+                // μ' = c L_s / (c L_s + (1 − c) L_a), with c foreseen.
+                let odds = (1.0 - self.foreseen) / self.foreseen
+                    * (agile.log_likelihood - smooth.log_likelihood).exp();
+                let mu = 1.0 / (1.0 + odds);
                 self.smooth_probability = if mu.is_finite() {
                     mu.clamp(FLOOR_PROBABILITY, 1.0 - FLOOR_PROBABILITY)
                 } else {
@@ -293,11 +302,22 @@ pub(super) fn interact<const N: usize>(
             d[FIRST_OWN + i] = wrap_angle(d[FIRST_OWN + i]);
         }
     }
-    let spread: SMatrix<f64, N, N> = d * d.transpose();
     let (wa, ws) = (weights.agile_from_smooth, weights.smooth_from_agile);
-    let (pa, ps) = (agile.p, smooth.p);
-    agile.p = pa * (1.0 - wa) + ps * wa + spread * (wa * (1.0 - wa));
-    smooth.p = ps * (1.0 - ws) + pa * ws + spread * (ws * (1.0 - ws));
+    let (ca, cs) = (wa * (1.0 - wa), ws * (1.0 - ws));
+    // One pass over the upper triangle, mirrored: both covariances are
+    // symmetric, and so is the spread d dᵀ.
+    for j in 0..N {
+        for i in 0..=j {
+            let (pa, ps) = (agile.p[(i, j)], smooth.p[(i, j)]);
+            let spread = d[i] * d[j];
+            let a = pa + wa * (ps - pa) + ca * spread;
+            let s = ps + ws * (pa - ps) + cs * spread;
+            agile.p[(i, j)] = a;
+            agile.p[(j, i)] = a;
+            smooth.p[(i, j)] = s;
+            smooth.p[(j, i)] = s;
+        }
+    }
     agile.x -= d * wa;
     smooth.x += d * ws;
     agile.heading_changed_by(-wa * d[PSI]);

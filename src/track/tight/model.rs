@@ -330,6 +330,9 @@ impl FilterModel {
             );
         }
         let mut fused = Fused::default();
+        // The innovation variances' product: one logarithm a firing for the
+        // score, not one a range (a logarithm costs a tenth of an update).
+        let mut spread = Spread::default();
         let floor = noise_floor(&track.p);
         for (k, (&(row, expected), arrival)) in rows.iter().zip(arrivals).enumerate() {
             // Before the first update the state is still the prior.
@@ -359,7 +362,8 @@ impl FilterModel {
                     // always, cost a sixth of the firing).
                     if SCORE {
                         fused.nis += seen.nis;
-                        fused.log_likelihood -= 0.5 * (seen.nis + seen.variance.ln());
+                        fused.log_likelihood -= 0.5 * seen.nis;
+                        spread.take(seen.variance);
                     }
                 }
                 ScalarOutcome::Rejected(seen) => {
@@ -368,10 +372,14 @@ impl FilterModel {
                         // A rejected range counts as if at the gate: an
                         // echo costs every hypothesis the same.
                         let gate = self.config.gate.unwrap_or(f64::INFINITY);
-                        fused.log_likelihood -= 0.5 * (seen.nis.min(gate) + seen.variance.ln());
+                        fused.log_likelihood -= 0.5 * seen.nis.min(gate);
+                        spread.take(seen.variance);
                     }
                 }
             }
+        }
+        if SCORE {
+            fused.log_likelihood -= 0.5 * spread.ln();
         }
         // Angles are wrapped once, after the firing, so the differences
         // above never see a jump of 2π.
@@ -679,6 +687,41 @@ pub(super) struct Fused {
     pub log_likelihood: f64,
 }
 
+/// A product of positive variances and its logarithm, `Σ ln S` taken as
+/// `ln Π S`: a product far from 1 is folded into the sum before it could
+/// leave the floating-point range.
+#[derive(Debug, Clone, Copy)]
+struct Spread {
+    product: f64,
+    folded: f64,
+}
+
+impl Default for Spread {
+    fn default() -> Self {
+        Self {
+            product: 1.0,
+            folded: 0.0,
+        }
+    }
+}
+
+impl Spread {
+    /// Multiplies `variance` in.
+    #[inline(always)]
+    fn take(&mut self, variance: f64) {
+        self.product *= variance;
+        if !(1e-100..=1e100).contains(&self.product) {
+            self.folded += self.product.ln();
+            self.product = 1.0;
+        }
+    }
+
+    /// `Σ ln S` of the variances taken.
+    fn ln(self) -> f64 {
+        self.folded + self.product.ln()
+    }
+}
+
 /// Which of a model's own states a body at rest holds at zero: all but
 /// angles (a sideslip has no meaning at rest, and is left as it is).
 fn held_at_rest(slot: &StateSlot) -> bool {
@@ -780,5 +823,29 @@ fn decay_biases<const N: usize>(
     for k in first_bias..N {
         track.x[k] *= phi;
         track.p[(k, k)] += gain;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Spread;
+
+    /// The product's logarithm is the sum of the logarithms, also where the
+    /// product alone would leave the floating-point range.
+    #[test]
+    fn a_spread_sums_logarithms() {
+        for variances in [
+            vec![3.6e-5, 4.1e-5, 3.9e-5, 5.0e-5],
+            vec![1e-200, 1e-200, 1e-200, 2.0],
+            vec![1e200, 1e200, 3e-7],
+            vec![],
+        ] {
+            let mut spread = Spread::default();
+            for &v in &variances {
+                spread.take(v);
+            }
+            let sum: f64 = variances.iter().map(|v: &f64| v.ln()).sum();
+            assert!((spread.ln() - sum).abs() <= 1e-12 * sum.abs().max(1.0));
+        }
     }
 }
