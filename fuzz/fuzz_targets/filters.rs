@@ -9,7 +9,8 @@ use libfuzzer_sys::fuzz_target;
 use usat::nalgebra::DMatrix;
 use usat::sim::Scenario;
 use usat::track::{
-    CovarianceUpdate, GyroModel, MotionModel, OdometryModel, PairBiasModel, smooth, smooth_states,
+    CovarianceUpdate, GyroModel, MotionMix, MotionModel, OdometryModel, PairBiasModel, smooth,
+    smooth_states,
 };
 use usat::{Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
 use usat_fuzz::{assert_finite, assert_sound, decade, events, inputs, number};
@@ -86,6 +87,14 @@ fn tight_config(u: &mut Unstructured) -> arbitrary::Result<TightEkfConfig> {
             CovarianceUpdate::Joseph
         } else {
             CovarianceUpdate::Standard
+        },
+        motion_mix: if u.ratio(1, 4)? {
+            None
+        } else {
+            Some(MotionMix {
+                smooth_ratio: decade(u, -4, -1)?,
+                mean_sojourn: decade(u, -3, 3)?,
+            })
         },
         ..d
     })
