@@ -174,6 +174,23 @@ fn sensors(c: &mut Criterion) {
     c.bench_function("tight_ekf_pose_at_50ms", |b| {
         b.iter(|| filter.pose_at(black_box(now + 0.05)))
     });
+    // From the ranges alone, with the motion mix running: two tracks
+    // predicted and their mixture.
+    let plain = Scenario::paper(1.0);
+    let mut mixed = TightEkf::new(
+        TightEkfConfig::default(),
+        &plain.transmitters,
+        plain.body.clone(),
+    )
+    .unwrap();
+    let firings = plain.inputs(42).unwrap();
+    for input in &firings[..firings.len() / 2] {
+        input.feed(&mut mixed).unwrap();
+    }
+    let now = mixed.estimate().unwrap().time;
+    c.bench_function("tight_ekf_pose_at_50ms/mixed", |b| {
+        b.iter(|| mixed.pose_at(black_box(now + 0.05)))
+    });
 }
 
 criterion_group!(benches, filters, sensors);
