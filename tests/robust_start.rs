@@ -108,7 +108,7 @@ fn a_cruising_robot_is_followed_by_the_smooth_manner() {
     );
     let rms = |t: &[ErrorTrace]| mean(t, |t| t.position_rms(0.0, f64::INFINITY));
     let heading = |t: &[ErrorTrace]| mean(t, |t| t.heading_rms(0.0, f64::INFINITY));
-    // Measured (100 seeds, `reproduce_paper`): 6.75 → 5.83 mm, 0.34° →
+    // Measured (100 seeds, `reproduce_paper`): 6.75 → 5.81 mm, 0.34° →
     // 0.23°.
     assert!(
         rms(&mixed) < 0.93 * rms(&alone),

@@ -142,8 +142,8 @@ pub struct TightEkfConfig {
     /// Covariance update form. Default Joseph.
     pub covariance_update: CovarianceUpdate,
     /// A second, smooth manner of motion beside the configured one, the two
-    /// mixed by how well each explains the ranges (an interacting multiple
-    /// model filter, docs/maths.md §10.5e): a robot cruising is followed with
+    /// mixed by how well each explains the ranges (a variant of the
+    /// interacting multiple model filter, docs/maths.md §10.5e): a robot cruising is followed with
     /// little process noise, and one that sets off, stops or turns with the
     /// configured noise. `None` runs the configured model alone. Default
     /// `None`.

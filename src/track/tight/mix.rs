@@ -1,12 +1,14 @@
-//! Two manners of motion mixed by the ranges: an interacting multiple
-//! model filter (docs/maths.md §10.5e).
+//! Two manners of motion mixed by the ranges: a variant of the interacting
+//! multiple model filter (docs/maths.md §10.5e).
 //!
 //! The filter's own track moves by the configured (agile) motion model; a
 //! second track beside it moves by a smooth one, whose speeds and rates
-//! change less. Before each firing the two are mixed by the chance that
-//! the robot switched between the manners since the last; each then takes
-//! the firing, and the chance of each manner is weighed by how well it
-//! foresaw the ranges. The estimate reported is the mixture of the two.
+//! change less. Before each firing the smooth track is drawn toward the
+//! own one by the chance that the robot switched to cruising since the
+//! last (the own track is left as it is, so it follows a sudden stop as
+//! it would alone); each then takes the firing, and the chance of each
+//! manner is weighed by how well it foresaw the ranges. The estimate
+//! reported is the mixture of the two.
 
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SVector};
 
@@ -94,11 +96,11 @@ impl Mix {
             .then_some((&self.smooth, self.smooth_probability))
     }
 
-    /// Before a firing received from `time` on: mixes `agile` (the filter's
-    /// own track) and the smooth track by the chance of a switch since
-    /// their time; if the mix does not run yet, starts it as a copy of
-    /// `agile`.
-    pub fn interact(&mut self, model: &FilterModel, agile: &mut Tracks, time: f64) {
+    /// Before a firing received from `time` on: moves the smooth track
+    /// toward `agile` (the filter's own track, left as it is) by the chance
+    /// that the robot switched to cruising since their time; if the mix
+    /// does not run yet, starts it as a copy of `agile`.
+    pub fn interact(&mut self, model: &FilterModel, agile: &Tracks, time: f64) {
         let Some(own) = agile.core() else {
             self.park();
             return;
@@ -121,13 +123,13 @@ impl Mix {
         let switch = self.switch.1;
         let mu = self.smooth_probability;
         let foreseen = (1.0 - switch) * mu + switch * (1.0 - mu);
-        // Where each manner's track starts from: the share of the other's
-        // in it, as in the chance that the robot came from there.
-        let weights = Weights {
-            agile_from_smooth: switch * mu / (1.0 - foreseen),
-            smooth_from_agile: switch * (1.0 - mu) / foreseen,
-        };
-        if agile.interact(&mut self.smooth, model, weights) {
+        // Where the smooth track starts from: the agile track's share in
+        // it, as in the chance that the robot came from there. The agile
+        // track is not drawn toward the smooth one: kept as the configured
+        // model alone would keep it, it follows a sudden stop at once
+        // (docs/maths.md §10.5e).
+        let share = switch * (1.0 - mu) / foreseen;
+        if agile.mix_into(&mut self.smooth, model, share) {
             self.foreseen = foreseen;
         } else {
             self.park();
@@ -278,21 +280,14 @@ fn mixed_pose(own: &PoseEstimate, other: &PoseEstimate, mu: f64) -> PoseEstimate
     }
 }
 
-/// The shares of the other manner's track in where each starts a firing.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Weights {
-    pub agile_from_smooth: f64,
-    pub smooth_from_agile: f64,
-}
-
-/// The interaction of two tracks of one size (docs/maths.md §10.5e): each
-/// moves toward the other by its weight, and its covariance takes in the
-/// other's and the spread between them.
-pub(super) fn interact<const N: usize>(
-    agile: &mut Track<N>,
+/// The interaction of two tracks of one size (docs/maths.md §10.5e): the
+/// smooth track moves toward the agile one by `share`, and its covariance
+/// takes in the agile one's and the spread between them.
+pub(super) fn mix_into<const N: usize>(
+    agile: &Track<N>,
     smooth: &mut Track<N>,
     model: &FilterModel,
-    weights: Weights,
+    share: f64,
 ) {
     let mut d: SVector<f64, N> = agile.x - smooth.x;
     d[PSI] = wrap_angle(d[PSI]);
@@ -302,29 +297,22 @@ pub(super) fn interact<const N: usize>(
             d[FIRST_OWN + i] = wrap_angle(d[FIRST_OWN + i]);
         }
     }
-    let (wa, ws) = (weights.agile_from_smooth, weights.smooth_from_agile);
-    let (ca, cs) = (wa * (1.0 - wa), ws * (1.0 - ws));
+    let w = share;
+    let c = w * (1.0 - w);
     // One pass over the upper triangle, mirrored: both covariances are
     // symmetric, and so is the spread d dᵀ.
     for j in 0..N {
         for i in 0..=j {
             let (pa, ps) = (agile.p[(i, j)], smooth.p[(i, j)]);
-            let spread = d[i] * d[j];
-            let a = pa + wa * (ps - pa) + ca * spread;
-            let s = ps + ws * (pa - ps) + cs * spread;
-            agile.p[(i, j)] = a;
-            agile.p[(j, i)] = a;
+            let s = ps + w * (pa - ps) + c * d[i] * d[j];
             smooth.p[(i, j)] = s;
             smooth.p[(j, i)] = s;
         }
     }
-    agile.x -= d * wa;
-    smooth.x += d * ws;
-    agile.heading_changed_by(-wa * d[PSI]);
-    smooth.heading_changed_by(ws * d[PSI]);
+    smooth.x += d * w;
+    smooth.heading_changed_by(w * d[PSI]);
     for (i, slot) in own.iter().enumerate() {
         if slot.angle && FIRST_OWN + i < N {
-            agile.x[FIRST_OWN + i] = wrap_angle(agile.x[FIRST_OWN + i]);
             smooth.x[FIRST_OWN + i] = wrap_angle(smooth.x[FIRST_OWN + i]);
         }
     }

@@ -591,7 +591,7 @@ impl TightEkf {
         let moving = self.live.track.core().is_some_and(|t| !t.at_rest());
         match arrivals.first() {
             Some(first) if moving && !was_leading => {
-                mix.interact(&self.model, &mut self.live.track, first.received);
+                mix.interact(&self.model, &self.live.track, first.received);
                 true
             }
             _ => {
@@ -1056,13 +1056,13 @@ mod tests {
         .unwrap()
     }
 
-    /// The interaction of two tracks (docs/maths.md §10.5e): each moves
-    /// toward the other by its share, its covariance takes in the other's
-    /// and the spread between them, and it stays sound; tracks of two sizes
-    /// are left as they are.
+    /// The interaction of two tracks (docs/maths.md §10.5e): the smooth
+    /// one moves toward the agile one by its share, its covariance takes in
+    /// the agile one's and the spread between them, and it stays sound;
+    /// tracks of two sizes are left as they are.
     #[cfg(feature = "sim")]
     #[test]
-    fn two_tracks_interact_by_their_shares() {
+    fn the_smooth_track_is_drawn_toward_the_agile_one_by_its_share() {
         let mut f = filter(MotionModel::ConstantTurnRate);
         let scenario = crate::sim::Scenario::paper(1.0);
         for firing in scenario.simulate(3).unwrap().take(40) {
@@ -1074,39 +1074,27 @@ mod tests {
         let (v, pv) = agile.core().unwrap().entry(k);
         smooth.core_mut().unwrap().set_entry(k, v + 0.1, 4.0 * pv);
         smooth.core_mut().unwrap().set_smooth();
-        let weights = mix::Weights {
-            agile_from_smooth: 0.2,
-            smooth_from_agile: 0.3,
-        };
-        let (mut a, mut s) = (agile.clone(), smooth.clone());
-        assert!(a.interact(&mut s, &f.model, weights));
-        let (a, s) = (a.core().unwrap(), s.core().unwrap());
+        let mut s = smooth.clone();
+        assert!(agile.mix_into(&mut s, &f.model, 0.3));
+        let s = s.core().unwrap();
         let d: f64 = -0.1;
-        assert_relative_eq!(a.entry(k).0, v - 0.2 * d, epsilon = 1e-12);
         assert_relative_eq!(s.entry(k).0, v + 0.1 + 0.3 * d, epsilon = 1e-12);
-        let spread = |w: f64| w * (1.0 - w) * d * d;
-        assert_relative_eq!(
-            a.entry(k).1,
-            0.8 * pv + 0.2 * 4.0 * pv + spread(0.2),
-            epsilon = 1e-12
-        );
         assert_relative_eq!(
             s.entry(k).1,
-            0.7 * 4.0 * pv + 0.3 * pv + spread(0.3),
+            0.7 * 4.0 * pv + 0.3 * pv + 0.3 * 0.7 * d * d,
             epsilon = 1e-12
         );
         // The rest of the state, alike in both, is unchanged.
         let x = crate::track::motion::X;
         assert_relative_eq!(
-            a.entry(x).0,
+            s.entry(x).0,
             agile.core().unwrap().entry(x).0,
             epsilon = 1e-12
         );
-        assert!(a.covariance_is_sound() && s.covariance_is_sound());
+        assert!(s.covariance_is_sound());
         let mut lost = Tracks::Lost;
-        let mut a = agile.clone();
-        assert!(!a.interact(&mut lost, &f.model, weights));
-        assert_eq!(a.core().unwrap().entry(k), agile.core().unwrap().entry(k));
+        assert!(!agile.mix_into(&mut lost, &f.model, 0.3));
+        assert!(lost.core().is_none());
     }
 
     /// [`FilterModel::arrival_row`] with the filter's motion model.

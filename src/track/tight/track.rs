@@ -2,7 +2,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vector3};
 
-use super::mix::{Weights, interact};
+use super::mix::mix_into;
 use super::model::{FilterModel, Fused, UNBIASED};
 use super::sensors::Reading;
 use super::start::Start;
@@ -517,17 +517,18 @@ impl Tracks {
         }
     }
 
-    /// Mixes this track and `smooth`, of the same size, by `weights` (see
-    /// `mix`); `false`, both unchanged, if their sizes differ.
-    pub fn interact(&mut self, smooth: &mut Tracks, model: &FilterModel, weights: Weights) -> bool {
+    /// Moves `smooth`, of the same size as this track, toward it by
+    /// `share` (see `mix`); `false`, `smooth` unchanged, if their sizes
+    /// differ.
+    pub fn mix_into(&self, smooth: &mut Tracks, model: &FilterModel, share: f64) -> bool {
         match (self, smooth) {
-            (Self::Six(a), Self::Six(s)) => interact(a, s, model, weights),
-            (Self::Seven(a), Self::Seven(s)) => interact(a, s, model, weights),
-            (Self::Eight(a), Self::Eight(s)) => interact(a, s, model, weights),
-            (Self::Nine(a), Self::Nine(s)) => interact(a, s, model, weights),
-            (Self::Ten(a), Self::Ten(s)) => interact(a, s, model, weights),
-            (Self::Eleven(a), Self::Eleven(s)) => interact(a, s, model, weights),
-            (Self::Biased(a), Self::Biased(s)) => interact(a, s, model, weights),
+            (Self::Six(a), Self::Six(s)) => mix_into(a, s, model, share),
+            (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, model, share),
+            (Self::Eight(a), Self::Eight(s)) => mix_into(a, s, model, share),
+            (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, model, share),
+            (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, model, share),
+            (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, model, share),
+            (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, model, share),
             _ => return false,
         }
         true
