@@ -228,9 +228,9 @@ fn trolley_analog_tracks_with_the_planar_sideslip_filter() {
 
 #[test]
 fn smoothing_the_trolley_log_beats_filtering_it() {
-    // The first 40 s of the analog, seed 1 (measured: filter 22.4 mm /
-    // 3.79°, pose-level smoother 20.4 mm / 2.76° (21.0 mm / 2.75° with
-    // unmixed passes), full-state smoother 18.4 mm / 1.96°).
+    // The first 40 s of the analog, seed 1 (measured: filter 22.2 mm /
+    // 3.48°, pose-level smoother 20.4 mm / 2.23° (21.0 mm / 2.75° with
+    // unmixed passes), full-state smoother 18.9 mm / 1.91°).
     let setup = Setup::from_toml(TROLLEY).unwrap();
     let mut scenario = setup.scenario().unwrap().unwrap();
     scenario.end_time = 40.0;
