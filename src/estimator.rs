@@ -143,30 +143,31 @@ pub trait Estimator {
 }
 
 /// The checks every [`Estimator::pose_at`] makes: a finite time at or
-/// after the estimate's.
+/// after that of the estimate, made at `estimated_at` (`None`: there is
+/// none). Returns that time.
 ///
 /// # Errors
 /// As [`Estimator::pose_at`].
 pub(crate) fn check_query(
     time: f64,
-    estimate: Option<PoseEstimate>,
+    estimated_at: Option<f64>,
     no_estimate: impl FnOnce() -> Option<NoEstimate>,
-) -> Result<PoseEstimate> {
+) -> Result<f64> {
     if !time.is_finite() {
         return Err(Error::InvalidEventTime(time));
     }
-    let Some(estimate) = estimate else {
+    let Some(estimated_at) = estimated_at else {
         return Err(Error::NoEstimate(
             no_estimate().unwrap_or(NoEstimate::Unknown),
         ));
     };
-    if time < estimate.time {
+    if time < estimated_at {
         return Err(Error::NonIncreasingTime {
-            previous: estimate.time,
+            previous: estimated_at,
             current: time,
         });
     }
-    Ok(estimate)
+    Ok(estimated_at)
 }
 
 /// Checks an event against an estimator's layout and its last event time:
@@ -469,7 +470,10 @@ impl<S: PositionSolver> Estimator for Snapshot<S> {
 
     fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
         // No motion model: the latest fix is the best there is.
-        check_query(time, self.last_estimate, || self.no_estimate())
+        check_query(time, self.last_estimate.map(|e| e.time), || {
+            self.no_estimate()
+        })?;
+        Ok(self.last_estimate.expect("checked: there is an estimate"))
     }
 
     fn finish(&mut self) -> Result<Option<PoseEstimate>> {

@@ -593,7 +593,7 @@ impl Estimator for PaperEkf {
     }
 
     fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
-        check_query(time, self.estimate(), || self.no_estimate())?;
+        check_query(time, self.state.map(|s| s.time), || self.no_estimate())?;
         let mut state = self.state.expect("checked: there is an estimate");
         let dt = time - state.time;
         if dt > 0.0 {

@@ -90,6 +90,12 @@ impl Mix {
         self.running = false;
     }
 
+    /// Whether the mix runs: the estimate reported is a mixture.
+    #[cfg(test)]
+    pub fn is_running(&self) -> bool {
+        self.running
+    }
+
     /// The smooth track and the chance of its manner, while the mix runs.
     fn smooth(&self) -> Option<(&Tracks, f64)> {
         self.running

@@ -904,12 +904,12 @@ impl Estimator for TightEkf {
     }
 
     fn pose_at(&self, time: f64) -> Result<PoseEstimate> {
-        let estimate = check_query(time, self.estimate(), || self.no_estimate())?;
-        let track = self
-            .reported()
-            .core()
-            .expect("checked: there is an estimate");
-        let (ahead, max) = (time - estimate.time, self.model.config.max_gap);
+        // Only the estimate's time is checked: the estimate itself (a
+        // mixture, with the mix running) would be work thrown away.
+        let track = self.reported().core();
+        let estimated_at = check_query(time, track.map(|t| t.time()), || self.no_estimate())?;
+        let track = track.expect("checked: there is an estimate");
+        let (ahead, max) = (time - estimated_at, self.model.config.max_gap);
         if ahead > max {
             // The filter itself starts again after such a gap.
             return Err(Error::TooFarAhead { ahead, max });
@@ -1152,6 +1152,10 @@ mod tests {
                     f.update(&firing.event).unwrap();
                 }
                 let now = f.estimate().unwrap().time;
+                // The mix runs but with wheels or a gyro: the mixture's
+                // prediction is checked too.
+                let mixing = f.reported_mix().is_some_and(|m| m.is_running());
+                assert_eq!(mixing, extra != 1, "{motion:?} {extra}");
                 for ahead in [0.0, 0.01, 0.05, 0.3] {
                     let quick = f.pose_at(now + ahead).unwrap();
                     let full = f.predicted_state(now + ahead).unwrap();

@@ -381,16 +381,19 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
         let dt = self.time - self.track.time;
         let step = motion.step(x, self.track.sin_cos, dt);
         let e = step.jacobian.as_ref();
-        // G = the pose rows of (I + E)·P.
+        // G = the pose rows of (I + E)·P, in the columns the pose's
+        // covariance reads: its own and those E moves it by, all of them
+        // motion states (not the sensors' or the pairs' beyond).
+        let motion = (FIRST_OWN + M::STATES.len()).min(N);
         let mut g = [[0.0; N]; POSE];
         for (i, row) in g.iter_mut().enumerate() {
-            for (c, v) in row.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate().take(motion) {
                 *v = p[(i, c)];
             }
         }
         for (&(r, k), &value) in M::JACOBIAN.iter().zip(e) {
             if r < POSE {
-                for (c, v) in g[r].iter_mut().enumerate() {
+                for (c, v) in g[r].iter_mut().enumerate().take(motion) {
                     *v += value * p[(k, c)];
                 }
             }
