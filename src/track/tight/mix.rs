@@ -91,7 +91,7 @@ impl Mix {
     }
 
     /// Whether the mix runs: the estimate reported is a mixture.
-    #[cfg(test)]
+    #[cfg(all(test, feature = "sim"))]
     pub fn is_running(&self) -> bool {
         self.running
     }
