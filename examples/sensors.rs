@@ -9,6 +9,7 @@
 
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
+use usat::sim::gyro_bound::GyroBound;
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
 use usat::{TightEkf, TightEkfConfig};
@@ -21,13 +22,41 @@ fn figures(
     seeds: u64,
     heading_from: f64,
 ) -> usat::Result<(f64, f64)> {
-    let traces = ErrorTrace::runs(scenario, 1..=seeds, || {
+    Ok(summary(&traces(scenario, config, seeds)?, heading_from))
+}
+
+/// The filter's errors over seeds 1 to `seeds`.
+fn traces(
+    scenario: &Scenario,
+    config: TightEkfConfig,
+    seeds: u64,
+) -> usat::Result<Vec<ErrorTrace>> {
+    ErrorTrace::runs(scenario, 1..=seeds, || {
         TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
-    })?;
-    let mean = |f: &dyn Fn(&ErrorTrace) -> Option<f64>| cases::mean_over(&traces, f);
+    })
+}
+
+/// [`figures`] of traces already run.
+fn summary(traces: &[ErrorTrace], heading_from: f64) -> (f64, f64) {
+    let mean = |f: &dyn Fn(&ErrorTrace) -> Option<f64>| cases::mean_over(traces, f);
     let position = mean(&|t| t.position_rms(0.0, f64::INFINITY)).unwrap_or(f64::NAN);
     let heading = mean(&|t| t.heading_rms(heading_from, f64::INFINITY)).unwrap_or(f64::NAN);
-    Ok((position * 1e3, heading.to_degrees()))
+    (position * 1e3, heading.to_degrees())
+}
+
+/// The bound of an estimator told the speed ([`GyroBound`]) on the runs of
+/// `traces` (seeds 1, 2, …), pooled over their estimates from t = 0 as
+/// [`summary`] pools their errors: mean position (mm) and heading (°).
+fn gyro_bound(scenario: &Scenario, traces: &[ErrorTrace]) -> usat::Result<(f64, f64)> {
+    let (mut position, mut heading) = (0.0, 0.0);
+    for (trace, seed) in traces.iter().zip(1..) {
+        let bound = GyroBound::default().along(scenario, seed)?;
+        let times = || trace.points.iter().map(|p| p.time).filter(|&t| t >= 0.0);
+        position += bound.position_rms(times()).unwrap_or(f64::NAN) * 1e3;
+        heading += bound.heading_rms(times()).unwrap_or(f64::NAN).to_degrees();
+    }
+    let n = traces.len() as f64;
+    Ok((position / n, heading / n))
 }
 
 /// The scenario with the sensors, and the filter told of them.
@@ -96,6 +125,7 @@ fn main() -> usat::Result<()> {
     println!("trolley analog (UWB, pair biases, sideslip), 120 s");
     // The last two rows show what limits it: the wandering part of its
     // range error (60 mm over ~1 s), which no motion sensor sees, cut.
+    // Beside each gyro row, the bound of an estimator told the speed.
     let cases = [
         (false, None),
         (true, None),
@@ -116,8 +146,13 @@ fn main() -> usat::Result<()> {
             None if gyro => "gyro".into(),
             None => "ranges only".into(),
         };
-        let (p, h) = figures(&scenario, config, seeds, 0.0)?;
+        let traces = traces(&scenario, config, seeds)?;
+        let (p, h) = summary(&traces, 0.0);
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+        if gyro {
+            let (p, h) = gyro_bound(&scenario, &traces)?;
+            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
+        }
     }
     println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");
     for odometry in [false, true] {

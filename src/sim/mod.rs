@@ -8,6 +8,7 @@ pub mod accuracy;
 pub mod bound;
 pub mod cases;
 mod channel;
+pub mod gyro_bound;
 mod metrics;
 mod monte_carlo;
 pub mod paper;

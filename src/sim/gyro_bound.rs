@@ -1,0 +1,452 @@
+//! A bound on the heading of a body with a gyro whose ranges' error wanders
+//! (docs/maths.md §10.6b): what an estimator told the body's speed could
+//! know of its heading and position, firing by firing.
+//!
+//! The estimator is told the truth but for the pose: the body's speed at
+//! every instant (so its way between firings, but for the direction), and
+//! the gyro's model. It must find where the body started, which way it
+//! faces, the gyro's bias, the sideslip between its heading and its course
+//! (constant, of known spread), and every transmitter–receiver pair's
+//! wandering range error (a Gauss–Markov process, as the simulator draws
+//! it). Told that much, the ranges and the gyro are linear in those
+//! unknowns about the true path, so a Kalman filter on them, linearised
+//! there, is the best causal estimator: its variances after each firing
+//! are the bound. A real estimator, which must also find the speed and
+//! does not know the path, does no better.
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use super::scenario::Scenario;
+use crate::error::{Error, Result};
+use crate::settings::{MAX_ANGLE, MAX_RATE, Settings, spread};
+
+/// The unknowns before the pairs' wandering errors: the horizontal position,
+/// the heading, the gyro's bias and the sideslip.
+const X: usize = 0;
+const Y: usize = 1;
+const HEADING: usize = 2;
+const BIAS: usize = 3;
+const SIDESLIP: usize = 4;
+const PAIRS_FROM: usize = 5;
+
+/// The position's spread before any range, metres: unknown.
+const POSITION_PRIOR_SIGMA: f64 = 100.0;
+
+/// What the bound assumes beside the scenario: how well the heading, the
+/// gyro's bias and the sideslip are known before any range. The gyro (its
+/// noise and its bias's drift), the ranges' white noise and their
+/// wandering error are the scenario's; the height and `α` are known.
+///
+/// ```
+/// use usat::setup::Setup;
+/// use usat::sim::gyro_bound::GyroBound;
+/// use usat::sim::SimulatedGyro;
+///
+/// let setup = Setup::from_toml(include_str!("../../data/rooms/trolley_uwb.toml"))?;
+/// let mut trolley = setup.scenario()?.expect("a [simulation] section");
+/// trolley.end_time = 5.0;
+/// trolley.sensors.gyro = Some(SimulatedGyro::default());
+/// let bound = GyroBound::default().along(&trolley, 1)?;
+/// let last = bound.points().last().unwrap();
+/// // Five seconds in, even told its speed it knows its heading to a
+/// // degree or more: the ranges' error wanders by 60 mm.
+/// assert!(last.heading > 1f64.to_radians() && last.heading < 5f64.to_radians());
+/// # Ok::<(), usat::Error>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct GyroBound {
+    /// The heading's spread before any range, radians (π: unknown).
+    pub heading_prior_sigma: f64,
+    /// The gyro bias's spread before any reading, rad/s.
+    pub bias_prior_sigma: f64,
+    /// The spread of the constant angle between the body's course and its
+    /// heading before any range, radians; `None` when it is known (a body
+    /// that moves along its heading, or one told its sideslip).
+    pub sideslip_prior_sigma: Option<f64>,
+}
+
+impl Default for GyroBound {
+    /// The heading unknown, the bias within 0.5 °/s and the sideslip within
+    /// 20°: what the tight filter assumes by default, with the default
+    /// [`GyroModel`](crate::track::GyroModel) and the sideslip model.
+    fn default() -> Self {
+        Self {
+            heading_prior_sigma: MAX_ANGLE,
+            bias_prior_sigma: 0.5f64.to_radians(),
+            sideslip_prior_sigma: Some(0.35),
+        }
+    }
+}
+
+impl Settings for GyroBound {
+    fn validate(&self) -> Result<()> {
+        spread("heading_prior_sigma", self.heading_prior_sigma, MAX_ANGLE)?;
+        spread("bias_prior_sigma", self.bias_prior_sigma, MAX_RATE)?;
+        self.sideslip_prior_sigma.map_or(Ok(()), |sigma| {
+            spread("sideslip_prior_sigma", sigma, MAX_ANGLE)
+        })
+    }
+}
+
+/// The bound after one firing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct GyroBoundPoint {
+    /// The firing's emission time, seconds.
+    pub time: f64,
+    /// The horizontal position's standard deviation, metres.
+    pub position: f64,
+    /// The heading's standard deviation, radians.
+    pub heading: f64,
+}
+
+/// The bound along one run, firing by firing.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GyroBoundAlongPath {
+    points: Vec<GyroBoundPoint>,
+}
+
+impl GyroBoundAlongPath {
+    /// The bound after each firing, in time order.
+    #[must_use]
+    pub fn points(&self) -> &[GyroBoundPoint] {
+        &self.points
+    }
+
+    /// The bound in force at `time`: after the last firing emitted at or
+    /// before it (`None` before the first).
+    #[must_use]
+    pub fn at(&self, time: f64) -> Option<&GyroBoundPoint> {
+        let after = self.points.partition_point(|p| p.time <= time);
+        after.checked_sub(1).map(|k| &self.points[k])
+    }
+
+    /// The root mean square of the heading bound at `times` (an
+    /// estimator's estimate times, to set beside its heading RMS over
+    /// them), radians; `None` if no time has a bound.
+    #[must_use]
+    pub fn heading_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
+        self.rms(times, |p| p.heading)
+    }
+
+    /// [`heading_rms`](Self::heading_rms) of the horizontal position,
+    /// metres.
+    #[must_use]
+    pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
+        self.rms(times, |p| p.position)
+    }
+
+    fn rms(
+        &self,
+        times: impl IntoIterator<Item = f64>,
+        of: impl Fn(&GyroBoundPoint) -> f64,
+    ) -> Option<f64> {
+        let (sum, n) = times
+            .into_iter()
+            .filter_map(|t| self.at(t))
+            .fold((0.0, 0usize), |(sum, n), p| (sum + of(p).powi(2), n + 1));
+        (n > 0).then(|| (sum / n as f64).sqrt())
+    }
+}
+
+impl GyroBound {
+    /// The bound along run `seed` of `scenario`, which must simulate a
+    /// gyro: its true poses at each firing and the ranges the simulation
+    /// delivers (a missed one adds nothing), each with the scenario's
+    /// white range noise and its pair's wandering error.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a bad setting or a scenario without a
+    /// gyro (`sensors.gyro`); the simulation's errors.
+    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<GyroBoundAlongPath> {
+        self.validate()?;
+        let Some(gyro) = scenario.sensors.gyro else {
+            return Err(Error::InvalidSetting {
+                name: "sensors.gyro",
+                value: f64::NAN,
+            });
+        };
+        let noise = &scenario.noise;
+        let receivers = scenario.body.receiver_count();
+        let wandering = noise.correlated_sigma > 0.0;
+        let pairs = if wandering {
+            scenario.transmitters.len() * receivers
+        } else {
+            0
+        };
+        let n = PAIRS_FROM + pairs;
+        let mut p = DMatrix::<f64>::zeros(n, n);
+        p[(X, X)] = POSITION_PRIOR_SIGMA.powi(2);
+        p[(Y, Y)] = POSITION_PRIOR_SIGMA.powi(2);
+        p[(HEADING, HEADING)] = self.heading_prior_sigma.powi(2);
+        p[(BIAS, BIAS)] = self.bias_prior_sigma.powi(2);
+        p[(SIDESLIP, SIDESLIP)] = self.sideslip_prior_sigma.map_or(0.0, |s| s * s);
+        for k in PAIRS_FROM..n {
+            p[(k, k)] = noise.correlated_sigma.powi(2);
+        }
+        let variance = noise.range_sigma.powi(2);
+        let mut b = DVector::<f64>::zeros(n);
+        let mut last = None;
+        let mut points = Vec::new();
+        for firing in scenario.simulate(seed)? {
+            let time = firing.event.emitted_at();
+            let pose = firing.truth.pose;
+            if let Some((before, from)) = last.replace((time, pose.position)) {
+                let dt = time - before;
+                if dt > 0.0 {
+                    let way = pose.position - from;
+                    predict(&mut p, way, dt, &gyro, noise, pairs);
+                }
+            }
+            let transmitter = firing.event.transmitter();
+            let at = scenario.transmitters[transmitter].position;
+            let offsets = scenario.body.offsets();
+            for (j, (offset, range)) in offsets.iter().zip(firing.event.ranges()).enumerate() {
+                if range.is_none() {
+                    continue;
+                }
+                let receiver = pose.transform(offset);
+                let d = receiver - at;
+                let distance = d.norm();
+                if distance == 0.0 {
+                    continue;
+                }
+                let u = d / distance;
+                // Turning the body moves the receiver at right angles to its
+                // lever; the wandering error adds to the range.
+                let lever = receiver - pose.position;
+                let pair = (PAIRS_FROM + transmitter * receivers + j, 1.0);
+                let row = [
+                    (X, u.x),
+                    (Y, u.y),
+                    (HEADING, u.x * -lever.y + u.y * lever.x),
+                    pair,
+                ];
+                let row = &row[..if wandering { 4 } else { 3 }];
+                b.fill(0.0);
+                for &(k, h) in row {
+                    b.axpy(h, &p.column(k), 1.0);
+                }
+                let s = row.iter().map(|&(k, h)| h * b[k]).sum::<f64>() + variance;
+                p.ger(-1.0 / s, &b, &b, 1.0);
+            }
+            points.push(GyroBoundPoint {
+                time,
+                position: (p[(X, X)] + p[(Y, Y)]).max(0.0).sqrt(),
+                heading: p[(HEADING, HEADING)].max(0.0).sqrt(),
+            });
+        }
+        Ok(GyroBoundAlongPath { points })
+    }
+}
+
+/// `P ← F P Fᵀ + Q` over a step of `dt` seconds in which the body went
+/// `way`. The way turns with the heading and the sideslip (its direction
+/// is the course, their sum), the heading integrates the gyro's reading
+/// less the bias, and each wandering error decays; `F = I + E` with `E`
+/// sparse, applied to the rows and then the columns.
+fn predict(
+    p: &mut DMatrix<f64>,
+    way: Vector3<f64>,
+    dt: f64,
+    gyro: &super::SimulatedGyro,
+    noise: &super::NoiseModel,
+    pairs: usize,
+) {
+    let turned = [-way.y, way.x];
+    let keep = (-dt / noise.correlation_time).exp();
+    // Rows: the position's take the heading's and the sideslip's before
+    // the heading's take the bias's.
+    for (k, t) in [X, Y].into_iter().zip(turned) {
+        let moved = (p.row(HEADING) + p.row(SIDESLIP)) * t;
+        let mut row = p.row_mut(k);
+        row += moved;
+    }
+    let moved = p.row(BIAS) * -dt;
+    let mut row = p.row_mut(HEADING);
+    row += moved;
+    // Columns, the same way.
+    for (k, t) in [X, Y].into_iter().zip(turned) {
+        let moved = (p.column(HEADING) + p.column(SIDESLIP)) * t;
+        let mut column = p.column_mut(k);
+        column += moved;
+    }
+    let moved = p.column(BIAS) * -dt;
+    let mut column = p.column_mut(HEADING);
+    column += moved;
+    let n = p.nrows();
+    let mut rows = p.view_mut((PAIRS_FROM, 0), (pairs, n));
+    rows *= keep;
+    let mut columns = p.view_mut((0, PAIRS_FROM), (n, pairs));
+    columns *= keep;
+    p[(HEADING, HEADING)] += gyro.noise_density.powi(2) * dt;
+    p[(BIAS, BIAS)] += gyro.bias_drift.powi(2) * dt;
+    let kick = noise.correlated_sigma.powi(2) * (1.0 - keep * keep);
+    for k in PAIRS_FROM..n {
+        p[(k, k)] += kick;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::SimulatedGyro;
+
+    fn with_gyro(mut scenario: Scenario, end: f64) -> Scenario {
+        scenario.sensors.gyro = Some(SimulatedGyro::default());
+        scenario.end_time = end;
+        scenario
+    }
+
+    /// The sparse prediction is `F P Fᵀ + Q` in full.
+    #[test]
+    fn the_prediction_is_the_full_product() {
+        let (pairs, n) = (3, PAIRS_FROM + 3);
+        let a = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
+        let p0 = &a * a.transpose() + DMatrix::<f64>::identity(n, n);
+        let (way, dt) = (Vector3::new(0.03, -0.02, 0.0), 0.05);
+        let (gyro, mut noise) = (SimulatedGyro::default(), Scenario::paper(0.5).noise);
+        noise.correlated_sigma = 0.06;
+        let mut f = DMatrix::<f64>::identity(n, n);
+        for k in [HEADING, SIDESLIP] {
+            f[(X, k)] = -way.y;
+            f[(Y, k)] = way.x;
+        }
+        f[(HEADING, BIAS)] = -dt;
+        let keep = (-dt / noise.correlation_time).exp();
+        for k in PAIRS_FROM..n {
+            f[(k, k)] = keep;
+        }
+        let mut full = &f * &p0 * f.transpose();
+        full[(HEADING, HEADING)] += gyro.noise_density.powi(2) * dt;
+        full[(BIAS, BIAS)] += gyro.bias_drift.powi(2) * dt;
+        for k in PAIRS_FROM..n {
+            full[(k, k)] += noise.correlated_sigma.powi(2) * (1.0 - keep * keep);
+        }
+        let mut p = p0;
+        predict(&mut p, way, dt, &gyro, &noise, pairs);
+        assert!((p - full).abs().max() < 1e-12);
+    }
+
+    /// Knowing more only helps: the sideslip told, a wander halved, a
+    /// quieter gyro each lower the bound.
+    #[test]
+    fn what_is_known_lowers_the_bound() {
+        let mut scenario = with_gyro(Scenario::paper(0.5), 4.0);
+        scenario.noise.correlated_sigma = 0.03;
+        scenario.noise.correlation_time = 1.0;
+        let end = |s: &Scenario, b: GyroBound| {
+            let bound = b.along(s, 1).unwrap();
+            *bound.points().last().unwrap()
+        };
+        let base = end(&scenario, GyroBound::default());
+        let told = GyroBound {
+            sideslip_prior_sigma: None,
+            ..GyroBound::default()
+        };
+        let slip_told = end(&scenario, told);
+        assert!(slip_told.heading < base.heading, "{slip_told:?} {base:?}");
+        let mut calmer = scenario.clone();
+        calmer.noise.correlated_sigma = 0.015;
+        let calm = end(&calmer, GyroBound::default());
+        assert!(calm.heading < base.heading && calm.position < base.position);
+        let mut quiet = scenario.clone();
+        if let Some(g) = quiet.sensors.gyro.as_mut() {
+            g.noise_density /= 10.0;
+        }
+        assert!(end(&quiet, GyroBound::default()).heading < base.heading);
+        // Pooled over times, and none before the first firing.
+        let bound = GyroBound::default().along(&scenario, 1).unwrap();
+        let times: Vec<f64> = bound.points().iter().map(|p| p.time).collect();
+        let rms = bound.heading_rms(times.iter().copied()).unwrap();
+        assert!(rms >= base.heading && rms.is_finite());
+        assert!(bound.position_rms(times).unwrap() >= base.position);
+        assert_eq!(bound.at(times_before(&bound)), None);
+        assert_eq!(bound.heading_rms([times_before(&bound)]), None);
+    }
+
+    fn times_before(bound: &GyroBoundAlongPath) -> f64 {
+        bound.points()[0].time - 1.0
+    }
+
+    /// A standing body's ranges fix its position as the standing bound
+    /// says, when nothing wanders and the heading (a perfect gyro) and α
+    /// are known.
+    #[test]
+    fn standing_with_white_ranges_the_position_is_the_standing_bound() {
+        use crate::sim::bound::StandingBound;
+        let scenario = with_gyro(Scenario::paper(0.0), 1.0);
+        let mut scenario = scenario;
+        if let Some(g) = scenario.sensors.gyro.as_mut() {
+            (g.noise_density, g.bias_drift) = (1e-9, 0.0);
+        }
+        let told = GyroBound {
+            heading_prior_sigma: 1e-9,
+            bias_prior_sigma: 1e-9,
+            sideslip_prior_sigma: None,
+        };
+        let bound = told.along(&scenario, 2).unwrap();
+        let transmitters = scenario.transmitters.len();
+        let cycles = bound.points().len() / transmitters;
+        let last = bound.points()[cycles * transmitters - 1];
+        let pose = scenario.trajectory.state_at(0.0).pose;
+        let standing = StandingBound {
+            range_sigma: scenario.noise.range_sigma,
+            cycles,
+            alpha_prior_sigma: None,
+            known_height: true,
+        }
+        .at(&scenario.transmitters, &scenario.body, &pose)
+        .unwrap();
+        // The standing bound finds the heading too; told it, the position
+        // is known a little better, never worse.
+        let ratio = last.position / standing.position.p;
+        assert!(ratio > 0.8 && ratio <= 1.0 + 1e-9, "{ratio}");
+    }
+
+    #[test]
+    fn bad_settings_and_no_gyro_are_errors() {
+        let scenario = with_gyro(Scenario::paper(0.5), 0.5);
+        let default = GyroBound::default();
+        for sigma in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            for bad in [
+                GyroBound {
+                    heading_prior_sigma: sigma,
+                    ..default
+                },
+                GyroBound {
+                    bias_prior_sigma: sigma,
+                    ..default
+                },
+                GyroBound {
+                    sideslip_prior_sigma: Some(sigma),
+                    ..default
+                },
+            ] {
+                assert!(bad.along(&scenario, 1).is_err(), "{bad:?}");
+            }
+        }
+        // Beyond a half turn, or a rate no gyro has.
+        for bad in [
+            GyroBound {
+                heading_prior_sigma: 4.0,
+                ..default
+            },
+            GyroBound {
+                bias_prior_sigma: 1e3,
+                ..default
+            },
+        ] {
+            assert!(bad.along(&scenario, 1).is_err(), "{bad:?}");
+        }
+        let plain = Scenario::paper(0.5);
+        assert!(matches!(
+            GyroBound::default().along(&plain, 1),
+            Err(Error::InvalidSetting {
+                name: "sensors.gyro",
+                ..
+            })
+        ));
+    }
+}
