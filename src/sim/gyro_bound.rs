@@ -229,7 +229,11 @@ impl GyroBound {
                     b.axpy(h, &p.column(k), 1.0);
                 }
                 let s = row.iter().map(|&(k, h)| h * b[k]).sum::<f64>() + variance;
-                p.ger(-1.0 / s, &b, &b, 1.0);
+                // A perfect range of what is already known exactly adds
+                // nothing (and would divide by zero).
+                if s > 0.0 && s.is_finite() {
+                    p.ger(-1.0 / s, &b, &b, 1.0);
+                }
             }
             points.push(GyroBoundPoint {
                 time,
@@ -403,6 +407,31 @@ mod tests {
         // is known a little better, never worse.
         let ratio = last.position / standing.position.p;
         assert!(ratio > 0.8 && ratio <= 1.0 + 1e-9, "{ratio}");
+    }
+
+    /// Perfect ranges, a perfect gyro, no wander, one receiver: the bound
+    /// stays finite and never negative, however much is known.
+    #[test]
+    fn extreme_scenarios_give_finite_bounds() {
+        use crate::sim::cases;
+        let mut cases = Vec::new();
+        let mut perfect = with_gyro(Scenario::paper(0.5), 1.0);
+        perfect.noise.range_sigma = 0.0;
+        cases.push(perfect.clone());
+        perfect.noise.correlated_sigma = 0.02;
+        if let Some(g) = perfect.sensors.gyro.as_mut() {
+            (g.noise_density, g.bias_drift) = (0.0, 0.0);
+        }
+        cases.push(perfect);
+        cases.push(with_gyro(cases::one_receiver(Scenario::paper(0.5)), 1.0));
+        for scenario in &cases {
+            let bound = GyroBound::default().along(scenario, 1).unwrap();
+            assert!(!bound.points().is_empty());
+            for p in bound.points() {
+                assert!(p.heading.is_finite() && p.heading >= 0.0, "{p:?}");
+                assert!(p.position.is_finite() && p.position >= 0.0, "{p:?}");
+            }
+        }
     }
 
     #[test]
