@@ -369,7 +369,12 @@ pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
 /// `b = P hᵀ` (γ from [`weigh`]), on the lower triangle only (entry i ≥ j
 /// of column j): half the work, and [`mirror_lower`] then makes P exactly
 /// symmetric.
-#[inline(always)]
+// Compiled on its own, not into each caller: inlined into the scored
+// firing (the motion mix scores every one), the triangle's loops were left
+// scalar, a downdate costing 55 % more instructions than in the unscored
+// one; apart, the mixed firing takes 13 % fewer instructions in all and
+// the others 0–4 % fewer (callgrind), for one call a range.
+#[inline(never)]
 fn downdate_lower<const N: usize>(p: &mut SMatrix<f64, N, N>, b: &[f64; N], gamma: f64) {
     let columns = &mut p.data.0;
     for (j, column) in columns.iter_mut().enumerate() {
