@@ -388,7 +388,7 @@ fn downdate_lower<const N: usize>(p: &mut SMatrix<f64, N, N>, b: &[f64; N], gamm
 /// Copies the lower triangle of `p` onto the upper.
 // Mirrored access needs both indices; an iterator would hide the symmetry.
 #[allow(clippy::needless_range_loop)]
-fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+pub(crate) fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
     let columns = &mut p.data.0;
     for j in 0..N {
         for i in j + 1..N {

@@ -20,6 +20,7 @@ use super::{Arrival, Counts};
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
+use crate::track::kalman::mirror_lower;
 use crate::track::motion::{FIRST_OWN, PSI};
 
 /// The chance the smooth manner is given when the mix starts: the two
@@ -305,16 +306,17 @@ pub(super) fn mix_into<const N: usize>(
     }
     let w = share;
     let c = w * (1.0 - w);
-    // One pass over the upper triangle, mirrored: both covariances are
-    // symmetric, and so is the spread d dᵀ.
-    for j in 0..N {
-        for i in 0..=j {
-            let (pa, ps) = (agile.p[(i, j)], smooth.p[(i, j)]);
-            let s = ps + w * (pa - ps) + c * d[i] * d[j];
-            smooth.p[(i, j)] = s;
-            smooth.p[(j, i)] = s;
+    // The lower triangle, column by column, then mirrored: both
+    // covariances are symmetric, and so is the spread d dᵀ.
+    let (from, to) = (&agile.p.data.0, &mut smooth.p.data.0);
+    for (j, (column, own)) in to.iter_mut().zip(from).enumerate() {
+        let cj = c * d[j];
+        for i in j..N {
+            // The same sums in the same order as entry by entry.
+            column[i] = column[i] + w * (own[i] - column[i]) + cj * d[i];
         }
     }
+    mirror_lower(&mut smooth.p);
     smooth.x += d * w;
     smooth.heading_changed_by(w * d[PSI]);
     for (i, slot) in own.iter().enumerate() {
