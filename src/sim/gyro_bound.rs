@@ -16,6 +16,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
+use super::along::{Along, Timed};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::settings::{MAX_ANGLE, MAX_RATE, Settings, spread};
@@ -102,51 +103,28 @@ pub struct GyroBoundPoint {
 }
 
 /// The bound along one run, firing by firing.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct GyroBoundAlongPath {
-    points: Vec<GyroBoundPoint>,
+pub type GyroBoundAlongPath = Along<GyroBoundPoint>;
+
+impl Timed for GyroBoundPoint {
+    fn time(&self) -> f64 {
+        self.time
+    }
 }
 
-impl GyroBoundAlongPath {
-    /// The bound after each firing, in time order.
-    #[must_use]
-    pub fn points(&self) -> &[GyroBoundPoint] {
-        &self.points
-    }
-
-    /// The bound in force at `time`: after the last firing emitted at or
-    /// before it (`None` before the first).
-    #[must_use]
-    pub fn at(&self, time: f64) -> Option<&GyroBoundPoint> {
-        let after = self.points.partition_point(|p| p.time <= time);
-        after.checked_sub(1).map(|k| &self.points[k])
-    }
-
+impl Along<GyroBoundPoint> {
     /// The root mean square of the heading bound at `times` (an
     /// estimator's estimate times, to set beside its heading RMS over
     /// them), radians; `None` if no time has a bound.
     #[must_use]
     pub fn heading_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        self.rms(times, |p| p.heading)
+        self.rms_at(times, |p| p.heading)
     }
 
     /// [`heading_rms`](Self::heading_rms) of the horizontal position,
     /// metres.
     #[must_use]
     pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        self.rms(times, |p| p.position)
-    }
-
-    fn rms(
-        &self,
-        times: impl IntoIterator<Item = f64>,
-        of: impl Fn(&GyroBoundPoint) -> f64,
-    ) -> Option<f64> {
-        let (sum, n) = times
-            .into_iter()
-            .filter_map(|t| self.at(t))
-            .fold((0.0, 0usize), |(sum, n), p| (sum + of(p).powi(2), n + 1));
-        (n > 0).then(|| (sum / n as f64).sqrt())
+        self.rms_at(times, |p| p.position)
     }
 }
 
@@ -241,7 +219,7 @@ impl GyroBound {
                 heading: p[(HEADING, HEADING)].max(0.0).sqrt(),
             });
         }
-        Ok(GyroBoundAlongPath { points })
+        Ok(Along::new(points))
     }
 }
 

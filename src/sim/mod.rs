@@ -5,6 +5,7 @@
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
 pub mod accuracy;
+pub mod along;
 pub mod bound;
 pub mod cases;
 mod channel;

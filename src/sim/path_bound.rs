@@ -12,6 +12,7 @@
 use nalgebra::{Matrix3x6, SMatrix, SVector, Vector3};
 
 use super::accuracy::AxisErrors;
+use super::along::{Along, Timed};
 use super::bound::{ALPHA, PSI, Z, remove_known};
 use super::scenario::Scenario;
 use crate::error::Result;
@@ -99,39 +100,22 @@ pub struct PathBoundPoint {
 /// ranges fix the unknowns. Fixing them barely, the first firings' bound
 /// can be huge (one transmitter's ranges to a body of four receivers: a
 /// kilometre), as it should: pool it over an estimator's own estimates
-/// ([`position_rms`](Self::position_rms)), which no filter gives so early.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct BoundAlongPath {
-    points: Vec<PathBoundPoint>,
+/// ([`position_rms`](Along::position_rms)), which no filter gives so early.
+pub type BoundAlongPath = Along<PathBoundPoint>;
+
+impl Timed for PathBoundPoint {
+    fn time(&self) -> f64 {
+        self.time
+    }
 }
 
-impl BoundAlongPath {
-    /// The bound after each firing, in time order.
-    #[must_use]
-    pub fn points(&self) -> &[PathBoundPoint] {
-        &self.points
-    }
-
-    /// The bound in force at `time`: after the last firing emitted at or
-    /// before it (`None` before the first).
-    #[must_use]
-    pub fn at(&self, time: f64) -> Option<&PathBoundPoint> {
-        let after = self.points.partition_point(|p| p.time <= time);
-        after.checked_sub(1).map(|k| &self.points[k])
-    }
-
+impl Along<PathBoundPoint> {
     /// The root mean square of the 3-D position bound at `times` (an
     /// estimator's estimate times, to set beside its RMS error over them);
     /// `None` if no time has a bound.
     #[must_use]
     pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        let (sum, n) = times
-            .into_iter()
-            .filter_map(|t| self.at(t))
-            .fold((0.0, 0usize), |(sum, n), p| {
-                (sum + p.position.p * p.position.p, n + 1)
-            });
-        (n > 0).then(|| (sum / n as f64).sqrt())
+        self.rms_at(times, |p| p.position.p)
     }
 }
 
@@ -216,7 +200,7 @@ impl PathBound {
                 heading: heading_seen.then(|| covariance[(PSI, PSI)].sqrt()),
             });
         }
-        Ok(BoundAlongPath { points })
+        Ok(Along::new(points))
     }
 }
 
