@@ -9,6 +9,20 @@ pub trait Timed {
 }
 
 /// The bound after each firing of a run, in time order.
+///
+/// ```
+/// use usat::sim::path_bound::PathBound;
+/// use usat::sim::Scenario;
+///
+/// let bound = PathBound::default().along(&Scenario::paper(0.5), 1)?;
+/// let first = bound.points()[0].time;
+/// // None before the first firing; then the latest firing's.
+/// assert!(bound.at(first - 1.0).is_none());
+/// assert_eq!(bound.at(first + 1e-6), Some(&bound.points()[0]));
+/// let later = bound.rms_at([first + 1.0], |p| p.position.p).unwrap();
+/// assert!(later < bound.points()[0].position.p);
+/// # Ok::<(), usat::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Along<P> {
     points: Vec<P>,
