@@ -371,9 +371,10 @@ pub(crate) fn tree_sum<const N: usize>(mut terms: [f64; N]) -> f64 {
 /// symmetric.
 // Compiled on its own, not into each caller: inlined into the scored
 // firing (the motion mix scores every one), the triangle's loops were left
-// scalar, a downdate costing 55 % more instructions than in the unscored
-// one; apart, the mixed firing takes 13 % fewer instructions in all and
-// the others 0–4 % fewer (callgrind), for one call a range.
+// scalar, a downdate costing 54 % more instructions than in the unscored
+// one. Apart, by callgrind, the mixed firing takes 13 % fewer instructions
+// in all, the unmixed 3.6 % and the paper EKF 2.7 % fewer, a gyro reading
+// 1.6 % more; the price is one call a range.
 #[inline(never)]
 fn downdate_lower<const N: usize>(p: &mut SMatrix<f64, N, N>, b: &[f64; N], gamma: f64) {
     let columns = &mut p.data.0;

@@ -143,10 +143,11 @@ pub struct TightEkfConfig {
     pub covariance_update: CovarianceUpdate,
     /// A second, smooth manner of motion beside the configured one, the two
     /// mixed by how well each explains the ranges (a variant of the
-    /// interacting multiple model filter, docs/maths.md §10.5e): a robot cruising is followed with
-    /// little process noise, and one that sets off, stops or turns with the
-    /// configured noise. `None` runs the configured model alone. Default
-    /// `None`.
+    /// interacting multiple model filter, docs/maths.md §10.5e): a robot
+    /// cruising is followed with little process noise, and one that sets
+    /// off, stops or turns with the configured noise. It runs only without
+    /// wheels or a gyro. `None` runs the configured model alone. Default
+    /// `Some(MotionMix::default())`.
     #[cfg_attr(feature = "serde", serde(default = "motion_mix_by_default"))]
     pub motion_mix: Option<MotionMix>,
 }
