@@ -51,7 +51,7 @@ fn gyro_bound(scenario: &Scenario, traces: &[ErrorTrace]) -> usat::Result<(f64, 
     let (mut position, mut heading) = (0.0, 0.0);
     for (trace, seed) in traces.iter().zip(1..) {
         let bound = GyroBound::default().along(scenario, seed)?;
-        let times = || trace.points.iter().map(|p| p.time).filter(|&t| t >= 0.0);
+        let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
         position += bound.position_rms(times()).unwrap_or(f64::NAN) * 1e3;
         heading += bound.heading_rms(times()).unwrap_or(f64::NAN).to_degrees();
     }

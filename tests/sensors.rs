@@ -318,12 +318,11 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
             TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
         let trace = ErrorTrace::run(&scenario, seed, &mut filter).unwrap();
         let bound = GyroBound::default().along(&scenario, seed).unwrap();
-        let times = || trace.points.iter().map(|p| p.time).filter(|&t| t >= 0.0);
-        let everything = (0.0, f64::INFINITY);
-        let heading = trace.heading_rms(everything.0, everything.1).unwrap()
-            / bound.heading_rms(times()).unwrap();
-        let position = trace.position_rms(everything.0, everything.1).unwrap()
-            / bound.position_rms(times()).unwrap();
+        let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
+        let heading =
+            trace.heading_rms(0.0, f64::INFINITY).unwrap() / bound.heading_rms(times()).unwrap();
+        let position =
+            trace.position_rms(0.0, f64::INFINITY).unwrap() / bound.position_rms(times()).unwrap();
         assert!(
             (1.0..1.25).contains(&heading),
             "seed {seed}: heading {heading}× the bound"

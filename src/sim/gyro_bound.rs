@@ -226,8 +226,7 @@ impl GyroBound {
 /// `P ← F P Fᵀ + Q` over a step of `dt` seconds in which the body went
 /// `way`. The way turns with the heading and the sideslip (its direction
 /// is the course, their sum), the heading integrates the gyro's reading
-/// less the bias, and each wandering error decays; `F = I + E` with `E`
-/// sparse, applied to the rows and then the columns.
+/// less the bias, and each wandering error decays.
 fn predict(
     p: &mut DMatrix<f64>,
     way: Vector3<f64>,
@@ -236,27 +235,12 @@ fn predict(
     noise: &super::NoiseModel,
     pairs: usize,
 ) {
-    let turned = [-way.y, way.x];
+    // F P Fᵀ = F (F P)ᵀ for a symmetric P: the motion's part of F applied
+    // to the rows, twice, with a transpose between (in place).
+    step_rows(p, way, dt);
+    p.transpose_mut();
+    step_rows(p, way, dt);
     let keep = (-dt / noise.correlation_time).exp();
-    // Rows: the position's take the heading's and the sideslip's before
-    // the heading's take the bias's.
-    for (k, t) in [X, Y].into_iter().zip(turned) {
-        let moved = (p.row(HEADING) + p.row(SIDESLIP)) * t;
-        let mut row = p.row_mut(k);
-        row += moved;
-    }
-    let moved = p.row(BIAS) * -dt;
-    let mut row = p.row_mut(HEADING);
-    row += moved;
-    // Columns, the same way.
-    for (k, t) in [X, Y].into_iter().zip(turned) {
-        let moved = (p.column(HEADING) + p.column(SIDESLIP)) * t;
-        let mut column = p.column_mut(k);
-        column += moved;
-    }
-    let moved = p.column(BIAS) * -dt;
-    let mut column = p.column_mut(HEADING);
-    column += moved;
     let n = p.nrows();
     let mut rows = p.view_mut((PAIRS_FROM, 0), (pairs, n));
     rows *= keep;
@@ -267,6 +251,18 @@ fn predict(
     let kick = noise.correlated_sigma.powi(2) * (1.0 - keep * keep);
     for k in PAIRS_FROM..n {
         p[(k, k)] += kick;
+    }
+}
+
+/// `P ← (I + E) P` for the motion's sparse `E`: the position's rows take
+/// the heading's and the sideslip's, turned by the way, and the heading's
+/// the bias's, each from the rows as they were.
+fn step_rows(p: &mut DMatrix<f64>, way: Vector3<f64>, dt: f64) {
+    for c in 0..p.ncols() {
+        let (course, bias) = (p[(HEADING, c)] + p[(SIDESLIP, c)], p[(BIAS, c)]);
+        p[(X, c)] -= way.y * course;
+        p[(Y, c)] += way.x * course;
+        p[(HEADING, c)] -= dt * bias;
     }
 }
 
