@@ -378,9 +378,9 @@ mod tests {
         .at(&scenario.transmitters, &scenario.body, &pose)
         .unwrap();
         // The standing bound finds the heading too; told it, the position
-        // is known a little better, never worse.
+        // is known a little better, never worse (measured: 0.9992 of it).
         let ratio = last.position / standing.position.p;
-        assert!(ratio > 0.8 && ratio <= 1.0 + 1e-9, "{ratio}");
+        assert!(ratio > 0.99 && ratio <= 1.0 + 1e-9, "{ratio}");
     }
 
     /// Perfect ranges, a perfect gyro, no wander, one receiver: the bound
