@@ -9,7 +9,7 @@
 
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::gyro_bound::GyroBound;
+use usat::sim::gyro_bound::{GyroBound, UnknownSpeed};
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
 use usat::{TightEkf, TightEkfConfig};
@@ -44,13 +44,17 @@ fn summary(traces: &[ErrorTrace], heading_from: f64) -> (f64, f64) {
     (position * 1e3, heading.to_degrees())
 }
 
-/// The bound of an estimator told the speed ([`GyroBound`]) on the runs of
-/// `traces` (seeds 1, 2, …), pooled over their estimates from t = 0 as
-/// [`summary`] pools their errors: mean position (mm) and heading (°).
-fn gyro_bound(scenario: &Scenario, traces: &[ErrorTrace]) -> usat::Result<(f64, f64)> {
+/// [`GyroBound`] `settings` on the runs of `traces` (seeds 1, 2, …), pooled
+/// over their estimates from t = 0 as [`summary`] pools their errors: mean
+/// position (mm) and heading (°).
+fn gyro_bound(
+    settings: GyroBound,
+    scenario: &Scenario,
+    traces: &[ErrorTrace],
+) -> usat::Result<(f64, f64)> {
     let (mut position, mut heading) = (0.0, 0.0);
     for (trace, seed) in traces.iter().zip(1..) {
-        let bound = GyroBound::default().along(scenario, seed)?;
+        let bound = settings.along(scenario, seed)?;
         let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
         position += bound.position_rms(times()).unwrap_or(f64::NAN) * 1e3;
         heading += bound.heading_rms(times()).unwrap_or(f64::NAN).to_degrees();
@@ -125,7 +129,10 @@ fn main() -> usat::Result<()> {
     println!("trolley analog (UWB, pair biases, sideslip), 120 s");
     // The last two rows show what limits it: the wandering part of its
     // range error (60 mm over ~1 s), which no motion sensor sees, cut.
-    // Beside each gyro row, the bound of an estimator told the speed.
+    // Beside each gyro row, the bound of an estimator told the speed, and
+    // the best a filter of the tight filter's own model could do (its
+    // speed a random walk of its acceleration noise), were it linearised
+    // at the truth.
     let cases = [
         (false, None),
         (true, None),
@@ -150,8 +157,15 @@ fn main() -> usat::Result<()> {
         let (p, h) = summary(&traces, 0.0);
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
         if gyro {
-            let (p, h) = gyro_bound(&scenario, &traces)?;
+            let told = GyroBound::default();
+            let (p, h) = gyro_bound(told, &scenario, &traces)?;
             println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
+            let walk = GyroBound {
+                speed: Some(UnknownSpeed::of(&config)),
+                ..told
+            };
+            let (p, h) = gyro_bound(walk, &scenario, &traces)?;
+            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
         }
     }
     println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");

@@ -3,7 +3,7 @@
 
 use usat::input::{Gyro, Heading, Odometry};
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::gyro_bound::GyroBound;
+use usat::sim::gyro_bound::{GyroBound, UnknownSpeed};
 use usat::sim::path_bound::PathBound;
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
@@ -304,6 +304,12 @@ fn a_gyro_bias_is_learnt_and_the_heading_gains() {
 /// 1-6: bound 1.39-1.40° and 15.1 mm, the filter 1.52-2.31° (1.86° mean)
 /// and 21.9-23.9 mm. The seeds here are the two nearest the bound (1.53°
 /// and 1.52°, 1.09 times it): where a bound set too high would show.
+/// Not told the speed, but modelling it as the filter does (a random walk
+/// of its acceleration noise), the same linear filter along the true path
+/// is what the filter's model allows: its position is 0.98-1.07 times
+/// that on seeds 1-6 (0.98 and 1.05 here). Not a bound on every
+/// estimator, nor on the filter (the trolley's speed is not that walk),
+/// but where a filter that lost accuracy to its linearisation would show.
 #[test]
 fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
     let setup = usat::setup::Setup::from_toml(TROLLEY).unwrap();
@@ -332,6 +338,17 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
         assert!(
             (1.0..2.0).contains(&position),
             "seed {seed}: position {position}× the bound"
+        );
+        let walk = GyroBound {
+            speed: Some(UnknownSpeed::of(&config)),
+            ..GyroBound::default()
+        };
+        let model = walk.along(&scenario, seed).unwrap();
+        let position =
+            trace.position_rms(0.0, f64::INFINITY).unwrap() / model.position_rms(times()).unwrap();
+        assert!(
+            (0.9..1.15).contains(&position),
+            "seed {seed}: position {position}× the filter's model's"
         );
     }
 }

@@ -13,22 +13,30 @@
 //! there, is the best causal estimator: its variances after each firing
 //! are the bound. A real estimator, which must also find the speed and
 //! does not know the path, does no better.
+//!
+//! Not told the speed ([`GyroBound::speed`]), the same filter with the
+//! speed a random walk is no longer a bound on every estimator but on
+//! those whose speed model is that walk, such as the tight filter's: what
+//! it could reach were it linearised at the truth.
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 use super::along::{Along, Timed};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
-use crate::settings::{MAX_ANGLE, MAX_RATE, Settings, spread};
+use crate::settings::{MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, Settings, between, spread};
+use crate::track::TightEkfConfig;
 
 /// The unknowns before the pairs' wandering errors: the horizontal position,
-/// the heading, the gyro's bias and the sideslip.
+/// the heading, the gyro's bias, the sideslip and the speed (known, of no
+/// spread, unless [`GyroBound::speed`] says otherwise).
 const X: usize = 0;
 const Y: usize = 1;
 const HEADING: usize = 2;
 const BIAS: usize = 3;
 const SIDESLIP: usize = 4;
-const PAIRS_FROM: usize = 5;
+const SPEED: usize = 5;
+const PAIRS_FROM: usize = 6;
 
 /// The position's spread before any range, metres: unknown.
 const POSITION_PRIOR_SIGMA: f64 = 100.0;
@@ -65,6 +73,53 @@ pub struct GyroBound {
     /// heading before any range, radians; `None` when it is known (a body
     /// that moves along its heading, or one told its sideslip).
     pub sideslip_prior_sigma: Option<f64>,
+    /// `None` (the bound): the speed is told. Otherwise the speed is
+    /// unknown, a random walk, and what results bounds only the estimators
+    /// whose speed model is that walk.
+    pub speed: Option<UnknownSpeed>,
+}
+
+/// A speed not told: a random walk along the course from a prior spread,
+/// as the tight filter models it.
+///
+/// ```
+/// use usat::sim::gyro_bound::UnknownSpeed;
+/// use usat::TightEkfConfig;
+///
+/// let config = TightEkfConfig::default();
+/// let speed = UnknownSpeed::of(&config);
+/// assert_eq!(speed.acceleration_noise, config.acceleration_noise);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct UnknownSpeed {
+    /// The speed's spread before any range, m/s.
+    pub prior_sigma: f64,
+    /// The walk's density, m/s²/√Hz; 0 for a constant unknown speed.
+    pub acceleration_noise: f64,
+}
+
+impl UnknownSpeed {
+    /// The tight filter's speed model under `config`: its speed prior and
+    /// its acceleration noise.
+    #[must_use]
+    pub fn of(config: &TightEkfConfig) -> Self {
+        Self {
+            prior_sigma: config.speed_prior_sigma,
+            acceleration_noise: config.acceleration_noise,
+        }
+    }
+}
+
+impl Settings for UnknownSpeed {
+    fn validate(&self) -> Result<()> {
+        spread("speed.prior_sigma", self.prior_sigma, MAX_RATE)?;
+        between(
+            "speed.acceleration_noise",
+            self.acceleration_noise,
+            (0.0, MAX_NOISE_DENSITY),
+        )
+    }
 }
 
 impl Default for GyroBound {
@@ -76,6 +131,7 @@ impl Default for GyroBound {
             heading_prior_sigma: MAX_ANGLE,
             bias_prior_sigma: 0.5f64.to_radians(),
             sideslip_prior_sigma: Some(0.35),
+            speed: None,
         }
     }
 }
@@ -86,7 +142,8 @@ impl Settings for GyroBound {
         spread("bias_prior_sigma", self.bias_prior_sigma, MAX_RATE)?;
         self.sideslip_prior_sigma.map_or(Ok(()), |sigma| {
             spread("sideslip_prior_sigma", sigma, MAX_ANGLE)
-        })
+        })?;
+        self.speed.as_ref().map_or(Ok(()), Settings::validate)
     }
 }
 
@@ -160,6 +217,8 @@ impl GyroBound {
         p[(HEADING, HEADING)] = self.heading_prior_sigma.powi(2);
         p[(BIAS, BIAS)] = self.bias_prior_sigma.powi(2);
         p[(SIDESLIP, SIDESLIP)] = self.sideslip_prior_sigma.map_or(0.0, |s| s * s);
+        p[(SPEED, SPEED)] = self.speed.map_or(0.0, |s| s.prior_sigma.powi(2));
+        let speed_noise = self.speed.map_or(0.0, |s| s.acceleration_noise);
         for k in PAIRS_FROM..n {
             p[(k, k)] = noise.correlated_sigma.powi(2);
         }
@@ -173,8 +232,8 @@ impl GyroBound {
             if let Some((before, from)) = last.replace((time, pose.position)) {
                 let dt = time - before;
                 if dt > 0.0 {
-                    let way = pose.position - from;
-                    predict(&mut p, way, dt, &gyro, noise, pairs);
+                    let step = Step::between(from, &pose, dt);
+                    predict(&mut p, &step, speed_noise, &gyro, noise, pairs);
                 }
             }
             let transmitter = firing.event.transmitter();
@@ -223,23 +282,52 @@ impl GyroBound {
     }
 }
 
-/// `P ← F P Fᵀ + Q` over a step of `dt` seconds in which the body went
-/// `way`. The way turns with the heading and the sideslip (its direction
-/// is the course, their sum), the heading integrates the gyro's reading
-/// less the bias, and each wandering error decays.
+/// One step of the true path: `dt` seconds in which the body went `way`,
+/// and how far along its course a unit of speed error takes it, `along`.
+struct Step {
+    way: Vector3<f64>,
+    along: Vector2<f64>,
+    dt: f64,
+}
+
+impl Step {
+    /// From `from` to `pose` in `dt`: along the way, or along the heading
+    /// for a body that stands.
+    fn between(from: nalgebra::Point3<f64>, pose: &crate::geometry::Pose, dt: f64) -> Self {
+        let way = pose.position - from;
+        let length = way.xy().norm();
+        let course = if length > 0.0 {
+            way.xy() / length
+        } else {
+            let (sin, cos) = pose.heading.sin_cos();
+            Vector2::new(cos, sin)
+        };
+        Self {
+            way,
+            along: course * dt,
+            dt,
+        }
+    }
+}
+
+/// `P ← F P Fᵀ + Q` over `step`. The way turns with the heading and the
+/// sideslip (its direction is the course, their sum) and stretches with
+/// the speed, the heading integrates the gyro's reading less the bias, the
+/// speed walks at `speed_noise` and each wandering error decays.
 fn predict(
     p: &mut DMatrix<f64>,
-    way: Vector3<f64>,
-    dt: f64,
+    step: &Step,
+    speed_noise: f64,
     gyro: &super::SimulatedGyro,
     noise: &super::NoiseModel,
     pairs: usize,
 ) {
     // F P Fᵀ = F (F P)ᵀ for a symmetric P: the motion's part of F applied
     // to the rows, twice, with a transpose between (in place).
-    step_rows(p, way, dt);
+    step_rows(p, step);
     p.transpose_mut();
-    step_rows(p, way, dt);
+    step_rows(p, step);
+    let dt = step.dt;
     let keep = (-dt / noise.correlation_time).exp();
     let n = p.nrows();
     let mut rows = p.view_mut((PAIRS_FROM, 0), (pairs, n));
@@ -248,6 +336,7 @@ fn predict(
     columns *= keep;
     p[(HEADING, HEADING)] += gyro.noise_density.powi(2) * dt;
     p[(BIAS, BIAS)] += gyro.bias_drift.powi(2) * dt;
+    p[(SPEED, SPEED)] += speed_noise.powi(2) * dt;
     let kick = noise.correlated_sigma.powi(2) * (1.0 - keep * keep);
     for k in PAIRS_FROM..n {
         p[(k, k)] += kick;
@@ -255,14 +344,16 @@ fn predict(
 }
 
 /// `P ← (I + E) P` for the motion's sparse `E`: the position's rows take
-/// the heading's and the sideslip's, turned by the way, and the heading's
-/// the bias's, each from the rows as they were.
-fn step_rows(p: &mut DMatrix<f64>, way: Vector3<f64>, dt: f64) {
+/// the heading's and the sideslip's, turned by the way, and the speed's
+/// along it, and the heading's the bias's, each from the rows as they were.
+fn step_rows(p: &mut DMatrix<f64>, step: &Step) {
+    let (way, along) = (step.way, step.along);
     for c in 0..p.ncols() {
         let (course, bias) = (p[(HEADING, c)] + p[(SIDESLIP, c)], p[(BIAS, c)]);
-        p[(X, c)] -= way.y * course;
-        p[(Y, c)] += way.x * course;
-        p[(HEADING, c)] -= dt * bias;
+        let speed = p[(SPEED, c)];
+        p[(X, c)] -= way.y * course - along.x * speed;
+        p[(Y, c)] += way.x * course + along.y * speed;
+        p[(HEADING, c)] -= step.dt * bias;
     }
 }
 
@@ -284,13 +375,20 @@ mod tests {
         let a = DMatrix::<f64>::from_fn(n, n, |i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
         let p0 = &a * a.transpose() + DMatrix::<f64>::identity(n, n);
         let (way, dt) = (Vector3::new(0.03, -0.02, 0.0), 0.05);
+        let step = Step {
+            way,
+            along: way.xy().normalize() * dt,
+            dt,
+        };
         let (gyro, mut noise) = (SimulatedGyro::default(), Scenario::paper(0.5).noise);
         noise.correlated_sigma = 0.06;
+        let speed_noise = 0.3;
         let mut f = DMatrix::<f64>::identity(n, n);
         for k in [HEADING, SIDESLIP] {
             f[(X, k)] = -way.y;
             f[(Y, k)] = way.x;
         }
+        (f[(X, SPEED)], f[(Y, SPEED)]) = (step.along.x, step.along.y);
         f[(HEADING, BIAS)] = -dt;
         let keep = (-dt / noise.correlation_time).exp();
         for k in PAIRS_FROM..n {
@@ -299,11 +397,12 @@ mod tests {
         let mut full = &f * &p0 * f.transpose();
         full[(HEADING, HEADING)] += gyro.noise_density.powi(2) * dt;
         full[(BIAS, BIAS)] += gyro.bias_drift.powi(2) * dt;
+        full[(SPEED, SPEED)] += speed_noise * speed_noise * dt;
         for k in PAIRS_FROM..n {
             full[(k, k)] += noise.correlated_sigma.powi(2) * (1.0 - keep * keep);
         }
         let mut p = p0;
-        predict(&mut p, way, dt, &gyro, &noise, pairs);
+        predict(&mut p, &step, speed_noise, &gyro, &noise, pairs);
         assert!((p - full).abs().max() < 1e-12);
     }
 
@@ -334,6 +433,18 @@ mod tests {
             g.noise_density /= 10.0;
         }
         assert!(end(&quiet, GyroBound::default()).heading < base.heading);
+        // Not told the speed, less is known; less still if it may wander.
+        let unknown = |acceleration_noise| GyroBound {
+            speed: Some(UnknownSpeed {
+                prior_sigma: 0.5,
+                acceleration_noise,
+            }),
+            ..GyroBound::default()
+        };
+        let constant = end(&scenario, unknown(0.0));
+        let walking = end(&scenario, unknown(0.3));
+        assert!(constant.position > base.position, "{constant:?} {base:?}");
+        assert!(walking.position > constant.position, "{walking:?}");
         // Pooled over times, and none before the first firing.
         let bound = GyroBound::default().along(&scenario, 1).unwrap();
         let times: Vec<f64> = bound.points().iter().map(|p| p.time).collect();
@@ -363,6 +474,7 @@ mod tests {
             heading_prior_sigma: 1e-9,
             bias_prior_sigma: 1e-9,
             sideslip_prior_sigma: None,
+            speed: None,
         };
         let bound = told.along(&scenario, 2).unwrap();
         let transmitters = scenario.transmitters.len();
@@ -384,7 +496,8 @@ mod tests {
     }
 
     /// Perfect ranges, a perfect gyro, no wander, one receiver: the bound
-    /// stays finite and never negative, however much is known.
+    /// stays finite and never negative, however much is known, the speed
+    /// told or not.
     #[test]
     fn extreme_scenarios_give_finite_bounds() {
         use crate::sim::cases;
@@ -398,12 +511,18 @@ mod tests {
         }
         cases.push(perfect);
         cases.push(with_gyro(cases::one_receiver(Scenario::paper(0.5)), 1.0));
+        let unknown_speed = GyroBound {
+            speed: Some(UnknownSpeed::of(&TightEkfConfig::default())),
+            ..GyroBound::default()
+        };
         for scenario in &cases {
-            let bound = GyroBound::default().along(scenario, 1).unwrap();
-            assert!(!bound.points().is_empty());
-            for p in bound.points() {
-                assert!(p.heading.is_finite() && p.heading >= 0.0, "{p:?}");
-                assert!(p.position.is_finite() && p.position >= 0.0, "{p:?}");
+            for settings in [GyroBound::default(), unknown_speed] {
+                let bound = settings.along(scenario, 1).unwrap();
+                assert!(!bound.points().is_empty());
+                for p in bound.points() {
+                    assert!(p.heading.is_finite() && p.heading >= 0.0, "{p:?}");
+                    assert!(p.position.is_finite() && p.position >= 0.0, "{p:?}");
+                }
             }
         }
     }
@@ -426,6 +545,13 @@ mod tests {
                     sideslip_prior_sigma: Some(sigma),
                     ..default
                 },
+                GyroBound {
+                    speed: Some(UnknownSpeed {
+                        prior_sigma: sigma,
+                        acceleration_noise: 0.3,
+                    }),
+                    ..default
+                },
             ] {
                 assert!(bad.along(&scenario, 1).is_err(), "{bad:?}");
             }
@@ -438,6 +564,27 @@ mod tests {
             },
             GyroBound {
                 bias_prior_sigma: 1e3,
+                ..default
+            },
+            GyroBound {
+                speed: Some(UnknownSpeed {
+                    prior_sigma: 0.5,
+                    acceleration_noise: -0.1,
+                }),
+                ..default
+            },
+            GyroBound {
+                speed: Some(UnknownSpeed {
+                    prior_sigma: 0.5,
+                    acceleration_noise: f64::NAN,
+                }),
+                ..default
+            },
+            GyroBound {
+                speed: Some(UnknownSpeed {
+                    prior_sigma: 0.5,
+                    acceleration_noise: 1e3,
+                }),
                 ..default
             },
         ] {
