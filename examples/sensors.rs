@@ -129,10 +129,10 @@ fn main() -> usat::Result<()> {
     println!("trolley analog (UWB, pair biases, sideslip), 120 s");
     // The last two rows show what limits it: the wandering part of its
     // range error (60 mm over ~1 s), which no motion sensor sees, cut.
-    // Beside each gyro row, the bound of an estimator told the speed, and
-    // the best a filter of the tight filter's own model could do (its
-    // speed a random walk of its acceleration noise), were it linearised
-    // at the truth.
+    // Beside each gyro row, the bound of an estimator told the speed; the
+    // best a filter of the tight filter's own model could do (its speed a
+    // random walk of its acceleration noise), were it linearised at the
+    // truth; and the bound of one told the speed with a perfect gyro.
     let cases = [
         (false, None),
         (true, None),
@@ -166,6 +166,21 @@ fn main() -> usat::Result<()> {
             };
             let (p, h) = gyro_bound(walk, &scenario, &traces)?;
             println!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
+            // A gyro without noise or drift, its bias known: what is left
+            // of the heading's error is the ranges', whatever an estimator
+            // assumes of the turn rate.
+            let mut perfect = scenario.clone();
+            perfect.sensors.gyro = Some(SimulatedGyro {
+                noise_density: 1e-9,
+                bias_drift: 0.0,
+                ..SimulatedGyro::default()
+            });
+            let exact = GyroBound {
+                bias_prior_sigma: 1e-9,
+                ..told
+            };
+            let (p, h) = gyro_bound(exact, &perfect, &traces)?;
+            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
         }
     }
     println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");
