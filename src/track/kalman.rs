@@ -402,7 +402,8 @@ pub(crate) fn mirror_lower<const N: usize>(p: &mut SMatrix<f64, N, N>) {
 /// diagonal is non-negative: the failures that matter (NaN, blow-up, a
 /// variance driven below zero) show there first. A zero is allowed: a state
 /// held fixed by the model, such as the straight model's yaw rate. The
-/// full condition is [`positive_semidefinite`], at O(N³).
+/// full condition is [`positive_semidefinite`], at O(N³). Only the lower
+/// triangle is read: the filters keep P exactly symmetric.
 pub(crate) fn check_health<const N: usize>(
     x: &SVector<f64, N>,
     p: &SMatrix<f64, N, N>,
@@ -413,8 +414,8 @@ pub(crate) fn check_health<const N: usize>(
     // long chain.
     let columns = &p.data.0;
     let mut sums = x.data.0[0];
-    for column in columns {
-        for (sum, v) in sums.iter_mut().zip(column) {
+    for (j, column) in columns.iter().enumerate() {
+        for (sum, v) in sums[j..].iter_mut().zip(&column[j..]) {
             *sum += v;
         }
     }

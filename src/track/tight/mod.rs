@@ -919,10 +919,11 @@ impl Estimator for TightEkf {
             Some(mix) => mix.pose(pose, |t| Some(t.core()?.pose_at(&self.model, time))),
             None => pose,
         };
-        let finite = pose.pose.position.coords.iter().all(|v| v.is_finite())
-            && pose
-                .covariance
-                .is_some_and(|c| c.iter().all(|v| v.is_finite()));
+        // Every value looked at (`&`, not `&&`): no branch per value, and
+        // the loop vectorises.
+        let all_finite = |values: &[f64]| values.iter().fold(true, |ok, v| ok & v.is_finite());
+        let finite = all_finite(pose.pose.position.coords.as_slice())
+            && pose.covariance.is_some_and(|c| all_finite(c.as_slice()));
         if finite {
             Ok(pose)
         } else {
