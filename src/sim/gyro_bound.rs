@@ -19,11 +19,12 @@
 //! those whose speed model is that walk, such as the tight filter's: what
 //! it could reach were it linearised at the truth.
 
-use nalgebra::{DMatrix, DVector, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Point3, Vector2, Vector3};
 
 use super::along::{Along, Timed};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
+use crate::geometry::Pose;
 use crate::settings::{MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, Settings, between, spread};
 use crate::track::TightEkfConfig;
 
@@ -293,7 +294,7 @@ struct Step {
 impl Step {
     /// From `from` to `pose` in `dt`: along the way, or along the heading
     /// for a body that stands.
-    fn between(from: nalgebra::Point3<f64>, pose: &crate::geometry::Pose, dt: f64) -> Self {
+    fn between(from: Point3<f64>, pose: &Pose, dt: f64) -> Self {
         let way = pose.position - from;
         let length = way.xy().norm();
         let course = if length > 0.0 {
