@@ -9,7 +9,7 @@
 
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::gyro_bound::{GyroBound, UnknownSpeed};
+use usat::sim::gyro_bound::{GyroBound, GyroBoundAlongPath, UnknownSpeed};
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroModel, OdometryModel};
 use usat::{TightEkf, TightEkfConfig};
@@ -44,17 +44,16 @@ fn summary(traces: &[ErrorTrace], heading_from: f64) -> (f64, f64) {
     (position * 1e3, heading.to_degrees())
 }
 
-/// [`GyroBound`] `settings` on the runs of `traces` (seeds 1, 2, …), pooled
-/// over their estimates from t = 0 as [`summary`] pools their errors: mean
-/// position (mm) and heading (°).
-fn gyro_bound(
-    settings: GyroBound,
-    scenario: &Scenario,
+/// A [`GyroBound`] on the runs of `traces` (seeds 1, 2, …; `bound` gives
+/// the run of a seed), pooled over their estimates from t = 0 as
+/// [`summary`] pools their errors: mean position (mm) and heading (°).
+fn pooled(
+    bound: impl Fn(u64) -> usat::Result<GyroBoundAlongPath>,
     traces: &[ErrorTrace],
 ) -> usat::Result<(f64, f64)> {
     let (mut position, mut heading) = (0.0, 0.0);
     for (trace, seed) in traces.iter().zip(1..) {
-        let bound = settings.along(scenario, seed)?;
+        let bound = bound(seed)?;
         let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
         position += bound.position_rms(times()).unwrap_or(f64::NAN) * 1e3;
         heading += bound.heading_rms(times()).unwrap_or(f64::NAN).to_degrees();
@@ -158,28 +157,19 @@ fn main() -> usat::Result<()> {
         println!("  {label:<20} {p:6.2} mm {h:6.3}°");
         if gyro {
             let told = GyroBound::default();
-            let (p, h) = gyro_bound(told, &scenario, &traces)?;
+            let (p, h) = pooled(|seed| told.along(&scenario, seed), &traces)?;
             println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
             let walk = GyroBound {
                 speed: Some(UnknownSpeed::of(&config)),
                 ..told
             };
-            let (p, h) = gyro_bound(walk, &scenario, &traces)?;
+            let (p, h) = pooled(|seed| walk.along(&scenario, seed), &traces)?;
             println!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
             // A gyro without noise or drift, its bias known: what is left
             // of the heading's error is the ranges', whatever an estimator
             // assumes of the turn rate.
-            let mut perfect = scenario.clone();
-            perfect.sensors.gyro = Some(SimulatedGyro {
-                noise_density: 1e-9,
-                bias_drift: 0.0,
-                ..SimulatedGyro::default()
-            });
-            let exact = GyroBound {
-                bias_prior_sigma: 1e-9,
-                ..told
-            };
-            let (p, h) = gyro_bound(exact, &perfect, &traces)?;
+            let exact = |seed| told.along_with_exact_gyro(&scenario, seed);
+            let (p, h) = pooled(exact, &traces)?;
             println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
         }
     }

@@ -353,18 +353,8 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
         // A gyro without noise or drift, its bias known, leaves the
         // heading to the ranges: still above the sensors issue's 1.0°
         // (measured 1.23-1.24° on seeds 1-6).
-        let mut perfect = scenario.clone();
-        perfect.sensors.gyro = Some(SimulatedGyro {
-            noise_density: 1e-9,
-            bias_drift: 0.0,
-            ..SimulatedGyro::default()
-        });
-        let exact = GyroBound {
-            bias_prior_sigma: 1e-9,
-            ..GyroBound::default()
-        };
-        let exact = exact
-            .along(&perfect, seed)
+        let exact = GyroBound::default()
+            .along_with_exact_gyro(&scenario, seed)
             .unwrap()
             .heading_rms(times())
             .unwrap();

@@ -25,7 +25,9 @@ use super::along::{Along, Timed};
 use super::scenario::Scenario;
 use crate::error::{Error, Result};
 use crate::geometry::Pose;
-use crate::settings::{MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, Settings, between, spread};
+use crate::settings::{
+    MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, MIN_SPREAD, Settings, between, spread,
+};
 use crate::track::TightEkfConfig;
 
 /// The unknowns before the pairs' wandering errors: the horizontal position,
@@ -187,6 +189,51 @@ impl Along<GyroBoundPoint> {
 }
 
 impl GyroBound {
+    /// [`along`](Self::along) with the scenario's gyro made exact: no
+    /// noise, no drift, its bias known. What is left of the heading's
+    /// bound is the ranges' (the start, the sideslip, the wander), which no
+    /// estimator beats whatever it assumes of the turn rate: one sure the
+    /// rate changes smoothly could average part of a real gyro's noise
+    /// away, and beat [`along`](Self::along).
+    ///
+    /// ```
+    /// use usat::sim::gyro_bound::GyroBound;
+    /// use usat::sim::{Scenario, SimulatedGyro};
+    ///
+    /// let mut scenario = Scenario::paper(0.5);
+    /// scenario.end_time = 1.0;
+    /// scenario.sensors.gyro = Some(SimulatedGyro::default());
+    /// let settings = GyroBound::default();
+    /// let real = settings.along(&scenario, 1)?;
+    /// let exact = settings.along_with_exact_gyro(&scenario, 1)?;
+    /// let end = |b: &usat::sim::gyro_bound::GyroBoundAlongPath| b.points().last().unwrap().heading;
+    /// assert!(end(&exact) < end(&real));
+    /// # Ok::<(), usat::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// As [`along`](Self::along).
+    pub fn along_with_exact_gyro(
+        &self,
+        scenario: &Scenario,
+        seed: u64,
+    ) -> Result<GyroBoundAlongPath> {
+        let Some(gyro) = scenario.sensors.gyro else {
+            return self.along(scenario, seed);
+        };
+        let mut exact = scenario.clone();
+        exact.sensors.gyro = Some(super::SimulatedGyro {
+            noise_density: MIN_SPREAD,
+            bias_drift: 0.0,
+            ..gyro
+        });
+        let known_bias = Self {
+            bias_prior_sigma: MIN_SPREAD,
+            ..*self
+        };
+        known_bias.along(&exact, seed)
+    }
+
     /// The bound along run `seed` of `scenario`, which must simulate a
     /// gyro: its true poses at each firing and the ranges the simulation
     /// delivers (a missed one adds nothing), each with the scenario's
