@@ -147,7 +147,7 @@ fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
 /// tell it. The bound of an estimator that knew the path but for its
 /// length (the scale's prior the filter's, ±5 %) is 4.74 mm RMS from
 /// t = 0; the filter's RMS, pooled over 40 seeds, is within 1 % of it
-/// (4.78 mm). With the length known too the bound is 3.99 mm: the
+/// (4.77 mm). With the length known too the bound is 3.99 mm: the
 /// sensors issue's 4.5 mm asks for less than the ranges can tell.
 #[test]
 fn odometry_of_unknown_scale_is_tracked_at_the_bound() {
@@ -216,7 +216,10 @@ fn one_receiver_with_odometry_on_a_curve_is_sure_of_its_heading_only_as_it_shoul
 /// nothing of the scale `s`, and a linearised filter drifted toward
 /// `s = −1`, where zero readings fit any ω: one of 100 one-receiver runs
 /// on the paper's line then turned away at 1.1 rad/s and erred by 0.2 m.
-/// The scales are held within three of their priors' σ.
+/// A rate the wheels cannot tell from zero now teaches nothing of the
+/// scale, which stays at its prior (it ran to its bound, −0.60, on all
+/// three seeds while every reading taught it); the scales are still held
+/// within three of their priors' σ.
 #[test]
 fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
     let mut scenario = cases::one_receiver(Scenario::paper(0.5));
@@ -234,12 +237,53 @@ fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
         let rms = trace
             .position_rms(f64::NEG_INFINITY, f64::INFINITY)
             .unwrap();
-        // Held at the bound after each reading; the ranges between may
-        // move it a little (seed 2 ends at −0.60003). Unbounded, seed 21
-        // ends at −0.998.
         assert!(scale.abs() <= bound + 0.01, "seed {seed}: scale {scale}");
+        assert!(
+            scale.abs() < 0.05,
+            "seed {seed}: scale {scale}, taught by noise"
+        );
         assert!(rms < 0.01, "seed {seed}: {rms} m");
     }
+}
+
+/// A wheel reading that spikes (slip, a bump, a glitch: here 5 rad/s on
+/// the paper's straight line) is a manoeuvre, and neither it nor the
+/// reading after it, when the rate estimate is the spike's, teaches the
+/// yaw-rate scale. Taught, the widened reading after the spike gave the
+/// scale half its innovation: on the trolley analog, whose polygon truth
+/// turns in such steps, the scale ran to its bound in half a second.
+#[test]
+fn a_wheel_spike_does_not_teach_the_yaw_rate_scale() {
+    let mut scenario = Scenario::paper(0.5);
+    scenario.sensors.odometry = Some(SimulatedOdometry::default());
+    let mut filter = TightEkf::new(
+        with_odometry(),
+        &scenario.transmitters,
+        scenario.body.clone(),
+    )
+    .unwrap();
+    let mut spiked = false;
+    for input in scenario.inputs(4).unwrap() {
+        let mut input = input.input;
+        if let Input::Odometry(o) = input
+            && o.time > 2.0
+            && !spiked
+        {
+            spiked = true;
+            input = Input::Odometry(Odometry::new(o.time, o.speed, 5.0).unwrap());
+        }
+        if filter.accepts(input.kind()) {
+            filter.push(&input).unwrap();
+        }
+    }
+    assert!(spiked);
+    let (scale, sigma) = filter.state_entry("yaw_rate_scale").unwrap();
+    assert!(scale.abs() < 0.05 && sigma > 0.1, "{scale} ± {sigma}");
+    let truth = scenario
+        .trajectory
+        .state_at(filter.estimate().unwrap().time);
+    let error = filter.estimate().unwrap().pose.position - truth.pose.position;
+    assert!(error.norm() < 0.02, "{error}");
 }
 
 #[test]

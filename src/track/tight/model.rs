@@ -406,6 +406,11 @@ const SCALE_BOUND: f64 = 3.0;
 /// The yaw-rate spread of a sudden turn seen by a rate sensor, rad/s.
 const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
 
+/// How many of a wheel reading's noise σs its rate estimate must exceed
+/// before the reading teaches the wheels' scale (see
+/// [`FilterModel::reading_row`]): five, a rate no noise fakes.
+const SCALE_RATE_FLOOR: f64 = 5.0;
+
 impl FilterModel {
     /// Fuses one reading of the robot's own sensors into `track` at `time`
     /// (the track is predicted there first; a reading a little older than
@@ -464,7 +469,9 @@ impl FilterModel {
     /// explains every reading of zero whatever ω is (one receiver on the
     /// paper's line learnt −0.96 in 5 s, truth +0.1, and lost its heading
     /// at the next noisy reading). A scale beyond that bound is the
-    /// linearisation's, not the wheels'.
+    /// linearisation's, not the wheels'. Readings at a rate that close to
+    /// zero no longer teach the scale ([`reading_row`](Self::reading_row));
+    /// the bound stays as the backstop.
     fn bound_scales<const N: usize>(&self, track: &mut Track<N>) {
         let Some(odometry) = self.config.odometry else {
             return;
@@ -493,7 +500,7 @@ impl FilterModel {
         reading: Reading,
         k: usize,
     ) -> Result<bool> {
-        match self.update_reading_row(track, reading, k, self.reading_gate())? {
+        match self.update_reading_row(track, reading, k, self.reading_gate(), false)? {
             Some(ScalarOutcome::Rejected(_)) => self.fuse_reading_row_widened(track, reading, k),
             Some(ScalarOutcome::Accepted(_)) | None => Ok(true),
         }
@@ -520,14 +527,14 @@ impl FilterModel {
         reading: Reading,
     ) -> Result<bool> {
         let floor = noise_floor(&track.p);
-        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor) else {
+        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor, false) else {
             return self.fuse_reading_row(track, reading, 1);
         };
         let outcomes = scalar_update_two(
             &mut track.x,
             &mut track.p,
             &first,
-            |x| self.reading_measurement(x, reading, 1, floor),
+            |x| self.reading_measurement(x, reading, 1, floor, false),
             Some(self.reading_gate()),
             self.config.covariance_update,
         )?;
@@ -545,7 +552,9 @@ impl FilterModel {
     }
 
     /// Row `k` of a reading at state `x` as a measurement, its noise
-    /// floored at `floor`; `None` for a row the reading does not have.
+    /// floored at `floor` (taken as a `manoeuvre` or not: see
+    /// [`reading_row`](Self::reading_row)); `None` for a row the reading
+    /// does not have.
     #[inline(always)]
     fn reading_measurement<const N: usize>(
         &self,
@@ -553,8 +562,9 @@ impl FilterModel {
         reading: Reading,
         k: usize,
         floor: f64,
+        manoeuvre: bool,
     ) -> Option<ScalarMeasurement<'static, N>> {
-        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k)?;
+        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k, manoeuvre)?;
         Some(ScalarMeasurement {
             row,
             innovation,
@@ -591,7 +601,7 @@ impl FilterModel {
             }
             (Reading::Heading { .. }, _) => return Ok(false),
         }
-        let outcome = self.update_reading_row(track, reading, k, READING_GATE)?;
+        let outcome = self.update_reading_row(track, reading, k, READING_GATE, true)?;
         let taken = !matches!(outcome, Some(ScalarOutcome::Rejected(_)));
         if !taken {
             *track = before;
@@ -605,8 +615,9 @@ impl FilterModel {
         Ok(taken)
     }
 
-    /// One scalar update of row `k` of a reading, gated at `gate`; `None`
-    /// for a row the reading does not have.
+    /// One scalar update of row `k` of a reading, gated at `gate` (taken as
+    /// a `manoeuvre` or not: see [`reading_row`](Self::reading_row));
+    /// `None` for a row the reading does not have.
     #[inline(always)]
     fn update_reading_row<const N: usize>(
         &self,
@@ -614,9 +625,11 @@ impl FilterModel {
         reading: Reading,
         k: usize,
         gate: f64,
+        manoeuvre: bool,
     ) -> Result<Option<ScalarOutcome>> {
         let floor = noise_floor(&track.p);
-        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor) else {
+        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor, manoeuvre)
+        else {
             return Ok(None);
         };
         scalar_update(
@@ -634,13 +647,33 @@ impl FilterModel {
     /// `∂h/∂x` in its sparse form, the innovation `z − h(x)` at the current
     /// state and the noise variance; `None` for a row the reading does not
     /// have.
+    ///
+    /// A wheel reading `(1 + s)·r` of a rate r teaches its scale s only
+    /// where it can: its row leaves s out for a reading taken as a
+    /// `manoeuvre` (its rate changed within its interval) and for a rate
+    /// estimate within [`SCALE_RATE_FLOOR`] of the reading's noise σ of
+    /// zero. The linearised row gives s a share of the innovation in
+    /// proportion to the rate estimate: near zero that share is the
+    /// estimate's noise, which drifted the yaw-rate scale toward −1 (to its
+    /// bound, −0.60, on the paper's line, costing the heading a third), and
+    /// just after a spike, the estimate the spike's, it was half the
+    /// widened reading (the trolley analog's polygon truth, which turns in
+    /// steps, ran the scale to its bound in half a second).
     fn reading_row<const N: usize>(
         &self,
         x: &State<N>,
         reading: Reading,
         k: usize,
+        manoeuvre: bool,
     ) -> Option<(Row<'static, N>, f64, f64)> {
         let slots = &self.sensors;
+        let scale_share = |rate: f64, sigma: f64| {
+            if manoeuvre || rate.abs() <= SCALE_RATE_FLOOR * sigma {
+                0.0
+            } else {
+                rate
+            }
+        };
         match (reading, k) {
             (Reading::Gyro(rate), 0) => {
                 let (omega, bias) = (slots.yaw_rate?, slots.gyro_bias?);
@@ -652,14 +685,17 @@ impl FilterModel {
                 let (v, scale) = (slots.speed, slots.speed_scale?);
                 let sigma = self.config.odometry?.speed_sigma;
                 let innovation = speed - (1.0 + x[scale]) * x[v];
-                let row = Row::pair((v, 1.0 + x[scale]), (scale, x[v]));
+                let row = Row::pair((v, 1.0 + x[scale]), (scale, scale_share(x[v], sigma)));
                 Some((row, innovation, sigma * sigma))
             }
             (Reading::Odometry { yaw_rate, .. }, 1) => {
                 let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
                 let sigma = self.config.odometry?.yaw_rate_sigma;
                 let innovation = yaw_rate - (1.0 + x[scale]) * x[omega];
-                let row = Row::pair((omega, 1.0 + x[scale]), (scale, x[omega]));
+                let row = Row::pair(
+                    (omega, 1.0 + x[scale]),
+                    (scale, scale_share(x[omega], sigma)),
+                );
                 Some((row, innovation, sigma * sigma))
             }
             (Reading::Heading { heading, sigma }, 0) => {
