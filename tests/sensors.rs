@@ -250,7 +250,7 @@ fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
 /// the paper's straight line) is a manoeuvre, and neither it nor the
 /// reading after it, when the rate estimate is the spike's, teaches the
 /// yaw-rate scale. Taught, the widened reading after the spike gave the
-/// scale half its innovation: on the trolley analog, whose polygon truth
+/// scale 71 % of its innovation: on the trolley analog, whose polygon truth
 /// turns in such steps, the scale ran to its bound in half a second.
 #[test]
 fn a_wheel_spike_does_not_teach_the_yaw_rate_scale() {
@@ -282,8 +282,10 @@ fn a_wheel_spike_does_not_teach_the_yaw_rate_scale() {
     let truth = scenario
         .trajectory
         .state_at(filter.estimate().unwrap().time);
+    // And the track is kept: 3.4 mm at the end (as before the change: on a
+    // line the scale does not move the position).
     let error = filter.estimate().unwrap().pose.position - truth.pose.position;
-    assert!(error.norm() < 0.02, "{error}");
+    assert!(error.norm() < 0.01, "{error}");
 }
 
 #[test]

@@ -411,6 +411,14 @@ const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
 /// [`FilterModel::reading_row`]): five, a rate no noise fakes.
 const SCALE_RATE_FLOOR: f64 = 5.0;
 
+/// How a reading is fused: as it was measured, or, refused at the gate and
+/// tried again with its rate widened, as a manoeuvre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Taken {
+    AsMeasured,
+    AsManoeuvre,
+}
+
 impl FilterModel {
     /// Fuses one reading of the robot's own sensors into `track` at `time`
     /// (the track is predicted there first; a reading a little older than
@@ -500,7 +508,7 @@ impl FilterModel {
         reading: Reading,
         k: usize,
     ) -> Result<bool> {
-        match self.update_reading_row(track, reading, k, self.reading_gate(), false)? {
+        match self.update_reading_row(track, reading, k, self.reading_gate(), Taken::AsMeasured)? {
             Some(ScalarOutcome::Rejected(_)) => self.fuse_reading_row_widened(track, reading, k),
             Some(ScalarOutcome::Accepted(_)) | None => Ok(true),
         }
@@ -527,14 +535,15 @@ impl FilterModel {
         reading: Reading,
     ) -> Result<bool> {
         let floor = noise_floor(&track.p);
-        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor, false) else {
+        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor, Taken::AsMeasured)
+        else {
             return self.fuse_reading_row(track, reading, 1);
         };
         let outcomes = scalar_update_two(
             &mut track.x,
             &mut track.p,
             &first,
-            |x| self.reading_measurement(x, reading, 1, floor, false),
+            |x| self.reading_measurement(x, reading, 1, floor, Taken::AsMeasured),
             Some(self.reading_gate()),
             self.config.covariance_update,
         )?;
@@ -552,7 +561,7 @@ impl FilterModel {
     }
 
     /// Row `k` of a reading at state `x` as a measurement, its noise
-    /// floored at `floor` (taken as a `manoeuvre` or not: see
+    /// floored at `floor`, `taken` as measured or as a manoeuvre (see
     /// [`reading_row`](Self::reading_row)); `None` for a row the reading
     /// does not have.
     #[inline(always)]
@@ -562,9 +571,9 @@ impl FilterModel {
         reading: Reading,
         k: usize,
         floor: f64,
-        manoeuvre: bool,
+        taken: Taken,
     ) -> Option<ScalarMeasurement<'static, N>> {
-        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k, manoeuvre)?;
+        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k, taken)?;
         Some(ScalarMeasurement {
             row,
             innovation,
@@ -601,7 +610,8 @@ impl FilterModel {
             }
             (Reading::Heading { .. }, _) => return Ok(false),
         }
-        let outcome = self.update_reading_row(track, reading, k, READING_GATE, true)?;
+        let outcome =
+            self.update_reading_row(track, reading, k, READING_GATE, Taken::AsManoeuvre)?;
         let taken = !matches!(outcome, Some(ScalarOutcome::Rejected(_)));
         if !taken {
             *track = before;
@@ -615,9 +625,10 @@ impl FilterModel {
         Ok(taken)
     }
 
-    /// One scalar update of row `k` of a reading, gated at `gate` (taken as
-    /// a `manoeuvre` or not: see [`reading_row`](Self::reading_row));
-    /// `None` for a row the reading does not have.
+    /// One scalar update of row `k` of a reading, gated at `gate`, `taken`
+    /// as measured or as a manoeuvre (see
+    /// [`reading_row`](Self::reading_row)); `None` for a row the reading
+    /// does not have.
     #[inline(always)]
     fn update_reading_row<const N: usize>(
         &self,
@@ -625,11 +636,10 @@ impl FilterModel {
         reading: Reading,
         k: usize,
         gate: f64,
-        manoeuvre: bool,
+        taken: Taken,
     ) -> Result<Option<ScalarOutcome>> {
         let floor = noise_floor(&track.p);
-        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor, manoeuvre)
-        else {
+        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor, taken) else {
             return Ok(None);
         };
         scalar_update(
@@ -650,25 +660,25 @@ impl FilterModel {
     ///
     /// A wheel reading `(1 + s)·r` of a rate r teaches its scale s only
     /// where it can: its row leaves s out for a reading taken as a
-    /// `manoeuvre` (its rate changed within its interval) and for a rate
+    /// manoeuvre (`taken`: its rate changed within its interval) and for a rate
     /// estimate within [`SCALE_RATE_FLOOR`] of the reading's noise σ of
     /// zero. The linearised row gives s a share of the innovation in
     /// proportion to the rate estimate: near zero that share is the
     /// estimate's noise, which drifted the yaw-rate scale toward −1 (to its
     /// bound, −0.60, on the paper's line, costing the heading a third), and
-    /// just after a spike, the estimate the spike's, it was half the
-    /// widened reading (the trolley analog's polygon truth, which turns in
-    /// steps, ran the scale to its bound in half a second).
+    /// just after a spike, the estimate the spike's, it was 71 % of the
+    /// widened reading's innovation (the trolley analog's polygon truth,
+    /// which turns in steps, ran the scale to its bound in half a second).
     fn reading_row<const N: usize>(
         &self,
         x: &State<N>,
         reading: Reading,
         k: usize,
-        manoeuvre: bool,
+        taken: Taken,
     ) -> Option<(Row<'static, N>, f64, f64)> {
         let slots = &self.sensors;
         let scale_share = |rate: f64, sigma: f64| {
-            if manoeuvre || rate.abs() <= SCALE_RATE_FLOOR * sigma {
+            if taken == Taken::AsManoeuvre || rate.abs() <= SCALE_RATE_FLOOR * sigma {
                 0.0
             } else {
                 rate
