@@ -69,7 +69,7 @@ pub enum Error {
     InvalidEventTime(f64),
     /// More receivers than the crate supports.
     TooManyReceivers {
-        /// The most supported ([`MAX_RECEIVERS`](crate::geometry::MAX_RECEIVERS)).
+        /// The most supported (`usat::geometry::MAX_RECEIVERS`).
         max: usize,
         /// How many were given.
         found: usize,
@@ -223,9 +223,9 @@ pub enum Error {
     /// The estimator does not fuse inputs of this kind (see
     /// [`Estimator::accepts`](crate::Estimator::accepts)): it was not
     /// configured for the sensor, or has no model of it.
-    UnsupportedInput(crate::input::InputKind),
+    UnsupportedInput(crate::input::kind::InputKind),
     /// The estimator has no estimate to give, for this reason.
-    NoEstimate(crate::estimator::NoEstimate),
+    NoEstimate(crate::no_estimate::NoEstimate),
     /// A prediction asked for further ahead than the estimator bridges
     /// (seconds): it would start again after such a gap.
     TooFarAhead {

@@ -161,6 +161,7 @@ pub mod estimator;
 pub mod event;
 pub mod geometry;
 pub mod input;
+pub(crate) mod no_estimate;
 pub mod ranging;
 pub mod replay;
 pub mod settings;

@@ -12,6 +12,7 @@ mod channel;
 pub mod gyro_bound;
 mod metrics;
 mod monte_carlo;
+mod motion_sensors;
 pub mod paper;
 pub mod path_bound;
 mod scenario;
@@ -22,10 +23,11 @@ mod waveform;
 pub use channel::{Adc, Channel, Echo};
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
+pub use motion_sensors::{MotionSensors, SimulatedGyro, SimulatedOdometry};
 pub use scenario::{
     Dropout, FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
     SimulatedFiring, Simulation, VirtualSensors,
 };
-pub use sensors::{MotionSensors, SimulatedGyro, SimulatedInput, SimulatedOdometry};
+pub use sensors::SimulatedInput;
 pub use trajectory::{MotionState, Trajectory, WaypointPath};
 pub use waveform::{DetectorChoice, WaveformRanging};

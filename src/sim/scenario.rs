@@ -6,7 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::sensors::MotionSensors;
+use super::motion_sensors::MotionSensors;
 use super::trajectory::{MotionState, Trajectory};
 use super::waveform::{FrontEnd, WaveformRanging};
 use crate::error::{Error, Result};

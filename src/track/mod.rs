@@ -21,6 +21,7 @@ mod motion;
 mod paper_ekf;
 mod range_row;
 mod smoother;
+pub(crate) mod start_problem;
 mod tight;
 
 pub use kalman::CovarianceUpdate;
@@ -32,9 +33,9 @@ pub use smoother::{
     MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_inputs,
     smooth_states, smooth_states_inputs,
 };
+pub use start_problem::StartProblem;
 pub use tight::{
-    GyroModel, MAX_BIASED_PAIRS, MotionMix, OdometryModel, PairBiasModel, StartProblem, TightEkf,
-    TightEkfConfig,
+    GyroModel, MAX_BIASED_PAIRS, MotionMix, OdometryModel, PairBiasModel, TightEkf, TightEkfConfig,
 };
 
 use nalgebra::{DMatrix, DVector};

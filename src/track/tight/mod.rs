@@ -31,13 +31,13 @@ use crate::settings::Settings;
 use crate::track::StateEstimate;
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
+use crate::track::start_problem::StartProblem;
 use divergence::Divergence;
 use heading_search::HeadingSearch;
 use mix::Mix;
 use model::FilterModel;
 use rest::Rest;
 use sensors::Reading;
-pub use start::StartProblem;
 use start::{Carried, RecentFirings, Start};
 use track::Tracks;
 

@@ -22,6 +22,7 @@ use crate::solver::{LeastSquares, PositionSolver, Side};
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, X, Y, Z,
 };
+use crate::track::start_problem::StartProblem;
 
 /// The fit's state: the longest motion state; slots past the model's are
 /// held at zero.
@@ -171,54 +172,6 @@ impl RecentFirings {
             ranges += firing.count;
         }
         (heard.count_ones() as usize, ranges)
-    }
-}
-
-/// Why a start could not be fitted to the recent firings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[non_exhaustive]
-pub enum StartProblem {
-    /// Fewer ranges than the position and heading need: `ranges` of at
-    /// least `needed`.
-    TooFewRanges {
-        /// Ranges in the window.
-        ranges: usize,
-        /// The fewest that over-determine the unknown position and heading.
-        needed: usize,
-    },
-    /// No first position for some receiver: it heard too few
-    /// transmitters, or the layout cannot fix a point (collinear, or
-    /// fewer than three transmitters without a known height).
-    NoFirstFix,
-    /// The fit did not converge.
-    NoConvergence,
-    /// The fit converged but does not explain the ranges: too many misfits
-    /// (echoes), or a misfit far beyond the noise (a wrong solution).
-    Misfit,
-    /// The ranges fit a position and its mirror image in the transmitters'
-    /// plane equally well (transmitters and receivers nearly coplanar):
-    /// the start waits for ranges that tell them apart.
-    MirrorAmbiguous,
-}
-
-impl std::fmt::Display for StartProblem {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::TooFewRanges { ranges, needed } => {
-                write!(f, "{ranges} ranges, {needed} needed to start")
-            }
-            Self::NoFirstFix => write!(
-                f,
-                "no first position: a receiver heard too few transmitters, or the layout cannot fix a point"
-            ),
-            Self::NoConvergence => write!(f, "the start fit did not converge"),
-            Self::Misfit => write!(f, "the start fit does not explain the ranges"),
-            Self::MirrorAmbiguous => write!(
-                f,
-                "the ranges fit a position and its mirror image in the transmitters' plane alike"
-            ),
-        }
     }
 }
 

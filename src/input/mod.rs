@@ -8,6 +8,10 @@
 //! ([`Estimator::accepts`](crate::Estimator::accepts)); an input of a kind
 //! it does not fuse is an [`Error::UnsupportedInput`], never ignored.
 
+pub(crate) mod kind;
+
+pub use kind::InputKind;
+
 use crate::error::{Error, Result};
 use crate::event::{MeasurementEvent, PoseReading};
 
@@ -128,35 +132,6 @@ impl Heading {
             time,
             heading,
             sigma,
-        })
-    }
-}
-
-/// The kind of an [`Input`], for asking an estimator which it fuses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[non_exhaustive]
-pub enum InputKind {
-    /// [`Input::Ranges`].
-    Ranges,
-    /// [`Input::Odometry`].
-    Odometry,
-    /// [`Input::Gyro`].
-    Gyro,
-    /// [`Input::Heading`].
-    Heading,
-    /// [`Input::Pose`].
-    Pose,
-}
-
-impl std::fmt::Display for InputKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Ranges => "ranges",
-            Self::Odometry => "odometry",
-            Self::Gyro => "gyro",
-            Self::Heading => "heading",
-            Self::Pose => "pose reading",
         })
     }
 }
