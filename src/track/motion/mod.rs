@@ -18,7 +18,6 @@ mod turn;
 use nalgebra::SVector;
 
 use super::kalman::RowGroups;
-use super::tight::TightEkfConfig;
 pub(crate) use turn::{SinCos, rotate, small_turn, turn_by};
 
 /// Slot of the body reference point's x, metres.
@@ -39,6 +38,23 @@ pub(crate) const MAX_OWN_STATES: usize = 3;
 /// The longest state without pair biases.
 pub(crate) const MAX_MOTION_STATES: usize = FIRST_OWN + MAX_OWN_STATES;
 
+/// The settings a motion model's states read: their process noise
+/// densities and priors, handed in by the filter that runs the model (the
+/// model never reads a filter's configuration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct MotionSettings {
+    /// Longitudinal acceleration noise density, m/s²/√Hz.
+    pub acceleration_noise: f64,
+    /// Yaw acceleration noise density, rad/s²/√Hz.
+    pub yaw_acceleration_noise: f64,
+    /// Random walk of a sideslip angle, rad/√s.
+    pub sideslip_noise: f64,
+    /// Prior standard deviation of the speed, m/s.
+    pub speed_prior_sigma: f64,
+    /// Prior standard deviation of a sideslip angle, radians.
+    pub sideslip_prior_sigma: f64,
+}
+
 /// Where one non-zero entry of a motion step's Jacobian `I + E` sits:
 /// `(row, column)` of `E`.
 pub(crate) type JacobianSlot = (usize, usize);
@@ -55,12 +71,12 @@ pub(crate) struct StateSlot {
     /// or heading), so the smoother's backward pass negates it.
     pub reverses: bool,
     /// Its random-walk density from the settings, in its unit per √s.
-    pub noise: fn(&TightEkfConfig) -> f64,
+    pub noise: fn(&MotionSettings) -> f64,
     /// Its prior standard deviation at initialisation, in its unit (the
     /// prior mean is zero).
-    pub prior_sigma: fn(&TightEkfConfig) -> f64,
+    pub prior_sigma: fn(&MotionSettings) -> f64,
     /// A velocity the manoeuvre handling widens (see
-    /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
+    /// [`TightEkfConfig::manoeuvre_speed_sigma`](crate::TightEkfConfig::manoeuvre_speed_sigma)).
     pub velocity: bool,
 }
 

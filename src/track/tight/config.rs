@@ -1,6 +1,5 @@
 //! Settings of the tight filter.
 
-use super::super::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel};
 use super::sensors::{GyroModel, OdometryModel, SensorSlots};
 use crate::error::{Error, Result};
 use crate::settings::{
@@ -9,6 +8,7 @@ use crate::settings::{
 };
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
+use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel, MotionSettings, PSI, X, Y};
 
 /// Settings of [`TightEkf`](super::TightEkf). Process noise is given as continuous-time
 /// densities, so the filter is right for any firing interval.
@@ -245,9 +245,10 @@ impl TightEkfConfig {
             held(self.alpha_noise, self.estimate_alpha),
         ];
         let own = self.motion.own_states();
+        let motion = self.motion_settings();
         std::array::from_fn(|k| match k.checked_sub(FIRST_OWN) {
             None => shared[k],
-            Some(i) => own.get(i).map_or(0.0, |slot| (slot.noise)(self)),
+            Some(i) => own.get(i).map_or(0.0, |slot| (slot.noise)(&motion)),
         })
         .map(|sigma| sigma * sigma)
     }
@@ -275,17 +276,21 @@ impl TightEkfConfig {
     /// body held at rest: the height and α still change, nothing else.
     pub(super) fn rest_noise_densities(&self) -> [f64; MAX_MOTION_STATES] {
         let mut noise = self.process_noise_densities();
-        for k in [
-            super::super::motion::X,
-            super::super::motion::Y,
-            super::super::motion::PSI,
-        ]
-        .into_iter()
-        .chain(FIRST_OWN..MAX_MOTION_STATES)
-        {
+        for k in [X, Y, PSI].into_iter().chain(FIRST_OWN..MAX_MOTION_STATES) {
             noise[k] = 0.0;
         }
         noise
+    }
+
+    /// What the motion model's states read of these settings.
+    pub(crate) fn motion_settings(&self) -> MotionSettings {
+        MotionSettings {
+            acceleration_noise: self.acceleration_noise,
+            yaw_acceleration_noise: self.yaw_acceleration_noise,
+            sideslip_noise: self.sideslip_noise,
+            speed_prior_sigma: self.speed_prior_sigma,
+            sideslip_prior_sigma: self.sideslip_prior_sigma,
+        }
     }
 
     /// The same settings for air whose temperature is known to within
@@ -384,7 +389,7 @@ impl Settings for TightEkfConfig {
         if let Some(odometry) = &self.odometry {
             odometry.validate()?;
         }
-        SensorSlots::of(self)?;
+        SensorSlots::of(self.motion, self.gyro.as_ref(), self.odometry.as_ref())?;
         if !(self.max_delay.is_finite() && self.max_delay >= 0.0 && self.max_delay <= self.max_gap)
         {
             return Err(Error::InvalidSetting {

@@ -16,10 +16,11 @@
 
 use std::f64::consts::{PI, TAU};
 
-use super::model::{FilterModel, Fused};
+use super::firing::Fused;
+use super::firing::{Arrival, Counts};
+use super::model::FilterModel;
 use super::sensors::Reading;
 use super::track::Tracks;
-use super::{Arrival, Counts};
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
 use crate::track::motion::{FIRST_OWN, PSI, X, Y};

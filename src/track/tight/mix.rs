@@ -13,10 +13,12 @@
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SVector};
 
 use super::config::MotionMix;
-use super::model::{FilterModel, Fused};
+use super::firing::Fused;
+use super::firing::{Arrival, Counts};
+use super::model::FilterModel;
 use super::sensors::Reading;
-use super::track::{Track, Tracks};
-use super::{Arrival, Counts};
+use super::state::Track;
+use super::track::Tracks;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
@@ -290,7 +292,7 @@ fn mixed_pose(own: &PoseEstimate, other: &PoseEstimate, mu: f64) -> PoseEstimate
 /// The interaction of two tracks of one size (docs/maths.md §10.5e): the
 /// smooth track moves toward the agile one by `share`, and its covariance
 /// takes in the agile one's and the spread between them.
-pub(super) fn mix_into<const N: usize>(
+fn mix_into<const N: usize>(
     agile: &Track<N>,
     smooth: &mut Track<N>,
     model: &FilterModel,
@@ -323,6 +325,25 @@ pub(super) fn mix_into<const N: usize>(
         if slot.angle && FIRST_OWN + i < N {
             smooth.x[FIRST_OWN + i] = wrap_angle(smooth.x[FIRST_OWN + i]);
         }
+    }
+}
+
+impl Tracks {
+    /// Moves `smooth`, of the same size as this track, toward it by
+    /// `share` (see `mix`); `false`, `smooth` unchanged, if their sizes
+    /// differ.
+    pub fn mix_into(&self, smooth: &mut Tracks, model: &FilterModel, share: f64) -> bool {
+        match (self, smooth) {
+            (Self::Six(a), Self::Six(s)) => mix_into(a, s, model, share),
+            (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, model, share),
+            (Self::Eight(a), Self::Eight(s)) => mix_into(a, s, model, share),
+            (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, model, share),
+            (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, model, share),
+            (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, model, share),
+            (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, model, share),
+            _ => return false,
+        }
+        true
     }
 }
 

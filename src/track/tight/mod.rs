@@ -8,6 +8,7 @@
 
 mod config;
 mod divergence;
+mod firing;
 mod heading_search;
 mod history;
 mod mix;
@@ -15,6 +16,7 @@ mod model;
 mod rest;
 mod sensors;
 mod start;
+mod state;
 mod track;
 
 pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasModel, TightEkfConfig};
@@ -33,6 +35,7 @@ use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use crate::track::start_problem::StartProblem;
 use divergence::Divergence;
+use firing::{Arrival, Counts, Fused};
 use heading_search::HeadingSearch;
 use mix::Mix;
 use model::FilterModel;
@@ -128,52 +131,6 @@ impl Live {
     }
 }
 
-/// One range of a firing, ready to fuse.
-#[derive(Debug, Clone, Copy, Default)]
-struct Arrival {
-    /// Reception time `t_emit + d/c`, seconds.
-    received: f64,
-    /// The receiver's index on the body.
-    receiver: usize,
-    /// The range, metres.
-    range: f64,
-    /// Its noise variance, m².
-    variance: f64,
-}
-
-/// What the filter has done so far.
-#[derive(Debug, Clone, Copy, Default)]
-struct Counts {
-    rejected: usize,
-    accepted: usize,
-    manoeuvres: usize,
-    consecutive_manoeuvres: usize,
-    restarts: usize,
-    /// Firings fused, for the covariance's full check every
-    /// [`FULL_CHECK_INTERVAL`].
-    firings: usize,
-    /// Firings since the last try to fit a heading the track lacks.
-    since_heading_fit: usize,
-    /// Sensor readings fused, refused by the gate, and come before a start.
-    readings: usize,
-    rejected_readings: usize,
-    readings_waiting: usize,
-}
-
-impl Counts {
-    /// Counts a fused firing.
-    fn record(&mut self, fused: &model::Fused, manoeuvre: bool) {
-        self.accepted += fused.accepted;
-        self.rejected += fused.rejected;
-        if manoeuvre {
-            self.manoeuvres += 1;
-            self.consecutive_manoeuvres += 1;
-        } else {
-            self.consecutive_manoeuvres = 0;
-        }
-    }
-}
-
 /// How much older than the track a sensor reading may be, seconds: the
 /// track's time is its last range's reception, up to a flight time after
 /// the firing; a reading from that interval is fused at the track's time
@@ -219,7 +176,11 @@ impl TightEkf {
                 max: MAX_BIASED_PAIRS,
             });
         }
-        let sensors = sensors::SensorSlots::of(&config)?;
+        let sensors = sensors::SensorSlots::of(
+            config.motion,
+            config.gyro.as_ref(),
+            config.odometry.as_ref(),
+        )?;
         // Two cycles of every transmitter: a start needs one, and a restart
         // keeps the one in which the track was lost.
         let cycle = transmitters.len();
@@ -231,7 +192,7 @@ impl TightEkf {
                 rest_noise: config.rest_noise_densities(),
                 smooth_noise: config.smooth_noise_densities(body.receiver_count()),
                 sensors,
-                sensor_states: sensors.states(&config),
+                sensor_states: sensors.states(config.gyro, config.odometry),
                 transmitters: transmitters.to_vec(),
                 body,
             },
@@ -619,9 +580,9 @@ impl TightEkf {
         &mut self,
         transmitter: usize,
         arrivals: &[Arrival],
-        first: model::Fused,
+        first: Fused,
         counts: Counts,
-    ) -> model::Fused {
+    ) -> Fused {
         let first_counts = self.live.counts;
         self.live.rest.swap_before(&mut self.live.track);
         self.live.counts = counts;
@@ -653,7 +614,7 @@ impl TightEkf {
         transmitter: usize,
         arrivals: &[Arrival],
         score: bool,
-    ) -> Result<model::Fused> {
+    ) -> Result<Fused> {
         let score = score || self.live.rest.is_active();
         let track = self.live.track.core_mut().expect("the caller checked");
         track.fuse_firing(

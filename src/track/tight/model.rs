@@ -3,9 +3,10 @@
 
 use nalgebra::SVector;
 
+use super::config::{PairBiasModel, TightEkfConfig};
+use super::firing::{Arrival, Counts, Fused};
 use super::sensors::{MAX_SENSOR_STATES, Reading, SensorSlots, SensorState};
-use super::track::Track;
-use super::{Arrival, Counts, PairBiasModel, TightEkfConfig};
+use super::state::Track;
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
@@ -717,22 +718,6 @@ impl FilterModel {
     }
 }
 
-/// What one firing's arrivals did.
-#[derive(Debug, Clone, Copy, Default)]
-pub(super) struct Fused {
-    /// Ranges fused.
-    pub accepted: usize,
-    /// Ranges the gate rejected.
-    pub rejected: usize,
-    /// Sum of the fused ranges' normalised innovations squared, for a
-    /// track held at rest or scored (zero otherwise).
-    pub nis: f64,
-    /// For a scored firing, the log-likelihood of its ranges given the
-    /// track before it, up to a constant per range: `−½ Σ (ν²/S + ln S)`,
-    /// a rejected range counted at the gate (zero otherwise).
-    pub log_likelihood: f64,
-}
-
 /// A product of positive variances and its logarithm, `Σ ln S` taken as
 /// `ln Π S`: a product far from 1 is folded into the sum before it could
 /// leave the floating-point range.
@@ -801,7 +786,8 @@ pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config
     for (i, slot) in M::STATES.iter().enumerate() {
         if held_at_rest(slot) {
             let k = FIRST_OWN + i;
-            track.p[(k, k)] = track.p[(k, k)].max((slot.prior_sigma)(config).powi(2));
+            track.p[(k, k)] =
+                track.p[(k, k)].max((slot.prior_sigma)(&config.motion_settings()).powi(2));
         }
     }
 }

@@ -14,10 +14,11 @@
 //! ran all along, is reported again; the copy is dropped once it is
 //! clearly less likely (docs/maths.md §10.5b).
 
-use super::model::{FilterModel, Fused};
+use super::firing::Fused;
+use super::firing::{Arrival, Counts};
+use super::model::FilterModel;
 use super::sensors::Reading;
 use super::track::Tracks;
-use super::{Arrival, Counts};
 use crate::track::kalman::chi_square_quantile;
 
 /// The most the held copy's log-likelihood may lead the moving track's

@@ -17,13 +17,12 @@
 //! model's process noise stand for the sensor's, with no state for its
 //! bias or scale, and would need every sensor at every step.
 
-use super::TightEkfConfig;
 use crate::error::{Error, Result};
 use crate::settings::{
     MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, Settings, at_most, between,
     spread,
 };
-use crate::track::motion::FIRST_OWN;
+use crate::track::motion::{FIRST_OWN, MotionModel};
 
 /// A gyro measuring the body's yaw rate, with a slowly drifting bias.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,15 +152,19 @@ pub(crate) struct SensorSlots {
 }
 
 impl SensorSlots {
-    /// The slots `config` asks for.
+    /// The slots of a `gyro` and `odometry` (those that are `Some`) beside
+    /// `motion`.
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a gyro on a motion model without a yaw
     /// rate (a gyro measures nothing such a model has).
-    pub fn of(config: &TightEkfConfig) -> Result<Self> {
-        let motion = config.motion;
+    pub fn of(
+        motion: MotionModel,
+        gyro: Option<&GyroModel>,
+        odometry: Option<&OdometryModel>,
+    ) -> Result<Self> {
         let yaw_rate = motion.slot("yaw_rate");
-        if config.gyro.is_some() && yaw_rate.is_none() {
+        if gyro.is_some() && yaw_rate.is_none() {
             return Err(Error::InvalidSetting {
                 name: "gyro: the motion model has no yaw rate (use constant-turn-rate)",
                 value: f64::NAN,
@@ -174,9 +177,9 @@ impl SensorSlots {
                 next - 1
             })
         };
-        let gyro_bias = take(config.gyro.is_some());
-        let speed_scale = take(config.odometry.is_some());
-        let yaw_rate_scale = take(config.odometry.is_some() && yaw_rate.is_some());
+        let gyro_bias = take(gyro.is_some());
+        let speed_scale = take(odometry.is_some());
+        let yaw_rate_scale = take(odometry.is_some() && yaw_rate.is_some());
         Ok(Self {
             speed: FIRST_OWN,
             yaw_rate,
@@ -189,9 +192,13 @@ impl SensorSlots {
 
     /// Each sensor state's slot, name, prior variance and random-walk
     /// density (per second).
-    pub fn states(&self, config: &TightEkfConfig) -> [Option<SensorState>; MAX_SENSOR_STATES] {
-        let gyro = config.gyro.unwrap_or_default();
-        let odometry = config.odometry.unwrap_or_default();
+    pub fn states(
+        &self,
+        gyro: Option<GyroModel>,
+        odometry: Option<OdometryModel>,
+    ) -> [Option<SensorState>; MAX_SENSOR_STATES] {
+        let gyro = gyro.unwrap_or_default();
+        let odometry = odometry.unwrap_or_default();
         let square = |v: f64| v * v;
         [
             self.gyro_bias.map(|slot| SensorState {

@@ -14,7 +14,7 @@
 
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 
-use super::Arrival;
+use super::firing::Arrival;
 use super::model::FilterModel;
 use crate::estimator::MAX_TRANSMITTERS;
 use crate::geometry::{MAX_RECEIVERS, Transmitter, wrap_angle};
@@ -383,7 +383,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         prior[PSI].1 = HEADING_PRIOR_SIGMA.powi(-2);
         prior[ALPHA] = (1.0, c.alpha_prior_sigma.powi(-2));
         for (i, slot) in M::STATES.iter().enumerate() {
-            prior[FIRST_OWN + i] = (0.0, (slot.prior_sigma)(c).powi(-2));
+            prior[FIRST_OWN + i] = (0.0, (slot.prior_sigma)(&c.motion_settings()).powi(-2));
         }
         if let Some(Carried { alpha, z }) = carried {
             prior[ALPHA] = (alpha.0, 1.0 / alpha.1);

@@ -2,52 +2,28 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vector3};
 
-use super::mix::mix_into;
-use super::model::{FilterModel, Fused, UNBIASED};
+use super::firing::Fused;
+use super::firing::{Arrival, Counts};
+use super::model::{FilterModel, UNBIASED};
 use super::sensors::Reading;
 use super::start::Start;
-use super::{Arrival, Counts};
+use super::state::Track;
 use crate::error::Result;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
 use crate::track::kalman::positive_semidefinite;
-use crate::track::motion::{
-    FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI, SinCos, rotate,
-};
+use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI};
 
 /// The speed's slot: every model's first own state.
 const SPEED: usize = FIRST_OWN;
-use crate::track::tight::MAX_BIASED_PAIRS;
+use super::config::MAX_BIASED_PAIRS;
 
 /// The state length of a track with pair biases: room for the longest
 /// motion and sensor states and every pair.
 const BIASED: usize = UNBIASED + MAX_BIASED_PAIRS;
 
-/// The filter's estimate between firings.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Track<const N: usize> {
-    pub x: SVector<f64, N>,
-    pub p: SMatrix<f64, N, N>,
-    pub time: f64,
-    /// `(sin ψ, cos ψ)`, carried through each change of ψ by a small
-    /// rotation: a library `sin_cos` costs as much as a range update.
-    pub sin_cos: SinCos,
-    /// Heading changes since `sin_cos` was last computed from ψ.
-    turns: u32,
-    /// Held at rest (the stationary hold of a start): no process noise on
-    /// the motion, speeds and rates at zero, until the ranges say it moves.
-    pub at_rest: bool,
-    /// Moved by the smooth model of a motion mix (see `mix`), not the
-    /// configured one.
-    pub smooth: bool,
-}
-
 impl<const N: usize> Track<N> {
-    /// Turns accumulated before `sin_cos` is recomputed from ψ, which bounds
-    /// its rounding drift (each turn adds about 1e-16).
-    const TURNS_PER_RESYNC: u32 = 256;
-
     /// A track from a fitted start: its state and covariance in the motion
     /// slots, the sensor states at zero with their priors, and independent
     /// pair biases (if `N` has room for them) of variance `bias_variance`
@@ -64,29 +40,7 @@ impl<const N: usize> Track<N> {
             _ if i == j => prior(i),
             _ => 0.0,
         });
-        Self {
-            x,
-            p,
-            time: start.time,
-            sin_cos: x[PSI].sin_cos(),
-            turns: 0,
-            at_rest,
-            smooth: false,
-        }
-    }
-
-    /// After an update changed ψ by `theta`: wraps ψ into (−π, π] and
-    /// turns `sin_cos` with it.
-    #[inline(always)]
-    pub fn heading_changed_by(&mut self, theta: f64) {
-        self.x[PSI] = wrap_angle(self.x[PSI]);
-        self.turns += 1;
-        if self.turns >= Self::TURNS_PER_RESYNC {
-            self.sin_cos = self.x[PSI].sin_cos();
-            self.turns = 0;
-        } else {
-            self.sin_cos = rotate(self.sin_cos, theta);
-        }
+        Self::new(x, p, start.time, at_rest)
     }
 }
 
@@ -300,9 +254,7 @@ impl<const N: usize> Core for Track<N> {
 
     fn set_heading(&mut self, heading: f64, variance: f64) {
         self.forget_heading(variance);
-        self.x[PSI] = wrap_angle(heading);
-        self.sin_cos = self.x[PSI].sin_cos();
-        self.turns = 0;
+        self.set_heading_mean(heading);
     }
 
     fn set_smooth(&mut self) {
@@ -518,23 +470,6 @@ impl Tracks {
             (Self::Biased(to), Self::Biased(from)) => **to = **from,
             (to, from) => *to = from.clone(),
         }
-    }
-
-    /// Moves `smooth`, of the same size as this track, toward it by
-    /// `share` (see `mix`); `false`, `smooth` unchanged, if their sizes
-    /// differ.
-    pub fn mix_into(&self, smooth: &mut Tracks, model: &FilterModel, share: f64) -> bool {
-        match (self, smooth) {
-            (Self::Six(a), Self::Six(s)) => mix_into(a, s, model, share),
-            (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, model, share),
-            (Self::Eight(a), Self::Eight(s)) => mix_into(a, s, model, share),
-            (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, model, share),
-            (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, model, share),
-            (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, model, share),
-            (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, model, share),
-            _ => return false,
-        }
-        true
     }
 
     /// The track, whatever its size; `None` while lost.
