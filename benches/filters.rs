@@ -14,7 +14,7 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 use usat::sim::{Scenario, SimulatedFiring, SimulatedGyro, SimulatedOdometry};
-use usat::track::{CovarianceUpdate, GyroModel, OdometryModel};
+use usat::track::{CovarianceUpdate, GyroSettings, OdometrySettings};
 use usat::{Estimator, Input, InputKind, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
 
 /// The filter after `warm_up` firings of a 1 m/s run, and the firings after.
@@ -115,8 +115,8 @@ fn sensors(c: &mut Criterion) {
     s.sensors.gyro = Some(SimulatedGyro::default());
     s.sensors.odometry = Some(SimulatedOdometry::default());
     let config = TightEkfConfig {
-        gyro: Some(GyroModel::default()),
-        odometry: Some(OdometryModel::default()),
+        gyro: Some(GyroSettings::default()),
+        odometry: Some(OdometrySettings::default()),
         ..TightEkfConfig::default()
     };
     let mut filter = TightEkf::new(config, &s.transmitters, s.body.clone()).unwrap();

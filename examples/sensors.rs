@@ -11,7 +11,7 @@ use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
 use usat::sim::gyro_bound::{GyroBound, GyroBoundAlongPath, UnknownSpeed};
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
-use usat::track::{GyroModel, OdometryModel};
+use usat::track::{GyroSettings, OdometrySettings};
 use usat::{TightEkf, TightEkfConfig};
 
 /// Mean position RMS (mm) from t = 0 and heading RMS (°) from
@@ -67,11 +67,11 @@ fn equipped(mut scenario: Scenario, gyro: bool, odometry: bool) -> (Scenario, Ti
     let mut config = TightEkfConfig::default();
     if gyro {
         scenario.sensors.gyro = Some(SimulatedGyro::default());
-        config.gyro = Some(GyroModel::default());
+        config.gyro = Some(GyroSettings::default());
     }
     if odometry {
         scenario.sensors.odometry = Some(SimulatedOdometry::default());
-        config.odometry = Some(OdometryModel::default());
+        config.odometry = Some(OdometrySettings::default());
     }
     (scenario, config)
 }

@@ -224,6 +224,13 @@ pub enum Error {
     /// [`Estimator::accepts`](crate::Estimator::accepts)): it was not
     /// configured for the sensor, or has no model of it.
     UnsupportedInput(crate::input::kind::InputKind),
+    /// Row `row` of a measurement reads a slot outside the filter's state
+    /// (or the same slot twice), or has a non-finite Jacobian entry or
+    /// innovation, or a variance that is not positive.
+    InvalidMeasurementRow {
+        /// The row's index in its measurement.
+        row: usize,
+    },
     /// The estimator has no estimate to give, for this reason.
     NoEstimate(crate::no_estimate::NoEstimate),
     /// A prediction asked for further ahead than the estimator bridges
@@ -404,6 +411,11 @@ impl fmt::Display for Error {
             Error::UnsupportedInput(kind) => {
                 write!(f, "this estimator does not fuse {kind} inputs")
             }
+            Error::InvalidMeasurementRow { row } => write!(
+                f,
+                "row {row} of a measurement reads a slot outside the state (or one slot twice), \
+                 or has a non-finite value or a variance that is not positive"
+            ),
             Error::NoEstimate(reason) => write!(f, "no estimate: {reason}"),
             Error::TooFarAhead { ahead, max } => write!(
                 f,

@@ -7,7 +7,7 @@
 use nalgebra::{Point3, Vector3};
 use proptest::prelude::*;
 use usat::estimator::SnapshotSchedule;
-use usat::track::PairBiasModel;
+use usat::track::PairBiasSettings;
 use usat::{
     Body, Estimator, Geometric, LeastSquares, MeasurementEvent, MotionModel, Pose, Snapshot,
     TightEkf, TightEkfConfig, Transmitter,
@@ -164,7 +164,7 @@ proptest! {
         let events = events(&epochs, &transmitters, &body, &truth);
         let config = TightEkfConfig {
             motion,
-            pair_bias: biased.then_some(PairBiasModel { sigma: 0.02, correlation_time: 1.0 }),
+            pair_bias: biased.then_some(PairBiasSettings { sigma: 0.02, correlation_time: 1.0 }),
             known_height: planar.then_some(0.0),
             speed_of_sound: if radio { 299_792_458.0 } else { 343.21 },
             estimate_alpha: !radio,

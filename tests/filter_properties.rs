@@ -200,12 +200,12 @@ proptest! {
     ) {
         use usat::input::Odometry;
         use usat::sim::{SimulatedOdometry, cases::one_receiver};
-        use usat::track::OdometryModel;
+        use usat::track::OdometrySettings;
         let mut scenario = one_receiver(Scenario::paper(0.5));
         scenario.sensors.odometry = Some(SimulatedOdometry::default());
         let config = TightEkfConfig {
             motion,
-            odometry: Some(OdometryModel::default()),
+            odometry: Some(OdometrySettings::default()),
             max_delay: if late { 0.3 } else { 0.0 },
             ..TightEkfConfig::default()
         };

@@ -15,7 +15,7 @@ use proptest::prelude::*;
 use usat::settings::MAX_LENGTH;
 use usat::sim::Scenario;
 use usat::solver::Side;
-use usat::track::{PairBiasModel, smooth, smooth_states};
+use usat::track::{PairBiasSettings, smooth, smooth_states};
 use usat::{
     Body, Error, Estimator, Geometric, InverseMatrix, LeastSquares, MeasurementEvent, PaperEkf,
     PaperEkfConfig, PoseReading, PositionSolver, Settings, TightEkf, TightEkfConfig, Transmitter,
@@ -64,7 +64,7 @@ proptest! {
         let config = TightEkfConfig { range_sigma: sigma, ..TightEkfConfig::default() };
         prop_assert!(config.validate().is_err());
         let biased = TightEkfConfig {
-            pair_bias: Some(PairBiasModel { sigma, correlation_time: 1.0 }),
+            pair_bias: Some(PairBiasSettings { sigma, correlation_time: 1.0 }),
             ..TightEkfConfig::default()
         };
         prop_assert!(biased.validate().is_err());
@@ -243,12 +243,12 @@ proptest! {
     /// odometry speed of 1e32 m/s: the filters' fuzz target).
     #[test]
     fn the_tight_filter_refuses_wild_readings(off in decades(2..300), which in 0usize..3, gated in any::<bool>()) {
-        use usat::track::{GyroModel, OdometryModel};
+        use usat::track::{GyroSettings, OdometrySettings};
         use usat::{Input, input::{Gyro, Odometry}};
         let scenario = Scenario::paper(0.5);
         let config = TightEkfConfig {
-            gyro: Some(GyroModel::default()),
-            odometry: Some(OdometryModel::default()),
+            gyro: Some(GyroSettings::default()),
+            odometry: Some(OdometrySettings::default()),
             gate: if gated { TightEkfConfig::default().gate } else { None },
             ..TightEkfConfig::default()
         };
@@ -328,14 +328,14 @@ proptest! {
     /// left covariance entries of 1e-285 (the filters' fuzz target).
     #[test]
     fn undersized_spreads_are_refused(sigma in prop_oneof![decades(-300..-9), Just(f64::MIN_POSITIVE), Just(0.0)]) {
-        use usat::track::{GyroModel, OdometryModel};
+        use usat::track::{GyroSettings, OdometrySettings};
         let sigma = sigma.min(0.999 * usat::settings::MIN_SPREAD);
         let configs = [
-            TightEkfConfig { pair_bias: Some(PairBiasModel { sigma, correlation_time: 1.0 }), ..TightEkfConfig::default() },
+            TightEkfConfig { pair_bias: Some(PairBiasSettings { sigma, correlation_time: 1.0 }), ..TightEkfConfig::default() },
             TightEkfConfig { acceleration_noise: sigma, ..TightEkfConfig::default() },
             TightEkfConfig { alpha_prior_sigma: sigma, ..TightEkfConfig::default() },
-            TightEkfConfig { gyro: Some(GyroModel { bias_sigma: sigma, ..GyroModel::default() }), ..TightEkfConfig::default() },
-            TightEkfConfig { odometry: Some(OdometryModel { speed_scale_sigma: sigma, ..OdometryModel::default() }), ..TightEkfConfig::default() },
+            TightEkfConfig { gyro: Some(GyroSettings { bias_sigma: sigma, ..GyroSettings::default() }), ..TightEkfConfig::default() },
+            TightEkfConfig { odometry: Some(OdometrySettings { speed_scale_sigma: sigma, ..OdometrySettings::default() }), ..TightEkfConfig::default() },
         ];
         for config in configs {
             prop_assert!(matches!(config.validate(), Err(Error::InvalidSetting { .. })), "{config:?}");
@@ -378,7 +378,7 @@ fn settings_within_the_bounds_are_accepted() {
     let quietest = TightEkfConfig {
         acceleration_noise: tiny,
         alpha_prior_sigma: tiny,
-        pair_bias: Some(PairBiasModel {
+        pair_bias: Some(PairBiasSettings {
             sigma: tiny,
             correlation_time: 1.0,
         }),
@@ -741,12 +741,12 @@ proptest! {
     #[test]
     fn settings_beyond_their_bounds_are_refused(over in decades(-6..300), which in 0usize..26) {
         use usat::settings::{MAX_ANGLE, MAX_DURATION, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL, PROPAGATION_SPEEDS};
-        use usat::track::{GyroModel, MotionMix, OdometryModel};
+        use usat::track::{GyroSettings, MotionMix, OdometrySettings};
         let above = |bound: f64| bound * (1.0 + over);
         let t = TightEkfConfig::default();
         let p = PaperEkfConfig::default();
-        let gyro = GyroModel::default();
-        let odometry = OdometryModel::default();
+        let gyro = GyroSettings::default();
+        let odometry = OdometrySettings::default();
         let refused = match which {
             0 => TightEkfConfig { acceleration_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
             1 => TightEkfConfig { yaw_acceleration_noise: above(MAX_NOISE_DENSITY), ..t }.validate(),
@@ -762,13 +762,13 @@ proptest! {
             11 => TightEkfConfig { max_gap: above(MAX_DURATION), ..t }.validate(),
             12 => TightEkfConfig { speed_of_sound: above(PROPAGATION_SPEEDS.1), ..t }.validate(),
             13 => TightEkfConfig { speed_of_sound: PROPAGATION_SPEEDS.0 / (1.0 + over), ..t }.validate(),
-            14 => TightEkfConfig { pair_bias: Some(PairBiasModel { sigma: 0.01, correlation_time: above(MAX_DURATION) }), ..t }.validate(),
-            15 => TightEkfConfig { gyro: Some(GyroModel { noise_density: above(MAX_NOISE_DENSITY), ..gyro }), ..t }.validate(),
-            16 => TightEkfConfig { gyro: Some(GyroModel { bias_sigma: above(MAX_RATE), ..gyro }), ..t }.validate(),
-            17 => TightEkfConfig { gyro: Some(GyroModel { sample_rate: above(1.0 / MIN_INTERVAL), ..gyro }), ..t }.validate(),
-            18 => TightEkfConfig { odometry: Some(OdometryModel { speed_sigma: above(MAX_RATE), ..odometry }), ..t }.validate(),
-            19 => TightEkfConfig { odometry: Some(OdometryModel { speed_scale_sigma: above(MAX_RATIO), ..odometry }), ..t }.validate(),
-            20 => TightEkfConfig { odometry: Some(OdometryModel { interval: MIN_INTERVAL / (1.0 + over), ..odometry }), ..t }.validate(),
+            14 => TightEkfConfig { pair_bias: Some(PairBiasSettings { sigma: 0.01, correlation_time: above(MAX_DURATION) }), ..t }.validate(),
+            15 => TightEkfConfig { gyro: Some(GyroSettings { noise_density: above(MAX_NOISE_DENSITY), ..gyro }), ..t }.validate(),
+            16 => TightEkfConfig { gyro: Some(GyroSettings { bias_sigma: above(MAX_RATE), ..gyro }), ..t }.validate(),
+            17 => TightEkfConfig { gyro: Some(GyroSettings { sample_rate: above(1.0 / MIN_INTERVAL), ..gyro }), ..t }.validate(),
+            18 => TightEkfConfig { odometry: Some(OdometrySettings { speed_sigma: above(MAX_RATE), ..odometry }), ..t }.validate(),
+            19 => TightEkfConfig { odometry: Some(OdometrySettings { speed_scale_sigma: above(MAX_RATIO), ..odometry }), ..t }.validate(),
+            20 => TightEkfConfig { odometry: Some(OdometrySettings { interval: MIN_INTERVAL / (1.0 + over), ..odometry }), ..t }.validate(),
             21 => PaperEkfConfig { firing_interval: MIN_INTERVAL / (1.0 + over), ..p }.validate(),
             22 => PaperEkfConfig { firing_interval: above(MAX_DURATION), ..p }.validate(),
             23 => TightEkfConfig { motion_mix: Some(MotionMix { smooth_ratio: above(1.0), ..MotionMix::default() }), ..t }.validate(),
@@ -788,7 +788,7 @@ proptest! {
     /// epochs of one time).
     #[test]
     fn smoothers_label_each_epoch_once(wild in 3usize..60, split in 3usize..60, off in 1.0..50.0f64) {
-        use usat::track::{GyroModel, smooth_inputs, smooth_states_inputs};
+        use usat::track::{GyroSettings, smooth_inputs, smooth_states_inputs};
         use usat::{Input, input::Gyro};
         let scenario = Scenario::paper(0.5);
         let events: Vec<MeasurementEvent> = scenario.simulate(9).unwrap().take(64).map(|f| f.event).collect();
@@ -815,7 +815,7 @@ proptest! {
             }
         }
         let epoch_times: Vec<f64> = events.iter().map(|e| e.emitted_at()).collect();
-        let config = TightEkfConfig { gyro: Some(GyroModel::default()), ..TightEkfConfig::default() };
+        let config = TightEkfConfig { gyro: Some(GyroSettings::default()), ..TightEkfConfig::default() };
         let radio = TightEkfConfig { speed_of_sound: 299_792_458.0, estimate_alpha: false, ..config };
         let (transmitters, body) = (&scenario.transmitters, &scenario.body);
         let filtered = smooth_inputs(&inputs, || TightEkf::new(config, transmitters, body.clone())).unwrap();

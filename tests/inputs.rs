@@ -221,14 +221,14 @@ fn a_firing_delivered_one_arrival_at_a_time_tracks_as_a_whole_one() {
 #[test]
 fn late_and_out_of_order_inputs_are_fused_at_their_own_time() {
     use usat::sim::SimulatedOdometry;
-    use usat::track::OdometryModel;
+    use usat::track::OdometrySettings;
     let mut scenario = Scenario::paper(1.0);
     scenario.sensors.odometry = Some(SimulatedOdometry::default());
     scenario.sensors.range_latency = 0.15;
     scenario.sensors.out_of_order = 0.1;
     let config = TightEkfConfig {
         max_delay: 0.3,
-        odometry: Some(OdometryModel::default()),
+        odometry: Some(OdometrySettings::default()),
         ..TightEkfConfig::default()
     };
     for seed in 1..=3 {

@@ -93,7 +93,7 @@ fn filter_steps_do_not_allocate() {
     let (warm_up, measured) = firings.split_at(40);
     let sideslip_with_biases = TightEkfConfig {
         motion: usat::MotionModel::Sideslip,
-        pair_bias: Some(usat::track::PairBiasModel {
+        pair_bias: Some(usat::track::PairBiasSettings {
             sigma: 0.006,
             correlation_time: 1.0,
         }),
@@ -152,7 +152,7 @@ fn filter_steps_do_not_allocate() {
 #[test]
 fn sensor_inputs_and_predictions_do_not_allocate() {
     use usat::sim::{SimulatedGyro, SimulatedOdometry};
-    use usat::track::{GyroModel, OdometryModel};
+    use usat::track::{GyroSettings, OdometrySettings};
     let mut scenario = Scenario::paper(0.5);
     scenario.sensors.gyro = Some(SimulatedGyro::default());
     scenario.sensors.odometry = Some(SimulatedOdometry::default());
@@ -160,8 +160,8 @@ fn sensor_inputs_and_predictions_do_not_allocate() {
     scenario.sensors.range_latency = 0.1;
     scenario.sensors.out_of_order = 0.1;
     let config = TightEkfConfig {
-        gyro: Some(GyroModel::default()),
-        odometry: Some(OdometryModel::default()),
+        gyro: Some(GyroSettings::default()),
+        odometry: Some(OdometrySettings::default()),
         max_delay: 0.3,
         ..TightEkfConfig::default()
     };
@@ -188,13 +188,13 @@ fn sensor_inputs_and_predictions_do_not_allocate() {
 fn a_heading_search_does_not_allocate() {
     use usat::sim::SimulatedOdometry;
     use usat::sim::cases::one_receiver;
-    use usat::track::OdometryModel;
+    use usat::track::OdometrySettings;
     let mut scenario = one_receiver(Scenario::paper(0.5));
     scenario.sensors.odometry = Some(SimulatedOdometry::default());
     scenario.sensors.range_latency = 0.1;
     scenario.sensors.out_of_order = 0.1;
     let config = TightEkfConfig {
-        odometry: Some(OdometryModel::default()),
+        odometry: Some(OdometrySettings::default()),
         max_delay: 0.3,
         ..TightEkfConfig::default()
     };
@@ -230,7 +230,7 @@ fn a_copy_held_at_rest_does_not_allocate() {
     let firings: Vec<_> = scenario.simulate(6).unwrap().collect();
     let (warm_up, measured) = firings.split_at(12);
     let biased = TightEkfConfig {
-        pair_bias: Some(usat::track::PairBiasModel {
+        pair_bias: Some(usat::track::PairBiasSettings {
             sigma: 0.006,
             correlation_time: 1.0,
         }),

@@ -6,7 +6,7 @@ use usat::sim::cases::{self, ErrorTrace};
 use usat::sim::gyro_bound::{GyroBound, UnknownSpeed};
 use usat::sim::path_bound::PathBound;
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
-use usat::track::{GyroModel, OdometryModel};
+use usat::track::{GyroSettings, OdometrySettings};
 use usat::{Error, Estimator, Input, MotionModel, TightEkf, TightEkfConfig};
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=4;
@@ -36,7 +36,7 @@ fn unmixed() -> TightEkfConfig {
 
 fn with_odometry() -> TightEkfConfig {
     TightEkfConfig {
-        odometry: Some(OdometryModel::default()),
+        odometry: Some(OdometrySettings::default()),
         ..TightEkfConfig::default()
     }
 }
@@ -228,7 +228,7 @@ fn the_wheels_yaw_rate_scale_stays_a_scale_on_a_straight_course() {
         known_height: Some(0.0),
         ..with_odometry()
     };
-    let bound = 3.0 * OdometryModel::default().yaw_rate_scale_sigma;
+    let bound = 3.0 * OdometrySettings::default().yaw_rate_scale_sigma;
     for seed in [21, 1, 2] {
         let mut filter =
             TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
@@ -322,7 +322,7 @@ fn a_gyro_bias_is_learnt_and_the_heading_gains() {
     let plain = traces(&scenario, unmixed());
     scenario.sensors.gyro = Some(SimulatedGyro::default());
     let config = TightEkfConfig {
-        gyro: Some(GyroModel::default()),
+        gyro: Some(GyroSettings::default()),
         ..TightEkfConfig::default()
     };
     let with_gyro = traces(&scenario, config);
@@ -362,7 +362,7 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
     let mut scenario = setup.scenario().unwrap().unwrap();
     scenario.sensors.gyro = Some(SimulatedGyro::default());
     let config = TightEkfConfig {
-        gyro: Some(GyroModel::default()),
+        gyro: Some(GyroSettings::default()),
         ..setup.tight_config().unwrap()
     };
     for seed in [1, 3] {
@@ -419,7 +419,7 @@ fn sensors_are_refused_where_they_cannot_be_used() {
     // A gyro measures a yaw rate the straight model does not have.
     let straight = TightEkfConfig {
         motion: MotionModel::Straight,
-        gyro: Some(GyroModel::default()),
+        gyro: Some(GyroSettings::default()),
         ..TightEkfConfig::default()
     };
     assert!(matches!(
@@ -513,7 +513,7 @@ fn smoothing_with_a_gyro_beats_filtering_with_it() {
     let config = TightEkfConfig {
         speed_of_sound: scenario.speed_of_sound,
         estimate_alpha: false,
-        gyro: Some(GyroModel::default()),
+        gyro: Some(GyroSettings::default()),
         ..TightEkfConfig::default()
     };
     let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());

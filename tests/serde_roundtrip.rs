@@ -25,7 +25,7 @@ use usat::sim::{
     RangeGeometry, Scenario, Trajectory, VirtualSensors, WaveformRanging, WaypointPath,
 };
 use usat::solver::Side;
-use usat::track::{CovarianceUpdate, PairBiasModel, StartProblem, VirtualSensorSource, smooth};
+use usat::track::{CovarianceUpdate, PairBiasSettings, StartProblem, VirtualSensorSource, smooth};
 use usat::{
     Body, Estimator, Geometric, InverseMatrix, LeastSquares, MotionModel, NoEstimate, PaperEkf,
     PaperEkfConfig, Pose, PositionSolver, RangeModel, TightEkf, TightEkfConfig, Transmitter,
@@ -136,7 +136,7 @@ fn settings(a: f64, b: f64, n: usize) {
     round_trip(&TightEkfConfig {
         range_sigma: 0.001 + a.abs(),
         motion: MotionModel::ALL[n % MotionModel::ALL.len()],
-        pair_bias: Some(PairBiasModel {
+        pair_bias: Some(PairBiasSettings {
             sigma: 0.01,
             correlation_time: 1.0 + b.abs(),
         }),

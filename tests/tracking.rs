@@ -252,7 +252,7 @@ fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency(
 
 #[test]
 fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
-    use usat::track::PairBiasModel;
+    use usat::track::PairBiasSettings;
     // As above (measured, 20 runs: inflated σ 10.4 mm RMS, NEES 3.4; a
     // bias state per pair 9.4 mm, NEES 3.7).
     let mut scenario = Scenario::paper(1.0);
@@ -267,7 +267,7 @@ fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
     });
     let biased = run(&scenario, |s: &Scenario| {
         let config = TightEkfConfig {
-            pair_bias: Some(PairBiasModel {
+            pair_bias: Some(PairBiasSettings {
                 sigma: 0.006,
                 correlation_time: 1.0,
             }),

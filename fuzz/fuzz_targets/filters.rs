@@ -9,7 +9,7 @@ use libfuzzer_sys::fuzz_target;
 use usat::nalgebra::DMatrix;
 use usat::sim::Scenario;
 use usat::track::{
-    CovarianceUpdate, GyroModel, MotionMix, MotionModel, OdometryModel, PairBiasModel, smooth,
+    CovarianceUpdate, GyroSettings, MotionMix, MotionModel, OdometrySettings, PairBiasSettings, smooth,
     smooth_states,
 };
 use usat::{Estimator, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
@@ -61,7 +61,7 @@ fn tight_config(u: &mut Unstructured) -> arbitrary::Result<TightEkfConfig> {
         max_gap: decade(u, -2, 4)?,
         stationary_start: u.arbitrary()?,
         pair_bias: if u.ratio(1, 4)? {
-            Some(PairBiasModel {
+            Some(PairBiasSettings {
                 sigma: decade(u, -4, 0)?,
                 correlation_time: decade(u, -1, 3)?,
             })
@@ -69,12 +69,12 @@ fn tight_config(u: &mut Unstructured) -> arbitrary::Result<TightEkfConfig> {
             None
         },
         gyro: if u.ratio(1, 3)? {
-            Some(GyroModel::default())
+            Some(GyroSettings::default())
         } else {
             None
         },
         odometry: if u.ratio(1, 3)? {
-            Some(OdometryModel::default())
+            Some(OdometrySettings::default())
         } else {
             None
         },

@@ -13,6 +13,8 @@ pub enum InputKind {
     Gyro,
     /// [`Input::Heading`](super::Input::Heading).
     Heading,
+    /// [`Input::Height`](super::Input::Height).
+    Height,
     /// [`Input::Pose`](super::Input::Pose).
     Pose,
 }
@@ -24,6 +26,7 @@ impl std::fmt::Display for InputKind {
             Self::Odometry => "odometry",
             Self::Gyro => "gyro",
             Self::Heading => "heading",
+            Self::Height => "height",
             Self::Pose => "pose reading",
         })
     }

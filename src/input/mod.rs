@@ -136,6 +136,30 @@ impl Heading {
     }
 }
 
+/// A height from a barometer, metres, with whatever bias the barometer
+/// has (the filter estimates it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Height {
+    /// When it was measured, seconds.
+    pub time: f64,
+    /// The height read, metres.
+    pub height: f64,
+}
+
+impl Height {
+    /// A height reading of `height` metres at `time`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidEventTime`] for a non-finite time;
+    /// [`Error::InvalidSetting`] for a non-finite height.
+    pub fn new(time: f64, height: f64) -> Result<Self> {
+        check_time(time)?;
+        check_finite("height.height", height)?;
+        Ok(Self { time, height })
+    }
+}
+
 /// One input to an estimator, at its own time.
 ///
 /// ```
@@ -168,6 +192,8 @@ pub enum Input {
     Gyro(Gyro),
     /// An absolute heading.
     Heading(Heading),
+    /// A barometric height.
+    Height(Height),
     /// Pose-level readings at `time` (the paper's virtual sensors).
     Pose {
         /// When they were taken, seconds.
@@ -186,6 +212,7 @@ impl Input {
             Self::Odometry(o) => o.time,
             Self::Gyro(g) => g.time,
             Self::Heading(h) => h.time,
+            Self::Height(h) => h.time,
             Self::Pose { time, .. } => *time,
         }
     }
@@ -208,6 +235,7 @@ impl Input {
                 yaw_rate: -g.yaw_rate,
             }),
             Self::Heading(h) => Self::Heading(Heading { time: -h.time, ..h }),
+            Self::Height(h) => Self::Height(Height { time: -h.time, ..h }),
             Self::Pose { time, reading } => Self::Pose {
                 time: -time,
                 reading: PoseReading {
@@ -226,6 +254,7 @@ impl Input {
             Self::Odometry(_) => InputKind::Odometry,
             Self::Gyro(_) => InputKind::Gyro,
             Self::Heading(_) => InputKind::Heading,
+            Self::Height(_) => InputKind::Height,
             Self::Pose { .. } => InputKind::Pose,
         }
     }

@@ -85,7 +85,7 @@ use crate::replay::PairCalibration;
 #[cfg(feature = "sim")]
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
 use crate::track::{
-    CovarianceUpdate, GyroModel, MotionMix, MotionModel, OdometryModel, PairBiasModel,
+    CovarianceUpdate, GyroSettings, MotionMix, MotionModel, OdometrySettings, PairBiasSettings,
     TightEkfConfig,
 };
 
@@ -560,22 +560,22 @@ pub struct GyroSpec {
 
 impl GyroSpec {
     fn default_rate() -> f64 {
-        GyroModel::default().sample_rate
+        GyroSettings::default().sample_rate
     }
     fn default_noise() -> f64 {
-        GyroModel::default().noise_density
+        GyroSettings::default().noise_density
     }
     fn default_bias() -> f64 {
-        GyroModel::default().bias_sigma
+        GyroSettings::default().bias_sigma
     }
     fn default_drift() -> f64 {
-        GyroModel::default().bias_drift
+        GyroSettings::default().bias_drift
     }
 
     /// The tight filter's model of it.
     #[must_use]
-    pub fn model(&self) -> GyroModel {
-        GyroModel {
+    pub fn model(&self) -> GyroSettings {
+        GyroSettings {
             noise_density: self.noise_density,
             sample_rate: self.rate_hz,
             bias_sigma: self.bias_sigma_radps,
@@ -616,19 +616,19 @@ pub struct OdometrySpec {
 
 impl OdometrySpec {
     fn default_rate() -> f64 {
-        1.0 / OdometryModel::default().interval
+        1.0 / OdometrySettings::default().interval
     }
     fn default_speed_sigma() -> f64 {
-        OdometryModel::default().speed_sigma
+        OdometrySettings::default().speed_sigma
     }
     fn default_yaw_rate_sigma() -> f64 {
-        OdometryModel::default().yaw_rate_sigma
+        OdometrySettings::default().yaw_rate_sigma
     }
     fn default_speed_scale_sigma() -> f64 {
-        OdometryModel::default().speed_scale_sigma
+        OdometrySettings::default().speed_scale_sigma
     }
     fn default_yaw_rate_scale_sigma() -> f64 {
-        OdometryModel::default().yaw_rate_scale_sigma
+        OdometrySettings::default().yaw_rate_scale_sigma
     }
     fn default_speed_scale() -> f64 {
         0.02
@@ -639,14 +639,14 @@ impl OdometrySpec {
 
     /// The tight filter's model of it.
     #[must_use]
-    pub fn model(&self) -> OdometryModel {
-        OdometryModel {
+    pub fn model(&self) -> OdometrySettings {
+        OdometrySettings {
             speed_sigma: self.speed_sigma_mps,
             yaw_rate_sigma: self.yaw_rate_sigma_radps,
             speed_scale_sigma: self.speed_scale_sigma,
             yaw_rate_scale_sigma: self.yaw_rate_scale_sigma,
             interval: 1.0 / self.rate_hz,
-            ..OdometryModel::default()
+            ..OdometrySettings::default()
         }
     }
 }
@@ -865,7 +865,7 @@ impl Setup {
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,
             sideslip_noise: spec.sideslip_noise_rad,
-            pair_bias: spec.pair_bias_sigma_m.map(|sigma| PairBiasModel {
+            pair_bias: spec.pair_bias_sigma_m.map(|sigma| PairBiasSettings {
                 sigma,
                 correlation_time: spec.pair_bias_time_s,
             }),
@@ -1042,7 +1042,7 @@ mod tests {
         let setup = Setup::from_toml(&text).unwrap();
         let config = setup.tight_config().unwrap();
         assert_eq!(config.gyro.unwrap().sample_rate, 200.0);
-        assert_eq!(config.odometry.unwrap(), OdometryModel::default());
+        assert_eq!(config.odometry.unwrap(), OdometrySettings::default());
         #[cfg(feature = "sim")]
         {
             let scenario = setup.scenario().unwrap().unwrap();

@@ -128,7 +128,7 @@ impl Settings for UnknownSpeed {
 impl Default for GyroBound {
     /// The heading unknown, the bias within 0.5 °/s and the sideslip within
     /// 20°: what the tight filter assumes by default, with the default
-    /// [`GyroModel`](crate::track::GyroModel) and the sideslip model.
+    /// [`GyroSettings`](crate::track::GyroSettings) and the sideslip model.
     fn default() -> Self {
         Self {
             heading_prior_sigma: MAX_ANGLE,

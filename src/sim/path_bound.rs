@@ -49,7 +49,7 @@ pub struct PathBound {
     pub known_height: bool,
     /// The path's length scale is unknown, with this spread before any
     /// range (0.05: wheels that read within ±5 %, as
-    /// [`OdometryModel`](crate::track::OdometryModel) assumes by default);
+    /// [`OdometrySettings`](crate::track::OdometrySettings) assumes by default);
     /// `None` when it is known (perfect wheels).
     #[cfg_attr(feature = "serde", serde(default))]
     pub speed_scale_sigma: Option<f64>,

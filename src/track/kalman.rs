@@ -74,6 +74,7 @@ pub(crate) fn chi_square_quantile(k: usize, z: f64) -> f64 {
 }
 
 /// One scalar measurement for [`scalar_update`].
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct ScalarMeasurement<'a, const N: usize> {
     /// ∂h/∂x.
     pub row: Row<'a, N>,

@@ -17,14 +17,17 @@
 //! the update and propagation kernels they share.
 
 mod kalman;
+pub mod measure;
 mod motion;
 mod paper_ekf;
 mod range_row;
 mod smoother;
 pub(crate) mod start_problem;
+pub(crate) mod state_kind;
 mod tight;
 
 pub use kalman::CovarianceUpdate;
+pub use measure::{BarometerSettings, GyroSettings, Measurement, OdometrySettings};
 pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
@@ -34,9 +37,8 @@ pub use smoother::{
     smooth_states, smooth_states_inputs,
 };
 pub use start_problem::StartProblem;
-pub use tight::{
-    GyroModel, MAX_BIASED_PAIRS, MotionMix, OdometryModel, PairBiasModel, TightEkf, TightEkfConfig,
-};
+pub use state_kind::StateKind;
+pub use tight::{MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkf, TightEkfConfig};
 
 use nalgebra::{DMatrix, DVector};
 

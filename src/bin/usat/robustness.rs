@@ -161,7 +161,7 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
             };
             if wheels {
                 scenario.sensors.odometry = Some(usat::sim::SimulatedOdometry::default());
-                config.odometry = Some(usat::track::OdometryModel::default());
+                config.odometry = Some(usat::track::OdometrySettings::default());
             }
             let t = ErrorTrace::runs(&scenario, 1..=runs, || {
                 TightEkf::new(config, &scenario.transmitters, scenario.body.clone())

@@ -3,6 +3,7 @@
 use nalgebra::SVector;
 
 use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
+use crate::track::state_kind::StateKind;
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -31,6 +32,7 @@ impl Motion for ConstantAcceleration {
         },
         StateSlot::YAW_RATE,
         StateSlot {
+            kind: StateKind::Acceleration,
             name: "acceleration",
             angle: false,
             // d²x/dt² keeps its sign when time runs backwards.

@@ -3,6 +3,7 @@
 use nalgebra::SVector;
 
 use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y};
+use crate::track::state_kind::StateKind;
 
 /// The forward body-frame velocity's slot.
 const FORWARD: usize = super::FIRST_OWN;
@@ -19,6 +20,7 @@ impl Motion for Holonomic {
     const STATES: &'static [StateSlot] = &[
         StateSlot::SPEED,
         StateSlot {
+            kind: StateKind::LateralSpeed,
             name: "lateral_speed",
             angle: false,
             reverses: true,

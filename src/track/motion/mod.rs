@@ -18,6 +18,7 @@ mod turn;
 use nalgebra::SVector;
 
 use super::kalman::RowGroups;
+use super::state_kind::StateKind;
 pub(crate) use turn::{SinCos, rotate, small_turn, turn_by};
 
 /// Slot of the body reference point's x, metres.
@@ -63,6 +64,8 @@ pub(crate) type JacobianSlot = (usize, usize);
 /// smoothers need to know of it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StateSlot {
+    /// What it holds.
+    pub kind: StateKind,
     /// Its name, as [`TightEkf::state_names`](super::TightEkf::state_names) reports it.
     pub name: &'static str,
     /// An angle: differences are taken on the circle, values kept wrapped.
@@ -83,6 +86,7 @@ pub(crate) struct StateSlot {
 impl StateSlot {
     /// The speed along the course, m/s: every model's first own state.
     pub const SPEED: Self = Self {
+        kind: StateKind::Speed,
         name: "speed",
         angle: false,
         reverses: true,
@@ -92,6 +96,7 @@ impl StateSlot {
     };
     /// The yaw rate, rad/s.
     pub const YAW_RATE: Self = Self {
+        kind: StateKind::YawRate,
         name: "yaw_rate",
         angle: false,
         reverses: true,
@@ -274,6 +279,23 @@ impl MotionModel {
             .iter()
             .copied()
             .chain(self.own_states().iter().map(|s| s.name))
+    }
+
+    /// The slot of the state of `kind`, if the model has one.
+    #[must_use]
+    pub fn slot_of(self, kind: StateKind) -> Option<usize> {
+        match kind {
+            StateKind::X => Some(X),
+            StateKind::Y => Some(Y),
+            StateKind::Z => Some(Z),
+            StateKind::Heading => Some(PSI),
+            StateKind::Alpha => Some(ALPHA),
+            _ => self
+                .own_states()
+                .iter()
+                .position(|s| s.kind == kind)
+                .map(|i| FIRST_OWN + i),
+        }
     }
 
     /// The slot of the state named `name`, if the model has one.

@@ -3,6 +3,7 @@
 use nalgebra::SVector;
 
 use super::{JacobianSlot, Motion, PSI, SinCos, StateSlot, Step, X, Y, small_turn, turn_by};
+use crate::track::state_kind::StateKind;
 
 /// The speed's slot.
 const SPEED: usize = super::FIRST_OWN;
@@ -20,6 +21,7 @@ impl Motion for Sideslip {
         StateSlot::SPEED,
         StateSlot::YAW_RATE,
         StateSlot {
+            kind: StateKind::Sideslip,
             name: "sideslip",
             angle: true,
             // The course minus the heading: the same either way in time.

@@ -1,6 +1,6 @@
 //! Settings of the tight filter.
 
-use super::sensors::{GyroModel, OdometryModel, SensorSlots};
+use super::sensors::{Sensors, StateLayout};
 use crate::error::{Error, Result};
 use crate::settings::{
     MAX_ANGLE, MAX_DURATION, MAX_LENGTH, MAX_NOISE_DENSITY, MAX_RATE, MAX_RATIO, MIN_INTERVAL,
@@ -8,7 +8,9 @@ use crate::settings::{
 };
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
+use crate::track::measure::{BarometerSettings, GyroSettings, OdometrySettings};
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel, MotionSettings, PSI, X, Y};
+use crate::track::state_kind::StateKind;
 
 /// Settings of [`TightEkf`](super::TightEkf). Process noise is given as continuous-time
 /// densities, so the filter is right for any firing interval.
@@ -120,17 +122,22 @@ pub struct TightEkfConfig {
     /// pair (at most [`MAX_BIASED_PAIRS`]) a bias state that follows this
     /// first-order Gauss–Markov model, so the filter stops mistaking a slow
     /// error for motion or heading. Default `None` (errors white).
-    pub pair_bias: Option<PairBiasModel>,
+    pub pair_bias: Option<PairBiasSettings>,
     /// A gyro on the body: `Some` adds a bias state and makes the filter
     /// take [`Input::Gyro`](crate::Input::Gyro). Needs a motion model with a
     /// yaw rate. Default `None`.
     #[cfg_attr(feature = "serde", serde(default))]
-    pub gyro: Option<GyroModel>,
+    pub gyro: Option<GyroSettings>,
     /// Wheel odometry: `Some` adds speed and yaw-rate scale states and makes
     /// the filter take [`Input::Odometry`](crate::Input::Odometry). Default
     /// `None`.
     #[cfg_attr(feature = "serde", serde(default))]
-    pub odometry: Option<OdometryModel>,
+    pub odometry: Option<OdometrySettings>,
+    /// A barometer on the body: `Some` adds a height-bias state and makes
+    /// the filter take [`Input::Height`](crate::Input::Height). Default
+    /// `None`.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub barometer: Option<BarometerSettings>,
     /// How late an input may arrive, seconds: with `max_delay > 0` the
     /// filter keeps the recent inputs and a few saved states, and an input
     /// older than the latest is fused at its own time (the filter goes
@@ -224,6 +231,7 @@ impl Default for TightEkfConfig {
             pair_bias: None,
             gyro: None,
             odometry: None,
+            barometer: None,
             max_delay: 0.0,
             covariance_update: CovarianceUpdate::Joseph,
             motion_mix: Some(MotionMix::default()),
@@ -263,9 +271,8 @@ impl TightEkfConfig {
         let ratio = self.motion_mix.map_or(1.0, |mix| mix.smooth_ratio);
         let own = self.motion.own_states();
         for (density, slot) in noise[FIRST_OWN..].iter_mut().zip(own) {
-            // The states that reverse with time are the speeds and rates.
-            let rate = slot.reverses && !slot.angle;
-            if slot.velocity || (rate && receivers > 1) {
+            let turn_rate = slot.kind == StateKind::YawRate;
+            if slot.kind.is_velocity() || (turn_rate && receivers > 1) {
                 *density *= ratio * ratio;
             }
         }
@@ -280,6 +287,15 @@ impl TightEkfConfig {
             noise[k] = 0.0;
         }
         noise
+    }
+
+    /// The sensors these settings configure.
+    pub(crate) fn sensors(&self) -> Sensors<'_> {
+        Sensors {
+            gyro: self.gyro.as_ref(),
+            odometry: self.odometry.as_ref(),
+            barometer: self.barometer.as_ref(),
+        }
     }
 
     /// What the motion model's states read of these settings.
@@ -389,7 +405,10 @@ impl Settings for TightEkfConfig {
         if let Some(odometry) = &self.odometry {
             odometry.validate()?;
         }
-        SensorSlots::of(self.motion, self.gyro.as_ref(), self.odometry.as_ref())?;
+        if let Some(barometer) = &self.barometer {
+            barometer.validate()?;
+        }
+        StateLayout::of(self.motion, self.sensors())?;
         if !(self.max_delay.is_finite() && self.max_delay >= 0.0 && self.max_delay <= self.max_gap)
         {
             return Err(Error::InvalidSetting {
@@ -410,7 +429,7 @@ pub const MAX_BIASED_PAIRS: usize = 32;
 /// (`b' = −b/τ + w`), one per transmitter–receiver pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct PairBiasModel {
+pub struct PairBiasSettings {
     /// Standard deviation of the bias, metres.
     pub sigma: f64,
     /// Correlation time, seconds.

@@ -19,11 +19,12 @@ use std::f64::consts::{PI, TAU};
 use super::firing::Fused;
 use super::firing::{Arrival, Counts};
 use super::model::FilterModel;
-use super::sensors::Reading;
 use super::track::Tracks;
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
+use crate::track::measure::Measurement;
 use crate::track::motion::{FIRST_OWN, PSI, X, Y};
+use crate::track::state_kind::StateKind;
 use nalgebra::{Matrix3, Vector3};
 
 /// Headings tried, evenly around the circle.
@@ -106,7 +107,8 @@ impl HeadingSearch {
         // A search seeded again (every hypothesis lost) keeps what the
         // track held before the first.
         if self.frozen.iter().all(Option::is_none) {
-            let slots = [model.sensors.gyro_bias, model.sensors.yaw_rate_scale];
+            let slots = [StateKind::GyroBias, StateKind::YawRateScale]
+                .map(|kind| model.layout.slots.slot(kind));
             self.frozen = slots.map(|slot| {
                 let slot = slot?;
                 let (mean, variance) = core.entry(slot);
@@ -192,7 +194,7 @@ impl HeadingSearch {
         &mut self,
         model: &FilterModel,
         time: f64,
-        reading: Reading,
+        reading: &dyn Measurement,
     ) -> Result<bool> {
         let mut taken = [false; HYPOTHESES];
         let mut error = None;
@@ -459,11 +461,11 @@ mod tests {
     #[test]
     fn the_hypotheses_do_not_learn_the_yaw_rate_scale() {
         let config = TightEkfConfig {
-            odometry: Some(crate::track::OdometryModel::default()),
+            odometry: Some(crate::track::OdometrySettings::default()),
             ..TightEkfConfig::default()
         };
         let (model, mut track) = moving_track_of(config);
-        let slot = model.sensors.yaw_rate_scale.unwrap();
+        let slot = model.layout.slots.slot(StateKind::YawRateScale).unwrap();
         track.core_mut().unwrap().set_entry(slot, 0.05, 0.01);
         let mut search = HeadingSearch::new();
         search.seed(&model, &track);

@@ -16,13 +16,13 @@ use super::config::MotionMix;
 use super::firing::Fused;
 use super::firing::{Arrival, Counts};
 use super::model::FilterModel;
-use super::sensors::Reading;
 use super::state::Track;
 use super::track::Tracks;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
 use crate::track::kalman::mirror_lower;
+use crate::track::measure::Measurement;
 use crate::track::motion::{FIRST_OWN, PSI};
 
 /// The chance the smooth manner is given when the mix starts: the two
@@ -176,7 +176,7 @@ impl Mix {
     }
 
     /// Fuses a reading of the robot's own sensors into the smooth track.
-    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) {
+    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: &dyn Measurement) {
         let Some(track) = self.smooth.core_mut().filter(|_| self.running) else {
             return;
         };
@@ -340,6 +340,7 @@ impl Tracks {
             (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, model, share),
             (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, model, share),
             (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, model, share),
+            (Self::Twelve(a), Self::Twelve(s)) => mix_into(a, s, model, share),
             (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, model, share),
             _ => return false,
         }

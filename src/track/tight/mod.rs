@@ -13,14 +13,14 @@ mod heading_search;
 mod history;
 mod mix;
 mod model;
+mod reading;
 mod rest;
 mod sensors;
 mod start;
 mod state;
 mod track;
 
-pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasModel, TightEkfConfig};
-pub use sensors::{GyroModel, OdometryModel};
+pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkfConfig};
 
 use crate::error::{Error, Result};
 use crate::estimator::{
@@ -31,6 +31,9 @@ use crate::geometry::{Body, MAX_RECEIVERS, Transmitter};
 use crate::input::{Input, InputKind};
 use crate::settings::Settings;
 use crate::track::StateEstimate;
+use crate::track::measure::{
+    BarometricHeight, CompassHeading, GyroRate, Measurement, WheelOdometry,
+};
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::smoother::{Reversible, SlotRole};
 use crate::track::start_problem::StartProblem;
@@ -40,7 +43,6 @@ use heading_search::HeadingSearch;
 use mix::Mix;
 use model::FilterModel;
 use rest::Rest;
-use sensors::Reading;
 use start::{Carried, RecentFirings, Start};
 use track::Tracks;
 
@@ -176,11 +178,7 @@ impl TightEkf {
                 max: MAX_BIASED_PAIRS,
             });
         }
-        let sensors = sensors::SensorSlots::of(
-            config.motion,
-            config.gyro.as_ref(),
-            config.odometry.as_ref(),
-        )?;
+        let layout = sensors::StateLayout::of(config.motion, config.sensors())?;
         // Two cycles of every transmitter: a start needs one, and a restart
         // keeps the one in which the track was lost.
         let cycle = transmitters.len();
@@ -191,8 +189,7 @@ impl TightEkf {
                 process_noise: config.process_noise_densities(),
                 rest_noise: config.rest_noise_densities(),
                 smooth_noise: config.smooth_noise_densities(body.receiver_count()),
-                sensors,
-                sensor_states: sensors.states(config.gyro, config.odometry),
+                layout,
                 transmitters: transmitters.to_vec(),
                 body,
             },
@@ -276,7 +273,7 @@ impl TightEkf {
             .config
             .motion
             .state_names()
-            .chain(self.model.sensor_states.iter().flatten().map(|s| s.name))
+            .chain(self.model.layout.sensor_states().map(|s| s.state.name))
             .map(str::to_owned)
             .chain((0..biases).map(move |k| format!("bias_{}_{}", k / receivers, k % receivers)))
     }
@@ -296,8 +293,8 @@ impl TightEkf {
     #[must_use]
     pub fn state_entry(&self, name: &str) -> Option<(f64, f64)> {
         let sensor = || {
-            let states = self.model.sensor_states.iter().flatten();
-            states.clone().find(|s| s.name == name).map(|s| s.slot)
+            let mut states = self.model.layout.sensor_states();
+            states.find(|s| s.state.name == name).map(|s| s.slot)
         };
         let k = self.model.config.motion.slot(name).or_else(sensor)?;
         let (mean, variance) = self.reported_entry(k)?;
@@ -374,7 +371,7 @@ impl TightEkf {
         }
         // What the sensors' states learnt survives a restart: a gyro's
         // bias and the wheels' scales do not change with the robot's place.
-        let learnt = self.model.sensor_states.map(|state| {
+        let learnt = self.model.layout.sensor_states.map(|state| {
             let slot = state?.slot;
             Some((slot, self.live.track.core()?.entry(slot)))
         });
@@ -674,15 +671,13 @@ impl TightEkf {
 
     /// Fuses a reading of the robot's own sensors at `time`; before the
     /// track has started it has nothing to correct, and waits.
-    fn fuse_reading(&mut self, time: f64, reading: Reading) -> Result<Option<PoseEstimate>> {
+    fn fuse_reading(
+        &mut self,
+        time: f64,
+        reading: &dyn Measurement,
+    ) -> Result<Option<PoseEstimate>> {
         if !time.is_finite() {
             return Err(Error::InvalidEventTime(time));
-        }
-        if !reading.is_finite() {
-            return Err(Error::InvalidSetting {
-                name: "sensor reading",
-                value: f64::NAN,
-            });
         }
         let Some(track) = self.live.track.core_mut() else {
             self.live.counts.readings_waiting += 1;
@@ -832,20 +827,41 @@ impl TightEkf {
 
     /// Fuses one input now, at its time.
     fn fuse_input(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
-        let reading = match *input {
-            Input::Ranges(ref event) => return self.fuse_event(event),
-            Input::Gyro(g) if self.model.config.gyro.is_some() => Reading::Gyro(g.yaw_rate),
-            Input::Odometry(o) if self.model.config.odometry.is_some() => Reading::Odometry {
-                speed: o.speed,
-                yaw_rate: o.yaw_rate,
-            },
-            Input::Heading(h) => Reading::Heading {
-                heading: h.heading,
-                sigma: h.sigma,
-            },
-            other => return Err(Error::UnsupportedInput(other.kind())),
-        };
-        self.fuse_reading(input.time(), reading)
+        let config = &self.model.config;
+        let time = input.time();
+        if !input_is_finite(input) {
+            return Err(Error::InvalidSetting {
+                name: "sensor reading",
+                value: f64::NAN,
+            });
+        }
+        match *input {
+            Input::Ranges(ref event) => self.fuse_event(event),
+            Input::Gyro(g) if let Some(gyro) = config.gyro => {
+                self.fuse_reading(time, &GyroRate::new(g.yaw_rate, &gyro))
+            }
+            Input::Odometry(o) if let Some(wheels) = config.odometry => {
+                let reading = WheelOdometry::new(o.speed, o.yaw_rate, &wheels);
+                self.fuse_reading(time, &reading)
+            }
+            Input::Heading(h) => self.fuse_reading(time, &CompassHeading::new(h.heading, h.sigma)),
+            Input::Height(h) if let Some(barometer) = config.barometer => {
+                self.fuse_reading(time, &BarometricHeight::new(h.height, &barometer))
+            }
+            other => Err(Error::UnsupportedInput(other.kind())),
+        }
+    }
+}
+
+/// Whether a sensor input's values are finite (the inputs' fields are
+/// public), and a heading's σ positive; ranges are checked as events.
+fn input_is_finite(input: &Input) -> bool {
+    match *input {
+        Input::Gyro(g) => g.yaw_rate.is_finite(),
+        Input::Odometry(o) => o.speed.is_finite() && o.yaw_rate.is_finite(),
+        Input::Heading(h) => h.heading.is_finite() && h.sigma.is_finite() && h.sigma > 0.0,
+        Input::Height(h) => h.height.is_finite(),
+        Input::Ranges(_) | Input::Pose { .. } => true,
     }
 }
 
@@ -860,6 +876,7 @@ impl Estimator for TightEkf {
             InputKind::Ranges | InputKind::Heading => true,
             InputKind::Gyro => config.gyro.is_some(),
             InputKind::Odometry => config.odometry.is_some(),
+            InputKind::Height => config.barometer.is_some(),
             _ => false,
         }
     }
@@ -968,12 +985,11 @@ impl Reversible for TightEkf {
             }
             // A sensor state: both passes start from its prior.
             Some(_) if slot < first_bias => {
-                let sensor = self.model.sensor_states.iter().flatten();
-                let state = sensor.clone().find(|s| s.slot == slot);
+                let state = self.model.layout.sensor_state_at(slot);
                 SlotRole {
                     angle: false,
-                    reverses: state.is_some_and(|s| s.reverses),
-                    shared_prior: state.map(|s| s.prior),
+                    reverses: state.is_some_and(|s| s.state.reverses),
+                    shared_prior: state.map(|s| s.state.prior),
                 }
             }
             // A pair bias: both passes start from its stationary prior.
@@ -1085,7 +1101,7 @@ mod tests {
     #[test]
     fn pose_at_is_the_pose_part_of_the_full_prediction() {
         use crate::sim::Scenario;
-        use crate::track::{GyroModel, OdometryModel, PairBiasModel};
+        use crate::track::{GyroSettings, OdometrySettings, PairBiasSettings};
         let scenario = Scenario::paper(0.8);
         for &motion in MotionModel::ALL {
             for extra in 0..3 {
@@ -1095,13 +1111,13 @@ mod tests {
                 };
                 match extra {
                     1 => {
-                        config.odometry = Some(OdometryModel::default());
+                        config.odometry = Some(OdometrySettings::default());
                         if motion.slot("yaw_rate").is_some() {
-                            config.gyro = Some(GyroModel::default());
+                            config.gyro = Some(GyroSettings::default());
                         }
                     }
                     2 => {
-                        config.pair_bias = Some(PairBiasModel {
+                        config.pair_bias = Some(PairBiasSettings {
                             sigma: 0.01,
                             correlation_time: 1.0,
                         });
@@ -1187,7 +1203,7 @@ mod tests {
             ]
         );
         let config = TightEkfConfig {
-            pair_bias: Some(PairBiasModel {
+            pair_bias: Some(PairBiasSettings {
                 sigma: 0.01,
                 correlation_time: 5.0,
             }),

@@ -3,15 +3,15 @@
 
 use nalgebra::SVector;
 
-use super::config::{PairBiasModel, TightEkfConfig};
+use super::config::{PairBiasSettings, TightEkfConfig};
 use super::firing::{Arrival, Counts, Fused};
-use super::sensors::{MAX_SENSOR_STATES, Reading, SensorSlots, SensorState};
+use super::sensors::{MAX_SENSOR_STATES, StateLayout};
 use super::state::Track;
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, propagate_sparse,
-    scalar_update, scalar_update_two,
+    scalar_update,
 };
 use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
@@ -35,10 +35,9 @@ pub(super) struct FilterModel {
     /// The same for the smooth model of
     /// [`TightEkfConfig::motion_mix`].
     pub smooth_noise: [f64; MAX_MOTION_STATES],
-    /// Where the sensor states sit, after the motion states.
-    pub sensors: SensorSlots,
-    /// The sensor states, with their priors and random walks.
-    pub sensor_states: [Option<SensorState>; MAX_SENSOR_STATES],
+    /// Where every kind of state sits, and the sensor states (after the
+    /// motion states) with their priors and random walks.
+    pub layout: StateLayout,
 }
 
 /// The longest state without pair biases: a track longer than this carries
@@ -63,7 +62,7 @@ impl FilterModel {
     /// The slot of the first pair bias: right after the motion and sensor
     /// states.
     pub fn first_bias(&self) -> usize {
-        self.config.motion.state_len() + self.sensors.count
+        self.config.motion.state_len() + self.layout.count
     }
 
     /// Whether a state of these means and variances (by slot) may be of a
@@ -141,11 +140,11 @@ impl FilterModel {
         for (k, qk) in q.iter().enumerate().take(N) {
             track.p[(k, k)] += qk;
         }
-        for state in self.sensor_states.iter().flatten() {
-            track.p[(state.slot, state.slot)] += state.density * dt;
+        for s in self.layout.sensor_states() {
+            track.p[(s.slot, s.slot)] += s.state.density * dt;
         }
         if let Some(bias) = self.config.pair_bias.filter(|_| N > UNBIASED) {
-            let first_bias = FIRST_OWN + M::STATES.len() + self.sensors.count;
+            let first_bias = FIRST_OWN + M::STATES.len() + self.layout.count;
             decay_biases(track, first_bias, &bias, dt);
         }
     }
@@ -281,7 +280,7 @@ impl FilterModel {
         if N > UNBIASED {
             // The pair's bias adds to the range. The biases follow the
             // model's and the sensors' states.
-            let first_bias = FIRST_OWN + M::STATES.len() + self.sensors.count;
+            let first_bias = FIRST_OWN + M::STATES.len() + self.layout.count;
             let k = first_bias + transmitter * self.body.receiver_count() + receiver;
             row[k] = 1.0;
             return (row, shared.expected + x[k]);
@@ -394,330 +393,6 @@ impl FilterModel {
     }
 }
 
-/// The χ² gate on a sensor reading: a hundred standard deviations. A
-/// reading is not an echo: a sudden start or stop is the motion model's
-/// error, which the wheels see first, so only a reading off by far more
-/// (a failed sensor, a unit error) is refused.
-const READING_GATE: f64 = 1e4;
-
-/// How many of its prior's standard deviations a wheel scale error may
-/// reach (see [`FilterModel::bound_scales`]).
-const SCALE_BOUND: f64 = 3.0;
-
-/// The yaw-rate spread of a sudden turn seen by a rate sensor, rad/s.
-const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
-
-/// How many of a wheel reading's noise σs its rate estimate must exceed
-/// before the reading teaches the wheels' scale (see
-/// [`FilterModel::reading_row`]): five, a rate no noise fakes.
-const SCALE_RATE_FLOOR: f64 = 5.0;
-
-/// How a reading is fused: as it was measured, or, refused at the gate and
-/// tried again with its rate widened, as a manoeuvre.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Taken {
-    AsMeasured,
-    AsManoeuvre,
-}
-
-impl FilterModel {
-    /// Fuses one reading of the robot's own sensors into `track` at `time`
-    /// (the track is predicted there first; a reading a little older than
-    /// the track, which ranges move to their reception times, is fused at
-    /// the track's time). Returns whether the gate took it. On `Err` the
-    /// track is unchanged.
-    pub fn fuse_reading<M: Motion, const N: usize>(
-        &self,
-        motion: M,
-        track: &mut Track<N>,
-        time: f64,
-        reading: Reading,
-    ) -> Result<bool> {
-        let saved = *track;
-        if time > track.time {
-            if track.at_rest
-                && let Reading::Odometry { speed, .. } = reading
-                && speed.abs() > 3.0 * self.config.odometry.map_or(0.0, |o| o.speed_sigma)
-            {
-                // The wheels turn: the body is no longer at rest.
-                leave_rest::<M, N>(track, &self.config);
-            }
-            self.predict(motion, track, time - track.time);
-            track.time = time;
-        }
-        let prior_heading = track.x[PSI];
-        let mut accepted = true;
-        let fused = if reading.rows() == 2 {
-            self.fuse_both_rows(track, reading)
-        } else {
-            self.fuse_reading_row(track, reading, 0)
-        };
-        match fused {
-            Ok(taken) => accepted &= taken,
-            Err(e) => {
-                *track = saved;
-                return Err(e);
-            }
-        }
-        track.heading_changed_by(track.x[PSI] - prior_heading);
-        self.bound_scales(track);
-        if let Err(e) = check_health(&track.x, &track.p) {
-            *track = saved;
-            return Err(e);
-        }
-        if track.at_rest {
-            hold_at_rest::<M, N>(track);
-        }
-        Ok(accepted)
-    }
-
-    /// Keeps the wheels' scale errors within [`SCALE_BOUND`] of their
-    /// priors' spreads. The yaw-rate reading `(1 + s_ω)·ω` is bilinear:
-    /// on a straight course (ω ≈ 0) the linearised filter drifts toward
-    /// `s_ω = −1`, where the wheels would see no turn at all, which then
-    /// explains every reading of zero whatever ω is (one receiver on the
-    /// paper's line learnt −0.96 in 5 s, truth +0.1, and lost its heading
-    /// at the next noisy reading). A scale beyond that bound is the
-    /// linearisation's, not the wheels'. Readings at a rate that close to
-    /// zero no longer teach the scale ([`reading_row`](Self::reading_row));
-    /// the bound stays as the backstop.
-    fn bound_scales<const N: usize>(&self, track: &mut Track<N>) {
-        let Some(odometry) = self.config.odometry else {
-            return;
-        };
-        let scales = [
-            (self.sensors.speed_scale, odometry.speed_scale_sigma),
-            (self.sensors.yaw_rate_scale, odometry.yaw_rate_scale_sigma),
-        ];
-        for (slot, sigma) in scales {
-            if let Some(k) = slot {
-                let bound = SCALE_BOUND * sigma;
-                track.x[k] = track.x[k].clamp(-bound, bound);
-            }
-        }
-    }
-
-    /// Fuses row `k` of a reading; whether it was taken. A rate reading the
-    /// motion model does not expect (beyond the ranges' gate) is the robot
-    /// changing its motion, which the wheels or the gyro see first: the
-    /// rate it measures is widened as for a manoeuvre and the reading fused
-    /// again, so the change goes to the motion and not to the sensor's
-    /// scale or bias. Only a reading beyond [`READING_GATE`] is refused.
-    fn fuse_reading_row<const N: usize>(
-        &self,
-        track: &mut Track<N>,
-        reading: Reading,
-        k: usize,
-    ) -> Result<bool> {
-        match self.update_reading_row(track, reading, k, self.reading_gate(), Taken::AsMeasured)? {
-            Some(ScalarOutcome::Rejected(_)) => self.fuse_reading_row_widened(track, reading, k),
-            Some(ScalarOutcome::Accepted(_)) | None => Ok(true),
-        }
-    }
-
-    /// The gate a reading meets first: the ranges', and never wider than
-    /// [`READING_GATE`] (a filter without a range gate still refuses an
-    /// odometry speed of 1e32 m/s: the filters' fuzz target found one
-    /// taken).
-    fn reading_gate(&self) -> f64 {
-        self.config
-            .gate
-            .map_or(READING_GATE, |g| g.min(READING_GATE))
-    }
-
-    /// Both rows of a reading (odometry's speed and yaw rate) as
-    /// [`fuse_reading_row`](Self::fuse_reading_row) fuses them in turn, in
-    /// one update (see [`scalar_update_two`]); a row the gate refuses is
-    /// retried widened, as there. Both rows' noise is floored by P before
-    /// the reading.
-    fn fuse_both_rows<const N: usize>(
-        &self,
-        track: &mut Track<N>,
-        reading: Reading,
-    ) -> Result<bool> {
-        let floor = noise_floor(&track.p);
-        let Some(first) = self.reading_measurement(&track.x, reading, 0, floor, Taken::AsMeasured)
-        else {
-            return self.fuse_reading_row(track, reading, 1);
-        };
-        let outcomes = scalar_update_two(
-            &mut track.x,
-            &mut track.p,
-            &first,
-            |x| self.reading_measurement(x, reading, 1, floor, Taken::AsMeasured),
-            Some(self.reading_gate()),
-            self.config.covariance_update,
-        )?;
-        match outcomes {
-            (ScalarOutcome::Rejected(_), _) => {
-                // Nothing changed: row by row, the first widened.
-                let speed = self.fuse_reading_row_widened(track, reading, 0)?;
-                Ok(self.fuse_reading_row(track, reading, 1)? && speed)
-            }
-            (_, Some(ScalarOutcome::Rejected(_))) => {
-                self.fuse_reading_row_widened(track, reading, 1)
-            }
-            _ => Ok(true),
-        }
-    }
-
-    /// Row `k` of a reading at state `x` as a measurement, its noise
-    /// floored at `floor`, `taken` as measured or as a manoeuvre (see
-    /// [`reading_row`](Self::reading_row)); `None` for a row the reading
-    /// does not have.
-    #[inline(always)]
-    fn reading_measurement<const N: usize>(
-        &self,
-        x: &State<N>,
-        reading: Reading,
-        k: usize,
-        floor: f64,
-        taken: Taken,
-    ) -> Option<ScalarMeasurement<'static, N>> {
-        let (row, innovation, variance) = self.reading_row::<N>(x, reading, k, taken)?;
-        Some(ScalarMeasurement {
-            row,
-            innovation,
-            variance: variance.max(floor),
-        })
-    }
-
-    /// [`fuse_reading_row`](Self::fuse_reading_row) after its first try
-    /// was refused: the rate the reading measures widened as for a
-    /// manoeuvre, and the reading fused again at [`READING_GATE`]. Apart,
-    /// and cold, so the common path stays short.
-    #[cold]
-    #[inline(never)]
-    fn fuse_reading_row_widened<const N: usize>(
-        &self,
-        track: &mut Track<N>,
-        reading: Reading,
-        k: usize,
-    ) -> Result<bool> {
-        // Refused even widened, the reading leaves the track as it was (the
-        // widening moved the position by the speed change it claims).
-        let before = *track;
-        match (reading, k) {
-            (Reading::Odometry { .. }, 0) => {
-                // The speed changed since the last reading.
-                let (v, sigma) = (self.sensors.speed, self.config.manoeuvre_speed_sigma);
-                track.p[(v, v)] += sigma * sigma;
-            }
-            (Reading::Gyro(_) | Reading::Odometry { .. }, _) => {
-                let Some(omega) = self.sensors.yaw_rate else {
-                    return Ok(false);
-                };
-                track.p[(omega, omega)] += MANOEUVRE_YAW_RATE_SIGMA.powi(2);
-            }
-            (Reading::Heading { .. }, _) => return Ok(false),
-        }
-        let outcome =
-            self.update_reading_row(track, reading, k, READING_GATE, Taken::AsManoeuvre)?;
-        let taken = !matches!(outcome, Some(ScalarOutcome::Rejected(_)));
-        if !taken {
-            *track = before;
-        } else if let (Reading::Odometry { .. }, 0) = (reading, k) {
-            // The position has run ahead of the model by up to that change
-            // times the interval.
-            let v = self.sensors.speed;
-            let interval = self.config.odometry.map_or(0.0, |o| o.interval);
-            change_speed::<N>(track, track.x[v] - before.x[v], interval);
-        }
-        Ok(taken)
-    }
-
-    /// One scalar update of row `k` of a reading, gated at `gate`, `taken`
-    /// as measured or as a manoeuvre (see
-    /// [`reading_row`](Self::reading_row)); `None` for a row the reading
-    /// does not have.
-    #[inline(always)]
-    fn update_reading_row<const N: usize>(
-        &self,
-        track: &mut Track<N>,
-        reading: Reading,
-        k: usize,
-        gate: f64,
-        taken: Taken,
-    ) -> Result<Option<ScalarOutcome>> {
-        let floor = noise_floor(&track.p);
-        let Some(measurement) = self.reading_measurement(&track.x, reading, k, floor, taken) else {
-            return Ok(None);
-        };
-        scalar_update(
-            &mut track.x,
-            &mut track.p,
-            &measurement,
-            Some(gate),
-            None,
-            self.config.covariance_update,
-        )
-        .map(Some)
-    }
-
-    /// Row `k` of a reading (a gyro and a heading have one, odometry two):
-    /// `∂h/∂x` in its sparse form, the innovation `z − h(x)` at the current
-    /// state and the noise variance; `None` for a row the reading does not
-    /// have.
-    ///
-    /// A wheel reading `(1 + s)·r` of a rate r teaches its scale s only
-    /// where it can: its row leaves s out for a reading taken as a
-    /// manoeuvre (`taken`: its rate changed within its interval) and for a rate
-    /// estimate within [`SCALE_RATE_FLOOR`] of the reading's noise σ of
-    /// zero. The linearised row gives s a share of the innovation in
-    /// proportion to the rate estimate: near zero that share is the
-    /// estimate's noise, which drifted the yaw-rate scale toward −1 (to its
-    /// bound, −0.60, on the paper's line, costing the heading a third), and
-    /// just after a spike, the estimate the spike's, it was 71 % of the
-    /// widened reading's innovation (the trolley analog's polygon truth,
-    /// which turns in steps, ran the scale to its bound in half a second).
-    fn reading_row<const N: usize>(
-        &self,
-        x: &State<N>,
-        reading: Reading,
-        k: usize,
-        taken: Taken,
-    ) -> Option<(Row<'static, N>, f64, f64)> {
-        let slots = &self.sensors;
-        let scale_share = |rate: f64, sigma: f64| {
-            if taken == Taken::AsManoeuvre || rate.abs() <= SCALE_RATE_FLOOR * sigma {
-                0.0
-            } else {
-                rate
-            }
-        };
-        match (reading, k) {
-            (Reading::Gyro(rate), 0) => {
-                let (omega, bias) = (slots.yaw_rate?, slots.gyro_bias?);
-                let variance = self.config.gyro?.sample_variance();
-                let row = Row::pair((omega, 1.0), (bias, 1.0));
-                Some((row, rate - x[omega] - x[bias], variance))
-            }
-            (Reading::Odometry { speed, .. }, 0) => {
-                let (v, scale) = (slots.speed, slots.speed_scale?);
-                let sigma = self.config.odometry?.speed_sigma;
-                let innovation = speed - (1.0 + x[scale]) * x[v];
-                let row = Row::pair((v, 1.0 + x[scale]), (scale, scale_share(x[v], sigma)));
-                Some((row, innovation, sigma * sigma))
-            }
-            (Reading::Odometry { yaw_rate, .. }, 1) => {
-                let (omega, scale) = (slots.yaw_rate?, slots.yaw_rate_scale?);
-                let sigma = self.config.odometry?.yaw_rate_sigma;
-                let innovation = yaw_rate - (1.0 + x[scale]) * x[omega];
-                let row = Row::pair(
-                    (omega, 1.0 + x[scale]),
-                    (scale, scale_share(x[omega], sigma)),
-                );
-                Some((row, innovation, sigma * sigma))
-            }
-            (Reading::Heading { heading, sigma }, 0) => {
-                let innovation = wrap_angle(heading - x[PSI]);
-                Some((Row::Unit(PSI), innovation, sigma * sigma))
-            }
-            _ => None,
-        }
-    }
-}
-
 /// A product of positive variances and its logarithm, `Σ ln S` taken as
 /// `ln Π S`: a product far from 1 is folded into the sum before it could
 /// leave the floating-point range.
@@ -802,7 +477,7 @@ pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config
 /// position used to gain the whole manoeuvre's spread (0.5 m/s over the
 /// interval) every way and no shift: a robot that set off at 1 m/s in the
 /// paper's room erred 13.1 mm over the next 0.1 s, now 8.6 mm.
-fn change_speed<const N: usize>(track: &mut Track<N>, change: f64, elapsed: f64) {
+pub(super) fn change_speed<const N: usize>(track: &mut Track<N>, change: f64, elapsed: f64) {
     let half = 0.5 * change * elapsed.max(0.0);
     let (s, c) = track.sin_cos;
     track.x[X] += half * c;
@@ -839,7 +514,7 @@ fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut Track<N>, v: f64, 
 fn decay_biases<const N: usize>(
     track: &mut Track<N>,
     first_bias: usize,
-    bias: &PairBiasModel,
+    bias: &PairBiasSettings,
     dt: f64,
 ) {
     let phi = (-dt / bias.correlation_time).exp();

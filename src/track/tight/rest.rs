@@ -17,9 +17,9 @@
 use super::firing::Fused;
 use super::firing::{Arrival, Counts};
 use super::model::FilterModel;
-use super::sensors::Reading;
 use super::track::Tracks;
 use crate::track::kalman::chi_square_quantile;
+use crate::track::measure::Measurement;
 
 /// The most the held copy's log-likelihood may lead the moving track's
 /// by: the margin a start must overcome before the moving track is
@@ -180,7 +180,7 @@ impl Rest {
 
     /// Fuses a reading of the robot's own sensors into the held copy; one
     /// that shows the body moving (the wheels turning) drops it.
-    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) {
+    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: &dyn Measurement) {
         if !self.active {
             return;
         }

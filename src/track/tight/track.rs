@@ -5,7 +5,6 @@ use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vec
 use super::firing::Fused;
 use super::firing::{Arrival, Counts};
 use super::model::{FilterModel, UNBIASED};
-use super::sensors::Reading;
 use super::start::Start;
 use super::state::Track;
 use crate::error::Result;
@@ -13,6 +12,7 @@ use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
 use crate::track::kalman::positive_semidefinite;
+use crate::track::measure::Measurement;
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, Motion, MotionVisitor, PSI};
 
 /// The speed's slot: every model's first own state.
@@ -31,8 +31,8 @@ impl<const N: usize> Track<N> {
     fn from_start(start: &Start, model: &FilterModel, bias_variance: f64, at_rest: bool) -> Self {
         let m = model.config.motion.state_len().min(N);
         let prior = |k: usize| {
-            let sensor = model.sensor_states.iter().flatten().find(|s| s.slot == k);
-            sensor.map_or(bias_variance, |s| s.prior)
+            let sensor = model.layout.sensor_state_at(k);
+            sensor.map_or(bias_variance, |s| s.state.prior)
         };
         let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
         let p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
@@ -58,7 +58,12 @@ pub(super) trait Core {
     ) -> Result<Fused>;
 
     /// [`FilterModel::fuse_reading`].
-    fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) -> Result<bool>;
+    fn fuse_reading(
+        &mut self,
+        model: &FilterModel,
+        time: f64,
+        reading: &dyn Measurement,
+    ) -> Result<bool>;
 
     /// The pose part of the estimate.
     fn pose(&self) -> PoseEstimate;
@@ -156,7 +161,12 @@ impl<const N: usize> Core for Track<N> {
         })
     }
 
-    fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: Reading) -> Result<bool> {
+    fn fuse_reading(
+        &mut self,
+        model: &FilterModel,
+        time: f64,
+        reading: &dyn Measurement,
+    ) -> Result<bool> {
         model.config.motion.visit(FuseReading {
             model,
             track: self,
@@ -302,7 +312,7 @@ struct FuseReading<'a, const N: usize> {
     model: &'a FilterModel,
     track: &'a mut Track<N>,
     time: f64,
-    reading: Reading,
+    reading: &'a dyn Measurement,
 }
 
 impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
@@ -429,6 +439,7 @@ pub(super) enum Tracks {
     Nine(Track<9>),
     Ten(Track<10>),
     Eleven(Track<11>),
+    Twelve(Track<12>),
     Biased(Box<Track<BIASED>>),
 }
 
@@ -456,8 +467,9 @@ impl Tracks {
             9 => Self::Nine(Track::from_start(start, model, 0.0, at_rest)),
             10 => Self::Ten(Track::from_start(start, model, 0.0, at_rest)),
             11 => Self::Eleven(Track::from_start(start, model, 0.0, at_rest)),
+            12 => Self::Twelve(Track::from_start(start, model, 0.0, at_rest)),
             _ => unreachable!(
-                "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 3, \
+                "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 4, \
                  checked by the models' test"
             ),
         }
@@ -482,6 +494,7 @@ impl Tracks {
             Self::Nine(t) => Some(t),
             Self::Ten(t) => Some(t),
             Self::Eleven(t) => Some(t),
+            Self::Twelve(t) => Some(t),
             Self::Biased(t) => Some(t.as_ref()),
         }
     }
@@ -496,6 +509,7 @@ impl Tracks {
             Self::Nine(t) => Some(t),
             Self::Ten(t) => Some(t),
             Self::Eleven(t) => Some(t),
+            Self::Twelve(t) => Some(t),
             Self::Biased(t) => Some(t.as_mut()),
         }
     }
