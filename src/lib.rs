@@ -188,4 +188,7 @@ pub use input::{Input, InputKind};
 pub use ranging::RangeModel;
 pub use settings::Settings;
 pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};
-pub use track::{MotionModel, PaperEkf, PaperEkfConfig, TightEkf, TightEkfConfig};
+pub use track::{
+    BarometerSettings, GyroSettings, Measurement, MotionModel, OdometrySettings, PaperEkf,
+    PaperEkfConfig, TightEkf, TightEkfConfig,
+};

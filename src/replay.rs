@@ -23,6 +23,9 @@
 //! # Gyro (CSV): `time_s,yaw_rate_radps`
 //! The gyro's yaw rate, bias and all.
 //!
+//! # Height (CSV): `time_s,height_m`
+//! A barometer's height, metres, bias and all.
+//!
 //! # Truth (CSV): `time_s,x,y,z,heading_rad`
 //! The body reference point and heading at `time_s`, metres and radians.
 //!
@@ -41,7 +44,7 @@ use nalgebra::Point3;
 use crate::estimator::PoseEstimate;
 use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
-use crate::input::{Gyro, Odometry};
+use crate::input::{Gyro, Height, Odometry};
 use crate::ranging::RangeModel;
 
 /// Per transmitter–receiver pair range calibration: a logged (raw) range
@@ -499,6 +502,20 @@ pub fn read_gyro(text: &str) -> (Vec<Gyro>, Vec<LogIssue>) {
     (rows.into_iter().map(|(_, g)| g).collect(), issues)
 }
 
+/// Reads a barometer's height log, rows `time_s,height_m`, as
+/// [`read_odometry`].
+///
+/// ```
+/// let (readings, issues) = usat::replay::read_height("time_s,height_m\n0.1,0.52\n0.2,nan\n");
+/// assert_eq!((readings.len(), issues[0].line), (1, 3));
+/// ```
+#[must_use]
+pub fn read_height(text: &str) -> (Vec<Height>, Vec<LogIssue>) {
+    let (rows, issues) =
+        read_timed_rows(text, |[time, height]| Ok((time, Height { time, height })));
+    (rows.into_iter().map(|(_, h)| h).collect(), issues)
+}
+
 /// Reads a wheel-speed log, rows `time_s,left_mps,right_mps` (a
 /// differential drive's wheel speeds at the ground, optional header, `#`
 /// comments), as odometry for wheels `track_width` metres apart
@@ -563,6 +580,18 @@ pub fn write_gyro(readings: &[Gyro], out: &mut impl Write) -> io::Result<()> {
     writeln!(out, "time_s,yaw_rate_radps")?;
     for g in readings {
         writeln!(out, "{:?},{:.9}", g.time, g.yaw_rate)?;
+    }
+    Ok(())
+}
+
+/// Writes height readings in the format [`read_height`] reads.
+///
+/// # Errors
+/// I/O errors from `out`.
+pub fn write_height(readings: &[Height], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "time_s,height_m")?;
+    for h in readings {
+        writeln!(out, "{:?},{:.9}", h.time, h.height)?;
     }
     Ok(())
 }

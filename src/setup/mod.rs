@@ -45,6 +45,10 @@
 //! speed_sigma_mps = 0.005
 //! yaw_rate_sigma_radps = 0.02
 //!
+//! [sensors.barometer]            # optional: a barometric height
+//! sigma_m = 0.02
+//! bias_sigma_m = 1.0             # its height against the room's, unknown
+//!
 //! [simulation]                   # optional; makes the file a scenario too
 //! duration_s = 4.0
 //! hold_s = 1.0
@@ -70,8 +74,10 @@
 //! ```
 
 mod estimator;
+mod sensors;
 
 pub use estimator::SetupEstimator;
+pub use sensors::{BarometerSpec, GyroSpec, OdometrySpec, SensorsSpec};
 
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -84,10 +90,7 @@ use crate::ranging::RangeModel;
 use crate::replay::PairCalibration;
 #[cfg(feature = "sim")]
 use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
-use crate::track::{
-    CovarianceUpdate, GyroSettings, MotionMix, MotionModel, OdometrySettings, PairBiasSettings,
-    TightEkfConfig,
-};
+use crate::track::{CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, TightEkfConfig};
 
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
 /// ranging system's calibration).
@@ -534,135 +537,6 @@ pub struct Setup {
     pub sensors: SensorsSpec,
 }
 
-/// A gyro: `[sensors.gyro]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GyroSpec {
-    /// Samples per second. Default 100.
-    #[serde(default = "GyroSpec::default_rate")]
-    pub rate_hz: f64,
-    /// White rate noise, rad/s/√Hz. Default 0.005.
-    #[serde(default = "GyroSpec::default_noise")]
-    pub noise_density: f64,
-    /// The bias's spread before any estimate, rad/s. Default 0.5 °/s.
-    #[serde(default = "GyroSpec::default_bias")]
-    pub bias_sigma_radps: f64,
-    /// The bias's random walk, rad/s/√s. Default 1e-4.
-    #[serde(default = "GyroSpec::default_drift")]
-    pub bias_drift: f64,
-    /// Simulation: the bias at the start, rad/s. Default 0.5 °/s.
-    #[serde(default = "GyroSpec::default_bias")]
-    pub initial_bias_radps: f64,
-    /// Simulation: how late each sample reaches the filter, s. Default 0.
-    #[serde(default)]
-    pub latency_s: f64,
-}
-
-impl GyroSpec {
-    fn default_rate() -> f64 {
-        GyroSettings::default().sample_rate
-    }
-    fn default_noise() -> f64 {
-        GyroSettings::default().noise_density
-    }
-    fn default_bias() -> f64 {
-        GyroSettings::default().bias_sigma
-    }
-    fn default_drift() -> f64 {
-        GyroSettings::default().bias_drift
-    }
-
-    /// The tight filter's model of it.
-    #[must_use]
-    pub fn model(&self) -> GyroSettings {
-        GyroSettings {
-            noise_density: self.noise_density,
-            sample_rate: self.rate_hz,
-            bias_sigma: self.bias_sigma_radps,
-            bias_drift: self.bias_drift,
-        }
-    }
-}
-
-/// Wheel odometry: `[sensors.odometry]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OdometrySpec {
-    /// Readings per second. Default 50.
-    #[serde(default = "OdometrySpec::default_rate")]
-    pub rate_hz: f64,
-    /// Each reading's speed noise, m/s. Default 0.005.
-    #[serde(default = "OdometrySpec::default_speed_sigma")]
-    pub speed_sigma_mps: f64,
-    /// Each reading's yaw-rate noise, rad/s. Default 0.02.
-    #[serde(default = "OdometrySpec::default_yaw_rate_sigma")]
-    pub yaw_rate_sigma_radps: f64,
-    /// The speed scale error's spread before any estimate. Default 0.05.
-    #[serde(default = "OdometrySpec::default_speed_scale_sigma")]
-    pub speed_scale_sigma: f64,
-    /// The yaw-rate scale error's spread before any estimate. Default 0.2.
-    #[serde(default = "OdometrySpec::default_yaw_rate_scale_sigma")]
-    pub yaw_rate_scale_sigma: f64,
-    /// Simulation: the wheels' speed scale error. Default 0.02.
-    #[serde(default = "OdometrySpec::default_speed_scale")]
-    pub speed_scale: f64,
-    /// Simulation: the yaw-rate scale error. Default 0.1.
-    #[serde(default = "OdometrySpec::default_yaw_rate_scale")]
-    pub yaw_rate_scale: f64,
-    /// Simulation: how late each reading reaches the filter, s. Default 0.
-    #[serde(default)]
-    pub latency_s: f64,
-}
-
-impl OdometrySpec {
-    fn default_rate() -> f64 {
-        1.0 / OdometrySettings::default().interval
-    }
-    fn default_speed_sigma() -> f64 {
-        OdometrySettings::default().speed_sigma
-    }
-    fn default_yaw_rate_sigma() -> f64 {
-        OdometrySettings::default().yaw_rate_sigma
-    }
-    fn default_speed_scale_sigma() -> f64 {
-        OdometrySettings::default().speed_scale_sigma
-    }
-    fn default_yaw_rate_scale_sigma() -> f64 {
-        OdometrySettings::default().yaw_rate_scale_sigma
-    }
-    fn default_speed_scale() -> f64 {
-        0.02
-    }
-    fn default_yaw_rate_scale() -> f64 {
-        0.1
-    }
-
-    /// The tight filter's model of it.
-    #[must_use]
-    pub fn model(&self) -> OdometrySettings {
-        OdometrySettings {
-            speed_sigma: self.speed_sigma_mps,
-            yaw_rate_sigma: self.yaw_rate_sigma_radps,
-            speed_scale_sigma: self.speed_scale_sigma,
-            yaw_rate_scale_sigma: self.yaw_rate_scale_sigma,
-            interval: 1.0 / self.rate_hz,
-            ..OdometrySettings::default()
-        }
-    }
-}
-
-/// The robot's own sensors: `[sensors.gyro]`, `[sensors.odometry]`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SensorsSpec {
-    /// A gyro, if the robot has one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub gyro: Option<GyroSpec>,
-    /// Wheel odometry, if the robot has it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub odometry: Option<OdometrySpec>,
-}
-
 fn point(p: &[f64; 3]) -> Point3<f64> {
     Point3::new(p[0], p[1], p[2])
 }
@@ -743,6 +617,9 @@ impl Setup {
         }
         if let Some(odometry) = &self.sensors.odometry {
             crate::settings::Settings::validate(&odometry.model())?;
+        }
+        if let Some(barometer) = &self.sensors.barometer {
+            crate::settings::Settings::validate(&barometer.settings())?;
         }
         // Only the simulator uses the `[simulation]` section; without it
         // the section is read but not checked.
@@ -871,6 +748,7 @@ impl Setup {
             }),
             gyro: self.sensors.gyro.map(|g| g.model()),
             odometry: self.sensors.odometry.map(|o| o.model()),
+            barometer: self.sensors.barometer.map(|b| b.settings()),
             ..defaults
         })
     }
@@ -1003,6 +881,7 @@ impl Setup {
                 yaw_rate_scale: o.yaw_rate_scale,
                 latency: o.latency_s,
             });
+        scenario.sensors.barometer = self.sensors.barometer.map(|b| b.simulated());
         Ok(scenario)
     }
 
@@ -1042,7 +921,10 @@ mod tests {
         let setup = Setup::from_toml(&text).unwrap();
         let config = setup.tight_config().unwrap();
         assert_eq!(config.gyro.unwrap().sample_rate, 200.0);
-        assert_eq!(config.odometry.unwrap(), OdometrySettings::default());
+        assert_eq!(
+            config.odometry.unwrap(),
+            crate::track::OdometrySettings::default()
+        );
         #[cfg(feature = "sim")]
         {
             let scenario = setup.scenario().unwrap().unwrap();

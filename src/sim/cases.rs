@@ -91,6 +91,9 @@ pub struct TracePoint {
     pub time: f64,
     /// 3-D position error, metres.
     pub position_error: f64,
+    /// Height error (estimate minus truth), metres.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub height_error: f64,
     /// Heading error, radians, wrapped.
     pub heading_error: f64,
     /// The estimate's heading variance, rad², if it has a covariance.
@@ -136,6 +139,7 @@ impl ErrorTrace {
                 trace.points.push(TracePoint {
                     time: estimate.time,
                     position_error: d.norm(),
+                    height_error: d.z,
                     heading_error: dpsi,
                     heading_variance: estimate.covariance.map(|p| p[(3, 3)]),
                     nees,
@@ -173,6 +177,12 @@ impl ErrorTrace {
     #[must_use]
     pub fn position_rms(&self, from: f64, to: f64) -> Option<f64> {
         rms(self.between(from, to).map(|p| p.position_error))
+    }
+
+    /// RMS height error from `from` to `to` seconds, metres.
+    #[must_use]
+    pub fn height_rms(&self, from: f64, to: f64) -> Option<f64> {
+        rms(self.between(from, to).map(|p| p.height_error))
     }
 
     /// RMS heading error from `from` to `to` seconds, radians.
@@ -282,6 +292,7 @@ mod tests {
         let point = |time, e| TracePoint {
             time,
             position_error: e,
+            height_error: 0.0,
             heading_error: 0.0,
             heading_variance: None,
             nees: None,

@@ -23,7 +23,7 @@ mod waveform;
 pub use channel::{Adc, Channel, Echo};
 pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
-pub use motion_sensors::{MotionSensors, SimulatedGyro, SimulatedOdometry};
+pub use motion_sensors::{MotionSensors, SimulatedBarometer, SimulatedGyro, SimulatedOdometry};
 pub use scenario::{
     Dropout, FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
     SimulatedFiring, Simulation, VirtualSensors,

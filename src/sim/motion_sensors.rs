@@ -70,6 +70,37 @@ impl Default for SimulatedOdometry {
     }
 }
 
+/// A simulated barometer: the true height plus a bias that starts at
+/// `initial_bias` and walks, plus white noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct SimulatedBarometer {
+    /// Readings per second, Hz.
+    pub rate: f64,
+    /// Each reading's noise, metres.
+    pub sigma: f64,
+    /// The bias at the first reading, metres.
+    pub initial_bias: f64,
+    /// The bias's random walk, m/√s.
+    pub bias_drift: f64,
+    /// How long after its time stamp a reading reaches the estimator, s.
+    pub latency: f64,
+}
+
+impl Default for SimulatedBarometer {
+    /// 25 Hz, 2 cm of noise, 0.4 m of bias drifting by 1 mm/√s, no
+    /// latency.
+    fn default() -> Self {
+        Self {
+            rate: 25.0,
+            sigma: 0.02,
+            initial_bias: 0.4,
+            bias_drift: 0.001,
+            latency: 0.0,
+        }
+    }
+}
+
 /// The robot's own sensors in a scenario; none by default.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -78,6 +109,9 @@ pub struct MotionSensors {
     pub gyro: Option<SimulatedGyro>,
     /// Wheel odometry.
     pub odometry: Option<SimulatedOdometry>,
+    /// A barometer.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub barometer: Option<SimulatedBarometer>,
     /// How late the ranging front end delivers each firing after its last
     /// burst arrived, seconds (the other sensors' latencies are their own).
     #[cfg_attr(feature = "serde", serde(default))]
@@ -113,6 +147,18 @@ impl Settings for MotionSensors {
                 if !(scale.is_finite() && scale > -1.0) {
                     return Err(Error::InvalidSetting { name, value: scale });
                 }
+            }
+        }
+        if let Some(b) = &self.barometer {
+            positive("barometer.rate", b.rate)?;
+            positive("barometer.sigma", b.sigma)?;
+            finite_non_negative("barometer.bias_drift", b.bias_drift)?;
+            finite_non_negative("barometer.latency", b.latency)?;
+            if !b.initial_bias.is_finite() {
+                return Err(Error::InvalidSetting {
+                    name: "barometer.initial_bias",
+                    value: b.initial_bias,
+                });
             }
         }
         finite_non_negative("range_latency", self.range_latency)?;

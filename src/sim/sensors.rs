@@ -6,13 +6,13 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::motion_sensors::{SimulatedGyro, SimulatedOdometry};
+use super::motion_sensors::{SimulatedBarometer, SimulatedGyro, SimulatedOdometry};
 use super::scenario::{Scenario, SimulatedFiring};
 use super::trajectory::MotionState;
 use crate::error::Result;
 use crate::estimator::{Estimator, PoseEstimate};
 use crate::geometry::wrap_angle;
-use crate::input::{Gyro, Input, Odometry};
+use crate::input::{Gyro, Height, Input, Odometry};
 use crate::settings::Settings;
 
 /// One input of a simulated run, as the estimator receives it.
@@ -71,6 +71,10 @@ impl Scenario {
         if let Some(odometry) = &self.sensors.odometry {
             self.odometry_samples(odometry, &mut rng, &mut inputs)?;
         }
+        rng.set_stream(7);
+        if let Some(barometer) = &self.sensors.barometer {
+            self.barometer_samples(barometer, &mut rng, &mut inputs)?;
+        }
         // Stable: a firing's reading stays before its ranges.
         inputs.sort_by(|a, b| a.delivered.total_cmp(&b.delivered));
         Ok(inputs)
@@ -115,6 +119,29 @@ impl Scenario {
                 input: Input::Gyro(Gyro::new(t, yaw_rate + bias + white * noise)?),
                 delivered: t + gyro.latency,
                 truth: self.trajectory.state_at(t),
+            });
+        }
+        Ok(())
+    }
+
+    fn barometer_samples(
+        &self,
+        barometer: &SimulatedBarometer,
+        rng: &mut ChaCha8Rng,
+        inputs: &mut Vec<SimulatedInput>,
+    ) -> Result<()> {
+        let dt = 1.0 / barometer.rate;
+        let mut bias = barometer.initial_bias;
+        for t in self.sample_times(barometer.rate) {
+            let truth = self.trajectory.state_at(t);
+            let (noise, walk): (f64, f64) =
+                (StandardNormal.sample(rng), StandardNormal.sample(rng));
+            bias += barometer.bias_drift * dt.sqrt() * walk;
+            let height = truth.pose.position.z + bias + barometer.sigma * noise;
+            inputs.push(SimulatedInput {
+                input: Input::Height(Height::new(t, height)?),
+                delivered: t + barometer.latency,
+                truth,
             });
         }
         Ok(())

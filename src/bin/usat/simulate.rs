@@ -4,7 +4,9 @@
 use std::io::Write;
 
 use usat::Input;
-use usat::replay::{write_arrivals_calibrated, write_gyro, write_odometry, write_truth};
+use usat::replay::{
+    write_arrivals_calibrated, write_gyro, write_height, write_odometry, write_truth,
+};
 
 use crate::failure::{self, Failure};
 
@@ -37,6 +39,11 @@ pub struct Options {
     /// 0.5 °/s of bias.
     #[arg(long)]
     gyro: Option<String>,
+    /// Also write a barometer's heights (CSV rows time_s,height_m), as the
+    /// setup's [sensors.barometer] says or, without one, 25 Hz, 2 cm of
+    /// noise and a bias of 0.4 m drifting by 1 mm/√s.
+    #[arg(long)]
+    height: Option<String>,
 }
 
 pub fn run(o: &Options) -> Result<(), Failure> {
@@ -80,9 +87,10 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The odometry and gyro logs asked for, from the same run's own streams.
+/// The odometry, gyro and height logs asked for, from the same run's own
+/// streams.
 fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Failure> {
-    if o.odometry.is_none() && o.gyro.is_none() {
+    if o.odometry.is_none() && o.gyro.is_none() && o.height.is_none() {
         return Ok(());
     }
     // The setup's [sensors], or the simulator's defaults.
@@ -93,6 +101,10 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
         .as_ref()
         .map(|_| sensors.odometry.unwrap_or_default());
     scenario.sensors.gyro = o.gyro.as_ref().map(|_| sensors.gyro.unwrap_or_default());
+    scenario.sensors.barometer = o
+        .height
+        .as_ref()
+        .map(|_| sensors.barometer.unwrap_or_default());
     let inputs = scenario.inputs(o.seed)?;
     let odometry: Vec<_> = inputs
         .iter()
@@ -108,6 +120,20 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
             _ => None,
         })
         .collect();
+    if let Some(path) = &o.height {
+        let heights: Vec<_> = inputs
+            .iter()
+            .filter_map(|i| match i.input {
+                Input::Height(r) => Some(r),
+                _ => None,
+            })
+            .collect();
+        let mut out = failure::create(path)?;
+        write_height(&heights, &mut out)
+            .and_then(|()| out.flush())
+            .map_err(Failure::io(path))?;
+        println!("{} height readings -> {path}", heights.len());
+    }
     if let Some(path) = &o.odometry {
         let mut out = failure::create(path)?;
         write_odometry(&odometry, &mut out)

@@ -5,7 +5,7 @@ use std::io::Write;
 use std::time::Instant;
 
 use usat::replay::{
-    ArrivalLog, read_gyro, read_odometry, read_truth, read_wheel_speeds, write_track,
+    ArrivalLog, read_gyro, read_height, read_odometry, read_truth, read_wheel_speeds, write_track,
 };
 use usat::setup::{FilterKind, Setup, SetupEstimator};
 use usat::sim::ErrorAccumulator;
@@ -47,6 +47,10 @@ pub struct Options {
     /// [sensors.gyro] model or the default one.
     #[arg(long)]
     gyro: Option<String>,
+    /// A barometer's heights to fuse (CSV rows time_s,height_m), with the
+    /// setup's [sensors.barometer] model or the default one.
+    #[arg(long)]
+    height: Option<String>,
     /// Wheel speeds to fuse as odometry (CSV rows time_s,left_mps,right_mps),
     /// with --track-width.
     #[arg(long, requires = "track_width")]
@@ -180,7 +184,7 @@ fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pos
     );
 }
 
-/// The odometry and gyro logs given, as inputs; their skipped lines are
+/// The odometry, gyro and height logs given, as inputs; their skipped lines are
 /// printed.
 fn read_sensors(o: &Options) -> Result<Vec<Input>, Failure> {
     let mut inputs = Vec::new();
@@ -202,6 +206,12 @@ fn read_sensors(o: &Options) -> Result<Vec<Input>, Failure> {
         issues.iter().for_each(|i| println!("  {path}: {i}"));
         println!("{path}: {} gyro readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Gyro));
+    }
+    if let Some(path) = &o.height {
+        let (readings, issues) = read_height(&failure::read(path)?);
+        issues.iter().for_each(|i| println!("  {path}: {i}"));
+        println!("{path}: {} height readings", readings.len());
+        inputs.extend(readings.into_iter().map(Input::Height));
     }
     Ok(inputs)
 }
@@ -231,6 +241,10 @@ fn sensor_config(setup: &Setup, o: &Options) -> Result<TightEkfConfig, Failure> 
         odometry: (o.odometry.is_some() || o.wheels.is_some())
             .then(|| config.odometry.unwrap_or_default()),
         gyro: o.gyro.as_ref().map(|_| config.gyro.unwrap_or_default()),
+        barometer: o
+            .height
+            .as_ref()
+            .map(|_| config.barometer.unwrap_or_default()),
         ..config
     })
 }

@@ -151,7 +151,7 @@ pub enum Manoeuvre {
     YawRate,
 }
 
-/// A measurement of the tight filter's state (docs/maths.md §10.5c).
+/// A measurement of the tight filter's state (docs/maths.md §10.5f).
 pub trait Measurement {
     /// How many scalar rows the measurement has, at most [`MAX_ROWS`]. Two
     /// rows are fused in one update.

@@ -222,6 +222,34 @@ impl TightEkf {
         Ok(filter)
     }
 
+    /// Fuses `measurement`, taken at `time` (seconds), now: a measurement
+    /// of a kind defined outside the crate, through the [`Measurement`]
+    /// trait (see [`measure`](crate::track::measure)). It is gated,
+    /// retried as the manoeuvre it names and counted as a sensor reading
+    /// (see [`readings`](Self::readings)); before the filter has started it
+    /// waits, as readings do. Returns the estimate after it.
+    ///
+    /// # Errors
+    /// As a sensor input: [`Error::InvalidEventTime`],
+    /// [`Error::NonIncreasingTime`] for a time before the track's,
+    /// [`Error::TooFarAhead`]; [`Error::InvalidMeasurementRow`] for a row
+    /// outside the state or not finite (the filter is then unchanged);
+    /// [`Error::InvalidSetting`] with [`TightEkfConfig::max_delay`] set, as
+    /// the history could not fuse it again after a late input.
+    pub fn fuse_measurement(
+        &mut self,
+        time: f64,
+        measurement: &impl Measurement,
+    ) -> Result<Option<PoseEstimate>> {
+        if self.history.is_some() {
+            return Err(Error::InvalidSetting {
+                name: "max_delay (a measurement fused directly cannot be replayed after a late input)",
+                value: self.model.config.max_delay,
+            });
+        }
+        self.fuse_reading(time, measurement)
+    }
+
     /// Ranges rejected by the χ² gate so far.
     #[must_use]
     pub fn rejected_ranges(&self) -> usize {
