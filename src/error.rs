@@ -231,6 +231,15 @@ pub enum Error {
         /// The row's index in its measurement.
         row: usize,
     },
+    /// A late input within the filter's `max_delay` whose replay would need
+    /// inputs the history dropped to make room (inputs came faster than it
+    /// holds in that time): refused, not fused without them.
+    HistoryOverflow {
+        /// How much older than the latest input it is, seconds.
+        late_by: f64,
+        /// How many inputs the history holds.
+        held: usize,
+    },
     /// The estimator has no estimate to give, for this reason.
     NoEstimate(crate::no_estimate::NoEstimate),
     /// A prediction asked for further ahead than the estimator bridges
@@ -415,6 +424,11 @@ impl fmt::Display for Error {
                 f,
                 "row {row} of a measurement reads a slot outside the state (or one slot twice), \
                  or has a non-finite value or a variance that is not positive"
+            ),
+            Error::HistoryOverflow { late_by, held } => write!(
+                f,
+                "an input {late_by} s late needs inputs the history dropped: it holds the latest \
+                 {held}, and inputs came faster than that within max_delay"
             ),
             Error::NoEstimate(reason) => write!(f, "no estimate: {reason}"),
             Error::TooFarAhead { ahead, max } => write!(

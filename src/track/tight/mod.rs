@@ -40,6 +40,7 @@ use crate::track::start_problem::StartProblem;
 use divergence::Divergence;
 use firing::{Arrival, Counts, Fused};
 use heading_search::HeadingSearch;
+use history::{Checkpoint, History};
 use mix::Mix;
 use model::FilterModel;
 use rest::Rest;
@@ -84,7 +85,7 @@ pub struct TightEkf {
     live: Live,
     /// The recent inputs and saved states, with
     /// [`TightEkfConfig::max_delay`]: late inputs are fused at their time.
-    history: Option<Box<history::History>>,
+    history: Option<Box<History<Live>>>,
 }
 
 /// What changes as the filter runs: everything but its fixed model and its
@@ -115,7 +116,7 @@ struct Live {
     mix: Option<Box<Mix>>,
 }
 
-impl Live {
+impl Checkpoint for Live {
     /// Copies `other` in, reusing the storage this one holds (a
     /// checkpoint's, made with the history): no allocation.
     fn copy_from(&mut self, other: &Self) {
@@ -217,7 +218,7 @@ impl TightEkf {
             history: None,
         };
         if config.max_delay > 0.0 {
-            filter.history = Some(Box::new(history::History::new(&filter, config.max_delay)));
+            filter.history = Some(Box::new(History::new(&filter.live, config.max_delay)));
         }
         Ok(filter)
     }
@@ -787,7 +788,7 @@ impl TightEkf {
             return self.fuse_input(input);
         };
         let result = if input.time() >= history.latest() {
-            history.record(self, input);
+            history.record(&self.live, input);
             self.fuse_input(input)
         } else {
             self.replay(&mut history, input)
@@ -799,21 +800,16 @@ impl TightEkf {
     /// Fuses a late input at its time, and every later one again.
     fn replay(
         &mut self,
-        history: &mut history::History,
+        history: &mut History<Live>,
         late: &Input,
     ) -> Result<Option<PoseEstimate>> {
-        let Some(mut k) = history.rewind(self, late) else {
-            return Err(Error::NonIncreasingTime {
-                previous: history.latest(),
-                current: late.time(),
-            });
-        };
+        let mut k = history.rewind(&mut self.live, late)?;
         history.replaying = true;
         // The late input's own result is the one reported; the others
         // gave theirs when they came.
         let mut result = Ok(None);
         while let Some(input) = history.input(k) {
-            history.replayed(self, k);
+            history.replayed(&self.live, k);
             let outcome = self.fuse_input(&input);
             if input == *late {
                 result = outcome;
