@@ -82,6 +82,38 @@ fn the_shipped_sample_log_tracks() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// `--smooth` smooths the paper's own medium, and does better than the
+/// filter on the shipped log.
+#[test]
+fn the_shipped_ultrasonic_log_smooths_better_than_it_tracks() {
+    let dir = scratch("smooth");
+    let rms = |smooth: bool| {
+        let (setup, log, truth) = (
+            sample("setup.toml"),
+            sample("arrivals.csv"),
+            sample("truth.csv"),
+        );
+        let mut args = vec!["track", "--setup", &setup, "--log", &log, "--truth", &truth];
+        if smooth {
+            args.push("--smooth");
+        }
+        let out = usat(&dir, &args);
+        assert!(out.status.success(), "{out:?}");
+        let text = stdout(&out);
+        text.split("position RMS ")
+            .nth(1)
+            .and_then(|rest| rest.split(' ').next())
+            .and_then(|mm| mm.parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("no position RMS in {text}"))
+    };
+    let (filtered, smoothed) = (rms(false), rms(true));
+    assert!(
+        smoothed < 0.8 * filtered,
+        "{smoothed} mm smoothed, {filtered} mm filtered"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn exit_codes_tell_usage_io_and_content_apart() {
     let dir = scratch("codes");

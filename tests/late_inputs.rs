@@ -54,7 +54,7 @@ proptest! {
     #[test]
     fn a_late_firing_ends_where_time_order_ends_or_is_refused(
         rate in 200.0f64..6000.0,
-        which in 20usize..38,
+        which in 0usize..38,
         delay in 0.01f64..(MAX_DELAY - 0.01),
     ) {
         let (scenario, ordered) = inputs_in_time_order(rate);

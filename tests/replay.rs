@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use usat::replay::{read_arrivals, read_truth, truth_at, write_arrivals, write_truth};
 use usat::setup::Setup;
 use usat::sim::ErrorAccumulator;
-use usat::track::Reversible;
+use usat::track::Smoothable;
 use usat::{Estimator, TightEkf, TightEkfConfig};
 
 const SAMPLE: &str = include_str!("../data/sample/setup.toml");
@@ -277,13 +277,13 @@ fn smoothing_the_trolley_log_beats_filtering_it() {
     // The full-state smoother weighs the passes' shared bias errors
     // correctly: better still, and its heading σ matches its error. Its
     // backward pass runs the configured model alone
-    // (`Reversible::single_track`), so it is compared with the pose-level
+    // (`Smoothable::single_track`), so it is compared with the pose-level
     // smoother of such passes too.
     let full = usat::track::smooth_states(&events, make).unwrap();
     assert_eq!(full.refused, (0, 0));
     assert_eq!(full.estimates.len(), filtered.len());
     let t = score(&full.estimates);
-    let single = || make().map(Reversible::single_track);
+    let single = || make().map(Smoothable::single_track);
     let u = score(&usat::track::smooth(&events, single).unwrap().estimates);
     eprintln!(
         "filter {:.2} mm {:.2}°, pose-level smoother {:.2} mm {:.2}° ({:.2} mm {:.2}° unmixed), full {:.2} mm {:.2}°",

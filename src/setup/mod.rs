@@ -769,12 +769,13 @@ impl Setup {
         ))
     }
 
-    /// The whole-state smoother ([`smooth_states`](crate::track::smooth_states))
-    /// of the setup's tight filter over `events`: radio logs only.
+    /// The Rauch–Tung–Striebel smoother
+    /// ([`smooth_rts`](crate::track::smooth_rts)) of the setup's tight
+    /// filter over `events`, for either medium.
     ///
     /// # Errors
     /// As [`Setup::tight_config`], [`TightEkf::new`](crate::TightEkf::new)
-    /// and the smoother ([`Error::NotReversible`] for ultrasound).
+    /// and the smoother.
     pub fn smooth(&self, events: &[crate::MeasurementEvent]) -> Result<crate::track::Smoothed> {
         let inputs: Vec<crate::Input> = events.iter().copied().map(crate::Input::Ranges).collect();
         self.smooth_inputs(&inputs, self.tight_config()?)
@@ -792,7 +793,7 @@ impl Setup {
         config: TightEkfConfig,
     ) -> Result<crate::track::Smoothed> {
         let (transmitters, body) = (self.transmitters(), self.body()?);
-        crate::track::smooth_states_inputs(inputs, || {
+        crate::track::smooth_rts_inputs(inputs, || {
             crate::TightEkf::new(config, &transmitters, body.clone())
         })
     }

@@ -21,7 +21,7 @@ pub mod measure;
 mod motion;
 mod paper_ekf;
 mod range_row;
-mod smoother;
+mod smooth;
 pub(crate) mod start_problem;
 pub(crate) mod state_kind;
 mod tight;
@@ -32,9 +32,9 @@ pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,
 };
-pub use smoother::{
-    MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothed, smooth, smooth_inputs,
-    smooth_states, smooth_states_inputs,
+pub use smooth::{
+    MAX_DISAGREEMENT, MIN_REVERSIBLE_SPEED, Reversible, SlotRole, Smoothable, Smoothed, smooth,
+    smooth_inputs, smooth_rts, smooth_rts_inputs, smooth_states, smooth_states_inputs,
 };
 pub use start_problem::StartProblem;
 pub use state_kind::StateKind;

@@ -36,7 +36,8 @@ pub struct Options {
     /// Where to write the track (CSV rows time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading).
     #[arg(long)]
     out: Option<String>,
-    /// Smooth the whole log offline (forward and backward passes combined).
+    /// Smooth the whole log offline (Rauch–Tung–Striebel over the tight
+    /// filter's steps; ultrasound and radio alike).
     #[arg(long)]
     smooth: bool,
     /// Wheel odometry to fuse (CSV rows time_s,speed_mps,yaw_rate_radps),
@@ -115,7 +116,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
             .smooth_inputs(&inputs, config)
             .map_err(Failure::content(&o.log))?;
         eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
-        println!("smoothed (whole state): {smoothed}");
+        println!("smoothed (Rauch–Tung–Striebel): {smoothed}");
         estimates = smoothed.estimates;
     }
     if let Some(path) = &o.out {

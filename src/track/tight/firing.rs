@@ -22,6 +22,8 @@ pub(crate) struct Counts {
     pub manoeuvres: usize,
     pub consecutive_manoeuvres: usize,
     pub restarts: usize,
+    /// Starts and restarts of the track (a refit of its heading included).
+    pub starts: usize,
     /// Firings fused, for the covariance's full check every
     /// `FULL_CHECK_INTERVAL`.
     pub firings: usize,

@@ -53,9 +53,9 @@ pub(super) struct History<S> {
     /// Index of the oldest input and how many there are.
     first: usize,
     len: usize,
-    /// The newest time of an input dropped to make room: a state saved at
-    /// or before it lacks that input on a replay.
-    dropped: f64,
+    /// The newest time of an input dropped to make room, if any was: a
+    /// state saved at or before it lacks that input on a replay.
+    dropped: Option<f64>,
     checkpoints: Vec<Saved<S>>,
     /// How many checkpoints hold a state, the newest last.
     saved: usize,
@@ -80,7 +80,7 @@ impl<S: Checkpoint> History<S> {
             inputs: vec![placeholder; CAPACITY],
             first: 0,
             len: 0,
-            dropped: f64::NEG_INFINITY,
+            dropped: None,
             checkpoints: vec![blank; CHECKPOINTS],
             // The fresh filter is the first saved state: an input late from
             // the start replays from it.
@@ -138,9 +138,11 @@ impl<S: Checkpoint> History<S> {
 
     /// The newest dropped input's time once an input is inserted: a full
     /// history drops its oldest.
-    fn dropped_after_insert(&self) -> f64 {
+    fn dropped_after_insert(&self) -> Option<f64> {
         match self.get(0) {
-            Some(oldest) if self.len == CAPACITY => self.dropped.max(oldest.time()),
+            Some(oldest) if self.len == CAPACITY => {
+                Some(self.dropped.map_or(oldest.time(), |d| d.max(oldest.time())))
+            }
             _ => self.dropped,
         }
     }
@@ -188,7 +190,7 @@ impl<S: Checkpoint> History<S> {
         else {
             return Err(too_late);
         };
-        if self.checkpoints[k].time <= dropped {
+        if dropped.is_some_and(|d| self.checkpoints[k].time <= d) {
             return Err(Error::HistoryOverflow {
                 late_by: latest - time,
                 held: CAPACITY,

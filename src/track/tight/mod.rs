@@ -35,7 +35,7 @@ use crate::track::measure::{
     BarometricHeight, CompassHeading, GyroRate, Measurement, WheelOdometry,
 };
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
-use crate::track::smoother::{Reversible, SlotRole};
+use crate::track::smooth::{Reversible, SlotRole, Smoothable};
 use crate::track::start_problem::StartProblem;
 use divergence::Divergence;
 use firing::{Arrival, Counts, Fused};
@@ -411,6 +411,7 @@ impl TightEkf {
             }
         }
         self.live.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
+        self.live.counts.starts += 1;
         self.live.rest.clear();
         self.park_mix();
         self.live.divergence.clear();
@@ -967,7 +968,7 @@ impl Estimator for TightEkf {
     }
 }
 
-impl Reversible for TightEkf {
+impl Smoothable for TightEkf {
     fn predicted_state(&self, time: f64) -> Option<StateEstimate> {
         let len = self.model.state_len();
         let track = self.reported().core()?;
@@ -1024,8 +1025,9 @@ impl Reversible for TightEkf {
         }
     }
 
-    fn propagation_speed(&self) -> f64 {
-        self.model.config.speed_of_sound
+    fn transition(&self, time: f64) -> Option<nalgebra::DMatrix<f64>> {
+        let track = self.reported().core()?;
+        Some(track.transition(&self.model, self.model.state_len(), time))
     }
 
     /// On the trolley analog the full-state smoother's passes, each a
@@ -1035,6 +1037,22 @@ impl Reversible for TightEkf {
     fn single_track(mut self) -> Self {
         self.live.mix = None;
         self
+    }
+
+    fn lineage(&self) -> u64 {
+        let c = &self.live.counts;
+        // While a body of one receiver searches for its heading, the track
+        // reported is the likeliest hypothesis of the moment: no lineage.
+        if self.live.search.is_some() && !self.live.heading_known {
+            return u64::MAX - (c.firings + c.readings + c.rejected_readings) as u64;
+        }
+        2 * c.starts as u64 + u64::from(self.live.rest.leading().is_some())
+    }
+}
+
+impl Reversible for TightEkf {
+    fn propagation_speed(&self) -> f64 {
+        self.model.config.speed_of_sound
     }
 }
 

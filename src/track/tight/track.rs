@@ -122,6 +122,11 @@ pub(super) trait Core {
 
     /// Makes the track move by the smooth model of a motion mix.
     fn set_smooth(&mut self);
+
+    /// The Jacobian of [`state`](Self::state)'s prediction to `time`, over
+    /// the first `len` states (the identity for a time not after the
+    /// track's).
+    fn transition(&self, model: &FilterModel, len: usize, time: f64) -> DMatrix<f64>;
 }
 
 impl<const N: usize> Track<N> {
@@ -271,6 +276,19 @@ impl<const N: usize> Core for Track<N> {
         self.smooth = true;
     }
 
+    fn transition(&self, model: &FilterModel, len: usize, time: f64) -> DMatrix<f64> {
+        let mut jacobian = DMatrix::identity(len, len);
+        if time > self.time {
+            model.config.motion.visit(Transition {
+                model,
+                track: self,
+                dt: time - self.time,
+                jacobian: &mut jacobian,
+            });
+        }
+        jacobian
+    }
+
     fn reverse_course(&mut self) {
         self.x[PSI] = wrap_angle(self.x[PSI] + std::f64::consts::PI);
         self.sin_cos = (-self.sin_cos.0, -self.sin_cos.1);
@@ -381,6 +399,35 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
                 heading: wrap_angle(s[PSI]),
             },
             covariance: Some(covariance),
+        }
+    }
+}
+
+/// [`Core::transition`]: `I + E` of the motion step, and the pair biases'
+/// decay `φ` on their diagonal.
+struct Transition<'a, const N: usize> {
+    model: &'a FilterModel,
+    track: &'a Track<N>,
+    dt: f64,
+    jacobian: &'a mut DMatrix<f64>,
+}
+
+impl<const N: usize> MotionVisitor for Transition<'_, N> {
+    type Output = ();
+
+    fn visit<M: Motion>(self, motion: M) {
+        let len = self.jacobian.nrows();
+        let step = motion.step(&self.track.x, self.track.sin_cos, self.dt);
+        for (&(r, c), &value) in M::JACOBIAN.iter().zip(step.jacobian.as_ref()) {
+            if r < len && c < len {
+                self.jacobian[(r, c)] += value;
+            }
+        }
+        if let Some(bias) = self.model.config.pair_bias.filter(|_| N > UNBIASED) {
+            let phi = (-self.dt / bias.correlation_time).exp();
+            for k in self.model.first_bias()..len {
+                self.jacobian[(k, k)] = phi;
+            }
         }
     }
 }
