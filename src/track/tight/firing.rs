@@ -3,7 +3,7 @@
 
 /// One range of a firing, ready to fuse.
 #[derive(Debug, Clone, Copy, Default)]
-pub(crate) struct Arrival {
+pub(crate) struct Reception {
     /// Reception time `t_emit + d/c`, seconds.
     pub received: f64,
     /// The receiver's index on the body.

@@ -17,9 +17,9 @@
 use std::f64::consts::{PI, TAU};
 
 use super::firing::Fused;
-use super::firing::{Arrival, Counts};
-use super::model::FilterModel;
-use super::track::Tracks;
+use super::firing::{Counts, Reception};
+use super::system::System;
+use super::track::Track;
 use crate::error::{Error, Result};
 use crate::geometry::wrap_angle;
 use crate::track::measure::Measurement;
@@ -48,7 +48,7 @@ const SAME_POSITION: f64 = 0.03;
 /// The hypotheses, their scores, and whether they are in use.
 #[derive(Debug, Clone)]
 pub(super) struct HeadingSearch {
-    tracks: [Tracks; HYPOTHESES],
+    tracks: [Track; HYPOTHESES],
     /// Each hypothesis's log-likelihood since it was seeded; `None` once
     /// dropped.
     scores: [Option<f64>; HYPOTHESES],
@@ -63,7 +63,7 @@ impl HeadingSearch {
     /// An idle search.
     pub fn new() -> Self {
         Self {
-            tracks: std::array::from_fn(|_| Tracks::Lost),
+            tracks: std::array::from_fn(|_| Track::Lost),
             scores: [None; HYPOTHESES],
             seeded: false,
             frozen: [None; 2],
@@ -77,7 +77,7 @@ impl HeadingSearch {
 
     /// Stops the search (the track knows its heading, or starts again),
     /// giving `main` back the rate sensors' states.
-    pub fn clear(&mut self, main: &mut Tracks) {
+    pub fn clear(&mut self, main: &mut Track) {
         self.thaw(main);
         self.seeded = false;
     }
@@ -88,8 +88,8 @@ impl HeadingSearch {
     /// course would explain the turn as a gyro bias or a yaw-rate scale
     /// (the wheels' scale was learnt as −0.08 to −0.35 against a true
     /// +0.1, sure to ±0.03), so the hypotheses learn neither.
-    pub fn thaw(&mut self, main: &mut Tracks) {
-        if let Some(core) = main.core_mut() {
+    pub fn thaw(&mut self, main: &mut Track) {
+        if let Some(core) = main.active_mut() {
             for &(slot, mean, variance) in self.frozen.iter().flatten() {
                 core.set_entry(slot, mean, variance);
             }
@@ -99,8 +99,8 @@ impl HeadingSearch {
 
     /// Starts the hypotheses from `track`: its state, with the heading set
     /// around the circle from its own, and the rate sensors' states fixed.
-    pub fn seed(&mut self, model: &FilterModel, track: &Tracks) {
-        let Some(core) = track.core() else {
+    pub fn seed(&mut self, model: &System, track: &Track) {
+        let Some(core) = track.active() else {
             return;
         };
         let heading = core.entry(PSI).0;
@@ -118,7 +118,7 @@ impl HeadingSearch {
         for (k, (hypothesis, score)) in self.tracks.iter_mut().zip(&mut self.scores).enumerate() {
             hypothesis.copy_from(track);
             let turn = TAU * k as f64 / HYPOTHESES as f64;
-            if let Some(core) = hypothesis.core_mut() {
+            if let Some(core) = hypothesis.active_mut() {
                 core.set_heading(heading + turn, SECTOR_VARIANCE);
                 for &(slot, mean, _) in self.frozen.iter().flatten() {
                     core.set_entry(slot, mean, 0.0);
@@ -137,10 +137,10 @@ impl HeadingSearch {
     /// this call leaves unchanged) and the first error is returned.
     pub fn fuse_firing(
         &mut self,
-        model: &FilterModel,
-        main: &Tracks,
+        model: &System,
+        main: &Track,
         transmitter: usize,
-        arrivals: &[Arrival],
+        arrivals: &[Reception],
         counts: &mut Counts,
     ) -> Result<Fused> {
         if !self.seeded {
@@ -154,7 +154,7 @@ impl HeadingSearch {
             .zip(&mut self.scores)
             .zip(&mut outcomes)
         {
-            let (Some(so_far), Some(core)) = (*score, hypothesis.core_mut()) else {
+            let (Some(so_far), Some(core)) = (*score, hypothesis.active_mut()) else {
                 continue;
             };
             match core.fuse_firing(model, transmitter, arrivals, &mut outcome.1, true) {
@@ -179,9 +179,9 @@ impl HeadingSearch {
 
     /// The robot has set off from a stand: every hypothesis's speeds as
     /// unknown as when a hold ends.
-    pub fn set_off(&mut self, model: &FilterModel) {
+    pub fn set_off(&mut self, model: &System) {
         for (hypothesis, score) in self.tracks.iter_mut().zip(&self.scores) {
-            if let (Some(_), Some(core)) = (score, hypothesis.core_mut()) {
+            if let (Some(_), Some(core)) = (score, hypothesis.active_mut()) {
                 core.leave_rest(model);
             }
         }
@@ -192,7 +192,7 @@ impl HeadingSearch {
     /// heading). Returns whether the likeliest took it.
     pub fn fuse_reading(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool> {
@@ -201,7 +201,7 @@ impl HeadingSearch {
         for ((hypothesis, score), taken) in
             self.tracks.iter_mut().zip(&mut self.scores).zip(&mut taken)
         {
-            let (Some(_), Some(core)) = (*score, hypothesis.core_mut()) else {
+            let (Some(_), Some(core)) = (*score, hypothesis.active_mut()) else {
                 continue;
             };
             match core.fuse_reading(model, time, reading) {
@@ -231,14 +231,14 @@ impl HeadingSearch {
     /// likeliest at every firing instead would forget, with the heading's
     /// correlations, what the ranges said of the speed (a one-receiver
     /// track standing at the start then kept a speed of 0.4 m/s).
-    pub fn settle(&mut self, main: &mut Tracks, found: f64, reverse: bool) -> bool {
+    pub fn settle(&mut self, main: &mut Track, found: f64, reverse: bool) -> bool {
         let Some(best) = self.best() else {
             self.seeded = false;
             return false;
         };
         let top = self.scores[best].unwrap_or(0.0);
         for (hypothesis, score) in self.tracks.iter_mut().zip(&mut self.scores) {
-            match (*score, hypothesis.core_mut()) {
+            match (*score, hypothesis.active_mut()) {
                 (Some(s), Some(core)) if s >= top - DROP_BELOW_BEST => {
                     let (speed, variance) = core.entry(FIRST_OWN);
                     if reverse && speed < -3.0 * variance.sqrt() {
@@ -255,7 +255,7 @@ impl HeadingSearch {
         };
         let alive = self.scores.iter().flatten().count();
         let known = self.tracks[best]
-            .core()
+            .active()
             .is_some_and(|c| c.entry(PSI).1 < found);
         if alive == 1 && known {
             main.copy_from(&self.tracks[best]);
@@ -275,7 +275,7 @@ impl HeadingSearch {
     /// different courses run apart; the likeliest alone, which may change
     /// from firing to firing, erred by up to 55 mm in the six-transmitter
     /// room.
-    pub fn report(&self, main: &mut Tracks) {
+    pub fn report(&self, main: &mut Track) {
         let Some(best) = self.best() else {
             return;
         };
@@ -290,7 +290,7 @@ impl HeadingSearch {
                 .zip(&self.scores)
                 .filter_map(move |(track, score)| {
                     let weight = (score.as_ref()? - top).exp();
-                    let pose = track.core()?.pose();
+                    let pose = track.active()?.pose();
                     let p = pose.covariance?.fixed_view::<3, 3>(0, 0).into_owned();
                     Some((weight, pose.pose.position.coords, p))
                 })
@@ -301,7 +301,7 @@ impl HeadingSearch {
             let d = m - mean;
             sum + w * (p + d * d.transpose())
         }) / total;
-        if let Some(core) = main.core_mut() {
+        if let Some(core) = main.active_mut() {
             core.forget_heading(super::start::UNKNOWN_HEADING_VARIANCE);
             let finite = mean.iter().chain(covariance.iter()).all(|v| v.is_finite());
             if finite {
@@ -327,7 +327,7 @@ impl HeadingSearch {
                 let (Some(a), Some(b)) = (self.scores[i], self.scores[j]) else {
                     continue;
                 };
-                let (Some(p), Some(q)) = (self.tracks[i].core(), self.tracks[j].core()) else {
+                let (Some(p), Some(q)) = (self.tracks[i].active(), self.tracks[j].active()) else {
                     continue;
                 };
                 let apart = |k: usize| p.entry(k).0 - q.entry(k).0;
@@ -352,12 +352,12 @@ mod tests {
 
     /// A one-receiver filter's model and a track at (2, 2, 0), heading
     /// 0.3 rad, moving at 0.5 m/s.
-    fn moving_track() -> (FilterModel, Tracks) {
+    fn moving_track() -> (System, Track) {
         moving_track_of(TightEkfConfig::default())
     }
 
     /// [`moving_track`] for a filter of `config`.
-    fn moving_track_of(config: TightEkfConfig) -> (FilterModel, Tracks) {
+    fn moving_track_of(config: TightEkfConfig) -> (System, Track) {
         let body = Body::from_offsets(&[Vector3::zeros()]).unwrap();
         let filter = TightEkf::new(config, &paper_layout_sloped(), body).unwrap();
         let mut x = FitState::zeros();
@@ -365,12 +365,12 @@ mod tests {
         x[FIRST_OWN] = 0.5;
         let p = FitCovariance::identity() * 1e-4;
         let start = Start { x, p, time: 0.0 };
-        let track = Tracks::from_start(&filter.model, &start, 0.0, false);
-        (filter.model, track)
+        let track = Track::from_start(&filter.system, &start, 0.0, false);
+        (filter.system, track)
     }
 
-    fn heading(track: &Tracks) -> (f64, f64) {
-        track.core().unwrap().entry(PSI)
+    fn heading(track: &Track) -> (f64, f64) {
+        track.active().unwrap().entry(PSI)
     }
 
     #[test]
@@ -397,7 +397,7 @@ mod tests {
         search.scores[2] = Some(-(DROP_BELOW_BEST + 1.0));
         search.scores[1] = Some(-1.0);
         search.tracks[1] = search.tracks[0].clone();
-        let mut main = Tracks::Lost;
+        let mut main = Track::Lost;
         let found = search.settle(&mut main, 1e-6, false);
         assert!(!found, "six hypotheses left");
         assert_eq!(search.scores[1], None, "the duplicate");
@@ -406,8 +406,8 @@ mod tests {
         // Reported: the hypotheses' position (all at the best's here), the
         // heading unknown.
         assert_eq!(
-            main.core().unwrap().entry(X),
-            search.tracks[0].core().unwrap().entry(X)
+            main.active().unwrap().entry(X),
+            search.tracks[0].active().unwrap().entry(X)
         );
         assert!(heading(&main).1 > 1.0);
     }
@@ -424,19 +424,19 @@ mod tests {
             *score = None;
         }
         // Hypothesis 1 run 0.1 m ahead in x, and e times less likely.
-        let (x, variance) = search.tracks[0].core().unwrap().entry(X);
-        let ahead = search.tracks[1].core_mut().unwrap();
+        let (x, variance) = search.tracks[0].active().unwrap().entry(X);
+        let ahead = search.tracks[1].active_mut().unwrap();
         ahead.set_entry(X, x + 0.1, variance);
         search.scores[1] = Some(-1.0);
-        let mut main = Tracks::Lost;
+        let mut main = Track::Lost;
         search.report(&mut main);
-        let (mean, reported) = main.core().unwrap().entry(X);
+        let (mean, reported) = main.active().unwrap().entry(X);
         let w = (-1.0f64).exp() / (1.0 + (-1.0f64).exp());
         assert!((mean - (x + 0.1 * w)).abs() < 1e-12, "{mean}");
         let spread = w * (1.0 - w) * 0.01;
         assert!((reported - (variance + spread)).abs() < 1e-12, "{reported}");
         assert!(heading(&main).1 > 1.0, "the heading unknown");
-        assert!(main.core().unwrap().covariance_is_sound());
+        assert!(main.active().unwrap().covariance_is_sound());
     }
 
     #[test]
@@ -447,10 +447,13 @@ mod tests {
         for score in &mut search.scores[1..] {
             *score = Some(-100.0);
         }
-        let mut main = Tracks::Lost;
+        let mut main = Track::Lost;
         // Its heading variance (22.5° as σ) is not yet below the bound.
         assert!(!search.settle(&mut main, 0.01, false));
-        search.tracks[0].core_mut().unwrap().set_heading(0.3, 1e-4);
+        search.tracks[0]
+            .active_mut()
+            .unwrap()
+            .set_heading(0.3, 1e-4);
         assert!(search.settle(&mut main, 0.01, false));
         assert!(!search.is_seeded());
         assert_eq!(heading(&main), (0.3, 1e-4));
@@ -466,24 +469,27 @@ mod tests {
         };
         let (model, mut track) = moving_track_of(config);
         let slot = model.layout.slots.slot(StateKind::YawRateScale).unwrap();
-        track.core_mut().unwrap().set_entry(slot, 0.05, 0.01);
+        track.active_mut().unwrap().set_entry(slot, 0.05, 0.01);
         let mut search = HeadingSearch::new();
         search.seed(&model, &track);
         for hypothesis in &search.tracks {
-            assert_eq!(hypothesis.core().unwrap().entry(slot), (0.05, 0.0));
+            assert_eq!(hypothesis.active().unwrap().entry(slot), (0.05, 0.0));
         }
         // What a hypothesis came to believe of it is not kept.
         search.tracks[0]
-            .core_mut()
+            .active_mut()
             .unwrap()
             .set_entry(slot, -0.3, 1e-4);
-        search.tracks[0].core_mut().unwrap().set_heading(0.3, 1e-4);
+        search.tracks[0]
+            .active_mut()
+            .unwrap()
+            .set_heading(0.3, 1e-4);
         for score in &mut search.scores[1..] {
             *score = Some(-100.0);
         }
-        let mut main = Tracks::Lost;
+        let mut main = Track::Lost;
         assert!(search.settle(&mut main, 0.01, false));
-        assert_eq!(main.core().unwrap().entry(slot), (0.05, 0.01));
+        assert_eq!(main.active().unwrap().entry(slot), (0.05, 0.01));
     }
 
     #[test]
@@ -493,9 +499,9 @@ mod tests {
         search.seed(&model, &track);
         // Hypothesis 4 (heading 0.3 + π) reversed: the same course as 0.
         search.tracks[4] = search.tracks[0].clone();
-        search.tracks[4].core_mut().unwrap().reverse_course();
+        search.tracks[4].active_mut().unwrap().reverse_course();
         search.scores[4] = Some(-0.5);
-        let mut main = Tracks::Lost;
+        let mut main = Track::Lost;
         search.settle(&mut main, 1e-6, false);
         assert!(
             search.scores[4].is_some(),

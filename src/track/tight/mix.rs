@@ -14,10 +14,10 @@ use nalgebra::{DMatrix, DVector, Matrix4, Point3, SVector};
 
 use super::config::MotionMix;
 use super::firing::Fused;
-use super::firing::{Arrival, Counts};
-use super::model::FilterModel;
-use super::state::Track;
-use super::track::Tracks;
+use super::firing::{Counts, Reception};
+use super::state::TrackState;
+use super::system::System;
+use super::track::Track;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::StateEstimate;
@@ -40,7 +40,7 @@ pub(super) struct Mix {
     settings: MotionMix,
     /// The track moved by the smooth model; it follows the filter's own
     /// track only while `running`.
-    smooth: Tracks,
+    smooth: Track,
     running: bool,
     /// The chance of the smooth manner, given the ranges so far.
     smooth_probability: f64,
@@ -78,7 +78,7 @@ impl Mix {
     pub fn new(settings: MotionMix) -> Self {
         Self {
             settings,
-            smooth: Tracks::Lost,
+            smooth: Track::Lost,
             running: false,
             smooth_probability: START_PROBABILITY,
             foreseen: START_PROBABILITY,
@@ -100,7 +100,7 @@ impl Mix {
     }
 
     /// The smooth track and the chance of its manner, while the mix runs.
-    fn smooth(&self) -> Option<(&Tracks, f64)> {
+    fn smooth(&self) -> Option<(&Track, f64)> {
         self.running
             .then_some((&self.smooth, self.smooth_probability))
     }
@@ -109,14 +109,14 @@ impl Mix {
     /// toward `agile` (the filter's own track, left as it is) by the chance
     /// that the robot switched to cruising since their time; if the mix
     /// does not run yet, starts it as a copy of `agile`.
-    pub fn interact(&mut self, model: &FilterModel, agile: &Tracks, time: f64) {
-        let Some(own) = agile.core() else {
+    pub fn interact(&mut self, model: &System, agile: &Track, time: f64) {
+        let Some(own) = agile.active() else {
             self.park();
             return;
         };
         if !self.running {
             self.smooth.copy_from(agile);
-            if let Some(track) = self.smooth.core_mut() {
+            if let Some(track) = self.smooth.active_mut() {
                 track.set_smooth();
             }
             self.running = true;
@@ -149,12 +149,12 @@ impl Mix {
     /// by how well each foresaw it (`agile`: the own track's take).
     pub fn fuse_firing(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         transmitter: usize,
-        arrivals: &[Arrival],
+        arrivals: &[Reception],
         agile: &Fused,
     ) {
-        let Some(track) = self.smooth.core_mut().filter(|_| self.running) else {
+        let Some(track) = self.smooth.active_mut().filter(|_| self.running) else {
             return;
         };
         // Its counts are the own track's to keep.
@@ -176,8 +176,8 @@ impl Mix {
     }
 
     /// Fuses a reading of the robot's own sensors into the smooth track.
-    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: &dyn Measurement) {
-        let Some(track) = self.smooth.core_mut().filter(|_| self.running) else {
+    pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
+        let Some(track) = self.smooth.active_mut().filter(|_| self.running) else {
             return;
         };
         if track.fuse_reading(model, time, reading).is_err() {
@@ -190,7 +190,7 @@ impl Mix {
     pub fn pose(
         &self,
         own: PoseEstimate,
-        smooth: impl Fn(&Tracks) -> Option<PoseEstimate>,
+        smooth: impl Fn(&Track) -> Option<PoseEstimate>,
     ) -> PoseEstimate {
         let Some((tracks, mu)) = self.smooth() else {
             return own;
@@ -206,7 +206,7 @@ impl Mix {
     pub fn state(
         &self,
         own: StateEstimate,
-        smooth: impl Fn(&Tracks) -> Option<StateEstimate>,
+        smooth: impl Fn(&Track) -> Option<StateEstimate>,
         angle: impl Fn(usize) -> bool,
     ) -> StateEstimate {
         let Some(other) = self
@@ -244,7 +244,7 @@ impl Mix {
     /// The mixture of the own track's entry `(mean, variance)` with the
     /// smooth track's entry `k`, while the mix runs.
     pub fn entry(&self, own: (f64, f64), k: usize, angle: bool) -> (f64, f64) {
-        let Some((Some(track), mu)) = self.smooth().map(|(t, mu)| (t.core(), mu)) else {
+        let Some((Some(track), mu)) = self.smooth().map(|(t, mu)| (t.active(), mu)) else {
             return own;
         };
         let (mean, variance) = track.entry(k);
@@ -293,9 +293,9 @@ fn mixed_pose(own: &PoseEstimate, other: &PoseEstimate, mu: f64) -> PoseEstimate
 /// smooth track moves toward the agile one by `share`, and its covariance
 /// takes in the agile one's and the spread between them.
 fn mix_into<const N: usize>(
-    agile: &Track<N>,
-    smooth: &mut Track<N>,
-    model: &FilterModel,
+    agile: &TrackState<N>,
+    smooth: &mut TrackState<N>,
+    model: &System,
     share: f64,
 ) {
     let mut d: SVector<f64, N> = agile.x - smooth.x;
@@ -328,11 +328,11 @@ fn mix_into<const N: usize>(
     }
 }
 
-impl Tracks {
+impl Track {
     /// Moves `smooth`, of the same size as this track, toward it by
     /// `share` (see `mix`); `false`, `smooth` unchanged, if their sizes
     /// differ.
-    pub fn mix_into(&self, smooth: &mut Tracks, model: &FilterModel, share: f64) -> bool {
+    pub fn mix_into(&self, smooth: &mut Track, model: &System, share: f64) -> bool {
         match (self, smooth) {
             (Self::Six(a), Self::Six(s)) => mix_into(a, s, model, share),
             (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, model, share),

@@ -3,8 +3,8 @@
 //! retried as the manoeuvre the measurement names, and the rollback of a
 //! measurement that fails. Alike for every kind of measurement.
 
-use super::model::{FilterModel, change_speed, hold_at_rest, leave_rest};
-use super::state::Track;
+use super::state::TrackState;
+use super::system::{System, change_speed, hold_at_rest, leave_rest};
 use crate::error::{Error, Result};
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, noise_floor, scalar_update,
@@ -23,7 +23,7 @@ const READING_GATE: f64 = 1e4;
 /// The yaw-rate spread of a sudden turn seen by a rate sensor, rad/s.
 const MANOEUVRE_YAW_RATE_SIGMA: f64 = 1.0;
 
-impl FilterModel {
+impl System {
     /// Fuses one measurement of the robot's own sensors into `track` at
     /// `time` (the track is predicted there first; a measurement a little
     /// older than the track, which ranges move to their reception times, is
@@ -32,7 +32,7 @@ impl FilterModel {
     pub fn fuse_reading<M: Motion, const N: usize>(
         &self,
         motion: M,
-        track: &mut Track<N>,
+        track: &mut TrackState<N>,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool> {
@@ -72,7 +72,7 @@ impl FilterModel {
 
     /// Keeps each sensor state that has a bound within it (the wheels'
     /// scale errors: see [`WheelOdometry`](crate::track::measure::WheelOdometry)).
-    fn bound_sensor_states<const N: usize>(&self, track: &mut Track<N>) {
+    fn bound_sensor_states<const N: usize>(&self, track: &mut TrackState<N>) {
         for s in self.layout.sensor_states() {
             if let Some(bound) = s.state.bound {
                 track.x[s.slot] = track.x[s.slot].clamp(-bound, bound);
@@ -88,7 +88,7 @@ impl FilterModel {
     /// scale or bias. Only a reading beyond [`READING_GATE`] is refused.
     fn fuse_reading_row<const N: usize>(
         &self,
-        track: &mut Track<N>,
+        track: &mut TrackState<N>,
         reading: &dyn Measurement,
         k: usize,
     ) -> Result<bool> {
@@ -115,7 +115,7 @@ impl FilterModel {
     /// the reading.
     fn fuse_both_rows<const N: usize>(
         &self,
-        track: &mut Track<N>,
+        track: &mut TrackState<N>,
         reading: &dyn Measurement,
     ) -> Result<bool> {
         let floor = noise_floor(&track.p);
@@ -203,7 +203,7 @@ impl FilterModel {
     #[inline(never)]
     fn fuse_reading_row_widened<const N: usize>(
         &self,
-        track: &mut Track<N>,
+        track: &mut TrackState<N>,
         reading: &dyn Measurement,
         k: usize,
     ) -> Result<bool> {
@@ -250,7 +250,7 @@ impl FilterModel {
     #[inline(always)]
     fn update_reading_row<const N: usize>(
         &self,
-        track: &mut Track<N>,
+        track: &mut TrackState<N>,
         reading: &dyn Measurement,
         k: usize,
         gate: f64,

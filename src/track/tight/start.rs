@@ -14,8 +14,8 @@
 
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 
-use super::firing::Arrival;
-use super::model::FilterModel;
+use super::firing::Reception;
+use super::system::System;
 use crate::estimator::MAX_TRANSMITTERS;
 use crate::geometry::{MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::solver::{LeastSquares, PositionSolver, Side};
@@ -36,18 +36,18 @@ pub(super) struct Firing {
     transmitter: usize,
     /// Its emission time, seconds: with the transmitter, which firing it is.
     emitted: f64,
-    arrivals: [Arrival; MAX_RECEIVERS],
+    arrivals: [Reception; MAX_RECEIVERS],
     count: usize,
 }
 
 impl Firing {
-    fn arrivals(&self) -> &[Arrival] {
+    fn arrivals(&self) -> &[Reception] {
         &self.arrivals[..self.count]
     }
 
     /// Adds an arrival delivered apart from the rest of its firing: in
     /// order of reception, replacing an earlier one of the same receiver.
-    fn add(&mut self, arrival: Arrival) {
+    fn add(&mut self, arrival: Reception) {
         if let Some(same) = self.arrivals[..self.count]
             .iter_mut()
             .find(|a| a.receiver == arrival.receiver)
@@ -83,7 +83,7 @@ impl RecentFirings {
     /// Adds a firing, dropping the oldest when full; arrivals of the latest
     /// firing (the same transmitter and emission time, delivered in several
     /// events) join it instead. Returns whether they joined it.
-    pub fn push(&mut self, transmitter: usize, emitted: f64, arrivals: &[Arrival]) -> bool {
+    pub fn push(&mut self, transmitter: usize, emitted: f64, arrivals: &[Reception]) -> bool {
         if let Some(last) = self.last_mut()
             && last.transmitter == transmitter
             && last.emitted == emitted
@@ -244,7 +244,7 @@ fn unconstrained(free: &[bool; MAX_MOTION_STATES]) -> usize {
 /// for the states, an inconsistent fit, a failed solve). A restart passes
 /// what the lost track `carried`.
 pub(super) fn fit(
-    model: &FilterModel,
+    model: &System,
     recent: &RecentFirings,
     carried: Option<Carried>,
 ) -> Result<Start, StartProblem> {
@@ -257,7 +257,7 @@ pub(super) fn fit(
 
 /// [`fit`] with the configured motion model.
 struct Fit<'a> {
-    model: &'a FilterModel,
+    model: &'a System,
     recent: &'a RecentFirings,
     carried: Option<Carried>,
 }
@@ -341,7 +341,7 @@ impl Mirror {
 
 /// The normal equations' pieces that stay fixed over a fit.
 struct Problem<'a, M> {
-    model: &'a FilterModel,
+    model: &'a System,
     motion: M,
     recent: &'a RecentFirings,
     /// The reference time: the latest reception.
@@ -363,7 +363,7 @@ struct Problem<'a, M> {
 
 impl<'a, M: Motion> Problem<'a, M> {
     fn new(
-        model: &'a FilterModel,
+        model: &'a System,
         motion: M,
         recent: &'a RecentFirings,
         carried: Option<Carried>,

@@ -8,7 +8,7 @@ use crate::track::motion::{PSI, SinCos, rotate};
 
 /// The filter's estimate between firings.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Track<const N: usize> {
+pub(crate) struct TrackState<const N: usize> {
     pub x: SVector<f64, N>,
     pub p: SMatrix<f64, N, N>,
     pub time: f64,
@@ -25,7 +25,7 @@ pub(crate) struct Track<const N: usize> {
     pub smooth: bool,
 }
 
-impl<const N: usize> Track<N> {
+impl<const N: usize> TrackState<N> {
     /// Turns accumulated before `sin_cos` is recomputed from ψ, which bounds
     /// its rounding drift (each turn adds about 1e-16).
     const TURNS_PER_RESYNC: u32 = 256;

@@ -3,10 +3,10 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Point3, SMatrix, SVector, Vector3};
 
 use super::firing::Fused;
-use super::firing::{Arrival, Counts};
-use super::model::{FilterModel, UNBIASED};
+use super::firing::{Counts, Reception};
 use super::start::Start;
-use super::state::Track;
+use super::state::TrackState;
+use super::system::{System, UNBIASED};
 use crate::error::Result;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
@@ -23,12 +23,12 @@ use super::config::MAX_BIASED_PAIRS;
 /// motion and sensor states and every pair.
 const BIASED: usize = UNBIASED + MAX_BIASED_PAIRS;
 
-impl<const N: usize> Track<N> {
+impl<const N: usize> TrackState<N> {
     /// A track from a fitted start: its state and covariance in the motion
     /// slots, the sensor states at zero with their priors, and independent
     /// pair biases (if `N` has room for them) of variance `bias_variance`
     /// at zero.
-    fn from_start(start: &Start, model: &FilterModel, bias_variance: f64, at_rest: bool) -> Self {
+    fn from_start(start: &Start, model: &System, bias_variance: f64, at_rest: bool) -> Self {
         let m = model.config.motion.state_len().min(N);
         let prior = |k: usize| {
             let sensor = model.layout.sensor_state_at(k);
@@ -46,21 +46,21 @@ impl<const N: usize> Track<N> {
 
 /// What the filter does with a track of any size: one call per firing or
 /// query, inside which everything is sized at compile time.
-pub(super) trait Core {
-    /// [`FilterModel::fuse_firing`].
+pub(super) trait DynTrack {
+    /// [`System::fuse_firing`].
     fn fuse_firing(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         transmitter: usize,
-        arrivals: &[Arrival],
+        arrivals: &[Reception],
         counts: &mut Counts,
         score: bool,
     ) -> Result<Fused>;
 
-    /// [`FilterModel::fuse_reading`].
+    /// [`System::fuse_reading`].
     fn fuse_reading(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool>;
@@ -70,11 +70,11 @@ pub(super) trait Core {
 
     /// The pose part predicted to `time` (at or after the track's) by the
     /// motion model, the track unchanged.
-    fn pose_at(&self, model: &FilterModel, time: f64) -> PoseEstimate;
+    fn pose_at(&self, model: &System, time: f64) -> PoseEstimate;
 
     /// The first `len` states, their covariance and time, predicted to
     /// `time` by the motion model when that is later than the track's.
-    fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate;
+    fn state(&self, model: &System, len: usize, time: f64) -> StateEstimate;
 
     /// State `k`'s mean and variance.
     fn entry(&self, k: usize) -> (f64, f64);
@@ -98,17 +98,17 @@ pub(super) trait Core {
     /// rest: a hypothesis of a heading search.
     fn set_heading(&mut self, heading: f64, variance: f64);
 
-    /// Ends a stationary hold (see [`Track::at_rest`]).
-    fn leave_rest(&mut self, model: &FilterModel);
+    /// Ends a stationary hold (see [`TrackState::at_rest`]).
+    fn leave_rest(&mut self, model: &System);
 
     /// Starts a stationary hold: speeds and rates zero and certain.
-    fn hold(&mut self, model: &FilterModel);
+    fn hold(&mut self, model: &System);
 
-    /// [`FilterModel::may_be_standing`] of this track.
-    fn still(&self, model: &FilterModel) -> bool;
+    /// [`System::may_be_standing`] of this track.
+    fn still(&self, model: &System) -> bool;
 
-    /// [`FilterModel::clearly_moving`] of this track.
-    fn clearly_moving(&self, model: &FilterModel) -> bool;
+    /// [`System::clearly_moving`] of this track.
+    fn clearly_moving(&self, model: &System) -> bool;
 
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
@@ -126,13 +126,13 @@ pub(super) trait Core {
     /// The Jacobian of [`state`](Self::state)'s prediction to `time`, over
     /// the first `len` states (the identity for a time not after the
     /// track's).
-    fn transition(&self, model: &FilterModel, len: usize, time: f64) -> DMatrix<f64>;
+    fn transition(&self, model: &System, len: usize, time: f64) -> DMatrix<f64>;
 }
 
-impl<const N: usize> Track<N> {
+impl<const N: usize> TrackState<N> {
     /// A copy predicted to `time` by the motion model, when that is later
     /// than the track's.
-    fn predicted(&self, model: &FilterModel, time: f64) -> Self {
+    fn predicted(&self, model: &System, time: f64) -> Self {
         let mut track = *self;
         if time > track.time {
             let dt = time - track.time;
@@ -147,12 +147,12 @@ impl<const N: usize> Track<N> {
     }
 }
 
-impl<const N: usize> Core for Track<N> {
+impl<const N: usize> DynTrack for TrackState<N> {
     fn fuse_firing(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         transmitter: usize,
-        arrivals: &[Arrival],
+        arrivals: &[Reception],
         counts: &mut Counts,
         score: bool,
     ) -> Result<Fused> {
@@ -168,7 +168,7 @@ impl<const N: usize> Core for Track<N> {
 
     fn fuse_reading(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool> {
@@ -181,7 +181,7 @@ impl<const N: usize> Core for Track<N> {
     }
 
     fn pose(&self) -> PoseEstimate {
-        let Track { x, p, time, .. } = self;
+        let TrackState { x, p, time, .. } = self;
         PoseEstimate {
             time: *time,
             pose: Pose {
@@ -192,7 +192,7 @@ impl<const N: usize> Core for Track<N> {
         }
     }
 
-    fn pose_at(&self, model: &FilterModel, time: f64) -> PoseEstimate {
+    fn pose_at(&self, model: &System, time: f64) -> PoseEstimate {
         if time <= self.time {
             return self.pose();
         }
@@ -203,7 +203,7 @@ impl<const N: usize> Core for Track<N> {
         })
     }
 
-    fn state(&self, model: &FilterModel, len: usize, time: f64) -> StateEstimate {
+    fn state(&self, model: &System, len: usize, time: f64) -> StateEstimate {
         let track = self.predicted(model, time);
         let len = len.min(N);
         StateEstimate {
@@ -237,19 +237,19 @@ impl<const N: usize> Core for Track<N> {
         self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&covariance);
     }
 
-    fn leave_rest(&mut self, model: &FilterModel) {
+    fn leave_rest(&mut self, model: &System) {
         model.config.motion.visit(LeaveRest { model, track: self });
     }
 
-    fn hold(&mut self, model: &FilterModel) {
+    fn hold(&mut self, model: &System) {
         model.config.motion.visit(Hold { track: self });
     }
 
-    fn still(&self, model: &FilterModel) -> bool {
+    fn still(&self, model: &System) -> bool {
         model.may_be_standing(|k| self.x[k], |k| self.p[(k, k)])
     }
 
-    fn clearly_moving(&self, model: &FilterModel) -> bool {
+    fn clearly_moving(&self, model: &System) -> bool {
         model.clearly_moving(|k| self.x[k], |k| self.p[(k, k)])
     }
 
@@ -276,7 +276,7 @@ impl<const N: usize> Core for Track<N> {
         self.smooth = true;
     }
 
-    fn transition(&self, model: &FilterModel, len: usize, time: f64) -> DMatrix<f64> {
+    fn transition(&self, model: &System, len: usize, time: f64) -> DMatrix<f64> {
         let mut jacobian = DMatrix::identity(len, len);
         if time > self.time {
             model.config.motion.visit(Transition {
@@ -299,12 +299,12 @@ impl<const N: usize> Core for Track<N> {
     }
 }
 
-/// [`FilterModel::fuse_firing`] with the configured motion model.
+/// [`System::fuse_firing`] with the configured motion model.
 struct Fuse<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a mut Track<N>,
+    model: &'a System,
+    track: &'a mut TrackState<N>,
     transmitter: usize,
-    arrivals: &'a [Arrival],
+    arrivals: &'a [Reception],
     counts: &'a mut Counts,
     score: bool,
 }
@@ -325,10 +325,10 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
     }
 }
 
-/// [`FilterModel::fuse_reading`] with the configured motion model.
+/// [`System::fuse_reading`] with the configured motion model.
 struct FuseReading<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a mut Track<N>,
+    model: &'a System,
+    track: &'a mut TrackState<N>,
     time: f64,
     reading: &'a dyn Measurement,
 }
@@ -342,13 +342,13 @@ impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
     }
 }
 
-/// [`Core::pose_at`]: the pose part of [`FilterModel::predict`] alone. Of
+/// [`DynTrack::pose_at`]: the pose part of [`System::predict`] alone. Of
 /// `P' = (I + E) P (I + E)ᵀ + Q` only the pose rows and columns are formed,
 /// from the rows of `E` that move the pose: a few dozen products instead of
 /// a whole prediction, and no copy of the track.
 struct PredictPose<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a Track<N>,
+    model: &'a System,
+    track: &'a TrackState<N>,
     time: f64,
 }
 
@@ -357,7 +357,7 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
 
     fn visit<M: Motion>(self, motion: M) -> PoseEstimate {
         const POSE: usize = 4;
-        let Track { x, p, .. } = self.track;
+        let TrackState { x, p, .. } = self.track;
         let dt = self.time - self.track.time;
         let step = motion.step(x, self.track.sin_cos, dt);
         let e = step.jacobian.as_ref();
@@ -403,11 +403,11 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
     }
 }
 
-/// [`Core::transition`]: `I + E` of the motion step, and the pair biases'
+/// [`DynTrack::transition`]: `I + E` of the motion step, and the pair biases'
 /// decay `φ` on their diagonal.
 struct Transition<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a Track<N>,
+    model: &'a System,
+    track: &'a TrackState<N>,
     dt: f64,
     jacobian: &'a mut DMatrix<f64>,
 }
@@ -432,38 +432,38 @@ impl<const N: usize> MotionVisitor for Transition<'_, N> {
     }
 }
 
-/// [`leave_rest`](super::model::leave_rest) with the configured motion model.
+/// [`leave_rest`](super::system::leave_rest) with the configured motion model.
 struct LeaveRest<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a mut Track<N>,
+    model: &'a System,
+    track: &'a mut TrackState<N>,
 }
 
 impl<const N: usize> MotionVisitor for LeaveRest<'_, N> {
     type Output = ();
 
     fn visit<M: Motion>(self, _motion: M) {
-        super::model::leave_rest::<M, N>(self.track, &self.model.config);
+        super::system::leave_rest::<M, N>(self.track, &self.model.config);
     }
 }
 
-/// [`super::model::hold_at_rest`] with the configured motion model.
+/// [`super::system::hold_at_rest`] with the configured motion model.
 struct Hold<'a, const N: usize> {
-    track: &'a mut Track<N>,
+    track: &'a mut TrackState<N>,
 }
 
 impl<const N: usize> MotionVisitor for Hold<'_, N> {
     type Output = ();
 
     fn visit<M: Motion>(self, _motion: M) {
-        super::model::hold_at_rest::<M, N>(self.track);
+        super::system::hold_at_rest::<M, N>(self.track);
         self.track.at_rest = true;
     }
 }
 
-/// [`FilterModel::predict`] with the configured motion model.
+/// [`System::predict`] with the configured motion model.
 struct Predict<'a, const N: usize> {
-    model: &'a FilterModel,
-    track: &'a mut Track<N>,
+    model: &'a System,
+    track: &'a mut TrackState<N>,
     dt: f64,
 }
 
@@ -478,43 +478,38 @@ impl<const N: usize> MotionVisitor for Predict<'_, N> {
 /// The track, sized for the motion model and the pair biases; `Lost`
 /// before the first fix and after a restart.
 #[derive(Debug, Clone)]
-pub(super) enum Tracks {
+pub(super) enum Track {
     Lost,
-    Six(Track<6>),
-    Seven(Track<7>),
-    Eight(Track<8>),
-    Nine(Track<9>),
-    Ten(Track<10>),
-    Eleven(Track<11>),
-    Twelve(Track<12>),
-    Biased(Box<Track<BIASED>>),
+    Six(TrackState<6>),
+    Seven(TrackState<7>),
+    Eight(TrackState<8>),
+    Nine(TrackState<9>),
+    Ten(TrackState<10>),
+    Eleven(TrackState<11>),
+    Twelve(TrackState<12>),
+    Biased(Box<TrackState<BIASED>>),
 }
 
-impl Tracks {
+impl Track {
     /// A track of the model's states (pair biases, of variance
     /// `bias_variance`, if it has them) from a fitted start, held at rest if
     /// `at_rest`.
-    pub fn from_start(
-        model: &FilterModel,
-        start: &Start,
-        bias_variance: f64,
-        at_rest: bool,
-    ) -> Self {
+    pub fn from_start(model: &System, start: &Start, bias_variance: f64, at_rest: bool) -> Self {
         let biased = model.config.pair_bias.is_some();
         match model.state_len() {
-            _ if biased => Self::Biased(Box::new(Track::from_start(
+            _ if biased => Self::Biased(Box::new(TrackState::from_start(
                 start,
                 model,
                 bias_variance,
                 at_rest,
             ))),
-            6 => Self::Six(Track::from_start(start, model, 0.0, at_rest)),
-            7 => Self::Seven(Track::from_start(start, model, 0.0, at_rest)),
-            8 => Self::Eight(Track::from_start(start, model, 0.0, at_rest)),
-            9 => Self::Nine(Track::from_start(start, model, 0.0, at_rest)),
-            10 => Self::Ten(Track::from_start(start, model, 0.0, at_rest)),
-            11 => Self::Eleven(Track::from_start(start, model, 0.0, at_rest)),
-            12 => Self::Twelve(Track::from_start(start, model, 0.0, at_rest)),
+            6 => Self::Six(TrackState::from_start(start, model, 0.0, at_rest)),
+            7 => Self::Seven(TrackState::from_start(start, model, 0.0, at_rest)),
+            8 => Self::Eight(TrackState::from_start(start, model, 0.0, at_rest)),
+            9 => Self::Nine(TrackState::from_start(start, model, 0.0, at_rest)),
+            10 => Self::Ten(TrackState::from_start(start, model, 0.0, at_rest)),
+            11 => Self::Eleven(TrackState::from_start(start, model, 0.0, at_rest)),
+            12 => Self::Twelve(TrackState::from_start(start, model, 0.0, at_rest)),
             _ => unreachable!(
                 "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 4, \
                  checked by the models' test"
@@ -524,7 +519,7 @@ impl Tracks {
 
     /// Copies `other` in, reusing the storage of a track with pair biases
     /// (only a change between lost and biased allocates).
-    pub fn copy_from(&mut self, other: &Tracks) {
+    pub fn copy_from(&mut self, other: &Track) {
         match (self, other) {
             (Self::Biased(to), Self::Biased(from)) => **to = **from,
             (to, from) => *to = from.clone(),
@@ -532,7 +527,7 @@ impl Tracks {
     }
 
     /// The track, whatever its size; `None` while lost.
-    pub fn core(&self) -> Option<&dyn Core> {
+    pub fn active(&self) -> Option<&dyn DynTrack> {
         match self {
             Self::Lost => None,
             Self::Six(t) => Some(t),
@@ -546,8 +541,8 @@ impl Tracks {
         }
     }
 
-    /// [`core`](Self::core), to change.
-    pub fn core_mut(&mut self) -> Option<&mut dyn Core> {
+    /// [`active`](Self::active), to change.
+    pub fn active_mut(&mut self) -> Option<&mut dyn DynTrack> {
         match self {
             Self::Lost => None,
             Self::Six(t) => Some(t),

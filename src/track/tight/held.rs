@@ -15,9 +15,9 @@
 //! clearly less likely (docs/maths.md §10.5b).
 
 use super::firing::Fused;
-use super::firing::{Arrival, Counts};
-use super::model::FilterModel;
-use super::track::Tracks;
+use super::firing::{Counts, Reception};
+use super::system::System;
+use super::track::Track;
 use crate::track::kalman::chi_square_quantile;
 use crate::track::measure::Measurement;
 
@@ -35,12 +35,12 @@ const DROP_BELOW: f64 = -8.0;
 
 /// The held copy and how the ranges judge it against the moving track.
 #[derive(Debug)]
-pub(super) struct Rest {
-    track: Tracks,
+pub(super) struct HeldCopy {
+    track: Track,
     /// The moving track before the latest firing, kept while the held copy
     /// was reported: the state to fuse that firing from again if it turns
     /// out to be the robot setting off.
-    before: Tracks,
+    before: Track,
     /// Log-likelihood of the ranges since the copy was made, held copy
     /// minus moving track, within [`DROP_BELOW`, `MAX_LEAD`].
     lead: f64,
@@ -52,7 +52,7 @@ pub(super) struct Rest {
     active: bool,
 }
 
-impl Clone for Rest {
+impl Clone for HeldCopy {
     fn clone(&self) -> Self {
         Self {
             track: self.track.clone(),
@@ -75,12 +75,12 @@ impl Clone for Rest {
     }
 }
 
-impl Rest {
+impl HeldCopy {
     /// No held copy yet.
     pub fn new() -> Self {
         Self {
-            track: Tracks::Lost,
-            before: Tracks::Lost,
+            track: Track::Lost,
+            before: Track::Lost,
             lead: 0.0,
             last: 0.0,
             fits: true,
@@ -97,7 +97,7 @@ impl Rest {
     /// the latest firing's ranges neither fitted it badly nor clearly
     /// favoured the moving track: the first firing after a sudden start
     /// seldom refutes the hold at once, but it does one of these.
-    pub fn leading(&self) -> Option<&Tracks> {
+    pub fn leading(&self) -> Option<&Track> {
         let favoured = self.lead > 0.0 && self.last > -HIDE_BELOW && self.fits;
         (self.active && favoured).then_some(&self.track)
     }
@@ -113,30 +113,30 @@ impl Rest {
     /// copy was held, took it with the small speed spread of a robot
     /// standing: fused again from here with the speed widened, it follows
     /// the start at once (docs/maths.md §10.5b).
-    pub fn keep_before(&mut self, main: &Tracks) {
+    pub fn keep_before(&mut self, main: &Track) {
         self.before.copy_from(main);
     }
 
     /// Swaps `main` with the moving track kept by
     /// [`keep_before`](Self::keep_before).
-    pub fn swap_before(&mut self, main: &mut Tracks) {
+    pub fn swap_before(&mut self, main: &mut Track) {
         std::mem::swap(&mut self.before, main);
     }
 
     /// Before a firing: starts a held copy of `main` if none runs and
     /// `main` may be standing.
-    pub fn consider(&mut self, model: &FilterModel, main: &Tracks) {
+    pub fn consider(&mut self, model: &System, main: &Track) {
         if self.active || !model.config.detect_rest {
             return;
         }
-        let Some(core) = main.core() else {
+        let Some(core) = main.active() else {
             return;
         };
         if core.at_rest() || !core.still(model) {
             return;
         }
         self.track.copy_from(main);
-        if let Some(held) = self.track.core_mut() {
+        if let Some(held) = self.track.active_mut() {
             held.hold(model);
             self.lead = 0.0;
             self.last = 0.0;
@@ -151,15 +151,15 @@ impl Rest {
     /// clearly behind is dropped.
     pub fn fuse_firing(
         &mut self,
-        model: &FilterModel,
+        model: &System,
         transmitter: usize,
-        arrivals: &[Arrival],
+        arrivals: &[Reception],
         moving: &Fused,
     ) {
         if !self.active {
             return;
         }
-        let Some(held) = self.track.core_mut() else {
+        let Some(held) = self.track.active_mut() else {
             self.active = false;
             return;
         };
@@ -180,11 +180,11 @@ impl Rest {
 
     /// Fuses a reading of the robot's own sensors into the held copy; one
     /// that shows the body moving (the wheels turning) drops it.
-    pub fn fuse_reading(&mut self, model: &FilterModel, time: f64, reading: &dyn Measurement) {
+    pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
         if !self.active {
             return;
         }
-        let Some(held) = self.track.core_mut() else {
+        let Some(held) = self.track.active_mut() else {
             self.active = false;
             return;
         };

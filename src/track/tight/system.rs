@@ -4,9 +4,9 @@
 use nalgebra::SVector;
 
 use super::config::{PairBiasSettings, TightEkfConfig};
-use super::firing::{Arrival, Counts, Fused};
+use super::firing::{Counts, Fused, Reception};
 use super::sensors::{MAX_SENSOR_STATES, StateLayout};
-use super::state::Track;
+use super::state::TrackState;
 use crate::error::Result;
 use crate::geometry::{Body, MAX_RECEIVERS, Transmitter, wrap_angle};
 use crate::track::kalman::{
@@ -17,13 +17,14 @@ use crate::track::motion::{
     ALPHA, FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, SinCos, StateSlot, Step, X, Y, Z, chain_row,
 };
 use crate::track::range_row::range_row;
+use crate::track::smooth::SlotRole;
 
 type State<const N: usize> = SVector<f64, N>;
 
 /// The measurement and motion model of the tight filter: everything but
 /// the track, so a step can borrow it and the track at once.
 #[derive(Debug, Clone)]
-pub(super) struct FilterModel {
+pub(super) struct System {
     pub config: TightEkfConfig,
     pub transmitters: Vec<Transmitter>,
     pub body: Body,
@@ -53,7 +54,7 @@ const STILL_SPEED: f64 = 0.05;
 /// caught over a cycle instead (see `TightEkf`).
 const REST_EXIT_NIS: f64 = 6.0;
 
-impl FilterModel {
+impl System {
     /// The motion model's own states.
     pub fn own_states(&self) -> &'static [StateSlot] {
         self.config.motion.own_states()
@@ -97,6 +98,39 @@ impl FilterModel {
         })
     }
 
+    /// What state `slot` is, for a smoother.
+    pub fn slot_role(&self, slot: usize) -> SlotRole {
+        let first_bias = self.first_bias();
+        match slot.checked_sub(FIRST_OWN) {
+            None => SlotRole {
+                angle: slot == PSI,
+                ..SlotRole::default()
+            },
+            Some(i) if slot < self.config.motion.state_len() => {
+                let own = self.own_states()[i];
+                SlotRole {
+                    angle: own.angle,
+                    reverses: own.reverses,
+                    shared_prior: None,
+                }
+            }
+            // A sensor state: both passes start from its prior.
+            Some(_) if slot < first_bias => {
+                let state = self.layout.sensor_state_at(slot);
+                SlotRole {
+                    angle: false,
+                    reverses: state.is_some_and(|s| s.state.reverses),
+                    shared_prior: state.map(|s| s.state.prior),
+                }
+            }
+            // A pair bias: both passes start from its stationary prior.
+            Some(_) => SlotRole {
+                shared_prior: self.config.pair_bias.map(|b| b.sigma * b.sigma),
+                ..SlotRole::default()
+            },
+        }
+    }
+
     /// The number of transmitter–receiver pairs.
     pub fn pairs(&self) -> usize {
         self.transmitters.len() * self.body.receiver_count()
@@ -124,7 +158,12 @@ impl FilterModel {
     /// Propagates the track by `dt` seconds with `motion` (the model the
     /// settings name).
     #[inline]
-    pub fn predict<M: Motion, const N: usize>(&self, motion: M, track: &mut Track<N>, dt: f64) {
+    pub fn predict<M: Motion, const N: usize>(
+        &self,
+        motion: M,
+        track: &mut TrackState<N>,
+        dt: f64,
+    ) {
         let Step {
             state,
             jacobian,
@@ -156,8 +195,8 @@ impl FilterModel {
         &self,
         motion: M,
         transmitter: usize,
-        arrivals: &[Arrival],
-        track: &mut Track<N>,
+        arrivals: &[Reception],
+        track: &mut TrackState<N>,
         counts: &mut Counts,
         score: bool,
     ) -> Result<Fused> {
@@ -215,8 +254,8 @@ impl FilterModel {
         &self,
         motion: M,
         transmitter: usize,
-        arrivals: &[Arrival],
-        track: &mut Track<N>,
+        arrivals: &[Reception],
+        track: &mut TrackState<N>,
         score: bool,
     ) -> Result<Fused> {
         if track.at_rest {
@@ -294,8 +333,8 @@ impl FilterModel {
         &self,
         motion: M,
         transmitter: usize,
-        arrivals: &[Arrival],
-        track: &mut Track<N>,
+        arrivals: &[Reception],
+        track: &mut TrackState<N>,
     ) -> Result<Fused> {
         // Covariance and state move to the first arrival. Each later arrival
         // (at most a few milliseconds after) is fused through the motion
@@ -437,7 +476,7 @@ fn held_at_rest(slot: &StateSlot) -> bool {
 /// Holds the body at rest: its speeds and rates zero and certain (a
 /// zero-velocity update), so the ranges of the hold add up as in one
 /// static fit.
-pub(super) fn hold_at_rest<M: Motion, const N: usize>(track: &mut Track<N>) {
+pub(super) fn hold_at_rest<M: Motion, const N: usize>(track: &mut TrackState<N>) {
     for (i, slot) in M::STATES.iter().enumerate() {
         if held_at_rest(slot) {
             let k = FIRST_OWN + i;
@@ -449,7 +488,10 @@ pub(super) fn hold_at_rest<M: Motion, const N: usize>(track: &mut Track<N>) {
 }
 
 /// Ends the hold: the speeds and rates get their priors back.
-pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config: &TightEkfConfig) {
+pub(super) fn leave_rest<M: Motion, const N: usize>(
+    track: &mut TrackState<N>,
+    config: &TightEkfConfig,
+) {
     track.at_rest = false;
     // The hold held the position and heading exactly: they get back the
     // process noise of the moments before the ranges showed the motion (a
@@ -477,7 +519,7 @@ pub(super) fn leave_rest<M: Motion, const N: usize>(track: &mut Track<N>, config
 /// position used to gain the whole manoeuvre's spread (0.5 m/s over the
 /// interval) every way and no shift: a robot that set off at 1 m/s in the
 /// paper's room erred 13.1 mm over the next 0.1 s, now 8.6 mm.
-pub(super) fn change_speed<const N: usize>(track: &mut Track<N>, change: f64, elapsed: f64) {
+pub(super) fn change_speed<const N: usize>(track: &mut TrackState<N>, change: f64, elapsed: f64) {
     let half = 0.5 * change * elapsed.max(0.0);
     let (s, c) = track.sin_cos;
     track.x[X] += half * c;
@@ -494,7 +536,7 @@ pub(super) fn change_speed<const N: usize>(track: &mut Track<N>, change: f64, el
 /// Widens the velocities, position and heading of `track` for a motion
 /// change (speed standard deviation `v`) that acted over the `elapsed`
 /// seconds since the last fused arrival.
-fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut Track<N>, v: f64, elapsed: f64) {
+fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut TrackState<N>, v: f64, elapsed: f64) {
     let p = &mut track.p;
     for (i, slot) in M::STATES.iter().enumerate() {
         if slot.velocity {
@@ -512,7 +554,7 @@ fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut Track<N>, v: f64, 
 /// Each bias decays by φ = e^(−dt/τ) and gains σ²(1 − φ²): rows and columns
 /// of the biases scale by φ (their block by φ²).
 fn decay_biases<const N: usize>(
-    track: &mut Track<N>,
+    track: &mut TrackState<N>,
     first_bias: usize,
     bias: &PairBiasSettings,
     dt: f64,

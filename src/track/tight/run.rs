@@ -1,0 +1,589 @@
+//! The tight filter's run: its track, the alternatives it keeps beside it
+//! (the heading search, the copy held at rest, the motion mix), its start
+//! and restart, and what it has counted. Everything that changes as the
+//! filter runs, and so what the history saves; the [`System`] it runs in
+//! is handed to every step.
+
+use super::config::TightEkfConfig;
+use super::divergence::{self, Divergence};
+use super::firing::{Counts, Fused, Reception};
+use super::heading_search::HeadingSearch;
+use super::held::HeldCopy;
+use super::history::Checkpoint;
+use super::mix::Mix;
+use super::start::{self, Carried, RecentFirings, Start};
+use super::system::System;
+use super::track::Track;
+use crate::error::{Error, Result};
+use crate::estimator::check_event;
+use crate::event::MeasurementEvent;
+use crate::geometry::MAX_RECEIVERS;
+use crate::track::measure::Measurement;
+use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
+use crate::track::start_problem::StartProblem;
+
+/// What changes as the filter runs: everything but its fixed model and its
+/// history, and so what a checkpoint of the history saves.
+#[derive(Debug, Clone)]
+pub(super) struct RunState {
+    pub track: Track,
+    /// The latest firings, for a start or a restart.
+    pub recent: RecentFirings,
+    /// What a lost track knew that a restart keeps.
+    pub carried: Option<Carried>,
+    /// Why the latest try to start failed.
+    pub start_problem: Option<StartProblem>,
+    pub divergence: Divergence,
+    pub last_emission: f64,
+    pub counts: Counts,
+    /// Whether the track knows its heading: always with two receivers or
+    /// more; with one, once it has moved far enough for its course to show.
+    pub heading_known: bool,
+    /// For a body of one receiver (without pair biases), the headings
+    /// tried while the track's is unknown.
+    pub search: Option<Box<HeadingSearch>>,
+    /// A copy of the track held at rest while it may be standing, reported
+    /// while the ranges favour it (see `rest`).
+    pub held: Box<HeldCopy>,
+    /// With [`TightEkfConfig::motion_mix`], the track moved by the smooth
+    /// model beside this one's (see `mix`).
+    pub mix: Option<Box<Mix>>,
+}
+
+impl Checkpoint for RunState {
+    /// Copies `other` in, reusing the storage this one holds (a
+    /// checkpoint's, made with the history): no allocation.
+    fn copy_from(&mut self, other: &Self) {
+        self.track.copy_from(&other.track);
+        self.recent.copy_from(&other.recent);
+        self.carried = other.carried;
+        self.start_problem = other.start_problem;
+        self.divergence.copy_from(&other.divergence);
+        self.last_emission = other.last_emission;
+        self.counts = other.counts;
+        self.heading_known = other.heading_known;
+        self.search.clone_from(&other.search);
+        self.held.clone_from(&other.held);
+        self.mix.clone_from(&other.mix);
+    }
+}
+
+/// How much older than the track a sensor reading may be, seconds: the
+/// track's time is its last range's reception, up to a flight time after
+/// the firing; a reading from that interval is fused at the track's time
+/// (a rate or heading changes little in 0.1 s).
+const READING_LAG: f64 = 0.1;
+
+/// Firings between full checks of the covariance (an LDLᵀ factorisation,
+/// N³/6 multiply-adds: about 220 for the eleven unbiased states, 13,000
+/// with 32 pair biases): a small share of the work, and a covariance
+/// broken by rounding is caught within a few seconds.
+const FULL_CHECK_INTERVAL: usize = 64;
+
+/// A prediction longer than this (seconds, many firing intervals) is
+/// followed by a full check of the covariance too: across a long gap the
+/// process noise grows the variances by many orders of magnitude, and the
+/// firing after it shrinks them again, where rounding can leave the
+/// covariance indefinite with every variance still positive (after 661 s
+/// with the largest accepted noise densities and ranges of 10⁻⁸ m, an
+/// eigenvalue of −38 beside one of 66,000).
+const LONG_PREDICTION: f64 = 1.0;
+
+/// The heading standard deviation a fit must reach for a body of one
+/// receiver to know its heading, radians: 10°.
+const HEADING_FOUND: f64 = 0.175;
+
+impl RunState {
+    /// A run not started, of a filter of `config` for `transmitters`
+    /// transmitters and a body of `receivers`.
+    pub(super) fn new(config: &TightEkfConfig, transmitters: usize, receivers: usize) -> Self {
+        // Two cycles of every transmitter: a start needs one, and a restart
+        // keeps the one in which the track was lost.
+        let cycle = transmitters;
+        let receivers = receivers.max(1);
+        Self {
+            track: Track::Lost,
+            recent: RecentFirings::new(2 * cycle),
+            carried: None,
+            start_problem: None,
+            // A cycle, or more firings when a cycle holds too few ranges
+            // to judge (a body of one receiver).
+            divergence: Divergence::new(cycle.max(divergence::MIN_RANGES.div_ceil(receivers))),
+            last_emission: f64::NEG_INFINITY,
+            counts: Counts::default(),
+            heading_known: false,
+            search: (receivers == 1 && config.pair_bias.is_none())
+                .then(|| Box::new(HeadingSearch::new())),
+            held: Box::new(HeldCopy::new()),
+            // Wheels or a gyro measure the motion the mix would guess at
+            // from the ranges alone (docs/maths.md §10.5e).
+            mix: config
+                .motion_mix
+                .filter(|_| config.gyro.is_none() && config.odometry.is_none())
+                .map(|mix| Box::new(Mix::new(mix))),
+        }
+    }
+
+    /// The reported mean and variance of state `k` (see
+    /// [`reported`](Self::reported)), mixed with the smooth track's while
+    /// a motion mix runs.
+    pub(super) fn reported_entry(&self, system: &System, k: usize) -> Option<(f64, f64)> {
+        let own = self.reported().active()?.entry(k);
+        Some(match self.reported_mix() {
+            Some(mix) => mix.entry(own, k, system.slot_role(k).angle),
+            None => own,
+        })
+    }
+
+    /// The motion mix, while its mixture is reported: not while the copy
+    /// held at rest leads.
+    pub(super) fn reported_mix(&self) -> Option<&Mix> {
+        if self.held.leading().is_some() {
+            return None;
+        }
+        self.mix.as_deref()
+    }
+
+    /// The track whose estimate is reported: the copy held at rest while
+    /// the ranges favour it, else the track.
+    pub(super) fn reported(&self) -> &Track {
+        if matches!(self.track, Track::Lost) {
+            return &self.track;
+        }
+        self.held.leading().unwrap_or(&self.track)
+    }
+
+    /// Starts the track from `start`, pair biases (if any) at zero with
+    /// their stationary spread.
+    pub(super) fn initialise(&mut self, system: &System, start: &Start) {
+        let c = &system.config;
+        let bias_variance = c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma);
+        let at_rest = self.at_rest(system, start);
+        let mut start = *start;
+        if at_rest {
+            // Held from the first estimate: speeds and rates zero and certain.
+            for (i, slot) in system.own_states().iter().enumerate() {
+                if !slot.angle {
+                    let k = FIRST_OWN + i;
+                    start.x[k] = 0.0;
+                    start.p.row_mut(k).fill(0.0);
+                    start.p.column_mut(k).fill(0.0);
+                }
+            }
+        }
+        // A search running gives the track back the rate sensors' states
+        // its hypotheses held fixed.
+        if let Some(search) = self.search.as_deref_mut() {
+            search.clear(&mut self.track);
+        }
+        // What the sensors' states learnt survives a restart: a gyro's
+        // bias and the wheels' scales do not change with the robot's place.
+        let learnt = system.layout.sensor_states.map(|state| {
+            let slot = state?.slot;
+            Some((slot, self.track.active()?.entry(slot)))
+        });
+        self.track = Track::from_start(system, &start, bias_variance, at_rest);
+        if let Some(track) = self.track.active_mut() {
+            for (slot, (mean, variance)) in learnt.into_iter().flatten() {
+                track.set_entry(slot, mean, variance);
+            }
+        }
+        self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
+        self.counts.starts += 1;
+        self.held.clear();
+        self.park_mix();
+        self.divergence.clear();
+        self.start_problem = None;
+        self.counts.consecutive_manoeuvres = 0;
+        self.counts.since_heading_fit = 0;
+    }
+
+    /// Whether a start finds the body at rest, to hold it there (with
+    /// [`TightEkfConfig::stationary_start`]): its speeds and rates within
+    /// two standard deviations of zero, and the speed below 5 cm/s.
+    pub(super) fn at_rest(&self, system: &System, start: &Start) -> bool {
+        if !system.config.stationary_start {
+            return false;
+        }
+        system.may_be_standing(|k| start.x[k], |k| start.p[(k, k)])
+    }
+
+    /// Tries to start from the recent firings, once they hold a cycle of
+    /// every transmitter.
+    pub(super) fn try_start(&mut self, system: &System) {
+        let (heard, _) = self.recent.coverage();
+        if heard < system.transmitters.len() {
+            return;
+        }
+        match start::fit(system, &self.recent, self.carried) {
+            Ok(start) => self.initialise(system, &start),
+            Err(problem) => self.start_problem = Some(problem),
+        }
+    }
+
+    /// Starts again from this firing on when ranges come back after more
+    /// than [`TightEkfConfig::max_gap`].
+    pub(super) fn restart_after_gap(&mut self, system: &System, time: f64) {
+        let Some(track) = self.track.active() else {
+            return;
+        };
+        if time - track.time() > system.config.max_gap {
+            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
+            self.track = Track::Lost;
+            self.held.clear();
+            self.park_mix();
+            self.recent.keep_last(1);
+            self.counts.restarts += 1;
+        }
+    }
+
+    /// Fuses a firing's arrivals into the track; a window of misfits (or
+    /// two cycles of manoeuvres) loses it, to be started again from the
+    /// firings of that window.
+    /// `more_of_the_last`: the arrivals belong to the previous event's
+    /// firing, delivered apart, and count with it.
+    pub(super) fn fuse(
+        &mut self,
+        system: &System,
+        transmitter: usize,
+        arrivals: &[Reception],
+        more_of_the_last: bool,
+    ) -> Result<()> {
+        if self.track.active().is_none() {
+            return Ok(());
+        }
+        self.held.consider(system, &self.track);
+        // An event may bring no usable range (an arrival delivered apart).
+        let predicted_for = match (self.track.active(), arrivals.first()) {
+            (Some(track), Some(first)) => first.received - track.time(),
+            _ => 0.0,
+        };
+        let searching = self.search.is_some() && !self.heading_known;
+        // A firing that ends the held copy's lead shows the robot setting
+        // off (docs/maths.md §10.5b).
+        let was_leading = self.held.leading().is_some();
+        let fused = match self.search.as_deref_mut() {
+            Some(search) if searching => {
+                if let Some(mix) = self.mix.as_deref_mut() {
+                    mix.park();
+                }
+                let fused = search.fuse_firing(
+                    system,
+                    &self.track,
+                    transmitter,
+                    arrivals,
+                    &mut self.counts,
+                )?;
+                // Standing, the heading no range sees does not matter: the
+                // held copy is weighed against the likeliest hypothesis.
+                self.held.fuse_firing(system, transmitter, arrivals, &fused);
+                if was_leading && self.held.leading().is_none() {
+                    // The firing that ends the copy's lead shows the tag
+                    // setting off: each hypothesis has stood beside it, its
+                    // speed spread a standing tag's.
+                    search.set_off(system);
+                }
+                fused
+            }
+            _ => {
+                if was_leading {
+                    self.held.keep_before(&self.track);
+                }
+                let counts = self.counts;
+                let mixing = self.mix_before(system, arrivals, was_leading);
+                let fused = self.fuse_track(system, transmitter, arrivals, mixing)?;
+                if let Some(mix) = self.mix.as_deref_mut().filter(|_| mixing) {
+                    mix.fuse_firing(system, transmitter, arrivals, &fused);
+                }
+                self.held.fuse_firing(system, transmitter, arrivals, &fused);
+                if was_leading && self.held.leading().is_none() {
+                    self.fuse_set_off(system, transmitter, arrivals, fused, counts)
+                } else {
+                    fused
+                }
+            }
+        };
+        let track = self.track.active_mut().expect("checked above");
+        self.counts.firings += 1;
+        // Each step checks the covariance's diagonal; this, the whole of it,
+        // now and then, as rounding would break it slowly if at all.
+        let unsound = (self.counts.firings.is_multiple_of(FULL_CHECK_INTERVAL)
+            || predicted_for > LONG_PREDICTION)
+            && !track.covariance_is_sound();
+        let manoeuvring = self.counts.consecutive_manoeuvres > 2 * system.transmitters.len();
+        let ranges = fused.accepted + fused.rejected;
+        let diverged = if more_of_the_last {
+            self.divergence
+                .record_more(ranges, fused.rejected, fused.nis)
+        } else {
+            self.divergence.record(ranges, fused.rejected, fused.nis)
+        };
+        if track.at_rest() && self.divergence.misfits() {
+            // A cycle of ranges a little off: the body creeps away.
+            track.leave_rest(system);
+        }
+        if diverged || manoeuvring || unsound {
+            // No motion change explains a cycle of misfits (or the
+            // covariance no longer describes any state): start again from
+            // that cycle rather than coast on a wrong state.
+            self.carried = Some(Carried::from_track(track.entry(ALPHA), track.entry(Z)));
+            self.track = Track::Lost;
+            self.held.clear();
+            self.park_mix();
+            self.recent.keep_last(self.divergence.firings());
+            self.counts.restarts += 1;
+            self.try_start(system);
+        } else {
+            self.find_heading(system);
+        }
+        Ok(())
+    }
+
+    /// Before a firing into the moving track: runs the motion mix, if there
+    /// is one, when the track moves and is reported (not held, not just
+    /// set off), else parks it; whether it runs.
+    pub(super) fn mix_before(
+        &mut self,
+        system: &System,
+        arrivals: &[Reception],
+        was_leading: bool,
+    ) -> bool {
+        let Some(mix) = self.mix.as_deref_mut() else {
+            return false;
+        };
+        let moving = self.track.active().is_some_and(|t| !t.at_rest());
+        match arrivals.first() {
+            Some(first) if moving && !was_leading => {
+                mix.interact(system, &self.track, first.received);
+                true
+            }
+            _ => {
+                mix.park();
+                false
+            }
+        }
+    }
+
+    /// Stops the motion mix (see `mix`): what is done next to the track is
+    /// done to it alone.
+    pub(super) fn park_mix(&mut self) {
+        if let Some(mix) = self.mix.as_deref_mut() {
+            mix.park();
+        }
+    }
+
+    /// Fuses again a firing that ended the held copy's lead, from the
+    /// moving track before it with its speed as unknown as when a hold ends
+    /// (the robot may have set off). Kept if the ranges favour it over
+    /// `first`, the firing as the moving track first took it, and it shows
+    /// the robot clearly moving; else the first take stands. `counts`: the
+    /// filter's counts before the firing (docs/maths.md §10.5b).
+    pub(super) fn fuse_set_off(
+        &mut self,
+        system: &System,
+        transmitter: usize,
+        arrivals: &[Reception],
+        first: Fused,
+        counts: Counts,
+    ) -> Fused {
+        let first_counts = self.counts;
+        self.held.swap_before(&mut self.track);
+        self.counts = counts;
+        let track = self.track.active_mut().expect("the caller checked");
+        track.leave_rest(system);
+        match self.fuse_track(system, transmitter, arrivals, true) {
+            Ok(widened)
+                if widened.log_likelihood > first.log_likelihood
+                    && self
+                        .track
+                        .active()
+                        .is_some_and(|t| t.clearly_moving(system)) =>
+            {
+                widened
+            }
+            _ => {
+                self.held.swap_before(&mut self.track);
+                self.counts = first_counts;
+                first
+            }
+        }
+    }
+
+    /// Fuses a firing into the moving track, scored if `score` or while a
+    /// held copy runs (to weigh the two).
+    pub(super) fn fuse_track(
+        &mut self,
+        system: &System,
+        transmitter: usize,
+        arrivals: &[Reception],
+        score: bool,
+    ) -> Result<Fused> {
+        let score = score || self.held.is_active();
+        let track = self.track.active_mut().expect("the caller checked");
+        track.fuse_firing(system, transmitter, arrivals, &mut self.counts, score)
+    }
+
+    /// A track of one receiver: before its heading is known, the heading
+    /// search (see `heading_search`) runs; after, a speed clearly negative
+    /// is the same course driven forward with the heading turned by π.
+    /// Without a search (a track with pair biases), the heading stays
+    /// unknown (the linearised update would otherwise claim one from noise
+    /// in a speed near zero) and is refitted from the recent firings once a
+    /// cycle, until a fit knows it.
+    pub(super) fn find_heading(&mut self, system: &System) {
+        if system.body.receiver_count() > 1 {
+            return;
+        }
+        if !self.heading_known
+            && let Some(search) = self.search.as_deref_mut()
+        {
+            // The speed's sign is measured only by odometry.
+            let reverse = system.config.odometry.is_none();
+            let found = HEADING_FOUND * HEADING_FOUND;
+            self.heading_known = search.settle(&mut self.track, found, reverse);
+            return;
+        }
+        let Some(track) = self.track.active_mut() else {
+            return;
+        };
+        if self.heading_known {
+            let (speed, variance) = track.entry(FIRST_OWN);
+            if speed < -3.0 * variance.sqrt() {
+                track.reverse_course();
+                self.park_mix();
+            }
+            return;
+        }
+        track.forget_heading(start::UNKNOWN_HEADING_VARIANCE);
+        self.counts.since_heading_fit += 1;
+        if self.counts.since_heading_fit < system.transmitters.len() {
+            return;
+        }
+        self.counts.since_heading_fit = 0;
+        let carried = Carried::from_track(track.entry(ALPHA), track.entry(Z));
+        if let Some(start) = start::fit(system, &self.recent, Some(carried))
+            .ok()
+            .filter(|s| s.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND)
+        {
+            self.initialise(system, &start);
+        }
+    }
+
+    /// Fuses a reading of the robot's own sensors at `time`; before the
+    /// track has started it has nothing to correct, and waits.
+    pub(super) fn fuse_reading(
+        &mut self,
+        system: &System,
+        time: f64,
+        reading: &dyn Measurement,
+    ) -> Result<()> {
+        if !time.is_finite() {
+            return Err(Error::InvalidEventTime(time));
+        }
+        let Some(track) = self.track.active_mut() else {
+            self.counts.readings_waiting += 1;
+            return Ok(());
+        };
+        if time < track.time() - READING_LAG {
+            return Err(Error::NonIncreasingTime {
+                previous: track.time(),
+                current: time,
+            });
+        }
+        let (ahead, max) = (time - track.time(), system.config.max_gap);
+        if ahead > max {
+            // The ranges restart the track after such a gap; a reading
+            // alone cannot.
+            return Err(Error::TooFarAhead { ahead, max });
+        }
+        let taken = match self.search.as_deref_mut() {
+            Some(search) if !self.heading_known && search.is_seeded() => {
+                if let Some(mix) = self.mix.as_deref_mut() {
+                    mix.park();
+                }
+                let taken = search.fuse_reading(system, time, reading)?;
+                search.report(&mut self.track);
+                taken
+            }
+            _ => {
+                let taken = track.fuse_reading(system, time, reading)?;
+                if let Some(mix) = self.mix.as_deref_mut() {
+                    mix.fuse_reading(system, time, reading);
+                }
+                taken
+            }
+        };
+        self.held.fuse_reading(system, time, reading);
+        if taken {
+            self.counts.readings += 1;
+        } else {
+            self.counts.rejected_readings += 1;
+        }
+        Ok(())
+    }
+
+    /// The event's usable ranges in order of reception time `t_emit + d/c`,
+    /// sorted by insertion as they are read (a handful, usually in order
+    /// already); returns how many.
+    pub(super) fn sorted_arrivals(
+        &self,
+        system: &System,
+        event: &MeasurementEvent,
+        arrivals: &mut [Reception],
+    ) -> usize {
+        let config = &system.config;
+        let mut n = 0;
+        let flight_per_metre = 1.0 / config.speed_of_sound;
+        for (j, range) in event.ranges().iter().enumerate() {
+            // Finite and positive already (the event's invariant).
+            if let Some(d) = range.filter(|d| *d <= config.max_range) {
+                let arrival = Reception {
+                    received: event.emitted_at() + d * flight_per_metre,
+                    receiver: j,
+                    range: d,
+                    variance: event.range_sigma(j, config.range_sigma).powi(2),
+                };
+                let mut slot = n;
+                while slot > 0 && arrivals[slot - 1].received > arrival.received {
+                    arrivals[slot] = arrivals[slot - 1];
+                    slot -= 1;
+                }
+                arrivals[slot] = arrival;
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Fuses one firing's ranges now.
+    pub(super) fn fuse_event(&mut self, system: &System, event: &MeasurementEvent) -> Result<()> {
+        check_event(
+            event,
+            self.last_emission,
+            system.transmitters.len(),
+            system.body.receiver_count(),
+        )?;
+        self.last_emission = event.emitted_at();
+        let mut arrivals = [Reception::default(); MAX_RECEIVERS];
+        let n = self.sorted_arrivals(system, event, &mut arrivals);
+        self.recent
+            .forget_before(event.emitted_at() - system.config.max_gap);
+        let more_of_the_last =
+            self.recent
+                .push(event.transmitter(), event.emitted_at(), &arrivals[..n]);
+        if n > 0 {
+            self.restart_after_gap(system, event.emitted_at());
+        }
+        if matches!(self.track, Track::Lost) {
+            self.try_start(system);
+        } else {
+            self.fuse(
+                system,
+                event.transmitter(),
+                &arrivals[..n],
+                more_of_the_last,
+            )?;
+        }
+        Ok(())
+    }
+}
