@@ -6,6 +6,7 @@
 //!   a firing (everything but the state);
 //! - `track`: the state and covariance, sized once for the motion model.
 
+mod alternatives;
 mod config;
 mod divergence;
 mod firing;
@@ -13,6 +14,7 @@ mod heading_search;
 mod held;
 mod history;
 mod mix;
+mod ranges;
 mod reading;
 mod run;
 mod sensors;
