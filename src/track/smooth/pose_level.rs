@@ -45,7 +45,7 @@ use crate::input::Input;
 /// ```
 ///
 /// # Errors
-/// [`Error::NonIncreasingTime`] for events out of time order; those of
+/// [`Error::NonIncreasingTime`](crate::Error::NonIncreasingTime) for events out of time order; those of
 /// `make`.
 pub fn smooth<E: Estimator>(
     events: &[MeasurementEvent],

@@ -34,7 +34,7 @@ const MAX_STATE_LEN: usize = 64;
 const CHUNK: usize = 256;
 
 /// The full two-filter smoother of a [`Reversible`] filter such as
-/// [`TightEkf`](crate::TightEkf): like [`smooth`], but at each epoch the
+/// [`TightEkf`](crate::TightEkf): like [`smooth`](super::smooth), but at each epoch the
 /// forward filter's whole state (pose, speed, yaw rate, sideslip, pair
 /// biases) is combined with the backward pass's *prediction*
 /// to that epoch from the later ones, so no range enters twice, and the pair
@@ -42,12 +42,12 @@ const CHUNK: usize = 256;
 /// a linear model this is the optimal fixed-interval smoother; here it is
 /// that up to linearisation. The errors of the two passes, correlated
 /// through the biases they share, are then weighed correctly, which the
-/// pose-level combination of [`smooth`] cannot do.
+/// pose-level combination of [`smooth`](super::smooth) cannot do.
 ///
 /// The backward pass is run twice (once to leave a checkpoint every 256
 /// epochs, then chunk by chunk beside the forward pass), so memory stays
 /// at a few megabytes whatever the log's length. Radio logs only, as
-/// [`smooth`].
+/// [`smooth`](super::smooth).
 ///
 /// ```
 /// use usat::{TightEkf, TightEkfConfig};
@@ -74,7 +74,7 @@ pub fn smooth_states<F: Reversible>(
     smooth_states_inputs(&ranges_of(events), make)
 }
 
-/// [`smooth_states`] of a log of every input kind, as [`smooth_inputs`].
+/// [`smooth_states`] of a log of every input kind, as [`smooth_inputs`](super::smooth_inputs).
 ///
 /// # Errors
 /// As [`smooth_states`].
