@@ -8,6 +8,7 @@
 
 mod alternatives;
 mod config;
+mod dispatch;
 mod divergence;
 mod firing;
 mod heading_search;
@@ -16,9 +17,11 @@ mod history;
 mod mix;
 mod ranges;
 mod reading;
+mod recent;
 mod run;
 mod sensors;
 mod start;
+mod start_fit;
 mod state;
 mod system;
 mod track;

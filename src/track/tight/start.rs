@@ -1,6 +1,6 @@
-//! Starting the tight filter from a batch of recent ranges, and the window
-//! of recent firings that a start (or a restart after the track is lost)
-//! is fitted to.
+//! Starting the tight filter from a batch of recent ranges (the window of
+//! recent firings in `recent`), for a start or a restart after the track
+//! is lost.
 //!
 //! A filter started from one snapshot fix inherits that fix's errors with
 //! a covariance that does not describe them: a fix of one cycle takes an
@@ -14,7 +14,7 @@
 
 use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 
-use super::firing::Reception;
+use super::recent::{Firing, RecentFirings};
 use super::system::System;
 use crate::estimator::MAX_TRANSMITTERS;
 use crate::geometry::{MAX_RECEIVERS, Transmitter, wrap_angle};
@@ -29,151 +29,6 @@ use crate::track::start_problem::StartProblem;
 pub(super) type FitState = SVector<f64, MAX_MOTION_STATES>;
 /// Its covariance.
 pub(super) type FitCovariance = SMatrix<f64, MAX_MOTION_STATES, MAX_MOTION_STATES>;
-
-/// One firing's usable arrivals, kept for a start.
-#[derive(Debug, Clone, Copy, Default)]
-pub(super) struct Firing {
-    transmitter: usize,
-    /// Its emission time, seconds: with the transmitter, which firing it is.
-    emitted: f64,
-    arrivals: [Reception; MAX_RECEIVERS],
-    count: usize,
-}
-
-impl Firing {
-    fn arrivals(&self) -> &[Reception] {
-        &self.arrivals[..self.count]
-    }
-
-    /// Adds an arrival delivered apart from the rest of its firing: in
-    /// order of reception, replacing an earlier one of the same receiver.
-    fn add(&mut self, arrival: Reception) {
-        if let Some(same) = self.arrivals[..self.count]
-            .iter_mut()
-            .find(|a| a.receiver == arrival.receiver)
-        {
-            *same = arrival;
-        } else if self.count < MAX_RECEIVERS {
-            self.arrivals[self.count] = arrival;
-            self.count += 1;
-        }
-        self.arrivals[..self.count].sort_by(|a, b| a.received.total_cmp(&b.received));
-    }
-}
-
-/// The latest firings, oldest first, in a ring sized once.
-#[derive(Debug, Clone)]
-pub(super) struct RecentFirings {
-    ring: Vec<Firing>,
-    /// Index of the oldest firing.
-    first: usize,
-    len: usize,
-}
-
-impl RecentFirings {
-    /// Room for `capacity` firings (at least one).
-    pub fn new(capacity: usize) -> Self {
-        Self {
-            ring: vec![Firing::default(); capacity.max(1)],
-            first: 0,
-            len: 0,
-        }
-    }
-
-    /// Adds a firing, dropping the oldest when full; arrivals of the latest
-    /// firing (the same transmitter and emission time, delivered in several
-    /// events) join it instead. Returns whether they joined it.
-    pub fn push(&mut self, transmitter: usize, emitted: f64, arrivals: &[Reception]) -> bool {
-        if let Some(last) = self.last_mut()
-            && last.transmitter == transmitter
-            && last.emitted == emitted
-        {
-            for arrival in arrivals {
-                last.add(*arrival);
-            }
-            return true;
-        }
-        let capacity = self.ring.len();
-        // A wrap, not a remainder: no division per firing.
-        let mut slot = self.first + self.len;
-        if slot >= capacity {
-            slot -= capacity;
-        }
-        let firing = &mut self.ring[slot];
-        firing.transmitter = transmitter;
-        firing.emitted = emitted;
-        firing.count = arrivals.len().min(MAX_RECEIVERS);
-        firing.arrivals[..firing.count].copy_from_slice(&arrivals[..firing.count]);
-        if self.len == capacity {
-            self.first += 1;
-            if self.first == capacity {
-                self.first = 0;
-            }
-        } else {
-            self.len += 1;
-        }
-        false
-    }
-
-    /// The latest firing.
-    fn last_mut(&mut self) -> Option<&mut Firing> {
-        let k = self.len.checked_sub(1)?;
-        let mut slot = self.first + k;
-        if slot >= self.ring.len() {
-            slot -= self.ring.len();
-        }
-        Some(&mut self.ring[slot])
-    }
-
-    /// Copies `other` (of the same capacity) in, without allocating.
-    pub fn copy_from(&mut self, other: &RecentFirings) {
-        self.ring.copy_from_slice(&other.ring);
-        self.first = other.first;
-        self.len = other.len;
-    }
-
-    /// Whether the window holds as many firings as it can.
-    pub fn is_full(&self) -> bool {
-        self.len == self.ring.len()
-    }
-
-    /// Drops the firings emitted before `time`: a start must not fit one
-    /// motion across a gap longer than the filter bridges (a window holding
-    /// a firing 10¹¹³ s older gave the start a covariance of 10¹⁰⁸ m²).
-    pub fn forget_before(&mut self, time: f64) {
-        while self.len > 0 && self.ring[self.first].emitted < time {
-            self.first += 1;
-            if self.first == self.ring.len() {
-                self.first = 0;
-            }
-            self.len -= 1;
-        }
-    }
-
-    /// Keeps only the latest `n` firings.
-    pub fn keep_last(&mut self, n: usize) {
-        let drop = self.len.saturating_sub(n);
-        self.first = (self.first + drop) % self.ring.len();
-        self.len -= drop;
-    }
-
-    /// The firings, oldest first.
-    pub fn iter(&self) -> impl Iterator<Item = &Firing> + '_ {
-        (0..self.len).map(move |k| &self.ring[(self.first + k) % self.ring.len()])
-    }
-
-    /// How many transmitters the window has heard, and how many ranges it
-    /// holds.
-    pub fn coverage(&self) -> (usize, usize) {
-        let mut heard = 0u64;
-        let mut ranges = 0;
-        for firing in self.iter().filter(|f| f.count > 0) {
-            heard |= 1 << firing.transmitter.min(63);
-            ranges += firing.count;
-        }
-        (heard.count_ones() as usize, ranges)
-    }
-}
 
 /// A fitted start: the motion state at `time`, its covariance, and the fit's
 /// normalised residual.
@@ -212,16 +67,16 @@ pub(super) const UNKNOWN_HEADING_VARIANCE: f64 = std::f64::consts::PI * std::f64
 
 /// Huber's tuning constant: residuals beyond 2 σ count linearly, so one
 /// echo cannot drag the fit.
-const HUBER: f64 = 2.0;
+pub(super) const HUBER: f64 = 2.0;
 /// The difference of robust cost (χ²) below which a fit and its mirror
 /// image explain the ranges alike: five standard deviations (α and the
 /// height trade against each other near the plane, so a smaller
 /// difference can come from noise).
 const AMBIGUOUS_COST: f64 = 25.0;
 /// Huber's constant for the prior on α, in its σ.
-const PRIOR_HUBER: f64 = 0.5;
+pub(super) const PRIOR_HUBER: f64 = 0.5;
 /// Residuals beyond this many σ after the first fit are dropped as echoes.
-const OUTLIER: f64 = 5.0;
+pub(super) const OUTLIER: f64 = 5.0;
 /// The largest χ² per degree of freedom of an accepted fit.
 const MAX_MISFIT: f64 = 25.0;
 /// Gauss–Newton iterations per fit.
@@ -308,14 +163,6 @@ impl MotionVisitor for Fit<'_> {
     }
 }
 
-/// The normal equations of a Gauss–Newton step as they are summed, and
-/// the cost at the state they are taken at.
-struct Normal {
-    a: FitCovariance,
-    b: FitState,
-    cost: f64,
-}
-
 /// A plane to reflect guesses in.
 struct Mirror {
     centroid: Vector3<f64>,
@@ -340,25 +187,25 @@ impl Mirror {
 }
 
 /// The normal equations' pieces that stay fixed over a fit.
-struct Problem<'a, M> {
-    model: &'a System,
-    motion: M,
-    recent: &'a RecentFirings,
+pub(super) struct Problem<'a, M> {
+    pub(super) model: &'a System,
+    pub(super) motion: M,
+    pub(super) recent: &'a RecentFirings,
     /// The reference time: the latest reception.
-    time: f64,
+    pub(super) time: f64,
     /// Which states the fit estimates.
-    free: [bool; MAX_MOTION_STATES],
+    pub(super) free: [bool; MAX_MOTION_STATES],
     /// Prior mean and information of each state.
-    prior: [(f64, f64); MAX_MOTION_STATES],
+    pub(super) prior: [(f64, f64); MAX_MOTION_STATES],
     /// Ranges in the window.
-    ranges: usize,
+    pub(super) ranges: usize,
     /// Whether α's prior is the settings' (robust) or a lost track's.
-    robust_alpha: bool,
+    pub(super) robust_alpha: bool,
     /// The variance a range has beyond its noise: the pair biases' spread,
     /// which the fit does not estimate.
-    extra_variance: f64,
+    pub(super) extra_variance: f64,
     /// Earliest reception, seconds.
-    earliest: f64,
+    pub(super) earliest: f64,
 }
 
 impl<'a, M: Motion> Problem<'a, M> {
@@ -555,94 +402,6 @@ impl<'a, M: Motion> Problem<'a, M> {
             x[FIRST_OWN] = -x[FIRST_OWN];
         }
         x
-    }
-
-    /// `(A, b, cost)` of one Gauss–Newton step at `x`: `A = Σ w hᵀh/r` plus
-    /// the prior information, `b` the matching gradient; held states get a
-    /// unit diagonal and no step.
-    fn normal_equations(
-        &self,
-        x: &FitState,
-        inliers_of: Option<&FitState>,
-        robust: bool,
-    ) -> Option<(FitCovariance, FitState, f64)> {
-        let mut normal = Normal {
-            a: FitCovariance::zeros(),
-            b: FitState::zeros(),
-            cost: 0.0,
-        };
-        let sin_cos = x[PSI].sin_cos();
-        let reference = inliers_of.map(|r| (r, r[PSI].sin_cos()));
-        for firing in self.recent.iter() {
-            for arrival in firing.arrivals() {
-                let delta = arrival.received - self.time;
-                let sigma = (arrival.variance + self.extra_variance).sqrt();
-                let residual = |state: &FitState, sin_cos| {
-                    let (row, expected) = self.model.arrival_row(
-                        self.motion,
-                        state,
-                        sin_cos,
-                        delta,
-                        firing.transmitter,
-                        arrival.receiver,
-                    );
-                    (row, arrival.range - expected)
-                };
-                if let Some((r, r_sin_cos)) = reference
-                    && residual(r, r_sin_cos).1.abs() > OUTLIER * sigma
-                {
-                    continue;
-                }
-                let (row, e) = residual(x, sin_cos);
-                self.add_range(&mut normal, row / sigma, e / sigma, robust);
-            }
-        }
-        self.add_priors(&mut normal, x);
-        let Normal { a, b, cost } = normal;
-        cost.is_finite().then_some((a, b, cost))
-    }
-
-    /// Adds one range's row `h` and normalised residual `e` (Huber-weighted
-    /// if `robust`), with the held states' entries left out.
-    fn add_range(&self, normal: &mut Normal, mut h: FitState, e: f64, robust: bool) {
-        let large = robust && e.abs() > HUBER;
-        let weight = if large { HUBER / e.abs() } else { 1.0 };
-        normal.cost += if large {
-            HUBER * (2.0 * e.abs() - HUBER)
-        } else {
-            e * e
-        };
-        for (k, free) in self.free.iter().enumerate() {
-            if !free {
-                h[k] = 0.0;
-            }
-        }
-        normal.a += weight * h * h.transpose();
-        normal.b += weight * e * h;
-    }
-
-    /// Adds the priors at `x`, and a unit diagonal for the held states.
-    fn add_priors(&self, normal: &mut Normal, x: &FitState) {
-        for (k, &(mean, information)) in self.prior.iter().enumerate() {
-            if !self.free[k] {
-                normal.a[(k, k)] = 1.0;
-                continue;
-            }
-            let d = if k == PSI { 0.0 } else { mean - x[k] };
-            // The speed of sound a setup names can be off by more than its
-            // stated spread (a thermometer in the wrong place): the prior on
-            // α counts fully near its mean and linearly beyond PRIOR_HUBER of
-            // its σ, so the ranges correct a bad one.
-            let e = d * information.sqrt();
-            let weight = if k == ALPHA && self.robust_alpha && e.abs() > PRIOR_HUBER {
-                PRIOR_HUBER / e.abs()
-            } else {
-                1.0
-            };
-            normal.a[(k, k)] += weight * information;
-            normal.b[k] += weight * information * d;
-            normal.cost += weight * information * d * d;
-        }
     }
 
     /// The fitted start: the state, the inverse of the information at it
