@@ -88,7 +88,7 @@ fn the_papers_runs_smooth_better_than_they_filter() {
                 .powi(2);
             s += score(&smoothed.estimates, truth).position.rms.powi(2);
         }
-        // Measured (4 seeds): 0.5 m/s 5.9 → 4.1 mm, 1 m/s 7.0 → 4.6 mm.
+        // Measured (4 seeds): 0.5 m/s 6.24 → 4.23 mm, 1 m/s 7.65 → 4.73 mm.
         assert!(
             s < 0.8f64.powi(2) * f,
             "{speed} m/s: {:.2} vs {:.2} mm",

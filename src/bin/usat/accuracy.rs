@@ -178,18 +178,26 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
         .map_or(f64::INFINITY, |f| f.event.emitted_at());
     let csv = o.format == "csv";
     if csv {
-        println!("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg");
+        crate::outln!("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg");
     } else {
         let path = o.speed_scale_sigma.map_or("path known".into(), |s| {
             format!("path known but for its length (±{:.1} %)", s * 100.0)
         });
-        println!(
+        crate::outln!(
             "Cramér–Rao bound along the run of {} (seed {}), {path}: position mm, heading °",
-            o.setup, o.seed
+            o.setup,
+            o.seed
         );
-        println!(
+        crate::outln!(
             "{:>8}{:>10}{:>10}{:>10}{:>10}{:>11}   {:>16}{:>11}",
-            "t s", "x", "y", "z", "3-D", "heading", "3-D, height known", "heading"
+            "t s",
+            "x",
+            "y",
+            "z",
+            "3-D",
+            "heading",
+            "3-D, height known",
+            "heading"
         );
     }
     let degrees =
@@ -203,7 +211,7 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
         if csv {
             for (label, p) in [("estimated", a), ("known", b)] {
                 let e = p.position;
-                println!(
+                crate::outln!(
                     "{:.4},{label},{:.4},{:.4},{:.4},{:.4},{}",
                     p.time,
                     e.x * 1e3,
@@ -215,7 +223,7 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
             }
         } else {
             let e = a.position;
-            println!(
+            crate::outln!(
                 "{:>8.3}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{:>11}   {:>16.2}{:>11}",
                 a.time,
                 e.x * 1e3,
@@ -239,7 +247,7 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
         let rms = |bound: &usat::sim::path_bound::BoundAlongPath| {
             bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3)
         };
-        println!(
+        crate::outln!(
             "RMS over the {} firings from the first full cycle: {:.2} mm, height known {:.2} mm",
             times().count(),
             rms(&estimated),
@@ -263,9 +271,9 @@ fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
     let alpha_prior_sigma = filter.estimate_alpha.then_some(filter.alpha_prior_sigma);
     let csv = o.format == "csv";
     if csv {
-        println!("height,cycles,x_mm,y_mm,z_mm,p_mm,heading_deg,alpha");
+        crate::outln!("height,cycles,x_mm,y_mm,z_mm,p_mm,heading_deg,alpha");
     } else {
-        println!(
+        crate::outln!(
             "Cramér–Rao bound of a body standing at ({x}, {y}, {z}) m, heading {}°, σ_d = {} mm, {} transmitters × {} receivers a cycle",
             o.heading,
             range_sigma * 1e3,
@@ -276,13 +284,19 @@ fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
     for known_height in [false, true] {
         let label = if known_height { "known" } else { "estimated" };
         if !csv {
-            println!(
+            crate::outln!(
                 "
 height {label}"
             );
-            println!(
+            crate::outln!(
                 "{:>8}{:>10}{:>10}{:>10}{:>10}{:>12}{:>10}",
-                "cycles", "x mm", "y mm", "z mm", "3-D mm", "heading °", "α"
+                "cycles",
+                "x mm",
+                "y mm",
+                "z mm",
+                "3-D mm",
+                "heading °",
+                "α"
             );
         }
         for &cycles in &o.cycles {
@@ -301,7 +315,7 @@ height {label}"
                     .heading
                     .map_or(String::new(), |h| format!("{:.5}", h.to_degrees()));
                 let alpha = bound.alpha.map_or(String::new(), |a| format!("{a:.6}"));
-                println!(
+                crate::outln!(
                     "{label},{cycles},{:.4},{:.4},{:.4},{:.4},{heading},{alpha}",
                     p.x * 1e3,
                     p.y * 1e3,
@@ -313,7 +327,7 @@ height {label}"
                     .heading
                     .map_or("unseen".into(), |h| format!("{:.4}", h.to_degrees()));
                 let alpha = bound.alpha.map_or("known".into(), |a| format!("{a:.5}"));
-                println!(
+                crate::outln!(
                     "{cycles:>8}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{heading:>12}{alpha:>10}",
                     p.x * 1e3,
                     p.y * 1e3,
@@ -344,9 +358,9 @@ fn run_static(o: &StaticOptions) -> Result<(), Failure> {
     ];
     let csv = o.format == "csv";
     if csv {
-        println!("layout,solver,axis,rms_mm,crlb_mm");
+        crate::outln!("layout,solver,axis,rms_mm,crlb_mm");
     } else {
-        println!(
+        crate::outln!(
             "Static accuracy at ({x}, {y}, {z}) m, {} fixes, σ_d = {} mm, seed {}",
             o.fixes,
             o.range_sigma * 1e3,
@@ -362,10 +376,14 @@ fn run_static(o: &StaticOptions) -> Result<(), Failure> {
             }
         };
         if !csv {
-            println!("\nLayout {layout_name}   RMS error / Cramér–Rao bound [mm]");
-            println!(
+            crate::outln!("\nLayout {layout_name}   RMS error / Cramér–Rao bound [mm]");
+            crate::outln!(
                 "{:<16}{:>22}{:>22}{:>22}{:>22}",
-                "solver", "x", "y", "z", "3-D"
+                "solver",
+                "x",
+                "y",
+                "z",
+                "3-D"
             );
         }
         for (solver_name, solver) in &solvers {
@@ -389,7 +407,7 @@ fn report_static(
     match (rms.map(AxisErrors::to_array), csv) {
         (Ok(rms), true) => {
             for (axis, (r, b)) in ["x", "y", "z", "p"].iter().zip(rms.iter().zip(&bound)) {
-                println!("{layout},{solver},{axis},{:.4},{:.4}", r * 1e3, b * 1e3);
+                crate::outln!("{layout},{solver},{axis},{:.4},{:.4}", r * 1e3, b * 1e3);
             }
         }
         (Ok(rms), false) => {
@@ -397,10 +415,10 @@ fn report_static(
                 let cell = format!("{:.2}/{:.2} ({:.2}×)", r * 1e3, b * 1e3, r / b);
                 format!("{cell:>22}")
             });
-            println!("{solver:<16}{}", cells.collect::<String>());
+            crate::outln!("{solver:<16}{}", cells.collect::<String>());
         }
         (Err(e), true) => eprintln!("# {layout},{solver}: {e}"),
-        (Err(e), false) => println!("{solver:<16}rejected: {e}"),
+        (Err(e), false) => crate::outln!("{solver:<16}rejected: {e}"),
     }
 }
 
@@ -411,9 +429,9 @@ fn run_toa(o: &ToaOptions) -> Result<(), Failure> {
     };
     let csv = o.format == "csv";
     if csv {
-        println!("detector,snr_db,rms_us,bias_us,detect_rate,crlb_us");
+        crate::outln!("detector,snr_db,rms_us,bias_us,detect_rate,crlb_us");
     } else {
-        println!(
+        crate::outln!(
             "Arrival-time error, {} trials per SNR, 40 kHz 10-cycle Hann burst at 1 MHz",
             o.trials
         );
@@ -434,17 +452,22 @@ fn detector_rows<D: ArrivalDetector>(
     eprintln!("{name}: calibrating and measuring …");
     let offset = trials.calibrate(detector)?;
     if !csv {
-        println!("\n{name} (calibrated offset {:.3} µs)", offset * 1e6);
-        println!(
+        crate::outln!("\n{name} (calibrated offset {:.3} µs)", offset * 1e6);
+        crate::outln!(
             "{:>8}{:>12}{:>12}{:>12}{:>12}{:>10}",
-            "SNR dB", "RMS µs", "bias µs", "CRLB µs", "RMS/CRLB", "detected"
+            "SNR dB",
+            "RMS µs",
+            "bias µs",
+            "CRLB µs",
+            "RMS/CRLB",
+            "detected"
         );
     }
     for (k, snr_db) in (0..=30).step_by(5).enumerate() {
         let snr_db = f64::from(snr_db);
         let row = trials.measure(detector, snr_db, offset, 1000 + k as u64)?;
         if csv {
-            println!(
+            crate::outln!(
                 "{name},{snr_db},{:.5},{:.5},{:.4},{:.5}",
                 row.rms * 1e6,
                 row.bias * 1e6,
@@ -452,7 +475,7 @@ fn detector_rows<D: ArrivalDetector>(
                 row.crlb * 1e6
             );
         } else {
-            println!(
+            crate::outln!(
                 "{snr_db:>8.0}{:>12.4}{:>12.4}{:>12.4}{:>12.2}{:>9.1}%",
                 row.rms * 1e6,
                 row.bias * 1e6,

@@ -14,8 +14,11 @@
 
 mod accuracy;
 mod failure;
+mod out;
 mod paper;
+mod report;
 mod robustness;
+mod sensors;
 mod simulate;
 mod track;
 
@@ -42,6 +45,7 @@ const EXAMPLES: &str = "Examples (from a checkout of the repository):
   usat track --setup data/sample/setup.toml --log arrivals.csv --truth truth.csv --out track.csv
   usat reproduce-paper --format csv
   usat robustness --runs 100
+  usat report --out docs/results.md
   usat accuracy static --point 2.5,2.5,0
   usat accuracy toa --trials 2000
   usat accuracy pose --setup data/sample/setup.toml --point 2.5,2.5,0
@@ -56,19 +60,35 @@ enum Command {
     Simulate(simulate::Options),
     ReproducePaper(paper::Options),
     Robustness(robustness::Options),
+    Sensors(sensors::Options),
+    Report(report::Options),
     #[command(subcommand)]
     Accuracy(accuracy::Command),
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match &cli.command {
+/// Runs one command.
+fn dispatch(command: &Command) -> Result<(), Failure> {
+    match command {
         Command::Track(options) => track::run(options),
         Command::Simulate(options) => simulate::run(options),
         Command::ReproducePaper(options) => paper::run(options),
         Command::Robustness(options) => robustness::run(options),
+        Command::Sensors(options) => sensors::run(options),
+        Command::Report(options) => report::run(options),
         Command::Accuracy(command) => accuracy::run(command),
-    };
+    }
+}
+
+/// Runs the command `args` (without the program's name) name.
+fn run_args(args: &[&str]) -> Result<(), Failure> {
+    let cli = Cli::try_parse_from(std::iter::once("usat").chain(args.iter().copied()))
+        .map_err(|e| Failure::Run(format!("usat {}: {e}", args.join(" "))))?;
+    dispatch(&cli.command)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = dispatch(&cli.command);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {

@@ -37,11 +37,13 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     let runs = usize::try_from(o.runs).map_err(|e| Failure::Run(format!("--runs: {e}")))?;
     let comparison = Comparison::run(runs, o.seed, o.firing_interval)?;
     eprintln!("done in {:.1} s", started.elapsed().as_secs_f64());
-    let mut out = std::io::stdout().lock();
+    let mut out = Vec::new();
     let written = if o.format == "csv" {
         comparison.write_csv(&mut out)
     } else {
         comparison.write_text(&mut out)
     };
-    written.map_err(Failure::io("stdout"))
+    written.map_err(Failure::io("stdout"))?;
+    crate::outln!("{}", String::from_utf8_lossy(&out).trim_end());
+    Ok(())
 }

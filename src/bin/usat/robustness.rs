@@ -59,10 +59,10 @@ fn mean(traces: &[ErrorTrace], f: impl Fn(&ErrorTrace) -> Option<f64>) -> f64 {
 
 fn air_table(runs: u64) -> usat::Result<()> {
     eprintln!("air not as configured: 18 cases × {runs} seeds …");
-    println!(
+    crate::outln!(
         "Air not as configured: position RMS [mm] over the run, and over the last cycle before t = 0 (1 s into the hold)"
     );
-    println!("  setup says        0 m/s         0.5 m/s       1 m/s");
+    crate::outln!("  setup says        0 m/s         0.5 m/s       1 m/s");
     let cases: [(&str, f64, Air); 6] = [
         ("20 °C (right)", 20.0, Air::Given(20.0)),
         ("10 °C (−10 K)", 20.0, Air::Given(10.0)),
@@ -72,7 +72,7 @@ fn air_table(runs: u64) -> usat::Result<()> {
         ("nothing, 28 °C", 28.0, Air::Unknown),
     ];
     for (name, air_celsius, air) in cases {
-        print!("  {name:<16}");
+        let mut line = format!("  {name:<16}");
         for speed in [0.0, 0.5, 1.0] {
             let assumed = match air {
                 Air::Given(t) => t,
@@ -82,9 +82,9 @@ fn air_table(runs: u64) -> usat::Result<()> {
             let t = traces(&scenario, air, runs)?;
             let rms = mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY));
             let first = mean(&t, |t| t.position_rms(-0.25, 0.0));
-            print!("  {:5.2} {:6.2}  ", rms * 1e3, first * 1e3);
+            line.push_str(&format!("  {:5.2} {:6.2}  ", rms * 1e3, first * 1e3));
         }
-        println!();
+        crate::outln!("{}", line.trim_end());
     }
     Ok(())
 }
@@ -94,19 +94,19 @@ fn recovery(runs: u64) -> usat::Result<()> {
     let right = Air::Given(20.0);
     let kidnap = traces(&cases::kidnap(1.0, 2.0), right, runs)?;
     let settle = |t: &[ErrorTrace], from| mean(t, |t| t.settling_time(from, 0.01, 0.5));
-    println!(
+    crate::outln!(
         "Kidnap 1 m at 2 s: back under 10 mm RMS (over 0.5 s) after {:.2} s",
         settle(&kidnap, 2.0)
     );
     let dropout = traces(&cases::dropout_in_turn(2.0, 2.0), right, runs)?;
-    println!(
+    crate::outln!(
         "Dropout 2 s in a 0.5 rad/s turn: under 10 mm RMS (over 0.5 s) {:.2} s after the arrivals return",
         settle(&dropout, 4.0)
     );
     let rms = |t: &[ErrorTrace]| mean(t, |t| t.position_rms(2.0, f64::INFINITY)) * 1e3;
     let still = traces(&cases::temperature_ramp(0.0, 60.0), right, runs)?;
     let ramp = traces(&cases::temperature_ramp(5.0, 60.0), right, runs)?;
-    println!(
+    crate::outln!(
         "Ramp 5 K/min over 60 s: {:.2} mm RMS against {:.2} mm in constant air ({:.2}×)",
         rms(&ramp),
         rms(&still),
@@ -116,7 +116,7 @@ fn recovery(runs: u64) -> usat::Result<()> {
     echoes.noise.outlier_probability = 0.1;
     let clean = traces(&Scenario::paper(1.0), right, runs)?;
     let echoed = traces(&echoes, right, runs)?;
-    println!(
+    crate::outln!(
         "10 % echoes at 1 m/s: {:.2} mm RMS against {:.2} mm ({:+.1} %)",
         rms(&echoed),
         rms(&clean),
@@ -182,7 +182,7 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
             }
             let bound_rms = bounds.iter().sum::<f64>() / bounds.len() as f64;
             let length = if wheels { " but for its length" } else { "" };
-            println!(
+            crate::outln!(
                 "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known{length} {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
                 mean(&t, |t| t.position_rms(f64::NEG_INFINITY, f64::INFINITY)) * 1e3,
                 bound_rms * 1e3,

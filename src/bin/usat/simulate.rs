@@ -77,7 +77,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         .iter()
         .map(|e| e.ranges().iter().flatten().count())
         .sum();
-    println!(
+    crate::outln!(
         "{} firings, {arrivals} arrivals -> {}; truth -> {} (seed {})",
         events.len(),
         o.log,
@@ -132,21 +132,21 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
         write_height(&heights, &mut out)
             .and_then(|()| out.flush())
             .map_err(Failure::io(path))?;
-        println!("{} height readings -> {path}", heights.len());
+        crate::outln!("{} height readings -> {path}", heights.len());
     }
     if let Some(path) = &o.odometry {
         let mut out = failure::create(path)?;
         write_odometry(&odometry, &mut out)
             .and_then(|()| out.flush())
             .map_err(Failure::io(path))?;
-        println!("{} odometry readings -> {path}", odometry.len());
+        crate::outln!("{} odometry readings -> {path}", odometry.len());
     }
     if let Some(path) = &o.gyro {
         let mut out = failure::create(path)?;
         write_gyro(&gyro, &mut out)
             .and_then(|()| out.flush())
             .map_err(Failure::io(path))?;
-        println!("{} gyro readings -> {path}", gyro.len());
+        crate::outln!("{} gyro readings -> {path}", gyro.len());
     }
     Ok(())
 }

@@ -101,12 +101,12 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     }
 
     print_summary(&o.log, &log, &setup, &estimator, &refused);
-    println!("{kind:?}: {} estimates", estimates.len());
+    crate::outln!("{kind:?}: {} estimates", estimates.len());
     if let Some(reason) = estimator.no_estimate() {
         if estimates.is_empty() {
             return Err(Failure::Run(format!("{}: no estimates: {reason}", o.log)));
         }
-        println!("  no estimate at the end of the log: {reason}");
+        crate::outln!("  no estimate at the end of the log: {reason}");
     }
     if o.smooth {
         let started = Instant::now();
@@ -116,7 +116,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
             .smooth_inputs(&inputs, config)
             .map_err(Failure::content(&o.log))?;
         eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
-        println!("smoothed (Rauch–Tung–Striebel): {smoothed}");
+        crate::outln!("smoothed (Rauch–Tung–Striebel): {smoothed}");
         estimates = smoothed.estimates;
     }
     if let Some(path) = &o.out {
@@ -124,13 +124,13 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         write_track(&estimates, &mut out)
             .and_then(|()| out.flush())
             .map_err(Failure::io(path))?;
-        println!("track -> {path}");
+        crate::outln!("track -> {path}");
     }
     if let Some(path) = &o.truth {
         let (rows, issues) = read_truth(&failure::read(path)?);
         issues
             .iter()
-            .for_each(|issue| println!("  {path}: {issue}"));
+            .for_each(|issue| crate::outln!("  {path}: {issue}"));
         print_errors(path, &estimates, &rows);
     }
     Ok(())
@@ -144,7 +144,7 @@ fn print_summary(
     estimator: &SetupEstimator,
     refused: &[String],
 ) {
-    println!(
+    crate::outln!(
         "{}: {} firings, {} arrivals used, {} rows skipped",
         path,
         log.events.len(),
@@ -154,14 +154,14 @@ fn print_summary(
     log.issues
         .iter()
         .take(20)
-        .for_each(|i| println!("  {}: {i}", path));
-    println!(
+        .for_each(|i| crate::outln!("  {}: {i}", path));
+    crate::outln!(
         "  gaps (missing firings): {}",
         log.gaps(setup.firing_interval_s)
     );
     if let Some(f) = estimator.as_tight() {
         let (outliers, manoeuvres) = (f.rejected_ranges(), f.manoeuvres());
-        println!(
+        crate::outln!(
             "  ranges rejected as outliers: {outliers}; manoeuvres: {manoeuvres}; restarts: {}",
             f.restarts()
         );
@@ -169,13 +169,13 @@ fn print_summary(
     refused
         .iter()
         .take(10)
-        .for_each(|r| println!("  refused {r}"));
+        .for_each(|r| crate::outln!("  refused {r}"));
 }
 
 /// The position and heading errors of the estimates from t = 0 on.
 fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pose)]) {
     let m = ErrorAccumulator::against_truth(estimates, truth, 0.0).metrics();
-    println!(
+    crate::outln!(
         "error vs {path} ({} estimates, t >= 0): position RMS {:.2} mm, max {:.2} mm; heading RMS {:.3}°, max {:.3}°",
         m.estimates,
         m.position.rms * 1e3,
@@ -191,27 +191,27 @@ fn read_sensors(o: &Options) -> Result<Vec<Input>, Failure> {
     let mut inputs = Vec::new();
     if let Some(path) = &o.odometry {
         let (readings, issues) = read_odometry(&failure::read(path)?);
-        issues.iter().for_each(|i| println!("  {path}: {i}"));
-        println!("{path}: {} odometry readings", readings.len());
+        issues.iter().for_each(|i| crate::outln!("  {path}: {i}"));
+        crate::outln!("{path}: {} odometry readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Odometry));
     }
     if let (Some(path), Some(width)) = (&o.wheels, o.track_width) {
         let (readings, issues) =
             read_wheel_speeds(&failure::read(path)?, width).map_err(Failure::content(path))?;
-        issues.iter().for_each(|i| println!("  {path}: {i}"));
-        println!("{path}: {} wheel-speed readings", readings.len());
+        issues.iter().for_each(|i| crate::outln!("  {path}: {i}"));
+        crate::outln!("{path}: {} wheel-speed readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Odometry));
     }
     if let Some(path) = &o.gyro {
         let (readings, issues) = read_gyro(&failure::read(path)?);
-        issues.iter().for_each(|i| println!("  {path}: {i}"));
-        println!("{path}: {} gyro readings", readings.len());
+        issues.iter().for_each(|i| crate::outln!("  {path}: {i}"));
+        crate::outln!("{path}: {} gyro readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Gyro));
     }
     if let Some(path) = &o.height {
         let (readings, issues) = read_height(&failure::read(path)?);
-        issues.iter().for_each(|i| println!("  {path}: {i}"));
-        println!("{path}: {} height readings", readings.len());
+        issues.iter().for_each(|i| crate::outln!("  {path}: {i}"));
+        crate::outln!("{path}: {} height readings", readings.len());
         inputs.extend(readings.into_iter().map(Input::Height));
     }
     Ok(inputs)

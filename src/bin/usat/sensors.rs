@@ -1,11 +1,6 @@
-//! The tight filter with the robot's own sensors: wheel odometry (2 % speed
-//! and 10 % yaw-rate scale errors, learnt) and a 100 Hz gyro (0.5 °/s of
-//! bias, learnt), against ranges alone; and ranges delivered late.
-//!
-//! ```text
-//! cargo run --release --example sensors            # 6 seeds
-//! cargo run --release --example sensors -- 20
-//! ```
+//! `usat sensors`: the tight filter with the robot's own sensors against
+//! ranges alone, the trolley analog's heading beside its bounds, and
+//! ranges delivered late.
 
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
@@ -13,6 +8,8 @@ use usat::sim::gyro_bound::{GyroBound, GyroBoundAlongPath, UnknownSpeed};
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroSettings, OdometrySettings};
 use usat::{TightEkf, TightEkfConfig};
+
+use crate::failure::Failure;
 
 /// Mean position RMS (mm) from t = 0 and heading RMS (°) from
 /// `heading_from` over the seeds.
@@ -76,12 +73,24 @@ fn equipped(mut scenario: Scenario, gyro: bool, odometry: bool) -> (Scenario, Ti
     (scenario, config)
 }
 
-fn main() -> usat::Result<()> {
-    let seeds = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(6);
-    println!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
+/// The tight filter with the robot's own sensors.
+///
+/// Wheel odometry (2 % speed and 10 % yaw-rate scale errors, learnt) and a
+/// 100 Hz gyro (0.5 °/s of bias, learnt) against ranges alone, in the
+/// paper's room and with one receiver; the radio trolley analog with a
+/// gyro beside the bounds that say how far it can go; and ranges delivered
+/// late.
+#[derive(clap::Args)]
+pub struct Options {
+    /// Seeds per case.
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u64).range(1..))]
+    seeds: u64,
+}
+
+pub fn run(o: &Options) -> Result<(), Failure> {
+    let seeds = o.seeds;
+    eprintln!("the robot's own sensors: {seeds} seeds a case …");
+    crate::outln!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
     // A body of one receiver reports its heading as unknown until it has
     // moved: its heading is scored from 0.5 s.
     let (fast, one) = (
@@ -110,7 +119,7 @@ fn main() -> usat::Result<()> {
         ),
     ];
     for (name, room, heading_from, known_height) in rooms {
-        println!("{name}");
+        crate::outln!("{name}");
         for (label, gyro, odometry) in [
             ("ranges only", false, false),
             ("odometry", false, true),
@@ -120,12 +129,14 @@ fn main() -> usat::Result<()> {
             let (scenario, mut config) = equipped(room.clone(), gyro, odometry);
             config.known_height = known_height;
             let (p, h) = figures(&scenario, config, seeds, heading_from)?;
-            println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+            crate::outln!("  {label:<20} {p:6.2} mm {h:6.3}°");
         }
     }
-    let trolley = Setup::from_toml(include_str!("../data/rooms/trolley_uwb.toml"))?;
-    let room = trolley.scenario()?.expect("a [simulation] section");
-    println!("trolley analog (UWB, pair biases, sideslip), 120 s");
+    let trolley = Setup::from_toml(include_str!("../../../data/rooms/trolley_uwb.toml"))?;
+    let room = trolley
+        .scenario()?
+        .ok_or_else(|| Failure::Run("the trolley setup has no [simulation] section".into()))?;
+    crate::outln!("trolley analog (UWB, pair biases, sideslip), 120 s");
     // The last two rows show what limits it: the wandering part of its
     // range error (60 mm over ~1 s), which no motion sensor sees, cut.
     // Beside each gyro row, the bound of an estimator told the speed; the
@@ -154,26 +165,28 @@ fn main() -> usat::Result<()> {
         };
         let traces = traces(&scenario, config, seeds)?;
         let (p, h) = summary(&traces, 0.0);
-        println!("  {label:<20} {p:6.2} mm {h:6.3}°");
+        crate::outln!("  {label:<20} {p:6.2} mm {h:6.3}°");
         if gyro {
             let told = GyroBound::default();
             let (p, h) = pooled(|seed| told.along(&scenario, seed), &traces)?;
-            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
+            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
             let walk = GyroBound {
                 speed: Some(UnknownSpeed::of(&config)),
                 ..told
             };
             let (p, h) = pooled(|seed| walk.along(&scenario, seed), &traces)?;
-            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
+            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
             // A gyro without noise or drift, its bias known: what is left
             // of the heading's error is the ranges', whatever an estimator
             // assumes of the turn rate.
             let exact = |seed| told.along_with_exact_gyro(&scenario, seed);
             let (p, h) = pooled(exact, &traces)?;
-            println!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
+            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
         }
     }
-    println!("ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s");
+    crate::outln!(
+        "ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s"
+    );
     for odometry in [false, true] {
         let (on_time, config) = equipped(Scenario::paper(1.0), false, odometry);
         let config = TightEkfConfig {
@@ -190,7 +203,7 @@ fn main() -> usat::Result<()> {
         } else {
             "ranges only"
         };
-        println!(
+        crate::outln!(
             "  {label:<20} {a:6.2} mm on time, {b:6.2} mm late ({:.3}×)",
             b / a
         );
