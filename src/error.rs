@@ -312,6 +312,58 @@ pub enum Error {
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Every variant is named here, so a new one must be given a message.
+        match self {
+            Error::InvalidRange { .. }
+            | Error::InvalidRangeSigma { .. }
+            | Error::InvalidEventTime(..)
+            | Error::TooManyReceivers { .. }
+            | Error::TooFewReceivers { .. }
+            | Error::ReceiverCountMismatch { .. }
+            | Error::UnknownReceiver(..)
+            | Error::RangeTooLong { .. }
+            | Error::InvalidTimeOfFlight(..)
+            | Error::InvalidSpeedOfSound(..)
+            | Error::InvalidTemperature(..)
+            | Error::NonFiniteCoordinate { .. }
+            | Error::NonFiniteAngle(..)
+            | Error::LengthMismatch { .. } => self.fmt_range(f),
+            Error::NoArrival { .. }
+            | Error::Saturated { .. }
+            | Error::WindowTooShort { .. }
+            | Error::NonFiniteSample { .. }
+            | Error::SampleTooLarge { .. } => self.fmt_signal(f),
+            Error::TooFewTransmitters { .. }
+            | Error::DegenerateLayout { .. }
+            | Error::ImaginaryIntersection { .. }
+            | Error::NoConvergence { .. }
+            | Error::RangesDoNotFit { .. }
+            | Error::HeadingUndetermined { .. }
+            | Error::NonFiniteSolution
+            | Error::TooManyBiasedPairs { .. } => self.fmt_layout(f),
+            Error::DuplicateId { .. }
+            | Error::UnknownId { .. }
+            | Error::UnknownName { .. }
+            | Error::UnknownTransmitter(..)
+            | Error::Parse { .. }
+            | Error::InvalidSetting { .. }
+            | Error::Serialise { .. } => self.fmt_setup(f),
+            Error::NotReversible { .. }
+            | Error::NonIncreasingTime { .. }
+            | Error::UnsupportedInput(..)
+            | Error::InvalidMeasurementRow { .. }
+            | Error::HistoryOverflow { .. }
+            | Error::NoEstimate(..)
+            | Error::TooFarAhead { .. }
+            | Error::NoEstimates { .. }
+            | Error::CovarianceNotPositive => self.fmt_estimation(f),
+        }
+    }
+}
+
+impl Error {
+    /// Errors of a range, a time or a point.
+    fn fmt_range(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::InvalidRange { index, value } => {
                 write!(
@@ -337,19 +389,6 @@ impl fmt::Display for Error {
             Error::UnknownReceiver(index) => {
                 write!(f, "receiver index {index} is past the body's receivers")
             }
-            Error::TooManyBiasedPairs { pairs, max } => write!(
-                f,
-                "pair biases for {pairs} transmitter-receiver pairs; at most {max} are supported"
-            ),
-            Error::NotReversible { speed, min } => write!(
-                f,
-                "ranges at {speed} m/s cannot be smoothed backwards in time (needs at least {min} m/s: radio ranging)"
-            ),
-            Error::NonFiniteSolution => f.write_str("the solved position is not finite"),
-            Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
-            Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
-            Error::UnknownName { kind, name } => write!(f, "`{name}` is no {kind}"),
-            Error::Serialise { message } => write!(f, "cannot write the value: {message}"),
             Error::RangeTooLong { index, value, max } => {
                 write!(
                     f,
@@ -375,6 +414,38 @@ impl fmt::Display for Error {
             Error::LengthMismatch { expected, found } => {
                 write!(f, "expected {expected} values, found {found}")
             }
+            _ => unreachable!("Display::fmt hands fmt_range only its own variants"),
+        }
+    }
+
+    /// Errors of a signal and its detection.
+    fn fmt_signal(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::NoArrival { snr } => {
+                write!(f, "no arrival in the window (best output SNR {snr:.3})")
+            }
+            Error::Saturated { clipped } => {
+                write!(f, "{clipped} samples clipped at full scale")
+            }
+            Error::WindowTooShort { samples, required } => {
+                write!(
+                    f,
+                    "window of {samples} samples is shorter than the {required} needed"
+                )
+            }
+            Error::NonFiniteSample { index } => write!(f, "sample {index} is NaN or infinite"),
+            Error::SampleTooLarge { index, value } => write!(
+                f,
+                "sample {index} is {value}, beyond the detectors' bound of {:e}",
+                crate::signal::MAX_SAMPLE
+            ),
+            _ => unreachable!("Display::fmt hands fmt_signal only its own variants"),
+        }
+    }
+
+    /// Errors of a layout or a fix.
+    fn fmt_layout(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
             Error::TooFewTransmitters { required, found } => {
                 write!(
                     f,
@@ -413,6 +484,43 @@ impl fmt::Display for Error {
                 f,
                 "heading undetermined: resultant of the edge estimates is {resultant:e}"
             ),
+            Error::NonFiniteSolution => f.write_str("the solved position is not finite"),
+            Error::TooManyBiasedPairs { pairs, max } => write!(
+                f,
+                "pair biases for {pairs} transmitter-receiver pairs; at most {max} are supported"
+            ),
+            _ => unreachable!("Display::fmt hands fmt_layout only its own variants"),
+        }
+    }
+
+    /// Errors of a setting or a file.
+    fn fmt_setup(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
+            Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
+            Error::UnknownName { kind, name } => write!(f, "`{name}` is no {kind}"),
+            Error::UnknownTransmitter(index) => {
+                write!(
+                    f,
+                    "event names transmitter index {index}, which the layout lacks"
+                )
+            }
+            Error::Parse { line, message } => write!(f, "line {line}: {message}"),
+            Error::InvalidSetting { name, value } => {
+                write!(f, "setting `{name}` has the invalid value {value}")
+            }
+            Error::Serialise { message } => write!(f, "cannot write the value: {message}"),
+            _ => unreachable!("Display::fmt hands fmt_setup only its own variants"),
+        }
+    }
+
+    /// Errors of an estimator as it runs.
+    fn fmt_estimation(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::NotReversible { speed, min } => write!(
+                f,
+                "ranges at {speed} m/s cannot be smoothed backwards in time (needs at least {min} m/s: radio ranging)"
+            ),
             Error::NonIncreasingTime { previous, current } => write!(
                 f,
                 "event time {current} s is before the previous event at {previous} s"
@@ -439,34 +547,7 @@ impl fmt::Display for Error {
             Error::CovarianceNotPositive => f.write_str(
                 "filter covariance is no longer positive definite (or the state is not finite)",
             ),
-            Error::UnknownTransmitter(index) => {
-                write!(
-                    f,
-                    "event names transmitter index {index}, which the layout lacks"
-                )
-            }
-            Error::NoArrival { snr } => {
-                write!(f, "no arrival in the window (best output SNR {snr:.3})")
-            }
-            Error::Saturated { clipped } => {
-                write!(f, "{clipped} samples clipped at full scale")
-            }
-            Error::WindowTooShort { samples, required } => {
-                write!(
-                    f,
-                    "window of {samples} samples is shorter than the {required} needed"
-                )
-            }
-            Error::NonFiniteSample { index } => write!(f, "sample {index} is NaN or infinite"),
-            Error::SampleTooLarge { index, value } => write!(
-                f,
-                "sample {index} is {value}, beyond the detectors' bound of {:e}",
-                crate::signal::MAX_SAMPLE
-            ),
-            Error::Parse { line, message } => write!(f, "line {line}: {message}"),
-            Error::InvalidSetting { name, value } => {
-                write!(f, "setting `{name}` has the invalid value {value}")
-            }
+            _ => unreachable!("Display::fmt hands fmt_estimation only its own variants"),
         }
     }
 }

@@ -18,6 +18,7 @@ use crate::solver::Geometric;
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, check_health_fully, scalar_update,
 };
+use crate::track::measure::{CompassHeading, Jacobian, Measurement, StateView, Taken};
 use crate::track::range_row::range_row;
 
 /// Measurement rows: (row, innovation, variance, the state a unit row
@@ -169,38 +170,7 @@ impl PaperEkf {
             rows[n] = (row, innovation, variance, unit);
             n += 1;
         };
-        if let Some(pose) = virtual_pose {
-            for axis in 0..3 {
-                push(
-                    Vector6::ith(axis, 1.0),
-                    pose.position[axis] - predicted[axis],
-                    m.position.powi(2),
-                    Some(axis),
-                );
-            }
-            push(
-                Vector6::ith(3, 1.0),
-                wrap_angle(pose.heading - predicted[3]),
-                m.heading.powi(2),
-                Some(3),
-            );
-        }
-        if let Some((heading, sigma)) = compass {
-            push(
-                Vector6::ith(3, 1.0),
-                wrap_angle(heading - predicted[3]),
-                sigma * sigma,
-                Some(3),
-            );
-        }
-        if let Some(v) = speed {
-            push(
-                Vector6::ith(5, 1.0),
-                v - predicted[5],
-                m.speed.powi(2),
-                Some(5),
-            );
-        }
+        Self::pose_rows(&m, predicted, virtual_pose, speed, compass, &mut push);
         for (j, range) in event.ranges().iter().enumerate() {
             // Ranges beyond the maximum are dropped (docs/maths.md §6.3); the
             // event holds only finite, positive ones.
@@ -216,6 +186,50 @@ impl PaperEkf {
             );
         }
         (rows, n)
+    }
+
+    /// The rows of the virtual sensors (position, heading, speed) and of a
+    /// compass, each reading one state, handed to `push`. The compass is the
+    /// tight filter's [`CompassHeading`], read through the same view.
+    fn pose_rows(
+        m: &PaperMeasurementNoise,
+        predicted: &Vector6<f64>,
+        virtual_pose: Option<Pose>,
+        speed: Option<f64>,
+        compass: Option<(f64, f64)>,
+        push: &mut impl FnMut(Vector6<f64>, f64, f64, Option<usize>),
+    ) {
+        if let Some(pose) = virtual_pose {
+            for axis in 0..3 {
+                let innovation = pose.position[axis] - predicted[axis];
+                push(
+                    Vector6::ith(axis, 1.0),
+                    innovation,
+                    m.position.powi(2),
+                    Some(axis),
+                );
+            }
+            let innovation = wrap_angle(pose.heading - predicted[3]);
+            push(Vector6::ith(3, 1.0), innovation, m.heading.powi(2), Some(3));
+        }
+        if let Some((heading, sigma)) = compass {
+            let slots = state::slots();
+            let view = StateView::new(predicted.as_slice(), &slots);
+            let reading = CompassHeading::new(heading, sigma);
+            if let Some(row) = reading.row(&view, 0, Taken::AsMeasured)
+                && let Jacobian::Unit(k) = row.jacobian
+            {
+                push(Vector6::ith(k, 1.0), row.innovation, row.variance, Some(k));
+            }
+        }
+        if let Some(v) = speed {
+            push(
+                Vector6::ith(5, 1.0),
+                v - predicted[5],
+                m.speed.powi(2),
+                Some(5),
+            );
+        }
     }
 
     /// The virtual pose and speed readings of this step (finite ones

@@ -7,6 +7,7 @@ use super::config::PaperEkfConfig;
 use crate::estimator::PoseEstimate;
 use crate::geometry::{Pose, wrap_angle};
 use crate::track::kalman::{RowGroups, propagate_sparse};
+use crate::track::state_kind::{SlotTable, StateKind};
 
 /// Where the motion step's Jacobian (eq. 26) differs from the identity:
 /// x and y by heading and speed.
@@ -87,4 +88,24 @@ impl FilterState {
         }
         state.time += dt;
     }
+}
+
+/// Where each kind of state sits in `X = [x, y, z, ψ, α, v]`, for the
+/// measurements the paper's filter shares with the tight one.
+pub(super) fn slots() -> SlotTable {
+    let mut slots = SlotTable::default();
+    for (slot, kind) in [
+        StateKind::X,
+        StateKind::Y,
+        StateKind::Z,
+        StateKind::Heading,
+        StateKind::Alpha,
+        StateKind::Speed,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        slots.register(kind, slot);
+    }
+    slots
 }

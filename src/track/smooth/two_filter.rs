@@ -100,22 +100,12 @@ pub fn smooth_states_inputs<F: Reversible>(
     let mut forward = make()?;
     let mut refused_forward = 0;
     let mut merge = Merge::default();
-    let mut predictions = Vec::with_capacity(CHUNK);
     // The forward filter's time at its last estimate (see `epoch_estimates`).
     let mut last = f64::NEG_INFINITY;
-    for (c, mut backward) in checkpoints.into_iter().enumerate() {
+    for (c, backward) in checkpoints.into_iter().enumerate() {
         let chunk = &epochs[c * CHUNK..((c + 1) * CHUNK).min(epochs.len())];
-        predictions.clear();
-        for epoch in chunk.iter().rev() {
-            let time = epoch_time(events, epoch);
-            let prediction = backward
-                .predicted_state(-time)
-                .map(|b| reversed_state(b, &roles));
-            let (fused, _) = fuse_epoch(&mut backward, backward_events(events, epoch));
-            predictions.push((prediction, fused));
-        }
-        predictions.reverse();
-        for (epoch, (prediction, fused_backward)) in chunk.iter().zip(predictions.drain(..)) {
+        let predictions = chunk_predictions(backward, events, chunk, &roles);
+        for (epoch, (prediction, fused_backward)) in chunk.iter().zip(predictions) {
             let (fused, refused) = fuse_epoch(&mut forward, events[epoch.clone()].iter().copied());
             refused_forward += refused;
             let filtered = forward
@@ -124,28 +114,69 @@ pub fn smooth_states_inputs<F: Reversible>(
             if let Some(f) = &filtered {
                 last = f.time;
             }
-            // Labelled with the epoch's time, as `smooth` does: the forward
-            // state is at the epoch's last reception, the backward one at
-            // its emission.
             let time = epoch_time(events, epoch);
-            let at = |state: &StateEstimate| PoseEstimate {
+            merge_epoch(
+                &mut merge,
                 time,
-                ..pose_estimate(state)
-            };
-            match (filtered, prediction) {
-                (Some(f), Some(b)) => {
-                    let (combined, agreed) = combine_states(&f, &b, &roles);
-                    merge.both(at(&combined), at(&f), agreed);
-                }
-                (Some(f), None) => merge.single(at(&f)),
-                // An epoch only the backward pass took (the forward one lost
-                // track): its prediction, which lacks the epoch's own ranges.
-                (None, Some(b)) if fused_backward => merge.single(at(&b)),
-                _ => {}
-            }
+                filtered,
+                prediction,
+                fused_backward,
+                &roles,
+            );
         }
     }
     Ok(merge.finish((refused_forward, refused_backward)))
+}
+
+/// The backward pass's prediction to each epoch of `chunk` (in forward
+/// time) before it fuses that epoch, and whether it then fused any of its
+/// ranges, run from `backward` (its checkpoint after the chunk).
+fn chunk_predictions<F: Reversible>(
+    mut backward: F,
+    events: &[Input],
+    chunk: &[Range<usize>],
+    roles: &[SlotRole],
+) -> Vec<(Option<StateEstimate>, bool)> {
+    let mut predictions = Vec::with_capacity(chunk.len());
+    for epoch in chunk.iter().rev() {
+        let time = epoch_time(events, epoch);
+        let prediction = backward
+            .predicted_state(-time)
+            .map(|b| reversed_state(b, roles));
+        let (fused, _) = fuse_epoch(&mut backward, backward_events(events, epoch));
+        predictions.push((prediction, fused));
+    }
+    predictions.reverse();
+    predictions
+}
+
+/// One epoch of the two passes into `merge`: their combination where both
+/// estimated, else the one that did. Labelled with the epoch's `time`, as
+/// `smooth` does: the forward state is at the epoch's last reception, the
+/// backward one at its emission.
+fn merge_epoch(
+    merge: &mut Merge,
+    time: f64,
+    filtered: Option<StateEstimate>,
+    prediction: Option<StateEstimate>,
+    fused_backward: bool,
+    roles: &[SlotRole],
+) {
+    let at = |state: &StateEstimate| PoseEstimate {
+        time,
+        ..pose_estimate(state)
+    };
+    match (filtered, prediction) {
+        (Some(f), Some(b)) => {
+            let (combined, agreed) = combine_states(&f, &b, roles);
+            merge.both(at(&combined), at(&f), agreed);
+        }
+        (Some(f), None) => merge.single(at(&f)),
+        // An epoch only the backward pass took (the forward one lost
+        // track): its prediction, which lacks the epoch's own ranges.
+        (None, Some(b)) if fused_backward => merge.single(at(&b)),
+        _ => {}
+    }
 }
 
 /// Runs the backward pass over every epoch, leaving a copy of itself
@@ -259,6 +290,17 @@ pub(super) fn combine_states(
         // Information too large or too small to combine: keep the filter's.
         return (f.clone(), false);
     }
+    (spread_over(f, &active, &delta, &covariance), true)
+}
+
+/// `f` moved by `delta` on the `active` slots, with `covariance` there
+/// (symmetrised) and none elsewhere (the states either pass held fixed).
+fn spread_over(
+    f: &StateEstimate,
+    active: &[usize],
+    delta: &DVector<f64>,
+    covariance: &DMatrix<f64>,
+) -> StateEstimate {
     let mut smoothed = StateEstimate {
         covariance: DMatrix::zeros(f.mean.len(), f.mean.len()),
         ..f.clone()
@@ -271,5 +313,5 @@ pub(super) fn combine_states(
             smoothed.covariance[(k, l)] = 0.5 * (covariance[(i, j)] + covariance[(j, i)]);
         }
     }
-    (smoothed, true)
+    smoothed
 }

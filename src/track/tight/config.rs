@@ -351,6 +351,24 @@ impl Settings for TightEkfConfig {
             }
         }
         between("speed_of_sound", self.speed_of_sound, PROPAGATION_SPEEDS)?;
+        self.validate_spreads()?;
+        at_most("max_range", self.max_range, MAX_LENGTH)?;
+        at_most("max_gap", self.max_gap, MAX_DURATION)?;
+        self.validate_options()?;
+        if !(self.max_delay.is_finite() && self.max_delay >= 0.0 && self.max_delay <= self.max_gap)
+        {
+            return Err(Error::InvalidSetting {
+                name: "max_delay",
+                value: self.max_delay,
+            });
+        }
+        gate("gate", self.gate)
+    }
+}
+
+impl TightEkfConfig {
+    /// The noise densities and prior spreads, each within its bound.
+    fn validate_spreads(&self) -> Result<()> {
         for (name, value, max) in [
             (
                 "acceleration_noise",
@@ -378,8 +396,12 @@ impl Settings for TightEkfConfig {
         ] {
             spread(name, value, max)?;
         }
-        at_most("max_range", self.max_range, MAX_LENGTH)?;
-        at_most("max_gap", self.max_gap, MAX_DURATION)?;
+        Ok(())
+    }
+
+    /// The optional parts: pair biases, the motion mix, the Huber weight
+    /// and the sensors.
+    fn validate_options(&self) -> Result<()> {
         if let Some(bias) = self.pair_bias {
             spread("pair_bias.sigma", bias.sigma, MAX_LENGTH)?;
             at_most(
@@ -409,14 +431,7 @@ impl Settings for TightEkfConfig {
             barometer.validate()?;
         }
         StateLayout::of(self.motion, self.sensors())?;
-        if !(self.max_delay.is_finite() && self.max_delay >= 0.0 && self.max_delay <= self.max_gap)
-        {
-            return Err(Error::InvalidSetting {
-                name: "max_delay",
-                value: self.max_delay,
-            });
-        }
-        gate("gate", self.gate)
+        Ok(())
     }
 }
 

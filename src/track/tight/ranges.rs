@@ -162,6 +162,22 @@ impl System {
     }
     /// Fuses one firing's arrivals in order; with `SCORE`, also sums
     /// their normalised innovations squared and their log-likelihood.
+    ///
+    /// Covariance and state move to the first arrival. Each later arrival
+    /// (at most a few milliseconds after) is fused through the motion
+    /// model: its range is predicted at its own reception time from
+    /// f(x, δ), and its row is chained through f's Jacobian, H·(I + E). An
+    /// arrival earlier than the filter's time (only possible when flights
+    /// overlap the next firing) is fused at the filter's time.
+    ///
+    /// Every row is linearised at the predicted state, as in a batch EKF
+    /// update (which these sequential updates then equal exactly), and each
+    /// range's innovation is carried to the current state through its row:
+    /// z − h(x̂⁻) − H (x̂ − x̂⁻). The rows do not wait on one another's
+    /// updates (the processor computes them alongside), which shortens the
+    /// step's chain of dependent arithmetic; relinearising after each
+    /// update would change a range by (Δx)²/2d, under a micrometre once the
+    /// filter has converged.
     fn fuse_arrivals<M: Motion, const N: usize, const SCORE: bool>(
         &self,
         motion: M,
@@ -169,38 +185,13 @@ impl System {
         arrivals: &[Reception],
         track: &mut TrackState<N>,
     ) -> Result<Fused> {
-        // Covariance and state move to the first arrival. Each later arrival
-        // (at most a few milliseconds after) is fused through the motion
-        // model: its range is predicted at its own reception time from
-        // f(x, δ), and its row is chained through f's Jacobian, H·(I + E).
-        // An arrival earlier than the filter's time (only possible when
-        // flights overlap the next firing) is fused at the filter's time.
         let first = arrivals.first().map_or(track.time, |a| a.received);
         if first > track.time {
             self.predict(motion, track, first - track.time);
             track.time = first;
         }
-        // Every row is linearised at the predicted state, as in a batch EKF
-        // update (which these sequential updates then equal exactly), and
-        // each range's innovation is carried to the current state through
-        // its row: z − h(x̂⁻) − H (x̂ − x̂⁻). The rows do not wait on one
-        // another's updates (the processor computes them alongside), which
-        // shortens the step's chain of dependent arithmetic; relinearising
-        // after each update would change a range by (Δx)²/2d, under a
-        // micrometre once the filter has converged.
         let prior = track.x;
-        let mut rows = [(State::<N>::zeros(), 0.0); MAX_RECEIVERS];
-        for (slot, arrival) in rows.iter_mut().zip(arrivals) {
-            let delta = (arrival.received - track.time).max(0.0);
-            *slot = self.arrival_row(
-                motion,
-                &prior,
-                track.sin_cos,
-                delta,
-                transmitter,
-                arrival.receiver,
-            );
-        }
+        let rows = self.arrival_rows(motion, transmitter, arrivals, track);
         let mut fused = Fused::default();
         // The innovation variances' product: one logarithm a firing for the
         // score, not one a range (a logarithm costs a tenth of an update).
@@ -219,36 +210,15 @@ impl System {
                 innovation: arrival.range - expected - carried,
                 variance: arrival.variance.max(floor),
             };
-            match scalar_update(
+            let outcome = scalar_update(
                 &mut track.x,
                 &mut track.p,
                 &measurement,
                 self.config.gate,
                 self.config.huber,
                 self.config.covariance_update,
-            )? {
-                ScalarOutcome::Accepted(seen) => {
-                    fused.accepted += 1;
-                    // Only a body held at rest and a heading hypothesis test
-                    // their innovations (a compile-time choice: the sum, kept
-                    // always, cost a sixth of the firing).
-                    if SCORE {
-                        fused.nis += seen.nis;
-                        fused.log_likelihood -= 0.5 * seen.nis;
-                        spread.take(seen.variance);
-                    }
-                }
-                ScalarOutcome::Rejected(seen) => {
-                    fused.rejected += 1;
-                    if SCORE {
-                        // A rejected range counts as if at the gate: an
-                        // echo costs every hypothesis the same.
-                        let gate = self.config.gate.unwrap_or(f64::INFINITY);
-                        fused.log_likelihood -= 0.5 * seen.nis.min(gate);
-                        spread.take(seen.variance);
-                    }
-                }
-            }
+            )?;
+            self.count::<SCORE>(&mut fused, &mut spread, outcome);
         }
         if SCORE {
             fused.log_likelihood -= 0.5 * spread.ln();
@@ -262,6 +232,65 @@ impl System {
             }
         }
         Ok(fused)
+    }
+
+    /// Each arrival's row and predicted range, all at the predicted state
+    /// (see [`fuse_arrivals`](Self::fuse_arrivals)).
+    #[inline(always)]
+    fn arrival_rows<M: Motion, const N: usize>(
+        &self,
+        motion: M,
+        transmitter: usize,
+        arrivals: &[Reception],
+        track: &TrackState<N>,
+    ) -> [(State<N>, f64); MAX_RECEIVERS] {
+        let mut rows = [(State::<N>::zeros(), 0.0); MAX_RECEIVERS];
+        for (slot, arrival) in rows.iter_mut().zip(arrivals) {
+            let delta = (arrival.received - track.time).max(0.0);
+            *slot = self.arrival_row(
+                motion,
+                &track.x,
+                track.sin_cos,
+                delta,
+                transmitter,
+                arrival.receiver,
+            );
+        }
+        rows
+    }
+
+    /// Counts one range's outcome into `fused`; with `SCORE`, its share of
+    /// the firing's normalised innovations and log-likelihood too.
+    #[inline(always)]
+    fn count<const SCORE: bool>(
+        &self,
+        fused: &mut Fused,
+        spread: &mut Spread,
+        outcome: ScalarOutcome,
+    ) {
+        match outcome {
+            ScalarOutcome::Accepted(seen) => {
+                fused.accepted += 1;
+                // Only a body held at rest and a heading hypothesis test
+                // their innovations (a compile-time choice: the sum, kept
+                // always, cost a sixth of the firing).
+                if SCORE {
+                    fused.nis += seen.nis;
+                    fused.log_likelihood -= 0.5 * seen.nis;
+                    spread.take(seen.variance);
+                }
+            }
+            ScalarOutcome::Rejected(seen) => {
+                fused.rejected += 1;
+                if SCORE {
+                    // A rejected range counts as if at the gate: an echo
+                    // costs every hypothesis the same.
+                    let gate = self.config.gate.unwrap_or(f64::INFINITY);
+                    fused.log_likelihood -= 0.5 * seen.nis.min(gate);
+                    spread.take(seen.variance);
+                }
+            }
+        }
     }
 }
 
