@@ -864,24 +864,8 @@ impl Setup {
             }
             scenario = scenario.with_temperature_ramp(sim.temperature_ramp_k_per_min / 60.0);
         }
-        scenario.sensors.gyro = self.sensors.gyro.map(|g| crate::sim::SimulatedGyro {
-            rate: g.rate_hz,
-            noise_density: g.noise_density,
-            initial_bias: g.initial_bias_radps,
-            bias_drift: g.bias_drift,
-            latency: g.latency_s,
-        });
-        scenario.sensors.odometry = self
-            .sensors
-            .odometry
-            .map(|o| crate::sim::SimulatedOdometry {
-                rate: o.rate_hz,
-                speed_sigma: o.speed_sigma_mps,
-                yaw_rate_sigma: o.yaw_rate_sigma_radps,
-                speed_scale: o.speed_scale,
-                yaw_rate_scale: o.yaw_rate_scale,
-                latency: o.latency_s,
-            });
+        scenario.sensors.gyro = self.sensors.gyro.map(|g| g.simulated());
+        scenario.sensors.odometry = self.sensors.odometry.map(|o| o.simulated());
         scenario.sensors.barometer = self.sensors.barometer.map(|b| b.simulated());
         Ok(scenario)
     }

@@ -44,6 +44,19 @@ impl GyroSpec {
         GyroSettings::default().bias_drift
     }
 
+    /// What the simulator makes of it.
+    #[cfg(feature = "sim")]
+    #[must_use]
+    pub fn simulated(&self) -> crate::sim::SimulatedGyro {
+        crate::sim::SimulatedGyro {
+            rate: self.rate_hz,
+            noise_density: self.noise_density,
+            initial_bias: self.initial_bias_radps,
+            bias_drift: self.bias_drift,
+            latency: self.latency_s,
+        }
+    }
+
     /// The tight filter's model of it.
     #[must_use]
     pub fn model(&self) -> GyroSettings {
@@ -107,6 +120,20 @@ impl OdometrySpec {
     }
     fn default_yaw_rate_scale() -> f64 {
         0.1
+    }
+
+    /// What the simulator makes of it.
+    #[cfg(feature = "sim")]
+    #[must_use]
+    pub fn simulated(&self) -> crate::sim::SimulatedOdometry {
+        crate::sim::SimulatedOdometry {
+            rate: self.rate_hz,
+            speed_sigma: self.speed_sigma_mps,
+            yaw_rate_sigma: self.yaw_rate_sigma_radps,
+            speed_scale: self.speed_scale,
+            yaw_rate_scale: self.yaw_rate_scale,
+            latency: self.latency_s,
+        }
     }
 
     /// The tight filter's model of it.

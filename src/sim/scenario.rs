@@ -374,6 +374,27 @@ impl Scenario {
         {
             return Err(Error::NonFiniteCoordinate { index });
         }
+        self.validate_values()?;
+        // A run's firings are counted in a usize: bound them well inside it
+        // (a billion firings is 2 years at 60 ms).
+        let slots = (self.end_time - self.start_time) / self.firing_interval;
+        if slots.is_nan() || slots > MAX_FIRINGS as f64 {
+            return Err(Error::InvalidSetting {
+                name: "firing_interval",
+                value: self.firing_interval,
+            });
+        }
+        self.noise.validate_over(self.start_time, self.end_time)?;
+        self.timing.validate(self.firing_interval)?;
+        if let Some(waveform) = &self.waveform {
+            waveform.validate()?;
+        }
+        self.trajectory.validate()
+    }
+
+    /// The scenario's times, speed of sound and virtual sensors' spreads:
+    /// finite, and each within its range.
+    fn validate_values(&self) -> Result<()> {
         let checks = [
             (
                 "firing_interval",
@@ -408,21 +429,7 @@ impl Scenario {
                 return Err(Error::InvalidSetting { name, value });
             }
         }
-        // A run's firings are counted in a usize: bound them well inside it
-        // (a billion firings is 2 years at 60 ms).
-        let slots = (self.end_time - self.start_time) / self.firing_interval;
-        if slots.is_nan() || slots > MAX_FIRINGS as f64 {
-            return Err(Error::InvalidSetting {
-                name: "firing_interval",
-                value: self.firing_interval,
-            });
-        }
-        self.noise.validate_over(self.start_time, self.end_time)?;
-        self.timing.validate(self.firing_interval)?;
-        if let Some(waveform) = &self.waveform {
-            waveform.validate()?;
-        }
-        self.trajectory.validate()
+        Ok(())
     }
 
     /// Number of events in the run: one per firing, or one per transmitter

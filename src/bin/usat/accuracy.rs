@@ -177,6 +177,31 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
         .nth(cycle - 1)
         .map_or(f64::INFINITY, |f| f.event.emitted_at());
     let csv = o.format == "csv";
+    path_header(o, csv);
+    path_rows(o, csv, from, &estimated, &known);
+    if !csv {
+        let times = || {
+            estimated
+                .points()
+                .iter()
+                .map(|p| p.time)
+                .filter(|&t| t >= from)
+        };
+        let rms = |bound: &usat::sim::path_bound::BoundAlongPath| {
+            bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3)
+        };
+        crate::outln!(
+            "RMS over the {} firings from the first full cycle: {:.2} mm, height known {:.2} mm",
+            times().count(),
+            rms(&estimated),
+            rms(&known)
+        );
+    }
+    Ok(())
+}
+
+/// The header of `usat accuracy path`'s table.
+fn path_header(o: &PathOptions, csv: bool) {
     if csv {
         crate::outln!("time_s,height,x_mm,y_mm,z_mm,p_mm,heading_deg");
     } else {
@@ -200,6 +225,17 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
             "heading"
         );
     }
+}
+
+/// The rows of `usat accuracy path`'s table, every `--every` seconds from
+/// `from`: the bound with the height estimated beside it known.
+fn path_rows(
+    o: &PathOptions,
+    csv: bool,
+    from: f64,
+    estimated: &usat::sim::path_bound::BoundAlongPath,
+    known: &usat::sim::path_bound::BoundAlongPath,
+) {
     let degrees =
         |h: Option<f64>, none: &str| h.map_or(none.into(), |h| format!("{:.4}", h.to_degrees()));
     let mut next = from;
@@ -236,25 +272,6 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
             );
         }
     }
-    if !csv {
-        let times = || {
-            estimated
-                .points()
-                .iter()
-                .map(|p| p.time)
-                .filter(|&t| t >= from)
-        };
-        let rms = |bound: &usat::sim::path_bound::BoundAlongPath| {
-            bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3)
-        };
-        crate::outln!(
-            "RMS over the {} firings from the first full cycle: {:.2} mm, height known {:.2} mm",
-            times().count(),
-            rms(&estimated),
-            rms(&known)
-        );
-    }
-    Ok(())
 }
 
 fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
@@ -307,37 +324,42 @@ height {label}"
                 known_height,
             }
             .at(&transmitters, &body, &pose)?;
-            let p = bound.position;
-            if csv {
-                // An unseen heading (one receiver on the body's axis) and
-                // a known α leave their cells empty.
-                let heading = bound
-                    .heading
-                    .map_or(String::new(), |h| format!("{:.5}", h.to_degrees()));
-                let alpha = bound.alpha.map_or(String::new(), |a| format!("{a:.6}"));
-                crate::outln!(
-                    "{label},{cycles},{:.4},{:.4},{:.4},{:.4},{heading},{alpha}",
-                    p.x * 1e3,
-                    p.y * 1e3,
-                    p.z * 1e3,
-                    p.p * 1e3
-                );
-            } else {
-                let heading = bound
-                    .heading
-                    .map_or("unseen".into(), |h| format!("{:.4}", h.to_degrees()));
-                let alpha = bound.alpha.map_or("known".into(), |a| format!("{a:.5}"));
-                crate::outln!(
-                    "{cycles:>8}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{heading:>12}{alpha:>10}",
-                    p.x * 1e3,
-                    p.y * 1e3,
-                    p.z * 1e3,
-                    p.p * 1e3
-                );
-            }
+            pose_row(label, cycles, &bound, csv);
         }
     }
     Ok(())
+}
+
+/// One row of `usat accuracy pose`'s table.
+fn pose_row(label: &str, cycles: usize, bound: &usat::sim::bound::PoseBound, csv: bool) {
+    let p = bound.position;
+    if csv {
+        // An unseen heading (one receiver on the body's axis) and
+        // a known α leave their cells empty.
+        let heading = bound
+            .heading
+            .map_or(String::new(), |h| format!("{:.5}", h.to_degrees()));
+        let alpha = bound.alpha.map_or(String::new(), |a| format!("{a:.6}"));
+        crate::outln!(
+            "{label},{cycles},{:.4},{:.4},{:.4},{:.4},{heading},{alpha}",
+            p.x * 1e3,
+            p.y * 1e3,
+            p.z * 1e3,
+            p.p * 1e3
+        );
+    } else {
+        let heading = bound
+            .heading
+            .map_or("unseen".into(), |h| format!("{:.4}", h.to_degrees()));
+        let alpha = bound.alpha.map_or("known".into(), |a| format!("{a:.5}"));
+        crate::outln!(
+            "{cycles:>8}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{heading:>12}{alpha:>10}",
+            p.x * 1e3,
+            p.y * 1e3,
+            p.z * 1e3,
+            p.p * 1e3
+        );
+    }
 }
 
 fn run_static(o: &StaticOptions) -> Result<(), Failure> {

@@ -163,6 +163,13 @@ fn row(label: &str, m: &RunMetrics) {
 }
 
 fn smoothing() -> Result<(), Failure> {
+    smoothing_sample()?;
+    smoothing_paper()?;
+    smoothing_trolley()
+}
+
+/// The shipped ultrasonic log, filtered and smoothed.
+fn smoothing_sample() -> Result<(), Failure> {
     let sample = Setup::from_toml(include_str!("../../../data/sample/setup.toml"))?;
     let log = sample.read_arrivals(include_str!("../../../data/sample/arrivals.csv"))?;
     let (truth, _) = read_truth(include_str!("../../../data/sample/truth.csv"));
@@ -175,6 +182,11 @@ fn smoothing() -> Result<(), Failure> {
         "smoothed",
         &score(&smooth_rts(&log.events, make)?.estimates, at),
     );
+    Ok(())
+}
+
+/// The paper's runs, filtered and smoothed.
+fn smoothing_paper() -> Result<(), Failure> {
     crate::outln!("the paper's runs, 4 seeds (RMS of the runs' RMS)");
     for speed in [0.5, 1.0] {
         let scenario = Scenario::paper(speed);
@@ -204,6 +216,11 @@ fn smoothing() -> Result<(), Failure> {
             (s / 4.0).sqrt() * 1e3
         );
     }
+    Ok(())
+}
+
+/// The radio trolley analog, filtered and smoothed both ways.
+fn smoothing_trolley() -> Result<(), Failure> {
     let trolley = Setup::from_toml(include_str!("../../../data/rooms/trolley_uwb.toml"))?;
     let mut scenario = trolley
         .scenario()?

@@ -167,20 +167,7 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
                 TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
             })?;
             let estimates = mean(&t, |t| Some(t.points.len() as f64 / t.firings as f64));
-            // The bound with the path known (perfect wheels; with wheels, up
-            // to the scale error the filter learns), at the same estimates:
-            // what no estimator beats.
-            let bound = PathBound {
-                alpha_prior_sigma: config.estimate_alpha.then_some(config.alpha_prior_sigma),
-                known_height: known_height.is_some(),
-                speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
-            };
-            let mut bounds = Vec::with_capacity(t.len());
-            for (seed, trace) in (1..=runs).zip(&t) {
-                let along = bound.along(&scenario, seed)?;
-                bounds.extend(along.position_rms(trace.points.iter().map(|p| p.time)));
-            }
-            let bound_rms = bounds.iter().sum::<f64>() / bounds.len() as f64;
+            let bound_rms = path_bound_rms(&scenario, &config, &t)?;
             let length = if wheels { " but for its length" } else { "" };
             crate::outln!(
                 "One receiver, {name}, {label}: {:.2} mm RMS (bound with the path known{length} {:.2}), heading {:.2}° RMS and NEES {:.2} once moving, estimates for {:.0} % of firings",
@@ -193,4 +180,25 @@ fn one_receiver(runs: u64) -> usat::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The bound with the path known (perfect wheels; with wheels, up to the
+/// scale error the filter learns) at the estimates of `traces` (seeds 1,
+/// 2, …), averaged over the runs: what no estimator beats.
+fn path_bound_rms(
+    scenario: &Scenario,
+    config: &TightEkfConfig,
+    traces: &[ErrorTrace],
+) -> usat::Result<f64> {
+    let bound = PathBound {
+        alpha_prior_sigma: config.estimate_alpha.then_some(config.alpha_prior_sigma),
+        known_height: config.known_height.is_some(),
+        speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
+    };
+    let mut bounds = Vec::with_capacity(traces.len());
+    for (seed, trace) in (1..).zip(traces) {
+        let along = bound.along(scenario, seed)?;
+        bounds.extend(along.position_rms(trace.points.iter().map(|p| p.time)));
+    }
+    Ok(bounds.iter().sum::<f64>() / bounds.len() as f64)
 }

@@ -91,6 +91,14 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     let seeds = o.seeds;
     eprintln!("the robot's own sensors: {seeds} seeds a case …");
     crate::outln!("Position RMS [mm] and heading RMS [°] from t = 0, mean of {seeds} seeds");
+    paper_rooms(seeds)?;
+    trolley(seeds)?;
+    late_ranges(seeds)
+}
+
+/// The paper's room, its three-transmitter variant and one receiver, with
+/// each set of sensors.
+fn paper_rooms(seeds: u64) -> Result<(), Failure> {
     // A body of one receiver reports its heading as unknown until it has
     // moved: its heading is scored from 0.5 s.
     let (fast, one) = (
@@ -132,6 +140,12 @@ pub fn run(o: &Options) -> Result<(), Failure> {
             crate::outln!("  {label:<20} {p:6.2} mm {h:6.3}°");
         }
     }
+    Ok(())
+}
+
+/// The radio trolley analog with a gyro, beside the bounds that say what
+/// limits it.
+fn trolley(seeds: u64) -> Result<(), Failure> {
     let trolley = Setup::from_toml(include_str!("../../../data/rooms/trolley_uwb.toml"))?;
     let room = trolley
         .scenario()?
@@ -167,23 +181,39 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         let (p, h) = summary(&traces, 0.0);
         crate::outln!("  {label:<20} {p:6.2} mm {h:6.3}°");
         if gyro {
-            let told = GyroBound::default();
-            let (p, h) = pooled(|seed| told.along(&scenario, seed), &traces)?;
-            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
-            let walk = GyroBound {
-                speed: Some(UnknownSpeed::of(&config)),
-                ..told
-            };
-            let (p, h) = pooled(|seed| walk.along(&scenario, seed), &traces)?;
-            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
-            // A gyro without noise or drift, its bias known: what is left
-            // of the heading's error is the ranges', whatever an estimator
-            // assumes of the turn rate.
-            let exact = |seed| told.along_with_exact_gyro(&scenario, seed);
-            let (p, h) = pooled(exact, &traces)?;
-            crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
+            bounds(&scenario, &config, &traces)?;
         }
     }
+    Ok(())
+}
+
+/// The gyro bounds beside a trolley row: told the speed, of the filter's
+/// own speed model, and told the speed with an exact gyro.
+fn bounds(
+    scenario: &Scenario,
+    config: &TightEkfConfig,
+    traces: &[ErrorTrace],
+) -> Result<(), Failure> {
+    let told = GyroBound::default();
+    let (p, h) = pooled(|seed| told.along(scenario, seed), traces)?;
+    crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
+    let walk = GyroBound {
+        speed: Some(UnknownSpeed::of(config)),
+        ..told
+    };
+    let (p, h) = pooled(|seed| walk.along(scenario, seed), traces)?;
+    crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  the filter's model");
+    // A gyro without noise or drift, its bias known: what is left of the
+    // heading's error is the ranges', whatever an estimator assumes of the
+    // turn rate.
+    let exact = |seed| told.along_with_exact_gyro(scenario, seed);
+    let (p, h) = pooled(exact, traces)?;
+    crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, exact gyro");
+    Ok(())
+}
+
+/// Ranges delivered late and out of order, with and without odometry.
+fn late_ranges(seeds: u64) -> Result<(), Failure> {
     crate::outln!(
         "ranges 150 ms late, one in ten out of order (max_delay 0.3 s), paper room, 1 m/s"
     );

@@ -93,7 +93,57 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
     if o.odometry.is_none() && o.gyro.is_none() && o.height.is_none() {
         return Ok(());
     }
-    // The setup's [sensors], or the simulator's defaults.
+    let scenario = asked_sensors(scenario, o);
+    let inputs: Vec<Input> = scenario.inputs(o.seed)?.iter().map(|i| i.input).collect();
+    if let Some(path) = &o.height {
+        let heights: Vec<_> = inputs
+            .iter()
+            .filter_map(|i| {
+                if let Input::Height(r) = i {
+                    Some(*r)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        write_log(path, "height", heights.len(), |out| {
+            write_height(&heights, out)
+        })?;
+    }
+    if let Some(path) = &o.odometry {
+        let odometry: Vec<_> = inputs
+            .iter()
+            .filter_map(|i| {
+                if let Input::Odometry(r) = i {
+                    Some(*r)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        write_log(path, "odometry", odometry.len(), |out| {
+            write_odometry(&odometry, out)
+        })?;
+    }
+    if let Some(path) = &o.gyro {
+        let gyro: Vec<_> = inputs
+            .iter()
+            .filter_map(|i| {
+                if let Input::Gyro(r) = i {
+                    Some(*r)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        write_log(path, "gyro", gyro.len(), |out| write_gyro(&gyro, out))?;
+    }
+    Ok(())
+}
+
+/// `scenario` with the sensors whose logs are asked for: the setup's
+/// [sensors], or the simulator's defaults.
+fn asked_sensors(scenario: &usat::sim::Scenario, o: &Options) -> usat::sim::Scenario {
     let mut scenario = scenario.clone();
     let sensors = scenario.sensors;
     scenario.sensors.odometry = o
@@ -105,48 +155,20 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
         .height
         .as_ref()
         .map(|_| sensors.barometer.unwrap_or_default());
-    let inputs = scenario.inputs(o.seed)?;
-    let odometry: Vec<_> = inputs
-        .iter()
-        .filter_map(|i| match i.input {
-            Input::Odometry(r) => Some(r),
-            _ => None,
-        })
-        .collect();
-    let gyro: Vec<_> = inputs
-        .iter()
-        .filter_map(|i| match i.input {
-            Input::Gyro(r) => Some(r),
-            _ => None,
-        })
-        .collect();
-    if let Some(path) = &o.height {
-        let heights: Vec<_> = inputs
-            .iter()
-            .filter_map(|i| match i.input {
-                Input::Height(r) => Some(r),
-                _ => None,
-            })
-            .collect();
-        let mut out = failure::create(path)?;
-        write_height(&heights, &mut out)
-            .and_then(|()| out.flush())
-            .map_err(Failure::io(path))?;
-        crate::outln!("{} height readings -> {path}", heights.len());
-    }
-    if let Some(path) = &o.odometry {
-        let mut out = failure::create(path)?;
-        write_odometry(&odometry, &mut out)
-            .and_then(|()| out.flush())
-            .map_err(Failure::io(path))?;
-        crate::outln!("{} odometry readings -> {path}", odometry.len());
-    }
-    if let Some(path) = &o.gyro {
-        let mut out = failure::create(path)?;
-        write_gyro(&gyro, &mut out)
-            .and_then(|()| out.flush())
-            .map_err(Failure::io(path))?;
-        crate::outln!("{} gyro readings -> {path}", gyro.len());
-    }
+    scenario
+}
+
+/// Writes a sensor log of `count` readings of `kind` to `path` with `write`.
+fn write_log(
+    path: &str,
+    kind: &str,
+    count: usize,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<(), Failure> {
+    let mut out = failure::create(path)?;
+    write(&mut out)
+        .and_then(|()| out.flush())
+        .map_err(Failure::io(path))?;
+    crate::outln!("{count} {kind} readings -> {path}");
     Ok(())
 }

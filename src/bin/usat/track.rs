@@ -84,21 +84,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
     // In time order; a firing before the readings of its own instant.
     inputs.sort_by(|a, b| a.time().total_cmp(&b.time()));
 
-    let mut estimates = Vec::new();
-    let mut refused = Vec::new();
-    for input in &inputs {
-        match estimator.push(input) {
-            // The track holds one estimate per firing.
-            Ok(estimate) if matches!(input, Input::Ranges(_)) => estimates.extend(estimate),
-            Ok(_) => {}
-            Err(e) => refused.push(format!("{} at {} s: {e}", input.kind(), input.time())),
-        }
-    }
-    // What the estimator held back (a snapshot's last epoch).
-    match estimator.finish() {
-        Ok(estimate) => estimates.extend(estimate),
-        Err(e) => refused.push(format!("the end of the log: {e}")),
-    }
+    let (mut estimates, refused) = estimate_all(&mut estimator, &inputs);
 
     print_summary(&o.log, &log, &setup, &estimator, &refused);
     crate::outln!("{kind:?}: {} estimates", estimates.len());
@@ -109,15 +95,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         crate::outln!("  no estimate at the end of the log: {reason}");
     }
     if o.smooth {
-        let started = Instant::now();
-        eprintln!("smoothing {} firings …", log.events.len());
-        let config = sensor_config(&setup, o)?;
-        let smoothed = setup
-            .smooth_inputs(&inputs, config)
-            .map_err(Failure::content(&o.log))?;
-        eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
-        crate::outln!("smoothed (Rauch–Tung–Striebel): {smoothed}");
-        estimates = smoothed.estimates;
+        estimates = smooth(&setup, &inputs, o)?;
     }
     if let Some(path) = &o.out {
         let mut out = failure::create(path)?;
@@ -134,6 +112,48 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         print_errors(path, &estimates, &rows);
     }
     Ok(())
+}
+
+/// Every input through `estimator`: its estimate at each firing, and the
+/// inputs it refused, with why.
+fn estimate_all(
+    estimator: &mut SetupEstimator,
+    inputs: &[Input],
+) -> (Vec<PoseEstimate>, Vec<String>) {
+    let mut estimates = Vec::new();
+    let mut refused = Vec::new();
+    for input in inputs {
+        match estimator.push(input) {
+            // The track holds one estimate per firing.
+            Ok(estimate) if matches!(input, Input::Ranges(_)) => estimates.extend(estimate),
+            Ok(_) => {}
+            Err(e) => refused.push(format!("{} at {} s: {e}", input.kind(), input.time())),
+        }
+    }
+    // What the estimator held back (a snapshot's last epoch).
+    match estimator.finish() {
+        Ok(estimate) => estimates.extend(estimate),
+        Err(e) => refused.push(format!("the end of the log: {e}")),
+    }
+    (estimates, refused)
+}
+
+/// The whole log smoothed by the setup's tight filter, told of the sensor
+/// logs given.
+fn smooth(setup: &Setup, inputs: &[Input], o: &Options) -> Result<Vec<PoseEstimate>, Failure> {
+    let started = Instant::now();
+    let firings = inputs
+        .iter()
+        .filter(|i| matches!(i, Input::Ranges(_)))
+        .count();
+    eprintln!("smoothing {firings} firings …");
+    let config = sensor_config(setup, o)?;
+    let smoothed = setup
+        .smooth_inputs(inputs, config)
+        .map_err(Failure::content(&o.log))?;
+    eprintln!("smoothed in {:.1} s", started.elapsed().as_secs_f64());
+    crate::outln!("smoothed (Rauch–Tung–Striebel): {smoothed}");
+    Ok(smoothed.estimates)
 }
 
 /// What the log held and what the estimator made of it.

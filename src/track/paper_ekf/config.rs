@@ -39,7 +39,7 @@ pub struct PaperProcessNoise {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum VirtualSensorSource {
-    /// From the [`PoseReading`] passed with each event: in simulation the
+    /// From the [`PoseReading`](crate::PoseReading) passed with each event: in simulation the
     /// paper's truth-plus-noise sensors (eq. 15).
     #[default]
     Readings,
@@ -48,7 +48,7 @@ pub enum VirtualSensorSource {
     /// reading's `speed` (odometry), else that row is dropped.
     GeometricFixes,
 }
-/// Settings of [`PaperEkf`].
+/// Settings of [`PaperEkf`](super::PaperEkf).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct PaperEkfConfig {
