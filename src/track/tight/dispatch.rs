@@ -47,6 +47,7 @@ pub(super) struct FuseReading<'a, const N: usize> {
 impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
     type Output = Result<bool>;
 
+    #[inline(always)]
     fn visit<M: Motion>(self, motion: M) -> Result<bool> {
         self.model
             .fuse_reading(motion, self.track, self.time, self.reading)
@@ -64,6 +65,7 @@ pub(super) struct PredictPose<'a, const N: usize> {
 impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
     type Output = PoseEstimate;
 
+    #[inline(always)]
     fn visit<M: Motion>(self, motion: M) -> PoseEstimate {
         const POSE: usize = 4;
         let TrackState { x, p, .. } = self.track;

@@ -124,21 +124,26 @@ impl System {
         else {
             return self.fuse_reading_row(track, reading, 1);
         };
-        let mut second_row = Ok(None);
+        let mut invalid_second = false;
         let outcomes = scalar_update_two(
             &mut track.x,
             &mut track.p,
             &first,
-            |x| {
-                second_row = self.reading_measurement(x, reading, 1, floor, Taken::AsMeasured);
-                second_row.as_ref().ok().copied().flatten()
+            |x| match self.reading_measurement(x, reading, 1, floor, Taken::AsMeasured) {
+                Ok(second) => second,
+                Err(_) => {
+                    invalid_second = true;
+                    None
+                }
             },
             Some(self.reading_gate()),
             self.config.covariance_update,
         );
         // A second row that is not a measurement: nothing was changed
         // that the caller does not roll back.
-        second_row?;
+        if invalid_second {
+            return Err(Error::InvalidMeasurementRow { row: 1 });
+        }
         match outcomes? {
             (ScalarOutcome::Rejected(_), _) => {
                 // Nothing changed: row by row, the first widened.
