@@ -5,8 +5,8 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use usat::Error;
 use usat::signal::{
-    ArrivalDetector, ArrivalStream, Burst, EnvelopeDetector, MatchedFilter, PeriodDetector,
-    ThresholdDetector, calibration_offset,
+    ArrivalDetector, ArrivalStream, Burst, DETECTOR_NAMES, DetectorVisitor, EnvelopeDetector,
+    MatchedFilter, PeriodDetector, ThresholdDetector, calibration_offset, each_detector,
 };
 use usat::sim::{Channel, Echo};
 
@@ -102,14 +102,20 @@ proptest! {
             for v in &mut buffer { *v = v.clamp(-0.01, 0.01); }
         }
         let settings = usat::signal::DetectorSettings { full_scale: Some(0.01), ..Default::default() };
-        let results = [
-            MatchedFilter { settings, ..MatchedFilter::default() }.detect(&buffer),
-            EnvelopeDetector { settings, ..EnvelopeDetector::default() }.detect(&buffer),
-            ThresholdDetector { settings, ..ThresholdDetector::default() }.detect(&buffer),
-            PeriodDetector { settings, ..PeriodDetector::default() }.detect(&buffer),
-        ];
-        for arrival in results.into_iter().flatten() {
-            prop_assert!(arrival.time.is_finite() && arrival.time >= -1e-3);
+        // Every detector of the crate's list.
+        struct Detect<'a>(&'a [f64], Vec<(&'static str, usat::Result<f64>)>);
+        impl DetectorVisitor for Detect<'_> {
+            fn visit<D: ArrivalDetector>(&mut self, name: &'static str, detector: D) {
+                self.1.push((name, detector.detect(self.0).map(|a| a.time)));
+            }
+        }
+        let mut detect = Detect(&buffer, Vec::new());
+        each_detector(settings, &mut detect);
+        prop_assert_eq!(detect.1.len(), DETECTOR_NAMES.len());
+        for (name, time) in detect.1 {
+            if let Ok(time) = time {
+                prop_assert!(time.is_finite() && time >= -1e-3, "{name}: {time}");
+            }
         }
     }
 
@@ -130,14 +136,26 @@ proptest! {
             stream.push(rest);
             stream.finish().map(|a| a.time)
         }
-        let m = MatchedFilter::default();
-        prop_assert_eq!(chunked(&m, &window, &cuts), m.detect(&window).map(|a| a.time));
-        let e = EnvelopeDetector::default();
-        prop_assert_eq!(chunked(&e, &window, &cuts), e.detect(&window).map(|a| a.time));
-        let t = ThresholdDetector::default();
-        prop_assert_eq!(chunked(&t, &window, &cuts), t.detect(&window).map(|a| a.time));
-        let p = PeriodDetector::default();
-        prop_assert_eq!(chunked(&p, &window, &cuts), p.detect(&window).map(|a| a.time));
+        // Every detector of the crate's list: chunked as whole.
+        struct Compare<'a> {
+            window: &'a [f64],
+            cuts: &'a [usize],
+            differing: Vec<&'static str>,
+            visited: usize,
+        }
+        impl DetectorVisitor for Compare<'_> {
+            fn visit<D: ArrivalDetector>(&mut self, name: &'static str, detector: D) {
+                self.visited += 1;
+                let whole = detector.detect(self.window).map(|a| a.time);
+                if chunked(&detector, self.window, self.cuts) != whole {
+                    self.differing.push(name);
+                }
+            }
+        }
+        let mut compare = Compare { window: &window, cuts: &cuts, differing: Vec::new(), visited: 0 };
+        each_detector(usat::signal::DetectorSettings::default(), &mut compare);
+        prop_assert_eq!(compare.visited, DETECTOR_NAMES.len());
+        prop_assert!(compare.differing.is_empty(), "{:?}", compare.differing);
     }
 }
 

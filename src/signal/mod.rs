@@ -9,7 +9,8 @@ mod detect;
 
 pub use burst::{Burst, BurstWindow};
 pub use detect::{
-    ArrivalDetector, ArrivalStream, Detection, DetectorSettings, EnvelopeDetector, EnvelopeStream,
-    MAX_SAMPLE, MatchedFilter, MatchedFilterStream, PeriodDetector, PeriodStream,
-    ThresholdDetector, ThresholdStream, calibration_offset,
+    ArrivalDetector, ArrivalStream, DETECTOR_NAMES, Detection, DetectorSettings, DetectorVisitor,
+    EnvelopeDetector, EnvelopeStream, MAX_SAMPLE, MatchedFilter, MatchedFilterStream,
+    PeriodDetector, PeriodStream, ThresholdDetector, ThresholdStream, calibration_offset,
+    each_detector,
 };

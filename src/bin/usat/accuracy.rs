@@ -2,9 +2,7 @@
 
 use usat::geometry::{paper_layout_flat, paper_layout_sloped};
 use usat::nalgebra::Point3;
-use usat::signal::{
-    ArrivalDetector, EnvelopeDetector, MatchedFilter, PeriodDetector, ThresholdDetector,
-};
+use usat::signal::{ArrivalDetector, DetectorSettings, DetectorVisitor, each_detector};
 use usat::sim::accuracy::{ArrivalTrials, AxisErrors, StaticTrials};
 use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver};
 
@@ -458,10 +456,26 @@ fn run_toa(o: &ToaOptions) -> Result<(), Failure> {
             o.trials
         );
     }
-    detector_rows("matched_filter", &MatchedFilter::default(), &trials, csv)?;
-    detector_rows("envelope", &EnvelopeDetector::default(), &trials, csv)?;
-    detector_rows("threshold", &ThresholdDetector::default(), &trials, csv)?;
-    detector_rows("period", &PeriodDetector::default(), &trials, csv)
+    // Every detector of the crate's list, in its order.
+    struct Rows<'a> {
+        trials: &'a ArrivalTrials,
+        csv: bool,
+        result: Result<(), Failure>,
+    }
+    impl DetectorVisitor for Rows<'_> {
+        fn visit<D: ArrivalDetector>(&mut self, name: &'static str, detector: D) {
+            if self.result.is_ok() {
+                self.result = detector_rows(name, &detector, self.trials, self.csv);
+            }
+        }
+    }
+    let mut rows = Rows {
+        trials: &trials,
+        csv,
+        result: Ok(()),
+    };
+    each_detector(DetectorSettings::default(), &mut rows);
+    rows.result
 }
 
 /// One detector's rows, 0 to 30 dB in steps of 5.

@@ -94,6 +94,37 @@ pub trait ArrivalDetector {
     }
 }
 
+/// Work done with each detector of the crate (see [`each_detector`]).
+pub trait DetectorVisitor {
+    /// Does the work with `detector`, named `name` (snake case, as the
+    /// `usat accuracy toa` table names it).
+    fn visit<D: ArrivalDetector>(&mut self, name: &'static str, detector: D);
+}
+
+/// Declares the crate's detectors in one list: [`each_detector`] and
+/// [`DETECTOR_NAMES`] come from it, so a new detector is one file plus one
+/// line here, and every conformance test, bench and accuracy table that
+/// walks the list takes it.
+macro_rules! detectors {
+    ($($name:literal => $detector:ident;)*) => {
+        /// Hands `visitor` each of the crate's detectors with `settings`
+        /// and its own defaults otherwise, in the list's order.
+        pub fn each_detector(settings: DetectorSettings, visitor: &mut impl DetectorVisitor) {
+            $(visitor.visit($name, $detector { settings, ..$detector::default() });)*
+        }
+
+        /// The detectors' names, in the order [`each_detector`] hands them.
+        pub const DETECTOR_NAMES: &[&str] = &[$($name,)*];
+    };
+}
+
+detectors! {
+    "matched_filter" => MatchedFilter;
+    "envelope" => EnvelopeDetector;
+    "threshold" => ThresholdDetector;
+    "period" => PeriodDetector;
+}
+
 /// Samples processed per inner block (stack buffer, no allocation).
 const BLOCK: usize = 256;
 
