@@ -96,46 +96,28 @@ fn write_sensors(scenario: &usat::sim::Scenario, o: &Options) -> Result<(), Fail
     let scenario = asked_sensors(scenario, o);
     let inputs: Vec<Input> = scenario.inputs(o.seed)?.iter().map(|i| i.input).collect();
     if let Some(path) = &o.height {
-        let heights: Vec<_> = inputs
-            .iter()
-            .filter_map(|i| {
-                if let Input::Height(r) = i {
-                    Some(*r)
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let heights = readings(&inputs, |i| match i {
+            Input::Height(r) => Some(*r),
+            _ => None,
+        });
         write_log(path, "height", heights.len(), |out| {
             write_height(&heights, out)
         })?;
     }
     if let Some(path) = &o.odometry {
-        let odometry: Vec<_> = inputs
-            .iter()
-            .filter_map(|i| {
-                if let Input::Odometry(r) = i {
-                    Some(*r)
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let odometry = readings(&inputs, |i| match i {
+            Input::Odometry(r) => Some(*r),
+            _ => None,
+        });
         write_log(path, "odometry", odometry.len(), |out| {
             write_odometry(&odometry, out)
         })?;
     }
     if let Some(path) = &o.gyro {
-        let gyro: Vec<_> = inputs
-            .iter()
-            .filter_map(|i| {
-                if let Input::Gyro(r) = i {
-                    Some(*r)
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let gyro = readings(&inputs, |i| match i {
+            Input::Gyro(r) => Some(*r),
+            _ => None,
+        });
         write_log(path, "gyro", gyro.len(), |out| write_gyro(&gyro, out))?;
     }
     Ok(())
@@ -156,6 +138,11 @@ fn asked_sensors(scenario: &usat::sim::Scenario, o: &Options) -> usat::sim::Scen
         .as_ref()
         .map(|_| sensors.barometer.unwrap_or_default());
     scenario
+}
+
+/// The readings `pick` takes from `inputs`, in order.
+fn readings<T>(inputs: &[Input], pick: impl Fn(&Input) -> Option<T>) -> Vec<T> {
+    inputs.iter().filter_map(pick).collect()
 }
 
 /// Writes a sensor log of `count` readings of `kind` to `path` with `write`.

@@ -281,23 +281,6 @@ impl MotionModel {
             .chain(self.own_states().iter().map(|s| s.name))
     }
 
-    /// The slot of the state of `kind`, if the model has one.
-    #[must_use]
-    pub fn slot_of(self, kind: StateKind) -> Option<usize> {
-        match kind {
-            StateKind::X => Some(X),
-            StateKind::Y => Some(Y),
-            StateKind::Z => Some(Z),
-            StateKind::Heading => Some(PSI),
-            StateKind::Alpha => Some(ALPHA),
-            _ => self
-                .own_states()
-                .iter()
-                .position(|s| s.kind == kind)
-                .map(|i| FIRST_OWN + i),
-        }
-    }
-
     /// The slot of the state named `name`, if the model has one.
     #[must_use]
     pub fn slot(self, name: &str) -> Option<usize> {
