@@ -8,7 +8,8 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 use usat::geometry::paper_layout_sloped;
-use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver, Transmitter};
+use usat::solver::{SolverVisitor, each_solver};
+use usat::{PositionSolver, Transmitter};
 
 fn eight_transmitters() -> Vec<Transmitter> {
     let mut layout = paper_layout_sloped().to_vec();
@@ -31,7 +32,7 @@ fn noisy_ranges(layout: &[Transmitter], rng: &mut StdRng) -> Vec<f64> {
         .collect()
 }
 
-fn bench_solver(c: &mut Criterion, name: &str, solver: &dyn PositionSolver) {
+fn bench_solver(c: &mut Criterion, name: &str, solver: &impl PositionSolver) {
     let mut group = c.benchmark_group(name);
     for layout in [paper_layout_sloped().to_vec(), eight_transmitters()] {
         let mut rng = StdRng::seed_from_u64(42);
@@ -46,10 +47,21 @@ fn bench_solver(c: &mut Criterion, name: &str, solver: &dyn PositionSolver) {
     group.finish();
 }
 
+/// Every solver of the crate's list, each monomorphic.
+struct Bench<'a>(&'a mut Criterion);
+
+impl SolverVisitor for Bench<'_> {
+    fn visit<S: PositionSolver + std::fmt::Debug + Clone + 'static>(
+        &mut self,
+        name: &'static str,
+        solver: S,
+    ) {
+        bench_solver(self.0, name, &solver);
+    }
+}
+
 fn solvers(c: &mut Criterion) {
-    bench_solver(c, "inverse_matrix", &InverseMatrix::default());
-    bench_solver(c, "geometric", &Geometric::default());
-    bench_solver(c, "least_squares", &LeastSquares::default());
+    each_solver(&mut Bench(c));
 }
 
 criterion_group!(benches, solvers);

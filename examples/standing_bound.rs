@@ -9,9 +9,9 @@
 //! cargo run --release --example standing_bound
 //! ```
 
+use usat::bound::StandingBound;
 use usat::input::Input;
 use usat::sim::Scenario;
-use usat::sim::bound::StandingBound;
 use usat::{TightEkf, TightEkfConfig};
 
 /// Half-second bins from the start of the hold.

@@ -45,6 +45,18 @@ impl fmt::Display for Degeneracy {
     }
 }
 
+/// The names something may be given (a setup's estimator kind), for
+/// [`Error::UnknownName`]: kept in a `static`, so the error holds one
+/// pointer to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct NameList {
+    /// What the names name (`"filter"`).
+    pub of: &'static str,
+    /// The names there are.
+    pub names: &'static [&'static str],
+}
+
 /// Everything that can go wrong in `usat`.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
@@ -128,9 +140,8 @@ pub enum Error {
     },
     /// A name that names nothing of its kind (a filter on the command line).
     UnknownName {
-        /// What it should name, and the names there are (`"filter (tight,
-        /// paper, geometric, least-squares)"`).
-        kind: &'static str,
+        /// What it should name, and the names there are.
+        known: &'static NameList,
         /// The name given (boxed: it keeps every `Result` of the crate small).
         name: Box<str>,
     },
@@ -498,7 +509,12 @@ impl Error {
         match self {
             Error::DuplicateId { kind, id } => write!(f, "two entries share {kind} id {id}"),
             Error::UnknownId { kind, id } => write!(f, "no {kind} has the id {id}"),
-            Error::UnknownName { kind, name } => write!(f, "`{name}` is no {kind}"),
+            Error::UnknownName { known, name } => write!(
+                f,
+                "`{name}` is no {} (one of: {})",
+                known.of,
+                known.names.join(", ")
+            ),
             Error::UnknownTransmitter(index) => {
                 write!(
                     f,

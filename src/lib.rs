@@ -115,11 +115,13 @@
 //!   calibration.
 //! - [`settings`]: the one configuration convention ([`Settings`]).
 //! - [`error`]: the crate's [`Error`].
+//! - [`bound`]: the Cramér–Rao bounds of a standing body's pose and (with
+//!   `sim`) along a simulated run, told its path or a gyro.
 //! - `setup` (feature `setup`): TOML setup files, and any estimator a file
 //!   describes.
 //! - `sim` (feature `sim`): scenarios, the event simulator, the
 //!   received-signal channel, Monte Carlo runs, metrics, accuracy trials
-//!   against the Cramér–Rao bound, the paper's tables and the hard cases of
+//!   of the solvers and detectors, the paper's tables and the hard cases of
 //!   a real start.
 //!
 //! # Features
@@ -156,6 +158,7 @@
 #[doc = include_str!("../README.md")]
 struct ReadmeDoctests;
 
+pub mod bound;
 pub mod error;
 pub mod estimator;
 pub mod event;

@@ -100,9 +100,7 @@ proptest! {
         let truth = Point3::new(1.2, 0.9, 0.3);
         let mut ranges: Vec<f64> = layout.iter().map(|t| (t.position - truth).norm()).collect();
         ranges[3] = far_range;
-        let solvers: [&dyn PositionSolver; 3] =
-            [&InverseMatrix::default(), &Geometric::default(), &LeastSquares::default()];
-        for solver in solvers {
+        for (_, solver) in usat::solver::all_solvers() {
             if let Ok(fix) = solver.solve(&layout, &ranges) {
                 prop_assert!(fix.residual_rms.is_finite(), "{fix:?}");
                 prop_assert!(fix.position.coords.iter().all(|v| v.is_finite()));

@@ -351,3 +351,56 @@ fn wheel_speed_logs_read_as_odometry() {
         assert!(read_wheel_speeds(&text, width).is_err());
     }
 }
+
+/// Every estimator kind of the setup's list streams the sample log to
+/// finite estimates near the truth, refuses an event it cannot take with
+/// an error that leaves it as it was, and goes by the name the list gives
+/// it: a new kind is held to the same.
+#[test]
+fn every_estimator_kind_tracks_the_sample_and_refuses_bad_events() {
+    use usat::setup::FilterKind;
+    let setup = Setup::from_toml(SAMPLE).unwrap();
+    let log = setup
+        .read_arrivals(include_str!("../data/sample/arrivals.csv"))
+        .unwrap();
+    let (truth, _) = read_truth(include_str!("../data/sample/truth.csv"));
+    assert_eq!(FilterKind::ALL.len(), FilterKind::NAMES.len());
+    for &kind in FilterKind::ALL {
+        assert_eq!(kind.name().parse::<FilterKind>().unwrap(), kind);
+        let mut estimator = setup.estimator_of(kind).unwrap();
+        assert_eq!(estimator.kind(), kind);
+        let mut errors = ErrorAccumulator::default();
+        for event in &log.events {
+            if let Some(e) = estimator.update(event).unwrap() {
+                assert!(e.pose.position.coords.iter().all(|v| v.is_finite()));
+                if let Some(t) = truth_at(&truth, e.time).filter(|_| e.time >= 0.0) {
+                    errors.add(&e.pose, &t);
+                }
+            }
+        }
+        let rms = errors.metrics().position.rms;
+        println!(
+            "{}: {:.1} mm over {} estimates",
+            kind.name(),
+            rms * 1e3,
+            errors.count()
+        );
+        // A conformance check, not an accuracy one: a per-cycle snapshot
+        // of the moving robot is off by its motion within the cycle (about
+        // 0.1 m here); a wrong frame or unit would be off by metres.
+        assert!(
+            errors.count() >= 10 && rms < 0.25,
+            "{}: {rms} m",
+            kind.name()
+        );
+        let before = estimator.estimate();
+        let last = log.events.last().unwrap().emitted_at();
+        let unknown = usat::MeasurementEvent::new(last + 1.0, 99, 1).unwrap();
+        assert!(estimator.update(&unknown).is_err(), "{}", kind.name());
+        assert_eq!(estimator.estimate(), before, "{}", kind.name());
+    }
+    let wrong = "kalman".parse::<FilterKind>().unwrap_err().to_string();
+    for name in FilterKind::NAMES {
+        assert!(wrong.contains(name), "{wrong}");
+    }
+}

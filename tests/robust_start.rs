@@ -468,7 +468,7 @@ fn a_robot_that_stops_has_its_ranges_added_up() {
 /// (`examples/standing_bound.rs` prints both over time).
 #[test]
 fn a_standing_robot_is_tracked_at_the_cramer_rao_bound() {
-    use usat::sim::bound::StandingBound;
+    use usat::bound::StandingBound;
     let still = Scenario::paper(0.0);
     let truth = still.trajectory.state_at(0.0).pose;
     let make = || {

@@ -1,10 +1,10 @@
 //! The robot's own sensors in the tight filter: odometry and a gyro make
 //! the track better, their errors are learnt, and bad readings are refused.
 
+use usat::bound::PathBound;
+use usat::bound::{GyroBound, UnknownSpeed};
 use usat::input::{Gyro, Heading, Odometry};
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::gyro_bound::{GyroBound, UnknownSpeed};
-use usat::sim::path_bound::PathBound;
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroSettings, OdometrySettings};
 use usat::{Error, Estimator, Input, MotionModel, TightEkf, TightEkfConfig};
@@ -107,7 +107,7 @@ fn one_receiver_with_odometry_sets_off_on_its_course() {
 /// spread over eight seeds by the normal's quantiles; the simulator's air
 /// is otherwise exactly as configured, which the prior's mean then knows
 /// better than its spread admits). The bound of an estimator that knew
-/// the path exactly (`sim::path_bound`) is 17.2 mm over these runs' estimates
+/// the path exactly (`bound::path`) is 17.2 mm over these runs' estimates
 /// (mean per seed), most of it in the first two seconds, before the course
 /// shows the heading and with the height and α trading under the ceiling:
 /// no estimator reaches 8 mm here without the height. The filter is
@@ -386,7 +386,10 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
             "seed {seed}: position {position}× the bound"
         );
         let walk = GyroBound {
-            speed: Some(UnknownSpeed::of(&config)),
+            speed: Some(UnknownSpeed {
+                prior_sigma: config.speed_prior_sigma,
+                acceleration_noise: config.acceleration_noise,
+            }),
             ..GyroBound::default()
         };
         let model = walk.along(&scenario, seed).unwrap();

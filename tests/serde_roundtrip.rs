@@ -10,6 +10,7 @@ use std::fmt::Debug;
 use proptest::prelude::*;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
+use usat::bound::AxisErrors;
 use usat::estimator::SnapshotSchedule;
 use usat::nalgebra::{Point3, Vector3};
 use usat::replay::{ArrivalLog, LogIssue, LogProblem, PairCalibration};
@@ -18,7 +19,7 @@ use usat::signal::{
     Burst, BurstWindow, DetectorSettings, EnvelopeDetector, MatchedFilter, PeriodDetector,
     ThresholdDetector,
 };
-use usat::sim::accuracy::{ArrivalTrials, AxisErrors, StaticTrials};
+use usat::sim::accuracy::{ArrivalTrials, StaticTrials};
 use usat::sim::cases::ErrorTrace;
 use usat::sim::{
     Adc, Channel, DetectorChoice, Dropout, Echo, FiringTiming, MonteCarlo, MotionState, NoiseModel,

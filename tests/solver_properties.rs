@@ -81,12 +81,9 @@ fn any_transmitters() -> impl Strategy<Value = Vec<Transmitter>> {
     )
 }
 
-fn solvers() -> [(&'static str, Box<dyn PositionSolver>); 3] {
-    [
-        ("inverse_matrix", Box::new(InverseMatrix::default())),
-        ("geometric", Box::new(Geometric::default())),
-        ("least_squares", Box::new(LeastSquares::default())),
-    ]
+/// Every solver of the crate's list: a new one is tested like the others.
+fn solvers() -> Vec<(&'static str, Box<dyn PositionSolver>)> {
+    usat::solver::all_solvers()
 }
 
 /// Every solver plus the planar least-squares variant, for the no-panic test.

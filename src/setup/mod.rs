@@ -76,7 +76,7 @@
 mod estimator;
 mod sensors;
 
-pub use estimator::SetupEstimator;
+pub use estimator::{FilterKind, SetupEstimator};
 pub use sensors::{BarometerSpec, GyroSpec, OdometrySpec, SensorsSpec};
 
 use nalgebra::{Point3, Vector3};
@@ -168,21 +168,6 @@ pub struct CalibrationSpec {
     pub scale: f64,
 }
 
-/// Which estimator a replay runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FilterKind {
-    /// [`TightEkf`](crate::TightEkf).
-    #[default]
-    Tight,
-    /// [`PaperEkf`](crate::PaperEkf) with virtual sensors from the geometric fixes.
-    Paper,
-    /// Per-cycle [`Geometric`](crate::Geometric) snapshot.
-    Geometric,
-    /// Per-cycle [`LeastSquares`](crate::LeastSquares) snapshot.
-    LeastSquares,
-}
-
 /// A motion model by its kebab-case name, as a setup file gives it
 /// (`"straight"`, `"constant-turn-rate"`, `"holonomic"`, `"sideslip"`,
 /// `"constant-acceleration"`: [`MotionModel::name`]).
@@ -255,25 +240,6 @@ impl GateSpec {
         match self {
             GateSpec::Threshold(t) => Some(t),
             GateSpec::Off(_) => None,
-        }
-    }
-}
-
-impl std::str::FromStr for FilterKind {
-    type Err = Error;
-
-    /// The kind named as in a setup file: `tight`, `paper`, `geometric`,
-    /// `least-squares`.
-    fn from_str(name: &str) -> Result<Self> {
-        match name {
-            "tight" => Ok(FilterKind::Tight),
-            "paper" => Ok(FilterKind::Paper),
-            "geometric" => Ok(FilterKind::Geometric),
-            "least-squares" => Ok(FilterKind::LeastSquares),
-            _ => Err(Error::UnknownName {
-                kind: "filter (tight, paper, geometric, least-squares)",
-                name: name.into(),
-            }),
         }
     }
 }

@@ -9,43 +9,11 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
 use super::Channel;
+use crate::bound::AxisErrors;
 use crate::error::{Error, Result};
 use crate::geometry::Transmitter;
 use crate::signal::{ArrivalDetector, ArrivalStream, Burst, calibration_offset};
 use crate::solver::{PositionSolver, cramer_rao_covariance};
-
-/// Standard deviations (or RMS errors) per axis and in 3-D, metres.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct AxisErrors {
-    /// Along x.
-    pub x: f64,
-    /// Along y.
-    pub y: f64,
-    /// Along z.
-    pub z: f64,
-    /// In 3-D: the root of the three variances' sum.
-    pub p: f64,
-}
-
-impl AxisErrors {
-    /// From the variances (or mean squared errors) of x, y and z.
-    #[must_use]
-    pub fn from_variances(v: Vector3<f64>) -> Self {
-        Self {
-            x: v.x.sqrt(),
-            y: v.y.sqrt(),
-            z: v.z.sqrt(),
-            p: v.sum().sqrt(),
-        }
-    }
-
-    /// x, y, z and 3-D in that order.
-    #[must_use]
-    pub fn to_array(self) -> [f64; 4] {
-        [self.x, self.y, self.z, self.p]
-    }
-}
 
 /// A stationary receiver fixed again and again from noisy ranges.
 ///

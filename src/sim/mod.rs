@@ -5,16 +5,12 @@
 //! [`Scenario::paper`] reproduces the paper's simulation.
 
 pub mod accuracy;
-pub mod along;
-pub mod bound;
 pub mod cases;
 mod channel;
-pub mod gyro_bound;
 mod metrics;
 mod monte_carlo;
 mod motion_sensors;
 pub mod paper;
-pub mod path_bound;
 mod scenario;
 mod sensors;
 mod trajectory;

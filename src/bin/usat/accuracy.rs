@@ -1,10 +1,10 @@
 //! `usat accuracy`: solvers and detectors against the Cramér–Rao bound.
 
+use usat::bound::AxisErrors;
 use usat::geometry::{paper_layout_flat, paper_layout_sloped};
 use usat::nalgebra::Point3;
 use usat::signal::{ArrivalDetector, DetectorSettings, DetectorVisitor, each_detector};
-use usat::sim::accuracy::{ArrivalTrials, AxisErrors, StaticTrials};
-use usat::{Geometric, InverseMatrix, LeastSquares, PositionSolver};
+use usat::sim::accuracy::{ArrivalTrials, StaticTrials};
 
 use crate::failure::Failure;
 
@@ -142,7 +142,7 @@ pub fn run(command: &Command) -> Result<(), Failure> {
 }
 
 fn run_path(o: &PathOptions) -> Result<(), Failure> {
-    use usat::sim::path_bound::PathBound;
+    use usat::bound::PathBound;
     if !(o.every.is_finite() && o.every > 0.0) {
         return Err(Failure::Run(
             "--every needs a positive number of seconds".into(),
@@ -185,9 +185,8 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
                 .map(|p| p.time)
                 .filter(|&t| t >= from)
         };
-        let rms = |bound: &usat::sim::path_bound::BoundAlongPath| {
-            bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3)
-        };
+        let rms =
+            |bound: &usat::bound::Along| bound.position_rms(times()).map_or(f64::NAN, |r| r * 1e3);
         crate::outln!(
             "RMS over the {} firings from the first full cycle: {:.2} mm, height known {:.2} mm",
             times().count(),
@@ -231,8 +230,8 @@ fn path_rows(
     o: &PathOptions,
     csv: bool,
     from: f64,
-    estimated: &usat::sim::path_bound::BoundAlongPath,
-    known: &usat::sim::path_bound::BoundAlongPath,
+    estimated: &usat::bound::Along,
+    known: &usat::bound::Along,
 ) {
     let degrees =
         |h: Option<f64>, none: &str| h.map_or(none.into(), |h| format!("{:.4}", h.to_degrees()));
@@ -244,7 +243,7 @@ fn path_rows(
         next = a.time + o.every;
         if csv {
             for (label, p) in [("estimated", a), ("known", b)] {
-                let e = p.position;
+                let e = p.bound.position;
                 crate::outln!(
                     "{:.4},{label},{:.4},{:.4},{:.4},{:.4},{}",
                     p.time,
@@ -252,11 +251,11 @@ fn path_rows(
                     e.y * 1e3,
                     e.z * 1e3,
                     e.p * 1e3,
-                    degrees(p.heading, "")
+                    degrees(p.bound.heading, "")
                 );
             }
         } else {
-            let e = a.position;
+            let e = a.bound.position;
             crate::outln!(
                 "{:>8.3}{:>10.2}{:>10.2}{:>10.2}{:>10.2}{:>11}   {:>16.2}{:>11}",
                 a.time,
@@ -264,17 +263,17 @@ fn path_rows(
                 e.y * 1e3,
                 e.z * 1e3,
                 e.p * 1e3,
-                degrees(a.heading, "unseen"),
-                b.position.p * 1e3,
-                degrees(b.heading, "unseen")
+                degrees(a.bound.heading, "unseen"),
+                b.bound.position.p * 1e3,
+                degrees(b.bound.heading, "unseen")
             );
         }
     }
 }
 
 fn run_pose(o: &PoseOptions) -> Result<(), Failure> {
+    use usat::bound::StandingBound;
     use usat::geometry::Pose;
-    use usat::sim::bound::StandingBound;
     let [x, y, z] = o.point[..] else {
         return Err(Failure::Run("--point needs x,y,z".into()));
     };
@@ -329,7 +328,7 @@ height {label}"
 }
 
 /// One row of `usat accuracy pose`'s table.
-fn pose_row(label: &str, cycles: usize, bound: &usat::sim::bound::PoseBound, csv: bool) {
+fn pose_row(label: &str, cycles: usize, bound: &usat::bound::PoseBound, csv: bool) {
     let p = bound.position;
     if csv {
         // An unseen heading (one receiver on the body's axis) and
@@ -371,11 +370,7 @@ fn run_static(o: &StaticOptions) -> Result<(), Failure> {
         seed: o.seed,
     };
     let layouts = [("S", paper_layout_sloped()), ("F", paper_layout_flat())];
-    let solvers: [(&str, &dyn PositionSolver); 3] = [
-        ("inverse_matrix", &InverseMatrix::default()),
-        ("geometric", &Geometric::default()),
-        ("least_squares", &LeastSquares::default()),
-    ];
+    let solvers = usat::solver::all_solvers();
     let csv = o.format == "csv";
     if csv {
         crate::outln!("layout,solver,axis,rms_mm,crlb_mm");
@@ -408,7 +403,7 @@ fn run_static(o: &StaticOptions) -> Result<(), Failure> {
         }
         for (solver_name, solver) in &solvers {
             eprintln!("layout {layout_name}, {solver_name}: {} fixes …", o.fixes);
-            let rms = trials.rms_error(*solver, layout);
+            let rms = trials.rms_error(solver.as_ref(), layout);
             report_static(csv, layout_name, solver_name, rms, bound);
         }
     }

@@ -1,8 +1,8 @@
 //! `usat robustness`: the tight filter on the hard cases of a real start.
 
+use usat::bound::PathBound;
 use usat::sim::Scenario;
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::path_bound::PathBound;
 use usat::{TightEkf, TightEkfConfig};
 
 use crate::failure::Failure;

@@ -2,9 +2,9 @@
 //! ranges alone, the trolley analog's heading beside its bounds, and
 //! ranges delivered late.
 
+use usat::bound::{Along, GyroBound, UnknownSpeed};
 use usat::setup::Setup;
 use usat::sim::cases::{self, ErrorTrace};
-use usat::sim::gyro_bound::{GyroBound, GyroBoundAlongPath, UnknownSpeed};
 use usat::sim::{Scenario, SimulatedGyro, SimulatedOdometry};
 use usat::track::{GyroSettings, OdometrySettings};
 use usat::{TightEkf, TightEkfConfig};
@@ -45,7 +45,7 @@ fn summary(traces: &[ErrorTrace], heading_from: f64) -> (f64, f64) {
 /// the run of a seed), pooled over their estimates from t = 0 as
 /// [`summary`] pools their errors: mean position (mm) and heading (°).
 fn pooled(
-    bound: impl Fn(u64) -> usat::Result<GyroBoundAlongPath>,
+    bound: impl Fn(u64) -> usat::Result<Along>,
     traces: &[ErrorTrace],
 ) -> usat::Result<(f64, f64)> {
     let (mut position, mut heading) = (0.0, 0.0);
@@ -198,7 +198,10 @@ fn bounds(
     let (p, h) = pooled(|seed| told.along(scenario, seed), traces)?;
     crate::outln!("  {:<20} {p:6.2} mm {h:6.3}°", "  bound, speed told");
     let walk = GyroBound {
-        speed: Some(UnknownSpeed::of(config)),
+        speed: Some(UnknownSpeed {
+            prior_sigma: config.speed_prior_sigma,
+            acceleration_noise: config.acceleration_noise,
+        }),
         ..told
     };
     let (p, h) = pooled(|seed| walk.along(scenario, seed), traces)?;

@@ -4,6 +4,7 @@
 use std::io::Write;
 use std::time::Instant;
 
+use clap::builder::PossibleValuesParser;
 use usat::replay::{
     ArrivalLog, read_gyro, read_height, read_odometry, read_truth, read_wheel_speeds, write_track,
 };
@@ -31,7 +32,7 @@ pub struct Options {
     #[arg(long)]
     truth: Option<String>,
     /// The estimator, instead of the setup's.
-    #[arg(long, value_parser = ["tight", "paper", "geometric", "least-squares"])]
+    #[arg(long, value_parser = PossibleValuesParser::new(FilterKind::NAMES))]
     filter: Option<String>,
     /// Where to write the track (CSV rows time_s,x,y,z,heading_rad,sigma_x,sigma_y,sigma_z,sigma_heading).
     #[arg(long)]

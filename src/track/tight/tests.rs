@@ -2,13 +2,10 @@
 //! shortcut, its range rows and its state names.
 
 use super::config::PairBiasSettings;
-use super::track::Track;
 use super::{TightEkf, TightEkfConfig};
-use crate::estimator::Estimator;
 use crate::geometry::Body;
 use crate::track::MotionModel;
-use crate::track::motion::{FIRST_OWN, PSI};
-use crate::track::smooth::Smoothable;
+use crate::track::motion::PSI;
 use approx::assert_relative_eq;
 use nalgebra::SVector;
 
@@ -32,6 +29,9 @@ fn filter(motion: MotionModel) -> TightEkf {
 #[cfg(feature = "sim")]
 #[test]
 fn the_smooth_track_is_drawn_toward_the_agile_one_by_its_share() {
+    use super::track::Track;
+    use crate::estimator::Estimator;
+    use crate::track::motion::FIRST_OWN;
     let mut f = filter(MotionModel::ConstantTurnRate);
     let scenario = crate::sim::Scenario::paper(1.0);
     for firing in scenario.simulate(3).unwrap().take(40) {
@@ -91,7 +91,9 @@ impl<const N: usize> crate::track::motion::MotionVisitor for Row<'_, N> {
 #[cfg(feature = "sim")]
 #[test]
 fn pose_at_is_the_pose_part_of_the_full_prediction() {
+    use crate::estimator::Estimator;
     use crate::sim::Scenario;
+    use crate::track::smooth::Smoothable;
     use crate::track::{GyroSettings, OdometrySettings, PairBiasSettings};
     let scenario = Scenario::paper(0.8);
     for &motion in MotionModel::ALL {

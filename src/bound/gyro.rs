@@ -21,14 +21,13 @@
 
 use nalgebra::{DMatrix, DVector, Point3, Vector2, Vector3};
 
-use super::along::{Along, Timed};
-use super::scenario::Scenario;
+use super::{Along, AxisErrors, BoundPoint, PoseBound};
 use crate::error::{Error, Result};
 use crate::geometry::Pose;
 use crate::settings::{
     MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, MIN_SPREAD, Settings, between, spread,
 };
-use crate::track::TightEkfConfig;
+use crate::sim::{NoiseModel, Scenario, SimulatedGyro};
 
 /// The unknowns before the pairs' wandering errors: the horizontal position,
 /// the heading, the gyro's bias, the sideslip and the speed (known, of no
@@ -51,7 +50,7 @@ const POSITION_PRIOR_SIGMA: f64 = 100.0;
 ///
 /// ```
 /// use usat::setup::Setup;
-/// use usat::sim::gyro_bound::GyroBound;
+/// use usat::bound::GyroBound;
 /// use usat::sim::SimulatedGyro;
 ///
 /// let setup = Setup::from_toml(include_str!("../../data/rooms/trolley_uwb.toml"))?;
@@ -59,10 +58,10 @@ const POSITION_PRIOR_SIGMA: f64 = 100.0;
 /// trolley.end_time = 5.0;
 /// trolley.sensors.gyro = Some(SimulatedGyro::default());
 /// let bound = GyroBound::default().along(&trolley, 1)?;
-/// let last = bound.points().last().unwrap();
+/// let last = bound.points().last().unwrap().bound.heading.unwrap();
 /// // Five seconds in, even told its speed it knows its heading to a
 /// // degree or more: the ranges' error wanders by 60 mm.
-/// assert!(last.heading > 1f64.to_radians() && last.heading < 5f64.to_radians());
+/// assert!(last > 1f64.to_radians() && last < 5f64.to_radians());
 /// # Ok::<(), usat::Error>(())
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -86,12 +85,17 @@ pub struct GyroBound {
 /// as the tight filter models it.
 ///
 /// ```
-/// use usat::sim::gyro_bound::UnknownSpeed;
+/// use usat::bound::UnknownSpeed;
 /// use usat::TightEkfConfig;
 ///
+/// // The tight filter's own speed model.
 /// let config = TightEkfConfig::default();
-/// let speed = UnknownSpeed::of(&config);
-/// assert_eq!(speed.acceleration_noise, config.acceleration_noise);
+/// let speed = UnknownSpeed {
+///     prior_sigma: config.speed_prior_sigma,
+///     acceleration_noise: config.acceleration_noise,
+/// };
+/// # use usat::Settings;
+/// assert!(speed.validate().is_ok());
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -100,18 +104,6 @@ pub struct UnknownSpeed {
     pub prior_sigma: f64,
     /// The walk's density, m/s²/√Hz; 0 for a constant unknown speed.
     pub acceleration_noise: f64,
-}
-
-impl UnknownSpeed {
-    /// The tight filter's speed model under `config`: its speed prior and
-    /// its acceleration noise.
-    #[must_use]
-    pub fn of(config: &TightEkfConfig) -> Self {
-        Self {
-            prior_sigma: config.speed_prior_sigma,
-            acceleration_noise: config.acceleration_noise,
-        }
-    }
 }
 
 impl Settings for UnknownSpeed {
@@ -150,44 +142,6 @@ impl Settings for GyroBound {
     }
 }
 
-/// The bound after one firing.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct GyroBoundPoint {
-    /// The firing's emission time, seconds.
-    pub time: f64,
-    /// The horizontal position's standard deviation, metres.
-    pub position: f64,
-    /// The heading's standard deviation, radians.
-    pub heading: f64,
-}
-
-/// The bound along one run, firing by firing.
-pub type GyroBoundAlongPath = Along<GyroBoundPoint>;
-
-impl Timed for GyroBoundPoint {
-    fn time(&self) -> f64 {
-        self.time
-    }
-}
-
-impl Along<GyroBoundPoint> {
-    /// The root mean square of the heading bound at `times` (an
-    /// estimator's estimate times, to set beside its heading RMS over
-    /// them), radians; `None` if no time has a bound.
-    #[must_use]
-    pub fn heading_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        self.rms_at(times, |p| p.heading)
-    }
-
-    /// [`heading_rms`](Self::heading_rms) of the horizontal position,
-    /// metres.
-    #[must_use]
-    pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        self.rms_at(times, |p| p.position)
-    }
-}
-
 impl GyroBound {
     /// [`along`](Self::along) with the scenario's gyro made exact: no
     /// noise, no drift, its bias known. What is left of the heading's
@@ -197,7 +151,7 @@ impl GyroBound {
     /// away, and beat [`along`](Self::along).
     ///
     /// ```
-    /// use usat::sim::gyro_bound::GyroBound;
+    /// use usat::bound::GyroBound;
     /// use usat::sim::{Scenario, SimulatedGyro};
     ///
     /// let mut scenario = Scenario::paper(0.5);
@@ -206,23 +160,19 @@ impl GyroBound {
     /// let settings = GyroBound::default();
     /// let real = settings.along(&scenario, 1)?;
     /// let exact = settings.along_with_exact_gyro(&scenario, 1)?;
-    /// let end = |b: &usat::sim::gyro_bound::GyroBoundAlongPath| b.points().last().unwrap().heading;
+    /// let end = |b: &usat::bound::Along| b.points().last().unwrap().bound.heading.unwrap();
     /// assert!(end(&exact) < end(&real));
     /// # Ok::<(), usat::Error>(())
     /// ```
     ///
     /// # Errors
     /// As [`along`](Self::along).
-    pub fn along_with_exact_gyro(
-        &self,
-        scenario: &Scenario,
-        seed: u64,
-    ) -> Result<GyroBoundAlongPath> {
+    pub fn along_with_exact_gyro(&self, scenario: &Scenario, seed: u64) -> Result<Along> {
         let Some(gyro) = scenario.sensors.gyro else {
             return self.along(scenario, seed);
         };
         let mut exact = scenario.clone();
-        exact.sensors.gyro = Some(super::SimulatedGyro {
+        exact.sensors.gyro = Some(SimulatedGyro {
             noise_density: MIN_SPREAD,
             bias_drift: 0.0,
             ..gyro
@@ -242,7 +192,7 @@ impl GyroBound {
     /// # Errors
     /// [`Error::InvalidSetting`] for a bad setting or a scenario without a
     /// gyro (`sensors.gyro`); the simulation's errors.
-    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<GyroBoundAlongPath> {
+    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<Along> {
         self.validate()?;
         let Some(gyro) = scenario.sensors.gyro else {
             return Err(Error::InvalidSetting {
@@ -320,10 +270,14 @@ impl GyroBound {
                     p.ger(-1.0 / s, &b, &b, 1.0);
                 }
             }
-            points.push(GyroBoundPoint {
+            let (x, y) = (p[(X, X)].max(0.0), p[(Y, Y)].max(0.0));
+            points.push(BoundPoint {
                 time,
-                position: (p[(X, X)] + p[(Y, Y)]).max(0.0).sqrt(),
-                heading: p[(HEADING, HEADING)].max(0.0).sqrt(),
+                bound: PoseBound {
+                    position: AxisErrors::from_variances(Vector3::new(x, y, 0.0)),
+                    heading: Some(p[(HEADING, HEADING)].max(0.0).sqrt()),
+                    alpha: None,
+                },
             });
         }
         Ok(Along::new(points))
@@ -366,8 +320,8 @@ fn predict(
     p: &mut DMatrix<f64>,
     step: &Step,
     speed_noise: f64,
-    gyro: &super::SimulatedGyro,
-    noise: &super::NoiseModel,
+    gyro: &SimulatedGyro,
+    noise: &NoiseModel,
     pairs: usize,
 ) {
     // F P Fᵀ = F (F P)ᵀ for a symmetric P: the motion's part of F applied
@@ -462,8 +416,8 @@ mod tests {
         scenario.noise.correlated_sigma = 0.03;
         scenario.noise.correlation_time = 1.0;
         let end = |s: &Scenario, b: GyroBound| {
-            let bound = b.along(s, 1).unwrap();
-            *bound.points().last().unwrap()
+            let bound = b.along(s, 1).unwrap().points().last().unwrap().bound;
+            (bound.heading.unwrap(), bound.position.p)
         };
         let base = end(&scenario, GyroBound::default());
         let told = GyroBound {
@@ -471,16 +425,16 @@ mod tests {
             ..GyroBound::default()
         };
         let slip_told = end(&scenario, told);
-        assert!(slip_told.heading < base.heading, "{slip_told:?} {base:?}");
+        assert!(slip_told.0 < base.0, "{slip_told:?} {base:?}");
         let mut calmer = scenario.clone();
         calmer.noise.correlated_sigma = 0.015;
         let calm = end(&calmer, GyroBound::default());
-        assert!(calm.heading < base.heading && calm.position < base.position);
+        assert!(calm.0 < base.0 && calm.1 < base.1);
         let mut quiet = scenario.clone();
         if let Some(g) = quiet.sensors.gyro.as_mut() {
             g.noise_density /= 10.0;
         }
-        assert!(end(&quiet, GyroBound::default()).heading < base.heading);
+        assert!(end(&quiet, GyroBound::default()).0 < base.0);
         // Not told the speed, less is known; less still if it may wander.
         let unknown = |acceleration_noise| GyroBound {
             speed: Some(UnknownSpeed {
@@ -491,19 +445,19 @@ mod tests {
         };
         let constant = end(&scenario, unknown(0.0));
         let walking = end(&scenario, unknown(0.3));
-        assert!(constant.position > base.position, "{constant:?} {base:?}");
-        assert!(walking.position > constant.position, "{walking:?}");
+        assert!(constant.1 > base.1, "{constant:?} {base:?}");
+        assert!(walking.1 > constant.1, "{walking:?}");
         // Pooled over times, and none before the first firing.
         let bound = GyroBound::default().along(&scenario, 1).unwrap();
         let times: Vec<f64> = bound.points().iter().map(|p| p.time).collect();
         let rms = bound.heading_rms(times.iter().copied()).unwrap();
-        assert!(rms >= base.heading && rms.is_finite());
-        assert!(bound.position_rms(times).unwrap() >= base.position);
+        assert!(rms >= base.0 && rms.is_finite());
+        assert!(bound.position_rms(times).unwrap() >= base.1);
         assert_eq!(bound.at(times_before(&bound)), None);
         assert_eq!(bound.heading_rms([times_before(&bound)]), None);
     }
 
-    fn times_before(bound: &GyroBoundAlongPath) -> f64 {
+    fn times_before(bound: &Along) -> f64 {
         bound.points()[0].time - 1.0
     }
 
@@ -512,7 +466,7 @@ mod tests {
     /// are known.
     #[test]
     fn standing_with_white_ranges_the_position_is_the_standing_bound() {
-        use crate::sim::bound::StandingBound;
+        use crate::bound::StandingBound;
         let scenario = with_gyro(Scenario::paper(0.0), 1.0);
         let mut scenario = scenario;
         if let Some(g) = scenario.sensors.gyro.as_mut() {
@@ -527,7 +481,7 @@ mod tests {
         let bound = told.along(&scenario, 2).unwrap();
         let transmitters = scenario.transmitters.len();
         let cycles = bound.points().len() / transmitters;
-        let last = bound.points()[cycles * transmitters - 1];
+        let last = bound.points()[cycles * transmitters - 1].bound;
         let pose = scenario.trajectory.state_at(0.0).pose;
         let standing = StandingBound {
             range_sigma: scenario.noise.range_sigma,
@@ -539,7 +493,7 @@ mod tests {
         .unwrap();
         // The standing bound finds the heading too; told it, the position
         // is known a little better, never worse (measured: 0.9992 of it).
-        let ratio = last.position / standing.position.p;
+        let ratio = last.position.p / standing.position.p;
         assert!(ratio > 0.99 && ratio <= 1.0 + 1e-9, "{ratio}");
     }
 
@@ -560,7 +514,10 @@ mod tests {
         cases.push(perfect);
         cases.push(with_gyro(cases::one_receiver(Scenario::paper(0.5)), 1.0));
         let unknown_speed = GyroBound {
-            speed: Some(UnknownSpeed::of(&TightEkfConfig::default())),
+            speed: Some(UnknownSpeed {
+                prior_sigma: 0.5,
+                acceleration_noise: 0.3,
+            }),
             ..GyroBound::default()
         };
         for scenario in &cases {
@@ -568,8 +525,9 @@ mod tests {
                 let bound = settings.along(scenario, 1).unwrap();
                 assert!(!bound.points().is_empty());
                 for p in bound.points() {
-                    assert!(p.heading.is_finite() && p.heading >= 0.0, "{p:?}");
-                    assert!(p.position.is_finite() && p.position >= 0.0, "{p:?}");
+                    let (heading, position) = (p.bound.heading.unwrap(), p.bound.position.p);
+                    assert!(heading.is_finite() && heading >= 0.0, "{p:?}");
+                    assert!(position.is_finite() && position >= 0.0, "{p:?}");
                 }
             }
         }

@@ -8,7 +8,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use super::accuracy::AxisErrors;
+use super::{AxisErrors, PoseBound};
 use crate::error::{Degeneracy, Error, Result};
 use crate::geometry::{Body, Pose, Transmitter};
 use crate::settings::{MAX_RATIO, Settings, length, spread};
@@ -18,7 +18,7 @@ use crate::settings::{MAX_RATIO, Settings, length, spread};
 ///
 /// ```
 /// use usat::geometry::{paper_layout_sloped, Body, Pose};
-/// use usat::sim::bound::StandingBound;
+/// use usat::bound::StandingBound;
 ///
 /// let pose = Pose::new(1.0, 1.0, 0.0, std::f64::consts::FRAC_PI_4);
 /// let layout = paper_layout_sloped();
@@ -71,19 +71,6 @@ impl Settings for StandingBound {
             spread("alpha_prior_sigma", sigma, MAX_RATIO)
         })
     }
-}
-
-/// The bound's standard deviations.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct PoseBound {
-    /// Position, metres (z is 0 when the height is known).
-    pub position: AxisErrors,
-    /// Heading, radians; `None` when the ranges say nothing of it (every
-    /// receiver on the body's vertical axis).
-    pub heading: Option<f64>,
-    /// `α`; `None` when it is known.
-    pub alpha: Option<f64>,
 }
 
 /// The states of the bound: x, y, z, ψ, α.

@@ -11,12 +11,11 @@
 
 use nalgebra::{Matrix3x6, SMatrix, SVector, Vector3};
 
-use super::accuracy::AxisErrors;
-use super::along::{Along, Timed};
-use super::bound::{ALPHA, PSI, Z, remove_known};
-use super::scenario::Scenario;
+use super::standing::{ALPHA, PSI, Z, remove_known};
+use super::{Along, AxisErrors, BoundPoint, PoseBound};
 use crate::error::Result;
 use crate::settings::{MAX_RATIO, Settings, spread};
+use crate::sim::Scenario;
 
 /// The unknowns: the standing bound's five, of the start, and the path's
 /// length scale.
@@ -27,7 +26,7 @@ const SCALE: usize = 5;
 /// the path's length are known. The ranges' noise is the scenario's.
 ///
 /// ```
-/// use usat::sim::path_bound::PathBound;
+/// use usat::bound::PathBound;
 /// use usat::sim::{cases, Scenario};
 ///
 /// let one = cases::one_receiver(Scenario::paper(0.5));
@@ -82,43 +81,6 @@ impl Settings for PathBound {
     }
 }
 
-/// The bound after one firing: on the body's position and heading at its
-/// emission time, from every range up to it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct PathBoundPoint {
-    /// The firing's emission time, seconds.
-    pub time: f64,
-    /// Position, metres (z is 0 when the height is known).
-    pub position: AxisErrors,
-    /// Heading, radians; `None` while no range depends on it (one receiver
-    /// that has not moved).
-    pub heading: Option<f64>,
-}
-
-/// The bound along one run, firing by firing, from the first firing whose
-/// ranges fix the unknowns. Fixing them barely, the first firings' bound
-/// can be huge (one transmitter's ranges to a body of four receivers: a
-/// kilometre), as it should: pool it over an estimator's own estimates
-/// ([`position_rms`](Along::position_rms)), which no filter gives so early.
-pub type BoundAlongPath = Along<PathBoundPoint>;
-
-impl Timed for PathBoundPoint {
-    fn time(&self) -> f64 {
-        self.time
-    }
-}
-
-impl Along<PathBoundPoint> {
-    /// The root mean square of the 3-D position bound at `times` (an
-    /// estimator's estimate times, to set beside its RMS error over them);
-    /// `None` if no time has a bound.
-    #[must_use]
-    pub fn position_rms(&self, times: impl IntoIterator<Item = f64>) -> Option<f64> {
-        self.rms_at(times, |p| p.position.p)
-    }
-}
-
 impl PathBound {
     /// The bound along run `seed` of `scenario`: its true poses at each
     /// firing and the ranges the simulation delivers (a missed one adds
@@ -127,7 +89,7 @@ impl PathBound {
     /// # Errors
     /// [`crate::Error::InvalidSetting`] for a bad setting; the
     /// simulation's errors.
-    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<BoundAlongPath> {
+    pub fn along(&self, scenario: &Scenario, seed: u64) -> Result<Along> {
         self.validate()?;
         let variance = scenario.noise.range_sigma.powi(2);
         let mut information = SMatrix::<f64, UNKNOWNS, UNKNOWNS>::zeros();
@@ -194,10 +156,15 @@ impl PathBound {
                 jacobian.set_column(SCALE, &moved);
             }
             let position = jacobian * covariance * jacobian.transpose();
-            points.push(PathBoundPoint {
+            points.push(BoundPoint {
                 time: firing.event.emitted_at(),
-                position: AxisErrors::from_variances(position.diagonal()),
-                heading: heading_seen.then(|| covariance[(PSI, PSI)].sqrt()),
+                bound: PoseBound {
+                    position: AxisErrors::from_variances(position.diagonal()),
+                    heading: heading_seen.then(|| covariance[(PSI, PSI)].sqrt()),
+                    alpha: self
+                        .alpha_prior_sigma
+                        .map(|_| covariance[(ALPHA, ALPHA)].sqrt()),
+                },
             });
         }
         Ok(Along::new(points))
@@ -207,8 +174,8 @@ impl PathBound {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bound::StandingBound;
     use crate::geometry::Pose;
-    use crate::sim::bound::StandingBound;
     use crate::sim::cases;
 
     /// A body that stands still knows its path: after whole cycles the
@@ -247,11 +214,12 @@ mod tests {
         let free = PathBound::default().along(&scenario, 1).unwrap();
         let first = free.points()[0];
         let last = *free.points().last().unwrap();
-        assert!(last.heading.unwrap() < 0.01, "{last:?}");
+        assert!(last.bound.heading.unwrap() < 0.01, "{last:?}");
         assert!(
             first
+                .bound
                 .heading
-                .is_none_or(|h| h > 10.0 * last.heading.unwrap())
+                .is_none_or(|h| h > 10.0 * last.bound.heading.unwrap())
         );
         for told in [
             PathBound {
@@ -265,11 +233,11 @@ mod tests {
         ] {
             let b = told.along(&scenario, 1).unwrap();
             let end = b.at(last.time).unwrap();
-            assert!(end.position.p < last.position.p);
+            assert!(end.position.p < last.bound.position.p);
         }
         let times = free.points().iter().map(|p| p.time);
         let rms = free.position_rms(times).unwrap();
-        assert!(rms > last.position.p && rms.is_finite());
+        assert!(rms > last.bound.position.p && rms.is_finite());
         assert_eq!(free.at(first.time - 1e-6), None);
         assert_eq!(free.position_rms([first.time - 1.0]), None);
     }
@@ -288,9 +256,9 @@ mod tests {
             scale(None).along(&moving, 2).unwrap(),
             scale(Some(0.05)).along(&moving, 2).unwrap(),
         );
-        let standing = |b: &BoundAlongPath| b.at(-0.01).unwrap().position.p;
+        let standing = |b: &Along| b.at(-0.01).unwrap().position.p;
         assert!((standing(&stretched) / standing(&known) - 1.0).abs() < 1e-9);
-        let end = |b: &BoundAlongPath| b.points().last().unwrap().position.p;
+        let end = |b: &Along| b.points().last().unwrap().bound.position.p;
         assert!(
             end(&stretched) > 1.3 * end(&known),
             "{} {}",
