@@ -16,8 +16,8 @@
 
 use std::f64::consts::{PI, TAU};
 
-use super::firing::Fused;
-use super::firing::{Counts, Reception};
+use super::bank::Bank;
+use super::firing::{Counts, Fused, Reception};
 use super::system::System;
 use super::track::Track;
 use crate::error::{Error, Result};
@@ -45,14 +45,11 @@ const SAME_HEADING: f64 = 0.175;
 /// ... and in position, metres, have come to the same course.
 const SAME_POSITION: f64 = 0.03;
 
-/// The hypotheses, their scores, and whether they are in use.
+/// The hypotheses: a bank of tracks, each scored by its log-likelihood
+/// since it was seeded, and the search running while any is in use.
 #[derive(Debug, Clone)]
 pub(super) struct HeadingSearch {
-    tracks: [Track; HYPOTHESES],
-    /// Each hypothesis's log-likelihood since it was seeded; `None` once
-    /// dropped.
-    scores: [Option<f64>; HYPOTHESES],
-    seeded: bool,
+    hypotheses: Bank<HYPOTHESES>,
     /// The rate sensors' states (the gyro's bias, the wheels' yaw-rate
     /// scale) as the track held them before the search: slot, mean and
     /// variance. The hypotheses hold them fixed; see [`thaw`](Self::thaw).
@@ -63,23 +60,21 @@ impl HeadingSearch {
     /// An idle search.
     pub fn new() -> Self {
         Self {
-            tracks: std::array::from_fn(|_| Track::Lost),
-            scores: [None; HYPOTHESES],
-            seeded: false,
+            hypotheses: Bank::new(),
             frozen: [None; 2],
         }
     }
 
     /// Whether the hypotheses are running.
     pub fn is_seeded(&self) -> bool {
-        self.seeded
+        self.hypotheses.in_use() > 0
     }
 
     /// Stops the search (the track knows its heading, or starts again),
     /// giving `main` back the rate sensors' states.
     pub fn clear(&mut self, main: &mut Track) {
         self.thaw(main);
-        self.seeded = false;
+        self.hypotheses.clear();
     }
 
     /// Puts the rate sensors' states held fixed during the search back
@@ -115,18 +110,15 @@ impl HeadingSearch {
                 Some((slot, mean, variance))
             });
         }
-        for (k, (hypothesis, score)) in self.tracks.iter_mut().zip(&mut self.scores).enumerate() {
-            hypothesis.copy_from(track);
+        for k in 0..HYPOTHESES {
             let turn = TAU * k as f64 / HYPOTHESES as f64;
-            if let Some(core) = hypothesis.active_mut() {
+            if let Some(core) = self.hypotheses.start(k, track, 0.0) {
                 core.set_heading(heading + turn, SECTOR_VARIANCE);
                 for &(slot, mean, _) in self.frozen.iter().flatten() {
                     core.set_entry(slot, mean, 0.0);
                 }
-                *score = Some(0.0);
             }
         }
-        self.seeded = true;
     }
 
     /// Fuses a firing into every hypothesis, seeding them from `main`
@@ -143,33 +135,19 @@ impl HeadingSearch {
         arrivals: &[Reception],
         counts: &mut Counts,
     ) -> Result<Fused> {
-        if !self.seeded {
+        if !self.is_seeded() {
             self.seed(model, main);
         }
         let mut outcomes = [(Fused::default(), Counts::default()); HYPOTHESES];
-        let mut error = None;
-        for ((hypothesis, score), outcome) in self
-            .tracks
-            .iter_mut()
-            .zip(&mut self.scores)
-            .zip(&mut outcomes)
-        {
-            let (Some(so_far), Some(core)) = (*score, hypothesis.active_mut()) else {
-                continue;
-            };
-            match core.fuse_firing(model, transmitter, arrivals, &mut outcome.1, true) {
-                Ok(fused) => {
-                    *score = Some(so_far + fused.log_likelihood);
-                    outcome.0 = fused;
-                }
-                Err(e) => {
-                    *score = None;
-                    error.get_or_insert(e);
-                }
+        let error = self
+            .hypotheses
+            .fuse_firing(model, transmitter, arrivals, &mut outcomes);
+        for (k, (fused, _)) in outcomes.iter().enumerate() {
+            if let Some(so_far) = self.hypotheses.score(k) {
+                self.hypotheses.set_score(k, so_far + fused.log_likelihood);
             }
         }
-        let Some(best) = self.best() else {
-            self.seeded = false;
+        let Some(best) = self.hypotheses.best() else {
             return Err(error.unwrap_or(Error::CovarianceNotPositive));
         };
         let (fused, seen) = outcomes[best];
@@ -180,8 +158,8 @@ impl HeadingSearch {
     /// The robot has set off from a stand: every hypothesis's speeds as
     /// unknown as when a hold ends.
     pub fn set_off(&mut self, model: &System) {
-        for (hypothesis, score) in self.tracks.iter_mut().zip(&self.scores) {
-            if let (Some(_), Some(core)) = (score, hypothesis.active_mut()) {
+        for k in 0..HYPOTHESES {
+            if let Some(core) = self.hypotheses.active_mut(k) {
                 core.leave_rest(model);
             }
         }
@@ -197,27 +175,12 @@ impl HeadingSearch {
         reading: &dyn Measurement,
     ) -> Result<bool> {
         let mut taken = [false; HYPOTHESES];
-        let mut error = None;
-        for ((hypothesis, score), taken) in
-            self.tracks.iter_mut().zip(&mut self.scores).zip(&mut taken)
-        {
-            let (Some(_), Some(core)) = (*score, hypothesis.active_mut()) else {
-                continue;
-            };
-            match core.fuse_reading(model, time, reading) {
-                Ok(t) => *taken = t,
-                Err(e) => {
-                    *score = None;
-                    error.get_or_insert(e);
-                }
-            }
-        }
-        match self.best() {
+        let error = self
+            .hypotheses
+            .fuse_reading(model, time, reading, &mut taken);
+        match self.hypotheses.best() {
             Some(best) => Ok(taken[best]),
-            None => {
-                self.seeded = false;
-                Err(error.unwrap_or(Error::CovarianceNotPositive))
-            }
+            None => Err(error.unwrap_or(Error::CovarianceNotPositive)),
         }
     }
 
@@ -232,35 +195,34 @@ impl HeadingSearch {
     /// correlations, what the ranges said of the speed (a one-receiver
     /// track standing at the start then kept a speed of 0.4 m/s).
     pub fn settle(&mut self, main: &mut Track, found: f64, reverse: bool) -> bool {
-        let Some(best) = self.best() else {
-            self.seeded = false;
+        let Some(best) = self.hypotheses.best() else {
             return false;
         };
-        let top = self.scores[best].unwrap_or(0.0);
-        for (hypothesis, score) in self.tracks.iter_mut().zip(&mut self.scores) {
-            match (*score, hypothesis.active_mut()) {
-                (Some(s), Some(core)) if s >= top - DROP_BELOW_BEST => {
+        let top = self.hypotheses.score(best).unwrap_or(0.0);
+        for k in 0..HYPOTHESES {
+            match self.hypotheses.score(k) {
+                Some(s) if s >= top - DROP_BELOW_BEST => {
+                    let core = self.hypotheses.active_mut(k).expect("in use");
                     let (speed, variance) = core.entry(FIRST_OWN);
                     if reverse && speed < -3.0 * variance.sqrt() {
                         core.reverse_course();
                     }
                 }
-                _ => *score = None,
+                _ => self.hypotheses.drop_member(k),
             }
         }
         self.drop_duplicates();
-        let Some(best) = self.best() else {
-            self.seeded = false;
+        let Some(best) = self.hypotheses.best() else {
             return false;
         };
-        let alive = self.scores.iter().flatten().count();
-        let known = self.tracks[best]
-            .active()
+        let known = self
+            .hypotheses
+            .active(best)
             .is_some_and(|c| c.entry(PSI).1 < found);
-        if alive == 1 && known {
-            main.copy_from(&self.tracks[best]);
+        if self.hypotheses.in_use() == 1 && known {
+            main.copy_from(self.hypotheses.track(best).expect("in use"));
             self.thaw(main);
-            self.seeded = false;
+            self.hypotheses.clear();
             return true;
         }
         self.report(main);
@@ -276,24 +238,22 @@ impl HeadingSearch {
     /// from firing to firing, erred by up to 55 mm in the six-transmitter
     /// room.
     pub fn report(&self, main: &mut Track) {
-        let Some(best) = self.best() else {
+        let bank = &self.hypotheses;
+        let Some(best) = bank.best() else {
             return;
         };
-        main.copy_from(&self.tracks[best]);
-        if self.scores.iter().flatten().count() <= 1 {
+        main.copy_from(bank.track(best).expect("in use"));
+        if bank.in_use() <= 1 {
             return;
         }
-        let top = self.scores[best].unwrap_or(0.0);
+        let top = bank.score(best).unwrap_or(0.0);
         let hypotheses = || {
-            self.tracks
-                .iter()
-                .zip(&self.scores)
-                .filter_map(move |(track, score)| {
-                    let weight = (score.as_ref()? - top).exp();
-                    let pose = track.active()?.pose();
-                    let p = pose.covariance?.fixed_view::<3, 3>(0, 0).into_owned();
-                    Some((weight, pose.pose.position.coords, p))
-                })
+            (0..HYPOTHESES).filter_map(move |k| {
+                let weight = (bank.score(k)? - top).exp();
+                let pose = bank.active(k)?.pose();
+                let p = pose.covariance?.fixed_view::<3, 3>(0, 0).into_owned();
+                Some((weight, pose.pose.position.coords, p))
+            })
         };
         let total: f64 = hypotheses().map(|(w, _, _)| w).sum();
         let mean = hypotheses().fold(Vector3::zeros(), |sum, (w, m, _)| sum + w * m) / total;
@@ -310,24 +270,15 @@ impl HeadingSearch {
         }
     }
 
-    /// The likeliest hypothesis still in use.
-    fn best(&self) -> Option<usize> {
-        self.scores
-            .iter()
-            .enumerate()
-            .filter_map(|(k, s)| Some((k, (*s)?)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(k, _)| k)
-    }
-
     /// Drops the less likely of any two hypotheses on the same course.
     fn drop_duplicates(&mut self) {
         for i in 0..HYPOTHESES {
             for j in i + 1..HYPOTHESES {
-                let (Some(a), Some(b)) = (self.scores[i], self.scores[j]) else {
+                let bank = &self.hypotheses;
+                let (Some(a), Some(b)) = (bank.score(i), bank.score(j)) else {
                     continue;
                 };
-                let (Some(p), Some(q)) = (self.tracks[i].active(), self.tracks[j].active()) else {
+                let (Some(p), Some(q)) = (bank.active(i), bank.active(j)) else {
                     continue;
                 };
                 let apart = |k: usize| p.entry(k).0 - q.entry(k).0;
@@ -335,7 +286,7 @@ impl HeadingSearch {
                     && apart(X).hypot(apart(Y)) < SAME_POSITION;
                 if same {
                     let worse = if a >= b { j } else { i };
-                    self.scores[worse] = None;
+                    self.hypotheses.drop_member(worse);
                 }
             }
         }

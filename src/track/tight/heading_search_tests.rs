@@ -33,13 +33,13 @@ fn the_hypotheses_go_round_the_circle_from_the_track() {
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
     assert!(search.is_seeded());
-    for (k, hypothesis) in search.tracks.iter().enumerate() {
-        let (mean, variance) = heading(hypothesis);
+    for k in 0..HYPOTHESES {
+        let (mean, variance) = heading(search.hypotheses.track(k).unwrap());
         let expected = wrap_angle(0.3 + TAU * k as f64 / HYPOTHESES as f64);
         assert!(wrap_angle(mean - expected).abs() < 1e-12, "{k}: {mean}");
         assert_eq!(variance, SECTOR_VARIANCE);
     }
-    assert!(search.scores.iter().all(|s| *s == Some(0.0)));
+    assert!((0..HYPOTHESES).all(|k| search.hypotheses.score(k) == Some(0.0)));
 }
 
 #[test]
@@ -48,20 +48,20 @@ fn the_unlikely_and_the_duplicates_are_dropped() {
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
     // Hypothesis 2 far less likely than the best (0); 1 on 0's course.
-    search.scores[2] = Some(-(DROP_BELOW_BEST + 1.0));
-    search.scores[1] = Some(-1.0);
-    search.tracks[1] = search.tracks[0].clone();
+    search.hypotheses.set_score(2, -(DROP_BELOW_BEST + 1.0));
+    let first = search.hypotheses.track(0).unwrap().clone();
+    search.hypotheses.start(1, &first, -1.0);
     let mut main = Track::Lost;
     let found = search.settle(&mut main, 1e-6, false);
     assert!(!found, "six hypotheses left");
-    assert_eq!(search.scores[1], None, "the duplicate");
-    assert_eq!(search.scores[2], None, "the unlikely");
-    assert_eq!(search.scores.iter().flatten().count(), HYPOTHESES - 2);
+    assert_eq!(search.hypotheses.score(1), None, "the duplicate");
+    assert_eq!(search.hypotheses.score(2), None, "the unlikely");
+    assert_eq!(search.hypotheses.in_use(), HYPOTHESES - 2);
     // Reported: the hypotheses' position (all at the best's here), the
     // heading unknown.
     assert_eq!(
         main.active().unwrap().entry(X),
-        search.tracks[0].active().unwrap().entry(X)
+        search.hypotheses.active(0).unwrap().entry(X)
     );
     assert!(heading(&main).1 > 1.0);
 }
@@ -74,14 +74,14 @@ fn the_reported_position_is_the_hypotheses_mixture() {
     let (model, track) = moving_track();
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
-    for score in &mut search.scores[2..] {
-        *score = None;
+    for k in 2..HYPOTHESES {
+        search.hypotheses.drop_member(k);
     }
     // Hypothesis 1 run 0.1 m ahead in x, and e times less likely.
-    let (x, variance) = search.tracks[0].active().unwrap().entry(X);
-    let ahead = search.tracks[1].active_mut().unwrap();
+    let (x, variance) = search.hypotheses.active(0).unwrap().entry(X);
+    let ahead = search.hypotheses.active_mut(1).unwrap();
     ahead.set_entry(X, x + 0.1, variance);
-    search.scores[1] = Some(-1.0);
+    search.hypotheses.set_score(1, -1.0);
     let mut main = Track::Lost;
     search.report(&mut main);
     let (mean, reported) = main.active().unwrap().entry(X);
@@ -98,14 +98,15 @@ fn the_search_ends_with_one_hypothesis_that_knows_its_heading() {
     let (model, track) = moving_track();
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
-    for score in &mut search.scores[1..] {
-        *score = Some(-100.0);
+    for k in 1..HYPOTHESES {
+        search.hypotheses.set_score(k, -100.0);
     }
     let mut main = Track::Lost;
     // Its heading variance (22.5° as σ) is not yet below the bound.
     assert!(!search.settle(&mut main, 0.01, false));
-    search.tracks[0]
-        .active_mut()
+    search
+        .hypotheses
+        .active_mut(0)
         .unwrap()
         .set_heading(0.3, 1e-4);
     assert!(search.settle(&mut main, 0.01, false));
@@ -126,20 +127,16 @@ fn the_hypotheses_do_not_learn_the_yaw_rate_scale() {
     track.active_mut().unwrap().set_entry(slot, 0.05, 0.01);
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
-    for hypothesis in &search.tracks {
-        assert_eq!(hypothesis.active().unwrap().entry(slot), (0.05, 0.0));
+    for k in 0..HYPOTHESES {
+        let hypothesis = search.hypotheses.active(k).unwrap();
+        assert_eq!(hypothesis.entry(slot), (0.05, 0.0));
     }
     // What a hypothesis came to believe of it is not kept.
-    search.tracks[0]
-        .active_mut()
-        .unwrap()
-        .set_entry(slot, -0.3, 1e-4);
-    search.tracks[0]
-        .active_mut()
-        .unwrap()
-        .set_heading(0.3, 1e-4);
-    for score in &mut search.scores[1..] {
-        *score = Some(-100.0);
+    let first = search.hypotheses.active_mut(0).unwrap();
+    first.set_entry(slot, -0.3, 1e-4);
+    first.set_heading(0.3, 1e-4);
+    for k in 1..HYPOTHESES {
+        search.hypotheses.set_score(k, -100.0);
     }
     let mut main = Track::Lost;
     assert!(search.settle(&mut main, 0.01, false));
@@ -152,18 +149,19 @@ fn a_course_driven_backwards_is_turned_round_without_odometry() {
     let mut search = HeadingSearch::new();
     search.seed(&model, &track);
     // Hypothesis 4 (heading 0.3 + π) reversed: the same course as 0.
-    search.tracks[4] = search.tracks[0].clone();
-    search.tracks[4].active_mut().unwrap().reverse_course();
-    search.scores[4] = Some(-0.5);
+    let first = search.hypotheses.track(0).unwrap().clone();
+    search.hypotheses.start(4, &first, -0.5);
+    search.hypotheses.active_mut(4).unwrap().reverse_course();
     let mut main = Track::Lost;
     search.settle(&mut main, 1e-6, false);
     assert!(
-        search.scores[4].is_some(),
+        search.hypotheses.score(4).is_some(),
         "kept: the speed's sign is measured"
     );
     search.settle(&mut main, 1e-6, true);
     assert_eq!(
-        search.scores[4], None,
+        search.hypotheses.score(4),
+        None,
         "turned round, then one course with 0"
     );
 }

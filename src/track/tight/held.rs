@@ -14,8 +14,8 @@
 //! ran all along, is reported again; the copy is dropped once it is
 //! clearly less likely (docs/maths.md §10.5b).
 
-use super::firing::Fused;
-use super::firing::{Counts, Reception};
+use super::bank::Bank;
+use super::firing::{Counts, Fused, Reception};
 use super::system::System;
 use super::track::Track;
 use crate::track::kalman::chi_square_quantile;
@@ -36,42 +36,37 @@ const DROP_BELOW: f64 = -8.0;
 /// The held copy and how the ranges judge it against the moving track.
 #[derive(Debug)]
 pub(super) struct HeldCopy {
-    track: Track,
+    /// A bank of one: the copy, scored by its lead, the log-likelihood of
+    /// the ranges since it was made, held copy minus moving track, within
+    /// [`DROP_BELOW`, `MAX_LEAD`].
+    copy: Bank<1>,
     /// The moving track before the latest firing, kept while the held copy
     /// was reported: the state to fuse that firing from again if it turns
     /// out to be the robot setting off.
     before: Track,
-    /// Log-likelihood of the ranges since the copy was made, held copy
-    /// minus moving track, within [`DROP_BELOW`, `MAX_LEAD`].
-    lead: f64,
-    /// The latest firing's part of it.
+    /// The latest firing's part of the lead.
     last: f64,
     /// Whether the latest firing's ranges fitted the held copy (their NIS
     /// below the χ² quantile chance exceeds once in a hundred).
     fits: bool,
-    active: bool,
 }
 
 impl Clone for HeldCopy {
     fn clone(&self) -> Self {
         Self {
-            track: self.track.clone(),
+            copy: self.copy.clone(),
             before: self.before.clone(),
-            lead: self.lead,
             last: self.last,
             fits: self.fits,
-            active: self.active,
         }
     }
 
     /// Into the storage already held (a history's checkpoint).
     fn clone_from(&mut self, source: &Self) {
-        self.track.copy_from(&source.track);
+        self.copy.clone_from(&source.copy);
         self.before.copy_from(&source.before);
-        self.lead = source.lead;
         self.last = source.last;
         self.fits = source.fits;
-        self.active = source.active;
     }
 }
 
@@ -79,18 +74,16 @@ impl HeldCopy {
     /// No held copy yet.
     pub fn new() -> Self {
         Self {
-            track: Track::Lost,
+            copy: Bank::new(),
             before: Track::Lost,
-            lead: 0.0,
             last: 0.0,
             fits: true,
-            active: false,
         }
     }
 
     /// Whether a held copy is running (the moving track is then scored).
     pub fn is_active(&self) -> bool {
-        self.active
+        self.copy.in_use() > 0
     }
 
     /// The held copy, when the ranges favour it over the moving track, and
@@ -98,13 +91,14 @@ impl HeldCopy {
     /// favoured the moving track: the first firing after a sudden start
     /// seldom refutes the hold at once, but it does one of these.
     pub fn leading(&self) -> Option<&Track> {
-        let favoured = self.lead > 0.0 && self.last > -HIDE_BELOW && self.fits;
-        (self.active && favoured).then_some(&self.track)
+        let lead = self.copy.score(0)?;
+        let favoured = lead > 0.0 && self.last > -HIDE_BELOW && self.fits;
+        self.copy.track(0).filter(|_| favoured)
     }
 
     /// Drops the held copy (the track starts again, or moves).
     pub fn clear(&mut self) {
-        self.active = false;
+        self.copy.clear();
     }
 
     /// Before a firing the held copy leads: keeps `main`, the moving track.
@@ -126,7 +120,7 @@ impl HeldCopy {
     /// Before a firing: starts a held copy of `main` if none runs and
     /// `main` may be standing.
     pub fn consider(&mut self, model: &System, main: &Track) {
-        if self.active || !model.config.detect_rest {
+        if self.is_active() || !model.config.detect_rest {
             return;
         }
         let Some(core) = main.active() else {
@@ -135,13 +129,10 @@ impl HeldCopy {
         if core.at_rest() || !core.still(model) {
             return;
         }
-        self.track.copy_from(main);
-        if let Some(held) = self.track.active_mut() {
+        if let Some(held) = self.copy.start(0, main, 0.0) {
             held.hold(model);
-            self.lead = 0.0;
             self.last = 0.0;
             self.fits = true;
-            self.active = true;
         }
     }
 
@@ -156,39 +147,37 @@ impl HeldCopy {
         arrivals: &[Reception],
         moving: &Fused,
     ) {
-        if !self.active {
-            return;
-        }
-        let Some(held) = self.track.active_mut() else {
-            self.active = false;
+        let mut outcome = [(Fused::default(), Counts::default())];
+        self.copy
+            .fuse_firing(model, transmitter, arrivals, &mut outcome);
+        let (Some(lead), Some(held)) = (self.copy.score(0), self.copy.active(0)) else {
             return;
         };
-        let mut counts = Counts::default();
-        match held.fuse_firing(model, transmitter, arrivals, &mut counts, true) {
-            // Ranges the moving track takes and the held copy refuses: the
-            // body has moved.
-            Ok(fused) if held.at_rest() && fused.rejected <= moving.rejected => {
-                self.last = fused.log_likelihood - moving.log_likelihood;
-                self.lead = (self.lead + self.last).min(MAX_LEAD);
-                let tested = fused.accepted;
-                self.fits = tested == 0 || fused.nis <= chi_square_quantile(tested, 2.326);
-                self.active = self.lead > DROP_BELOW;
-            }
-            _ => self.active = false,
+        let fused = outcome[0].0;
+        // Ranges the moving track takes and the held copy refuses: the
+        // body has moved.
+        if !held.at_rest() || fused.rejected > moving.rejected {
+            self.copy.clear();
+            return;
+        }
+        self.last = fused.log_likelihood - moving.log_likelihood;
+        let lead = (lead + self.last).min(MAX_LEAD);
+        let tested = fused.accepted;
+        self.fits = tested == 0 || fused.nis <= chi_square_quantile(tested, 2.326);
+        if lead > DROP_BELOW {
+            self.copy.set_score(0, lead);
+        } else {
+            self.copy.clear();
         }
     }
 
     /// Fuses a reading of the robot's own sensors into the held copy; one
     /// that shows the body moving (the wheels turning) drops it.
     pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
-        if !self.active {
-            return;
+        let mut taken = [false];
+        self.copy.fuse_reading(model, time, reading, &mut taken);
+        if self.copy.active(0).is_some_and(|held| !held.at_rest()) {
+            self.copy.clear();
         }
-        let Some(held) = self.track.active_mut() else {
-            self.active = false;
-            return;
-        };
-        let taken = held.fuse_reading(model, time, reading);
-        self.active = taken.is_ok() && held.at_rest();
     }
 }

@@ -12,9 +12,9 @@
 
 use nalgebra::{DMatrix, DVector, Matrix4, Point3, SVector};
 
+use super::bank::Bank;
 use super::config::MotionMix;
-use super::firing::Fused;
-use super::firing::{Counts, Reception};
+use super::firing::{Counts, Fused, Reception};
 use super::state::TrackState;
 use super::system::System;
 use super::track::Track;
@@ -38,14 +38,12 @@ const FLOOR_PROBABILITY: f64 = 1e-6;
 #[derive(Debug)]
 pub(super) struct Mix {
     settings: MotionMix,
-    /// The track moved by the smooth model; it follows the filter's own
-    /// track only while `running`.
-    smooth: Track,
-    running: bool,
-    /// The chance of the smooth manner, given the ranges so far.
-    smooth_probability: f64,
-    /// The same foreseen for the firing being fused: after the chance of
-    /// a switch, before its ranges.
+    /// A bank of one: the track moved by the smooth model, scored by the
+    /// chance of the smooth manner given the ranges so far. In use while
+    /// the mix runs; it follows the filter's own track only then.
+    smooth: Bank<1>,
+    /// The same chance foreseen for the firing being fused: after the
+    /// chance of a switch, before its ranges.
     foreseen: f64,
     /// The latest interval between firings and the chance of a switch in it.
     switch: (f64, f64),
@@ -56,8 +54,6 @@ impl Clone for Mix {
         Self {
             settings: self.settings,
             smooth: self.smooth.clone(),
-            running: self.running,
-            smooth_probability: self.smooth_probability,
             foreseen: self.foreseen,
             switch: self.switch,
         }
@@ -66,9 +62,7 @@ impl Clone for Mix {
     /// Reuses the smooth track's storage (a checkpoint's): no allocation.
     fn clone_from(&mut self, source: &Self) {
         self.settings = source.settings;
-        self.smooth.copy_from(&source.smooth);
-        self.running = source.running;
-        self.smooth_probability = source.smooth_probability;
+        self.smooth.clone_from(&source.smooth);
         self.foreseen = source.foreseen;
         self.switch = source.switch;
     }
@@ -78,9 +72,7 @@ impl Mix {
     pub fn new(settings: MotionMix) -> Self {
         Self {
             settings,
-            smooth: Track::Lost,
-            running: false,
-            smooth_probability: START_PROBABILITY,
+            smooth: Bank::new(),
             foreseen: START_PROBABILITY,
             switch: (0.0, 0.0),
         }
@@ -90,19 +82,18 @@ impl Mix {
     /// mix starts again from it (a hold, a heading search, a restart, a
     /// set-off: anything done to the own track alone).
     pub fn park(&mut self) {
-        self.running = false;
+        self.smooth.clear();
     }
 
     /// Whether the mix runs: the estimate reported is a mixture.
     #[cfg(all(test, feature = "sim"))]
     pub fn is_running(&self) -> bool {
-        self.running
+        self.smooth.in_use() > 0
     }
 
     /// The smooth track and the chance of its manner, while the mix runs.
     fn smooth(&self) -> Option<(&Track, f64)> {
-        self.running
-            .then_some((&self.smooth, self.smooth_probability))
+        Some((self.smooth.track(0)?, self.smooth.score(0)?))
     }
 
     /// Before a firing received from `time` on: moves the smooth track
@@ -114,23 +105,19 @@ impl Mix {
             self.park();
             return;
         };
-        if !self.running {
-            self.smooth.copy_from(agile);
-            if let Some(track) = self.smooth.active_mut() {
+        let Some(mu) = self.smooth.score(0) else {
+            if let Some(track) = self.smooth.start(0, agile, START_PROBABILITY) {
                 track.set_smooth();
             }
-            self.running = true;
-            self.smooth_probability = START_PROBABILITY;
             self.foreseen = START_PROBABILITY;
             return;
-        }
+        };
         let dt = (time - own.time()).max(0.0);
         // Firings come at one interval, mostly: the chance is kept for it.
         if dt != self.switch.0 {
             self.switch = (dt, -(-dt / self.settings.mean_sojourn).exp_m1());
         }
         let switch = self.switch.1;
-        let mu = self.smooth_probability;
         let foreseen = (1.0 - switch) * mu + switch * (1.0 - mu);
         // Where the smooth track starts from: the agile track's share in
         // it, as in the chance that the robot came from there. The agile
@@ -138,7 +125,8 @@ impl Mix {
         // model alone would keep it, it follows a sudden stop at once
         // (docs/maths.md §10.5e).
         let share = switch * (1.0 - mu) / foreseen;
-        if agile.mix_into(&mut self.smooth, model, share) {
+        let smooth = self.smooth.track_mut(0).expect("in use");
+        if agile.mix_into(smooth, model, share) {
             self.foreseen = foreseen;
         } else {
             self.park();
@@ -154,35 +142,30 @@ impl Mix {
         arrivals: &[Reception],
         agile: &Fused,
     ) {
-        let Some(track) = self.smooth.active_mut().filter(|_| self.running) else {
-            return;
-        };
         // Its counts are the own track's to keep.
-        let mut counts = Counts::default();
-        match track.fuse_firing(model, transmitter, arrivals, &mut counts, true) {
-            Ok(smooth) => {
-                // μ' = c L_s / (c L_s + (1 − c) L_a), with c foreseen.
-                let odds = (1.0 - self.foreseen) / self.foreseen
-                    * (agile.log_likelihood - smooth.log_likelihood).exp();
-                let mu = 1.0 / (1.0 + odds);
-                self.smooth_probability = if mu.is_finite() {
-                    mu.clamp(FLOOR_PROBABILITY, 1.0 - FLOOR_PROBABILITY)
-                } else {
-                    self.foreseen
-                };
-            }
-            Err(_) => self.park(),
+        let mut outcome = [(Fused::default(), Counts::default())];
+        self.smooth
+            .fuse_firing(model, transmitter, arrivals, &mut outcome);
+        if self.smooth.score(0).is_none() {
+            return;
         }
+        let smooth = outcome[0].0;
+        // μ' = c L_s / (c L_s + (1 − c) L_a), with c foreseen.
+        let odds = (1.0 - self.foreseen) / self.foreseen
+            * (agile.log_likelihood - smooth.log_likelihood).exp();
+        let mu = 1.0 / (1.0 + odds);
+        let mu = if mu.is_finite() {
+            mu.clamp(FLOOR_PROBABILITY, 1.0 - FLOOR_PROBABILITY)
+        } else {
+            self.foreseen
+        };
+        self.smooth.set_score(0, mu);
     }
 
     /// Fuses a reading of the robot's own sensors into the smooth track.
     pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
-        let Some(track) = self.smooth.active_mut().filter(|_| self.running) else {
-            return;
-        };
-        if track.fuse_reading(model, time, reading).is_err() {
-            self.park();
-        }
+        // One that cannot take it is dropped: the mix is parked.
+        self.smooth.fuse_reading(model, time, reading, &mut [false]);
     }
 
     /// The mixture of `own` (the filter's own pose) with the smooth track's

@@ -7,6 +7,7 @@
 //! - `track`: the state and covariance, sized once for the motion model.
 
 mod alternatives;
+mod bank;
 mod config;
 mod dispatch;
 mod divergence;
