@@ -9,7 +9,7 @@
 //! and a restart or the heading's upkeep.
 
 use super::firing::{Counts, Fused, Reception};
-use super::run::{HEADING_FOUND, RunState};
+use super::run::{HEADING_FOUND, Phase, RunState};
 use super::start::{self, Carried};
 use super::system::System;
 use super::track::Track;
@@ -43,7 +43,8 @@ impl RunState {
         arrivals: &[Reception],
         more_of_the_last: bool,
     ) -> Result<()> {
-        if self.track.active().is_none() {
+        let phase = self.phase(system);
+        if phase == Phase::Lost {
             return Ok(());
         }
         self.held.consider(system, &self.track);
@@ -52,10 +53,9 @@ impl RunState {
             (Some(track), Some(first)) => first.received - track.time(),
             _ => 0.0,
         };
-        let fused = if self.search.is_some() && !self.heading_known {
-            self.fuse_searching(system, transmitter, arrivals)?
-        } else {
-            self.fuse_moving(system, transmitter, arrivals)?
+        let fused = match phase {
+            Phase::Searching => self.fuse_searching(system, transmitter, arrivals)?,
+            _ => self.fuse_moving(system, transmitter, arrivals)?,
         };
         self.after_firing(system, &fused, predicted_for, more_of_the_last);
         Ok(())
@@ -248,29 +248,33 @@ impl RunState {
     /// in a speed near zero) and is refitted from the recent firings once a
     /// cycle, until a fit knows it.
     pub(super) fn find_heading(&mut self, system: &System) {
-        if system.body.receiver_count() > 1 {
-            return;
-        }
-        if !self.heading_known
-            && let Some(search) = self.search.as_deref_mut()
-        {
-            // The speed's sign is measured only by odometry.
-            let reverse = system.config.odometry.is_none();
-            let found = HEADING_FOUND * HEADING_FOUND;
-            self.heading_known = search.settle(&mut self.track, found, reverse);
-            return;
-        }
-        let Some(track) = self.track.active_mut() else {
-            return;
-        };
-        if self.heading_known {
-            let (speed, variance) = track.entry(FIRST_OWN);
-            if speed < -3.0 * variance.sqrt() {
-                track.reverse_course();
-                self.park_mix();
+        match self.phase(system) {
+            Phase::Lost => {}
+            Phase::Searching => {
+                let search = self.search.as_deref_mut().expect("a search runs");
+                // The speed's sign is measured only by odometry.
+                let reverse = system.config.odometry.is_none();
+                let found = HEADING_FOUND * HEADING_FOUND;
+                self.heading_known = search.settle(&mut self.track, found, reverse);
             }
-            return;
+            Phase::Tracking => {
+                let track = self.track.active_mut().expect("not lost");
+                let (speed, variance) = track.entry(FIRST_OWN);
+                if system.body.receiver_count() == 1 && speed < -3.0 * variance.sqrt() {
+                    track.reverse_course();
+                    self.park_mix();
+                }
+            }
+            Phase::Refitting => self.refit_heading(system),
         }
+    }
+
+    /// The heading of a track of one receiver without a search: forgotten
+    /// after each firing (the linearised update would otherwise claim one
+    /// from noise in a speed near zero), and refitted from the recent
+    /// firings once a cycle, until a fit knows it.
+    fn refit_heading(&mut self, system: &System) {
+        let track = self.track.active_mut().expect("not lost");
         track.forget_heading(start::UNKNOWN_HEADING_VARIANCE);
         self.counts.since_heading_fit += 1;
         if self.counts.since_heading_fit < system.transmitters.len() {

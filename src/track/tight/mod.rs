@@ -462,7 +462,7 @@ impl Smoothable for TightEkf {
         let c = &self.run.counts;
         // While a body of one receiver searches for its heading, the track
         // reported is the likeliest hypothesis of the moment: no lineage.
-        if self.run.search.is_some() && !self.run.heading_known {
+        if self.run.phase(&self.system) == run::Phase::Searching {
             return u64::MAX - (c.firings + c.readings + c.rejected_readings) as u64;
         }
         2 * c.starts as u64 + u64::from(self.run.held.leading().is_some())

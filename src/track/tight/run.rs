@@ -69,6 +69,26 @@ impl Checkpoint for RunState {
     }
 }
 
+/// Where the run stands: what takes the next firing, and what the track
+/// does after it to know its heading. Every rule between the track and
+/// the alternatives beside it (`alternatives`) goes by it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Phase {
+    /// No track: the firings wait for a start.
+    Lost,
+    /// A body of one receiver, its heading unknown: the heading search's
+    /// hypotheses take the firings (the mix parked), the held copy beside
+    /// the likeliest.
+    Searching,
+    /// A body of one receiver, its heading unknown and no search (it has
+    /// pair biases): the track takes the firings, its heading forgotten
+    /// and refitted from the recent firings once a cycle.
+    Refitting,
+    /// The heading known (or a body of several receivers): the track takes
+    /// the firings, the held copy and the motion mix beside it.
+    Tracking,
+}
+
 /// How much older than the track a sensor reading may be, seconds: the
 /// track's time is its last range's reception, up to a flight time after
 /// the firing; a reading from that interval is fused at the track's time
@@ -107,6 +127,19 @@ impl RunState {
                 .motion_mix
                 .filter(|_| config.gyro.is_none() && config.odometry.is_none())
                 .map(|mix| Box::new(Mix::new(mix))),
+        }
+    }
+
+    /// Where the run stands (see [`Phase`]).
+    pub(super) fn phase(&self, system: &System) -> Phase {
+        if matches!(self.track, Track::Lost) {
+            Phase::Lost
+        } else if self.heading_known || system.body.receiver_count() > 1 {
+            Phase::Tracking
+        } else if self.search.is_some() {
+            Phase::Searching
+        } else {
+            Phase::Refitting
         }
     }
 
@@ -234,6 +267,7 @@ impl RunState {
         if !time.is_finite() {
             return Err(Error::InvalidEventTime(time));
         }
+        let searching = self.phase(system) == Phase::Searching;
         let Some(track) = self.track.active_mut() else {
             self.counts.readings_waiting += 1;
             return Ok(());
@@ -251,7 +285,7 @@ impl RunState {
             return Err(Error::TooFarAhead { ahead, max });
         }
         let taken = match self.search.as_deref_mut() {
-            Some(search) if !self.heading_known && search.is_seeded() => {
+            Some(search) if searching && search.is_seeded() => {
                 if let Some(mix) = self.mix.as_deref_mut() {
                     mix.park();
                 }
