@@ -73,11 +73,13 @@ impl<const K: usize> Bank<K> {
     }
 
     /// How many members are in use.
+    #[inline]
     pub fn in_use(&self) -> usize {
         self.scores.iter().flatten().count()
     }
 
     /// Member `k`'s score, while in use.
+    #[inline]
     pub fn score(&self, k: usize) -> Option<f64> {
         self.scores[k]
     }

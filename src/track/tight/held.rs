@@ -147,6 +147,9 @@ impl HeldCopy {
         arrivals: &[Reception],
         moving: &Fused,
     ) {
+        if !self.is_active() {
+            return;
+        }
         let mut outcome = [(Fused::default(), Counts::default())];
         self.copy
             .fuse_firing(model, transmitter, arrivals, &mut outcome);
@@ -174,6 +177,9 @@ impl HeldCopy {
     /// Fuses a reading of the robot's own sensors into the held copy; one
     /// that shows the body moving (the wheels turning) drops it.
     pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
+        if !self.is_active() {
+            return;
+        }
         let mut taken = [false];
         self.copy.fuse_reading(model, time, reading, &mut taken);
         if self.copy.active(0).is_some_and(|held| !held.at_rest()) {

@@ -142,6 +142,9 @@ impl Mix {
         arrivals: &[Reception],
         agile: &Fused,
     ) {
+        if self.smooth.score(0).is_none() {
+            return;
+        }
         // Its counts are the own track's to keep.
         let mut outcome = [(Fused::default(), Counts::default())];
         self.smooth
@@ -164,6 +167,9 @@ impl Mix {
 
     /// Fuses a reading of the robot's own sensors into the smooth track.
     pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
+        if self.smooth.score(0).is_none() {
+            return;
+        }
         // One that cannot take it is dropped: the mix is parked.
         self.smooth.fuse_reading(model, time, reading, &mut [false]);
     }

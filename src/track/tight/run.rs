@@ -267,7 +267,9 @@ impl RunState {
         if !time.is_finite() {
             return Err(Error::InvalidEventTime(time));
         }
-        let searching = self.phase(system) == Phase::Searching;
+        // Asked only of a body with a search: the common case skips it.
+        let searching = self.search.as_deref().is_some_and(HeadingSearch::is_seeded)
+            && self.phase(system) == Phase::Searching;
         let Some(track) = self.track.active_mut() else {
             self.counts.readings_waiting += 1;
             return Ok(());
@@ -285,7 +287,7 @@ impl RunState {
             return Err(Error::TooFarAhead { ahead, max });
         }
         let taken = match self.search.as_deref_mut() {
-            Some(search) if searching && search.is_seeded() => {
+            Some(search) if searching => {
                 if let Some(mix) = self.mix.as_deref_mut() {
                     mix.park();
                 }
