@@ -73,10 +73,22 @@ impl StateKind {
         matches!(self, Self::Speed | Self::LateralSpeed)
     }
 
-    /// An angle: differences are taken on the circle.
+    /// An angle: differences are taken on the circle, values kept wrapped.
     #[must_use]
     pub const fn is_angle(self) -> bool {
         matches!(self, Self::Heading | Self::Sideslip)
+    }
+
+    /// Changes sign when time runs backwards: a rate of change of position
+    /// or heading, and a gyro's bias (a backward pass negates the measured
+    /// rate and the yaw rate alike). An acceleration keeps its sign
+    /// (d²x/dt²), and so do a sideslip, a scale and a height bias.
+    #[must_use]
+    pub const fn reverses_in_time(self) -> bool {
+        matches!(
+            self,
+            Self::Speed | Self::LateralSpeed | Self::YawRate | Self::GyroBias
+        )
     }
 }
 

@@ -49,7 +49,6 @@ impl BarometerSettings {
             name: "height_bias",
             prior: self.bias_sigma * self.bias_sigma,
             density: self.bias_drift * self.bias_drift,
-            reverses: false,
             bound: None,
         }
     }

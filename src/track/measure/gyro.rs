@@ -63,7 +63,6 @@ impl GyroSettings {
             name: "gyro_bias",
             prior: self.bias_sigma * self.bias_sigma,
             density: self.bias_drift * self.bias_drift,
-            reverses: true,
             bound: None,
         }
     }

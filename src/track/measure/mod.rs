@@ -188,9 +188,6 @@ pub(crate) struct SensorState {
     pub prior: f64,
     /// Random-walk density, variance per second.
     pub density: f64,
-    /// Changes sign when time runs backwards: a gyro bias does (a backward
-    /// pass negates the measured rate and the yaw rate alike).
-    pub reverses: bool,
     /// A bound on the mean, if the state's linearisation can run it away
     /// (see [`WheelOdometry`]).
     pub bound: Option<f64>,

@@ -93,7 +93,6 @@ impl OdometrySettings {
             name,
             prior: sigma * sigma,
             density: self.scale_drift * self.scale_drift,
-            reverses: false,
             bound: Some(SCALE_BOUND * sigma),
         };
         [

@@ -34,12 +34,8 @@ impl Motion for ConstantAcceleration {
         StateSlot {
             kind: StateKind::Acceleration,
             name: "acceleration",
-            angle: false,
-            // d²x/dt² keeps its sign when time runs backwards.
-            reverses: false,
             noise: |_| JERK_NOISE,
             prior_sigma: |_| 0.5,
-            velocity: false,
         },
     ];
     const JACOBIAN: &'static [JacobianSlot] = &[

@@ -22,12 +22,9 @@ impl Motion for Holonomic {
         StateSlot {
             kind: StateKind::LateralSpeed,
             name: "lateral_speed",
-            angle: false,
-            reverses: true,
             // A velocity like the forward one: the same acceleration noise.
             noise: |c| c.acceleration_noise,
             prior_sigma: |c| c.speed_prior_sigma,
-            velocity: true,
         },
     ];
     const JACOBIAN: &'static [JacobianSlot] = &[

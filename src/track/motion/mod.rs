@@ -61,26 +61,19 @@ pub(crate) struct MotionSettings {
 pub(crate) type JacobianSlot = (usize, usize);
 
 /// A state a motion model adds to the shared five, and what filters and
-/// smoothers need to know of it.
+/// smoothers need to know of it: whether it is an angle, reverses in time
+/// or is a velocity the manoeuvre handling widens follows from its kind.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StateSlot {
     /// What it holds.
     pub kind: StateKind,
     /// Its name, as [`TightEkf::state_names`](super::TightEkf::state_names) reports it.
     pub name: &'static str,
-    /// An angle: differences are taken on the circle, values kept wrapped.
-    pub angle: bool,
-    /// Changes sign when time runs backwards (a rate of change of position
-    /// or heading), so the smoother's backward pass negates it.
-    pub reverses: bool,
     /// Its random-walk density from the settings, in its unit per √s.
     pub noise: fn(&MotionSettings) -> f64,
     /// Its prior standard deviation at initialisation, in its unit (the
     /// prior mean is zero).
     pub prior_sigma: fn(&MotionSettings) -> f64,
-    /// A velocity the manoeuvre handling widens (see
-    /// [`TightEkfConfig::manoeuvre_speed_sigma`](crate::TightEkfConfig::manoeuvre_speed_sigma)).
-    pub velocity: bool,
 }
 
 impl StateSlot {
@@ -88,21 +81,15 @@ impl StateSlot {
     pub const SPEED: Self = Self {
         kind: StateKind::Speed,
         name: "speed",
-        angle: false,
-        reverses: true,
         noise: |c| c.acceleration_noise,
         prior_sigma: |c| c.speed_prior_sigma,
-        velocity: true,
     };
     /// The yaw rate, rad/s.
     pub const YAW_RATE: Self = Self {
         kind: StateKind::YawRate,
         name: "yaw_rate",
-        angle: false,
-        reverses: true,
         noise: |c| c.yaw_acceleration_noise,
         prior_sigma: |_| 0.3,
-        velocity: false,
     };
 }
 

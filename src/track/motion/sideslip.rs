@@ -23,12 +23,8 @@ impl Motion for Sideslip {
         StateSlot {
             kind: StateKind::Sideslip,
             name: "sideslip",
-            angle: true,
-            // The course minus the heading: the same either way in time.
-            reverses: false,
             noise: |c| c.sideslip_noise,
             prior_sigma: |c| c.sideslip_prior_sigma,
-            velocity: false,
         },
     ];
     const JACOBIAN: &'static [JacobianSlot] = &[

@@ -291,7 +291,7 @@ fn mix_into<const N: usize>(
     d[PSI] = wrap_angle(d[PSI]);
     let own = model.own_states();
     for (i, slot) in own.iter().enumerate() {
-        if slot.angle && FIRST_OWN + i < N {
+        if slot.kind.is_angle() && FIRST_OWN + i < N {
             d[FIRST_OWN + i] = wrap_angle(d[FIRST_OWN + i]);
         }
     }
@@ -311,7 +311,7 @@ fn mix_into<const N: usize>(
     smooth.x += d * w;
     smooth.heading_changed_by(w * d[PSI]);
     for (i, slot) in own.iter().enumerate() {
-        if slot.angle && FIRST_OWN + i < N {
+        if slot.kind.is_angle() && FIRST_OWN + i < N {
             smooth.x[FIRST_OWN + i] = wrap_angle(smooth.x[FIRST_OWN + i]);
         }
     }

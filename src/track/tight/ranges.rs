@@ -227,7 +227,7 @@ impl System {
         // above never see a jump of 2π.
         track.heading_changed_by(track.x[PSI] - prior[PSI]);
         for (i, slot) in M::STATES.iter().enumerate() {
-            if slot.angle {
+            if slot.kind.is_angle() {
                 track.x[FIRST_OWN + i] = wrap_angle(track.x[FIRST_OWN + i]);
             }
         }
@@ -332,7 +332,7 @@ impl Spread {
 fn widen_for_manoeuvre<M: Motion, const N: usize>(track: &mut TrackState<N>, v: f64, elapsed: f64) {
     let p = &mut track.p;
     for (i, slot) in M::STATES.iter().enumerate() {
-        if slot.velocity {
+        if slot.kind.is_velocity() {
             p[(FIRST_OWN + i, FIRST_OWN + i)] += v * v;
         }
     }

@@ -182,7 +182,7 @@ impl RunState {
         if at_rest {
             // Held from the first estimate: speeds and rates zero and certain.
             for (i, slot) in system.own_states().iter().enumerate() {
-                if !slot.angle {
+                if !slot.kind.is_angle() {
                     let k = FIRST_OWN + i;
                     start.x[k] = 0.0;
                     start.p.row_mut(k).fill(0.0);

@@ -62,7 +62,7 @@ impl System {
         }
         self.own_states().iter().enumerate().all(|(i, slot)| {
             let k = FIRST_OWN + i;
-            slot.angle || mean(k) * mean(k) <= 4.0 * variance(k)
+            slot.kind.is_angle() || mean(k) * mean(k) <= 4.0 * variance(k)
         })
     }
 
@@ -76,7 +76,7 @@ impl System {
     ) -> bool {
         self.own_states().iter().enumerate().any(|(i, slot)| {
             let k = FIRST_OWN + i;
-            slot.velocity && mean(k) * mean(k) > 9.0 * variance(k)
+            slot.kind.is_velocity() && mean(k) * mean(k) > 9.0 * variance(k)
         })
     }
 
@@ -91,8 +91,8 @@ impl System {
             Some(i) if slot < self.config.motion.state_len() => {
                 let own = self.own_states()[i];
                 SlotRole {
-                    angle: own.angle,
-                    reverses: own.reverses,
+                    angle: own.kind.is_angle(),
+                    reverses: own.kind.reverses_in_time(),
                     shared_prior: None,
                 }
             }
@@ -101,7 +101,7 @@ impl System {
                 let state = self.layout.sensor_state_at(slot);
                 SlotRole {
                     angle: false,
-                    reverses: state.is_some_and(|s| s.state.reverses),
+                    reverses: state.is_some_and(|s| s.state.kind.reverses_in_time()),
                     shared_prior: state.map(|s| s.state.prior),
                 }
             }
@@ -174,7 +174,7 @@ impl System {
 /// Which of a model's own states a body at rest holds at zero: all but
 /// angles (a sideslip has no meaning at rest, and is left as it is).
 fn held_at_rest(slot: &StateSlot) -> bool {
-    !slot.angle
+    !slot.kind.is_angle()
 }
 
 /// Holds the body at rest: its speeds and rates zero and certain (a
