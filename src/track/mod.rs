@@ -13,14 +13,13 @@
 //! per step.
 //!
 //! Inside: `motion` holds the motion models (one file each, behind one
-//! trait), `range_row` the range measurement both filters fuse, `kalman`
+//! trait), `measure` the measurements (the range both filters fuse among them), `kalman`
 //! the update and propagation kernels they share.
 
 mod kalman;
 pub mod measure;
 mod motion;
 mod paper_ekf;
-mod range_row;
 mod smooth;
 pub(crate) mod start_problem;
 pub(crate) mod state_kind;

@@ -14,8 +14,10 @@
 //! - [`CompassHeading`]: an absolute heading;
 //! - [`BarometricHeight`]: a height, plus a slowly drifting bias.
 //!
-//! Ranges, whose rows are chained through the motion between a firing's
-//! arrivals, take the filter's own firing path (`range_row`).
+//! The range (`range`: lever arm, `α`, the pair's bias, the reception
+//! time) is a unit of its own here; its rows, dense and chained through the
+//! motion between a firing's arrivals, are fused on the filter's firing
+//! path rather than through the trait.
 //!
 //! A measurement defined outside the crate is fused with
 //! [`TightEkf::fuse_measurement`](crate::TightEkf::fuse_measurement):
@@ -43,6 +45,7 @@ mod barometer;
 mod compass;
 mod gyro;
 mod odometry;
+pub(crate) mod range;
 
 pub use barometer::{BarometerSettings, BarometricHeight};
 pub use compass::CompassHeading;

@@ -18,8 +18,8 @@ use crate::solver::Geometric;
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, check_health_fully, scalar_update,
 };
+use crate::track::measure::range::range_row;
 use crate::track::measure::{CompassHeading, Jacobian, Measurement, StateView, Taken};
-use crate::track::range_row::range_row;
 
 /// Measurement rows: (row, innovation, variance, the state a unit row
 /// reads, if it is one).

@@ -13,8 +13,8 @@ use crate::geometry::{MAX_RECEIVERS, wrap_angle};
 use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, scalar_update,
 };
-use crate::track::motion::{ALPHA, FIRST_OWN, Motion, PSI, SinCos, X, Y, Z, chain_row};
-use crate::track::range_row::range_row;
+use crate::track::measure::range::PairRange;
+use crate::track::motion::{FIRST_OWN, Motion, PSI, SinCos, X, Y};
 
 type State<const N: usize> = SVector<f64, N>;
 
@@ -120,45 +120,27 @@ impl System {
         transmitter: usize,
         receiver: usize,
     ) -> (State<N>, f64) {
-        // The first arrival of a firing is at the state's time: no motion.
-        if delta == 0.0 {
-            return self.range_row::<M, N>(x, sin_cos, transmitter, receiver);
-        }
-        let moved = motion.step(x, sin_cos, delta);
-        let (mut row, expected) =
-            self.range_row::<M, N>(&moved.state, moved.heading, transmitter, receiver);
-        chain_row(&mut row, M::JACOBIAN, moved.jacobian.as_ref());
-        (row, expected)
+        self.pair_range::<M, N>(transmitter, receiver)
+            .row_at(motion, x, sin_cos, delta)
     }
-    /// Predicted range `α·|R_j − T_i|` (plus the pair's bias) and its row of H.
+    /// The range of `transmitter` to `receiver` as the tight filter fuses
+    /// it, with its pair's bias where the state of `N` slots has biases.
     #[inline(always)]
-    fn range_row<M: Motion, const N: usize>(
+    fn pair_range<M: Motion, const N: usize>(
         &self,
-        x: &State<N>,
-        sin_cos: SinCos,
         transmitter: usize,
         receiver: usize,
-    ) -> (State<N>, f64) {
-        let shared = range_row(
-            [x[X], x[Y], x[Z]],
-            sin_cos,
-            x[ALPHA],
-            &self.body.offsets()[receiver],
-            &self.transmitters[transmitter].position,
-        );
-        let mut row = State::<N>::zeros();
-        for (k, g) in shared.gradient.into_iter().enumerate() {
-            row[k] = g;
-        }
-        if N > UNBIASED {
-            // The pair's bias adds to the range. The biases follow the
-            // model's and the sensors' states.
+    ) -> PairRange<'_> {
+        // The biases follow the model's and the sensors' states.
+        let bias_slot = (N > UNBIASED).then(|| {
             let first_bias = FIRST_OWN + M::STATES.len() + self.layout.count;
-            let k = first_bias + transmitter * self.body.receiver_count() + receiver;
-            row[k] = 1.0;
-            return (row, shared.expected + x[k]);
+            first_bias + transmitter * self.body.receiver_count() + receiver
+        });
+        PairRange {
+            offset: &self.body.offsets()[receiver],
+            transmitter: &self.transmitters[transmitter].position,
+            bias_slot,
         }
-        (row, shared.expected)
     }
     /// Fuses one firing's arrivals in order; with `SCORE`, also sums
     /// their normalised innovations squared and their log-likelihood.
