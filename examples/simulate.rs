@@ -34,7 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &events,
         &setup.transmitter_ids(),
         &setup.receiver_ids(),
-        &setup.range_model()?,
+        &setup.range_equation()?,
         &setup.calibration()?,
         &mut BufWriter::new(File::create(&log)?),
     )?;

@@ -12,7 +12,7 @@
 //!
 //! # Data flow
 //! ```text
-//! samples ──[signal detector]──► time of flight ──[RangeModel]──► range
+//! samples ──[signal detector]──► time of flight ──[RangeEquation]──► range
 //! ranges of one firing ──► MeasurementEvent ──[Estimator::update]──► PoseEstimate
 //!   (ranging front end,       (one transmitter,        (TightEkf, PaperEkf,   (position, heading,
 //!    log file, simulator)      its emission time)       Snapshot)              covariance)
@@ -38,7 +38,7 @@
 //!
 //! let setup = Setup::from_toml(include_str!("../data/sample/setup.toml"))?;
 //! let mut filter = TightEkf::new(setup.tight_config()?, &setup.transmitters(), setup.body()?)?;
-//! let model = setup.range_model()?; // range = c·tof + d0
+//! let model = setup.range_equation()?; // range = c·tof + d0
 //!
 //! // One firing of transmitter 0 at t = −1 s, heard by the four receivers.
 //! let times_of_flight = [8.697012440865e-3, 9.843071845173e-3, 9.862716195339e-3, 8.697940453954e-3];
@@ -67,13 +67,13 @@
 //! # Solving one set of ranges
 //! ```
 //! use usat::nalgebra::Point3;
-//! use usat::{Geometric, LeastSquares, PositionSolver, RangeModel};
+//! use usat::{Geometric, LeastSquares, PositionSolver, RangeEquation};
 //! use usat::geometry::paper_layout_sloped;
 //!
 //! let layout = paper_layout_sloped();
 //! let receiver = Point3::new(1.2, 0.9, 0.3);
 //! // Times of flight at 20 °C, as the detector would report them.
-//! let model = RangeModel::at_temperature(20.0, 0.0)?;
+//! let model = RangeEquation::at_temperature(20.0, 0.0)?;
 //! let ranges: Vec<f64> = layout
 //!     .iter()
 //!     .map(|t| model.time_of_flight((t.position - receiver).norm()))
@@ -108,7 +108,7 @@
 //!   geometric and least-squares solvers, DOP and the Cramér–Rao bound.
 //! - [`geometry`]: transmitters, the body and its receivers, poses, heading
 //!   from receivers, the paper's layouts.
-//! - [`ranging`]: the speed of sound and the range equation ([`RangeModel`]).
+//! - [`ranging`]: the speed of sound and the range equation ([`RangeEquation`]).
 //! - [`signal`]: the burst and the arrival detectors (matched filter,
 //!   envelope, threshold, the paper's period detector).
 //! - [`replay`]: arrival logs, truth and track files, and per-pair range
@@ -188,7 +188,7 @@ pub use estimator::{Estimator, NoEstimate, PoseEstimate, Snapshot};
 pub use event::{Arrival, MeasurementEvent, PoseReading};
 pub use geometry::{Body, Pose, Transmitter};
 pub use input::{Input, InputKind};
-pub use ranging::RangeModel;
+pub use ranging::RangeEquation;
 pub use settings::Settings;
 pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};
 pub use track::{

@@ -44,7 +44,7 @@ pub fn temperature_kelvin(speed_of_sound: f64) -> f64 {
 /// transmitter/receiver pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct RangeModel {
+pub struct RangeEquation {
     /// Speed of sound, m/s.
     pub speed_of_sound: f64,
     /// Constant range offset `d0` of the pair, metres (acoustic vs geometric
@@ -52,7 +52,7 @@ pub struct RangeModel {
     pub offset: f64,
 }
 
-impl RangeModel {
+impl RangeEquation {
     /// A model with speed of sound `speed_of_sound` m/s and offset `offset` m.
     ///
     /// # Errors
@@ -77,7 +77,7 @@ impl RangeModel {
     /// A model for air at `temperature_celsius` °C with offset `offset` m.
     ///
     /// # Errors
-    /// As [`speed_of_sound`] and [`RangeModel::new`].
+    /// As [`speed_of_sound`] and [`RangeEquation::new`].
     pub fn at_temperature(temperature_celsius: f64, offset: f64) -> Result<Self> {
         Self::new(speed_of_sound(temperature_celsius)?, offset)
     }
@@ -89,7 +89,7 @@ impl RangeModel {
     /// [`Error::InvalidRange`] (index 0) when the resulting range is not positive.
     ///
     /// ```
-    /// let model = usat::RangeModel::new(343.0, 0.01)?;
+    /// let model = usat::RangeEquation::new(343.0, 0.01)?;
     /// let d = model.range(0.01)?;
     /// assert!((d - 3.44).abs() < 1e-12);
     /// assert!((model.time_of_flight(d)? - 0.01).abs() < 1e-15);
@@ -157,13 +157,13 @@ mod tests {
 
     #[test]
     fn bad_times_of_flight_are_errors() {
-        let model = RangeModel::new(343.0, 0.0).unwrap();
+        let model = RangeEquation::new(343.0, 0.0).unwrap();
         assert_eq!(model.range(-1.0), Err(Error::InvalidTimeOfFlight(-1.0)));
         assert!(model.range(f64::NAN).is_err());
         assert!(model.range(0.0).is_err(), "zero range is invalid");
-        let negative_offset = RangeModel::new(343.0, -0.1).unwrap();
+        let negative_offset = RangeEquation::new(343.0, -0.1).unwrap();
         assert!(negative_offset.range(1e-5).is_err());
-        assert!(RangeModel::new(0.0, 0.0).is_err());
-        assert!(RangeModel::new(343.0, f64::NAN).is_err());
+        assert!(RangeEquation::new(0.0, 0.0).is_err());
+        assert!(RangeEquation::new(343.0, f64::NAN).is_err());
     }
 }

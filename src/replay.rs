@@ -45,7 +45,7 @@ use crate::estimator::PoseEstimate;
 use crate::event::MeasurementEvent;
 use crate::geometry::{MAX_RECEIVERS, Pose};
 use crate::input::{Gyro, Height, Odometry};
-use crate::ranging::RangeModel;
+use crate::ranging::RangeEquation;
 
 /// Per transmitter–receiver pair range calibration: a logged (raw) range
 /// becomes `(raw − bias)/(1 + scale)` before any solver or filter sees it.
@@ -253,7 +253,7 @@ pub fn read_arrivals(
     text: &str,
     transmitter_ids: &[u32],
     receiver_ids: &[u32],
-    model: &RangeModel,
+    model: &RangeEquation,
 ) -> ArrivalLog {
     read_arrivals_calibrated(
         text,
@@ -270,7 +270,7 @@ pub fn read_arrivals_calibrated(
     text: &str,
     transmitter_ids: &[u32],
     receiver_ids: &[u32],
-    model: &RangeModel,
+    model: &RangeEquation,
     calibration: &PairCalibration,
 ) -> ArrivalLog {
     let layout = LogLayout {
@@ -309,7 +309,7 @@ pub fn read_arrivals_calibrated(
 struct LogLayout<'a> {
     transmitter_ids: &'a [u32],
     receiver_ids: &'a [u32],
-    model: &'a RangeModel,
+    model: &'a RangeEquation,
     calibration: &'a PairCalibration,
 }
 
@@ -405,7 +405,7 @@ pub fn write_arrivals(
     events: &[MeasurementEvent],
     transmitter_ids: &[u32],
     receiver_ids: &[u32],
-    model: &RangeModel,
+    model: &RangeEquation,
     out: &mut impl Write,
 ) -> io::Result<()> {
     write_arrivals_calibrated(
@@ -430,7 +430,7 @@ pub fn write_arrivals_calibrated(
     events: &[MeasurementEvent],
     transmitter_ids: &[u32],
     receiver_ids: &[u32],
-    model: &RangeModel,
+    model: &RangeEquation,
     calibration: &PairCalibration,
     out: &mut impl Write,
 ) -> io::Result<()> {
@@ -782,8 +782,8 @@ impl From<PairCalibration> for Vec<PairRecord> {
 mod tests {
     use super::*;
 
-    fn model() -> RangeModel {
-        RangeModel::new(343.0, 0.0).unwrap()
+    fn model() -> RangeEquation {
+        RangeEquation::new(343.0, 0.0).unwrap()
     }
 
     #[test]

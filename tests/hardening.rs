@@ -436,7 +436,7 @@ proptest! {
     /// range offset) instead of dropping it.
     #[test]
     fn writers_refuse_rather_than_drop(range in 0.001..0.099f64) {
-        let model = usat::RangeModel::new(343.0, 0.1).unwrap();
+        let model = usat::RangeEquation::new(343.0, 0.1).unwrap();
         let mut event = MeasurementEvent::new(0.5, 0, 1).unwrap();
         event.set_range(0, range).unwrap();
         let mut out = Vec::new();
@@ -466,7 +466,7 @@ proptest! {
         write_gyro(&[Gyro::new(t, 0.1).unwrap(), Gyro::new(later, 0.1).unwrap()], &mut out).unwrap();
         let (rows, issues) = read_gyro(std::str::from_utf8(&out).unwrap());
         prop_assert_eq!((rows.len(), issues.len()), (2, 0));
-        let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+        let model = usat::RangeEquation::new(343.0, 0.0).unwrap();
         let events: Vec<MeasurementEvent> = [t, later]
             .iter()
             .map(|&time| {
@@ -515,7 +515,7 @@ proptest! {
     /// row, reported, not a header silently dropped.
     #[test]
     fn garbled_headers_are_reported(t in 0.0..10.0f64, tof in 0.001..0.02f64) {
-        let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+        let model = usat::RangeEquation::new(343.0, 0.0).unwrap();
         let text = format!("time_s,1,1,{tof}\n{t},1,1,{tof}\n");
         let log = usat::replay::read_arrivals(&text, &[1], &[1], &model);
         prop_assert_eq!(log.issues.len(), 1);
@@ -1014,7 +1014,7 @@ fn detector_settings_refuse_overflowing_sample_counts() {
 
 #[test]
 fn writers_refuse_events_without_ids() {
-    let model = usat::RangeModel::new(343.0, 0.0).unwrap();
+    let model = usat::RangeEquation::new(343.0, 0.0).unwrap();
     let mut event = MeasurementEvent::new(0.5, 3, 1).unwrap();
     event.set_range(0, 2.0).unwrap();
     let mut out = Vec::new();

@@ -17,7 +17,7 @@ const SIX: &str = include_str!("../data/rooms/six_transmitters_s_path.toml");
 fn round_trip_rms(setup_text: &str, seed: u64) -> (f64, f64) {
     let setup = Setup::from_toml(setup_text).unwrap();
     let scenario = setup.scenario().unwrap().unwrap();
-    let model = setup.range_model().unwrap();
+    let model = setup.range_equation().unwrap();
     let firings: Vec<_> = scenario.simulate(seed).unwrap().collect();
     let events: Vec<_> = firings.iter().map(|f| f.event).collect();
     let truth: Vec<_> = firings
@@ -95,7 +95,7 @@ proptest! {
     #[test]
     fn arrival_parser_never_panics(text in "(\\PC{0,40}\n){0,30}") {
         let setup = Setup::from_toml(SAMPLE).unwrap();
-        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_model().unwrap());
+        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_equation().unwrap());
         for event in &log.events {
             prop_assert!(event.emitted_at().is_finite());
             prop_assert!(event.ranges().iter().flatten().all(|d| d.is_finite() && *d > 0.0));
@@ -119,7 +119,7 @@ proptest! {
     ) {
         let text: String = rows.iter().map(|(t, tx, rx, tof)| format!("{t},{tx},{rx},{tof}\n")).collect();
         let setup = Setup::from_toml(SAMPLE).unwrap();
-        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_model().unwrap());
+        let log = read_arrivals(&text, &setup.transmitter_ids(), &setup.receiver_ids(), &setup.range_equation().unwrap());
         // Nothing silently dropped: each row is used or reported.
         prop_assert_eq!(log.rows_used + log.issues.len(), rows.len());
         for pair in log.events.windows(2) {
@@ -153,11 +153,11 @@ proptest! {
 fn calibrated_radio_logs_round_trip() {
     let setup = Setup::from_toml(RADIO).unwrap();
     assert_eq!(
-        setup.range_model().unwrap().speed_of_sound,
+        setup.range_equation().unwrap().speed_of_sound,
         usat::setup::SPEED_OF_LIGHT
     );
     let calibration = setup.calibration().unwrap();
-    let model = setup.range_model().unwrap();
+    let model = setup.range_equation().unwrap();
     let scenario = setup.scenario().unwrap().unwrap();
     let events: Vec<_> = scenario
         .simulate(2)

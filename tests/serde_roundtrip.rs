@@ -22,14 +22,14 @@ use usat::signal::{
 use usat::sim::accuracy::{ArrivalTrials, StaticTrials};
 use usat::sim::cases::ErrorTrace;
 use usat::sim::{
-    Adc, Channel, DetectorChoice, Dropout, Echo, FiringTiming, MonteCarlo, MotionState, NoiseModel,
-    RangeGeometry, Scenario, Trajectory, VirtualSensors, WaveformRanging, WaypointPath,
+    Adc, Channel, DetectorChoice, Dropout, Echo, FiringTiming, MonteCarlo, MotionState,
+    RangeGeometry, RangeNoise, Scenario, Trajectory, VirtualSensors, WaveformRanging, WaypointPath,
 };
 use usat::solver::Side;
 use usat::track::{CovarianceUpdate, PairBiasSettings, StartProblem, VirtualSensorSource, smooth};
 use usat::{
     Body, Estimator, Geometric, InverseMatrix, LeastSquares, MotionModel, NoEstimate, PaperEkf,
-    PaperEkfConfig, Pose, PositionSolver, RangeModel, TightEkf, TightEkfConfig, Transmitter,
+    PaperEkfConfig, Pose, PositionSolver, RangeEquation, TightEkf, TightEkfConfig, Transmitter,
 };
 
 /// Written and read back, `value` is unchanged; the JSON is returned.
@@ -130,7 +130,7 @@ fn settings(a: f64, b: f64, n: usize) {
         heading: b,
     });
     round_trip(&Body::rectangle(0.1 + a.abs(), 0.2).unwrap());
-    round_trip(&RangeModel::new(300.0 + a, b).unwrap());
+    round_trip(&RangeEquation::new(300.0 + a, b).unwrap());
     let mut calibration = PairCalibration::none();
     calibration.set(n, 1, a, 0.01).unwrap();
     round_trip(&calibration);
@@ -195,13 +195,13 @@ fn settings(a: f64, b: f64, n: usize) {
         }),
         ..Channel::default()
     });
-    round_trip(&NoiseModel {
+    round_trip(&RangeNoise {
         dropout: Some(Dropout {
             start: a,
             duration: 2.0,
         }),
         range_sigma: 0.001 + b.abs(),
-        ..NoiseModel::paper()
+        ..RangeNoise::paper()
     });
     round_trip(&FiringTiming {
         jitter: a.abs(),

@@ -136,7 +136,7 @@ fn run(u: &mut Unstructured) -> arbitrary::Result<()> {
     if let Some(path) = std::env::var_os("USAT_FUZZ_DUMP") {
         let ids: Vec<u32> = (1..=transmitters.len() as u32).collect();
         let receivers: Vec<u32> = (1..=body.receiver_count() as u32).collect();
-        let model = usat::RangeModel::new(299_792_458.0, 0.0).unwrap();
+        let model = usat::RangeEquation::new(299_792_458.0, 0.0).unwrap();
         let mut out = std::fs::File::create(path).unwrap();
         usat::replay::write_arrivals(&stream, &ids, &receivers, &model, &mut out).unwrap();
     }

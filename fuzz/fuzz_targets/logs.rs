@@ -5,7 +5,7 @@
 
 use arbitrary::Unstructured;
 use libfuzzer_sys::fuzz_target;
-use usat::RangeModel;
+use usat::RangeEquation;
 use usat::replay::{
     read_arrivals, read_gyro, read_odometry, read_track, read_truth, write_arrivals, write_gyro,
     write_odometry, write_truth,
@@ -54,7 +54,7 @@ fn run(text: String, u: &mut Unstructured) -> arbitrary::Result<()> {
     };
     let lines = content_lines(&text);
     let ids = [1, 2, 3, 4];
-    let Ok(model) = RangeModel::new(
+    let Ok(model) = RangeEquation::new(
         usat_fuzz::number(u, 300.0, 400.0)?,
         usat_fuzz::number(u, -0.01, 0.01)?,
     ) else {

@@ -27,7 +27,7 @@ use crate::geometry::Pose;
 use crate::settings::{
     MAX_ANGLE, MAX_NOISE_DENSITY, MAX_RATE, MIN_SPREAD, Settings, between, spread,
 };
-use crate::sim::{NoiseModel, Scenario, SimulatedGyro};
+use crate::sim::{RangeNoise, Scenario, SimulatedGyro};
 
 /// The unknowns before the pairs' wandering errors: the horizontal position,
 /// the heading, the gyro's bias, the sideslip and the speed (known, of no
@@ -321,7 +321,7 @@ fn predict(
     step: &Step,
     speed_noise: f64,
     gyro: &SimulatedGyro,
-    noise: &NoiseModel,
+    noise: &RangeNoise,
     pairs: usize,
 ) {
     // F P Fᵀ = F (F P)ᵀ for a symmetric P: the motion's part of F applied

@@ -86,10 +86,10 @@ use crate::error::{Error, Result};
 #[cfg(feature = "sim")]
 use crate::geometry::Pose;
 use crate::geometry::{Body, Transmitter};
-use crate::ranging::RangeModel;
+use crate::ranging::RangeEquation;
 use crate::replay::PairCalibration;
 #[cfg(feature = "sim")]
-use crate::sim::{FiringTiming, NoiseModel, Scenario, Trajectory, WaypointPath};
+use crate::sim::{FiringTiming, RangeNoise, Scenario, Trajectory, WaypointPath};
 use crate::track::{CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, TightEkfConfig};
 
 /// Speed of light in vacuum, m/s (air slows radio by 0.03 %, inside any
@@ -542,7 +542,7 @@ impl Setup {
     ///
     /// # Errors
     /// [`Error::InvalidSetting`], [`Error::TooFewTransmitters`], and the
-    /// errors of [`Body::from_offsets`] and [`RangeModel::new`].
+    /// errors of [`Body::from_offsets`] and [`RangeEquation::new`].
     pub fn validate(&self) -> Result<()> {
         if self.transmitters.is_empty() {
             return Err(Error::TooFewTransmitters {
@@ -576,7 +576,7 @@ impl Setup {
             });
         }
         self.body()?;
-        self.range_model()?;
+        self.range_equation()?;
         self.calibration()?;
         if let Some(gyro) = &self.sensors.gyro {
             crate::settings::Settings::validate(&gyro.model())?;
@@ -723,14 +723,14 @@ impl Setup {
     /// calibration (see [`read_arrivals_calibrated`](crate::replay::read_arrivals_calibrated)).
     ///
     /// # Errors
-    /// As [`Setup::range_model`] and [`Setup::calibration`]; bad rows are
+    /// As [`Setup::range_equation`] and [`Setup::calibration`]; bad rows are
     /// not errors but the log's issues.
     pub fn read_arrivals(&self, text: &str) -> Result<crate::replay::ArrivalLog> {
         Ok(crate::replay::read_arrivals_calibrated(
             text,
             &self.transmitter_ids(),
             &self.receiver_ids(),
-            &self.range_model()?,
+            &self.range_equation()?,
             &self.calibration()?,
         ))
     }
@@ -767,9 +767,9 @@ impl Setup {
     /// The range model `d = c·TOF + d0`.
     ///
     /// # Errors
-    /// As [`Setup::propagation_speed`] and [`RangeModel::new`].
-    pub fn range_model(&self) -> Result<RangeModel> {
-        RangeModel::new(self.propagation_speed()?, self.range_offset_m)
+    /// As [`Setup::propagation_speed`] and [`RangeEquation::new`].
+    pub fn range_equation(&self) -> Result<RangeEquation> {
+        RangeEquation::new(self.propagation_speed()?, self.range_offset_m)
     }
 
     /// The simulation scenario, if the setup has a `[simulation]` section
@@ -796,13 +796,13 @@ impl Setup {
                 sideslip: sim.sideslip_rad,
             }
         };
-        let noise = NoiseModel {
+        let noise = RangeNoise {
             range_sigma: sim.range_sigma_m,
             miss_probability: sim.miss_probability,
             outlier_probability: sim.outlier_probability,
             correlated_sigma: sim.correlated_sigma_m,
             correlation_time: sim.correlation_time_s,
-            ..NoiseModel::paper()
+            ..RangeNoise::paper()
         };
         let assumed = self.propagation_speed()?;
         let mut scenario = Scenario {

@@ -21,7 +21,7 @@ pub use metrics::{ErrorAccumulator, ErrorStat, RunMetrics};
 pub use monte_carlo::{MonteCarlo, MonteCarloSummary};
 pub use motion_sensors::{MotionSensors, SimulatedBarometer, SimulatedGyro, SimulatedOdometry};
 pub use scenario::{
-    Dropout, FiringTiming, MAX_FIRINGS, NoiseModel, PAPER_FIRING_INTERVAL, RangeGeometry, Scenario,
+    Dropout, FiringTiming, MAX_FIRINGS, PAPER_FIRING_INTERVAL, RangeGeometry, RangeNoise, Scenario,
     SimulatedFiring, Simulation, VirtualSensors,
 };
 pub use sensors::SimulatedInput;

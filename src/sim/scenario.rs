@@ -57,7 +57,7 @@ pub enum RangeGeometry {
 /// What corrupts a simulated range.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-pub struct NoiseModel {
+pub struct RangeNoise {
     /// Standard deviation of the zero-mean Gaussian range noise, metres.
     /// Paper: 0.006 m.
     pub range_sigma: f64,
@@ -113,7 +113,7 @@ impl Dropout {
     }
 }
 
-impl NoiseModel {
+impl RangeNoise {
     /// The paper's noise: 6 mm Gaussian, nothing else (docs/maths.md §7.1).
     #[must_use]
     pub fn paper() -> Self {
@@ -271,7 +271,7 @@ pub struct Scenario {
     /// True speed of sound, m/s (sets flight and reception times).
     pub speed_of_sound: f64,
     /// Range noise.
-    pub noise: NoiseModel,
+    pub noise: RangeNoise,
     /// Where moving ranges are measured from.
     pub range_geometry: RangeGeometry,
     /// Virtual pose sensors (eq. 15), sampled at every firing.
@@ -286,7 +286,7 @@ pub struct Scenario {
     /// noise unchanged.
     pub timing: FiringTiming,
     /// `Some`: ranges come from synthesised waveforms and an arrival
-    /// detector (misses are the detector's), and of the [`NoiseModel`] only
+    /// detector (misses are the detector's), and of the [`RangeNoise`] only
     /// `alpha` and `range_bias` apply. `None` (default): true range plus the
     /// noise model.
     pub waveform: Option<WaveformRanging>,
@@ -315,7 +315,7 @@ impl Scenario {
             start_time: -1.0,
             end_time,
             speed_of_sound: 343.21,
-            noise: NoiseModel::paper(),
+            noise: RangeNoise::paper(),
             range_geometry: RangeGeometry::AtReception,
             virtual_sensors: VirtualSensors::paper(),
             simultaneous: false,

@@ -53,7 +53,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         .scenario()
         .map_err(&in_setup)?
         .ok_or_else(|| Failure::Run(format!("{}: no [simulation] section to simulate", o.setup)))?;
-    let model = setup.range_model().map_err(&in_setup)?;
+    let model = setup.range_equation().map_err(&in_setup)?;
     let firings: Vec<_> = scenario.simulate(o.seed)?.collect();
     let events: Vec<_> = firings.iter().map(|f| f.event).collect();
     let mut truth: Vec<_> = firings

@@ -15,7 +15,7 @@ use crate::track::motion::{FIRST_OWN, Motion, MotionVisitor, PSI};
 
 /// [`System::fuse_firing`] with the configured motion model.
 pub(super) struct Fuse<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a mut TrackState<N>,
     pub transmitter: usize,
     pub arrivals: &'a [Reception],
@@ -27,7 +27,7 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
 
     #[inline(always)]
     fn visit<M: Motion>(self, motion: M) -> Result<Fused> {
-        self.model.fuse_firing(
+        self.system.fuse_firing(
             motion,
             self.transmitter,
             self.arrivals,
@@ -39,7 +39,7 @@ impl<const N: usize> MotionVisitor for Fuse<'_, N> {
 }
 /// [`System::fuse_reading`] with the configured motion model.
 pub(super) struct FuseReading<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a mut TrackState<N>,
     pub time: f64,
     pub reading: &'a dyn Measurement,
@@ -49,7 +49,7 @@ impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
 
     #[inline(always)]
     fn visit<M: Motion>(self, motion: M) -> Result<bool> {
-        self.model
+        self.system
             .fuse_reading(motion, self.track, self.time, self.reading)
     }
 }
@@ -58,7 +58,7 @@ impl<const N: usize> MotionVisitor for FuseReading<'_, N> {
 /// from the rows of `E` that move the pose: a few dozen products instead of
 /// a whole prediction, and no copy of the track.
 pub(super) struct PredictPose<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a TrackState<N>,
     pub time: f64,
 }
@@ -98,7 +98,7 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
                 }
             }
         }
-        let noise = self.model.noise_of(self.track.at_rest, self.track.smooth);
+        let noise = self.system.noise_of(self.track.at_rest, self.track.smooth);
         for k in 0..POSE {
             covariance[(k, k)] += noise[k] * dt;
         }
@@ -116,7 +116,7 @@ impl<const N: usize> MotionVisitor for PredictPose<'_, N> {
 /// [`DynTrack::transition`]: `I + E` of the motion step, and the pair biases'
 /// decay `φ` on their diagonal.
 pub(super) struct Transition<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a TrackState<N>,
     pub dt: f64,
     pub jacobian: &'a mut DMatrix<f64>,
@@ -132,9 +132,9 @@ impl<const N: usize> MotionVisitor for Transition<'_, N> {
                 self.jacobian[(r, c)] += value;
             }
         }
-        if let Some(bias) = self.model.config.pair_bias.filter(|_| N > UNBIASED) {
+        if let Some(bias) = self.system.config.pair_bias.filter(|_| N > UNBIASED) {
             let phi = (-self.dt / bias.correlation_time).exp();
-            for k in self.model.first_bias()..len {
+            for k in self.system.first_bias()..len {
                 self.jacobian[(k, k)] = phi;
             }
         }
@@ -142,14 +142,14 @@ impl<const N: usize> MotionVisitor for Transition<'_, N> {
 }
 /// [`leave_rest`](super::system::leave_rest) with the configured motion model.
 pub(super) struct LeaveRest<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a mut TrackState<N>,
 }
 impl<const N: usize> MotionVisitor for LeaveRest<'_, N> {
     type Output = ();
 
     fn visit<M: Motion>(self, _motion: M) {
-        super::system::leave_rest::<M, N>(self.track, &self.model.config);
+        super::system::leave_rest::<M, N>(self.track, &self.system.config);
     }
 }
 /// [`super::system::hold_at_rest`] with the configured motion model.
@@ -166,7 +166,7 @@ impl<const N: usize> MotionVisitor for Hold<'_, N> {
 }
 /// [`System::predict`] with the configured motion model.
 pub(super) struct Predict<'a, const N: usize> {
-    pub model: &'a System,
+    pub system: &'a System,
     pub track: &'a mut TrackState<N>,
     pub dt: f64,
 }
@@ -174,6 +174,6 @@ impl<const N: usize> MotionVisitor for Predict<'_, N> {
     type Output = ();
 
     fn visit<M: Motion>(self, motion: M) {
-        self.model.predict(motion, self.track, self.dt);
+        self.system.predict(motion, self.track, self.dt);
     }
 }

@@ -94,7 +94,7 @@ impl HeadingSearch {
 
     /// Starts the hypotheses from `track`: its state, with the heading set
     /// around the circle from its own, and the rate sensors' states fixed.
-    pub fn seed(&mut self, model: &System, track: &Track) {
+    pub fn seed(&mut self, system: &System, track: &Track) {
         let Some(core) = track.active() else {
             return;
         };
@@ -103,7 +103,7 @@ impl HeadingSearch {
         // track held before the first.
         if self.frozen.iter().all(Option::is_none) {
             let slots = [StateKind::GyroBias, StateKind::YawRateScale]
-                .map(|kind| model.layout.slots.slot(kind));
+                .map(|kind| system.layout.slots.slot(kind));
             self.frozen = slots.map(|slot| {
                 let slot = slot?;
                 let (mean, variance) = core.entry(slot);
@@ -129,19 +129,19 @@ impl HeadingSearch {
     /// this call leaves unchanged) and the first error is returned.
     pub fn fuse_firing(
         &mut self,
-        model: &System,
+        system: &System,
         main: &Track,
         transmitter: usize,
         arrivals: &[Reception],
         counts: &mut Counts,
     ) -> Result<Fused> {
         if !self.is_seeded() {
-            self.seed(model, main);
+            self.seed(system, main);
         }
         let mut outcomes = [(Fused::default(), Counts::default()); HYPOTHESES];
         let error = self
             .hypotheses
-            .fuse_firing(model, transmitter, arrivals, &mut outcomes);
+            .fuse_firing(system, transmitter, arrivals, &mut outcomes);
         for (k, (fused, _)) in outcomes.iter().enumerate() {
             if let Some(so_far) = self.hypotheses.score(k) {
                 self.hypotheses.set_score(k, so_far + fused.log_likelihood);
@@ -157,10 +157,10 @@ impl HeadingSearch {
 
     /// The robot has set off from a stand: every hypothesis's speeds as
     /// unknown as when a hold ends.
-    pub fn set_off(&mut self, model: &System) {
+    pub fn set_off(&mut self, system: &System) {
         for k in 0..HYPOTHESES {
             if let Some(core) = self.hypotheses.active_mut(k) {
-                core.leave_rest(model);
+                core.leave_rest(system);
             }
         }
     }
@@ -170,14 +170,14 @@ impl HeadingSearch {
     /// heading). Returns whether the likeliest took it.
     pub fn fuse_reading(
         &mut self,
-        model: &System,
+        system: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool> {
         let mut taken = [false; HYPOTHESES];
         let error = self
             .hypotheses
-            .fuse_reading(model, time, reading, &mut taken);
+            .fuse_reading(system, time, reading, &mut taken);
         match self.hypotheses.best() {
             Some(best) => Ok(taken[best]),
             None => Err(error.unwrap_or(Error::CovarianceNotPositive)),

@@ -29,9 +29,9 @@ fn heading(track: &Track) -> (f64, f64) {
 
 #[test]
 fn the_hypotheses_go_round_the_circle_from_the_track() {
-    let (model, track) = moving_track();
+    let (system, track) = moving_track();
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     assert!(search.is_seeded());
     for k in 0..HYPOTHESES {
         let (mean, variance) = heading(search.hypotheses.track(k).unwrap());
@@ -44,9 +44,9 @@ fn the_hypotheses_go_round_the_circle_from_the_track() {
 
 #[test]
 fn the_unlikely_and_the_duplicates_are_dropped() {
-    let (model, track) = moving_track();
+    let (system, track) = moving_track();
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     // Hypothesis 2 far less likely than the best (0); 1 on 0's course.
     search.hypotheses.set_score(2, -(DROP_BELOW_BEST + 1.0));
     let first = search.hypotheses.track(0).unwrap().clone();
@@ -71,9 +71,9 @@ fn the_unlikely_and_the_duplicates_are_dropped() {
 /// its variance holds their spread.
 #[test]
 fn the_reported_position_is_the_hypotheses_mixture() {
-    let (model, track) = moving_track();
+    let (system, track) = moving_track();
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     for k in 2..HYPOTHESES {
         search.hypotheses.drop_member(k);
     }
@@ -95,9 +95,9 @@ fn the_reported_position_is_the_hypotheses_mixture() {
 
 #[test]
 fn the_search_ends_with_one_hypothesis_that_knows_its_heading() {
-    let (model, track) = moving_track();
+    let (system, track) = moving_track();
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     for k in 1..HYPOTHESES {
         search.hypotheses.set_score(k, -100.0);
     }
@@ -122,11 +122,11 @@ fn the_hypotheses_do_not_learn_the_yaw_rate_scale() {
         odometry: Some(crate::track::OdometrySettings::default()),
         ..TightEkfConfig::default()
     };
-    let (model, mut track) = moving_track_of(config);
-    let slot = model.layout.slots.slot(StateKind::YawRateScale).unwrap();
+    let (system, mut track) = moving_track_of(config);
+    let slot = system.layout.slots.slot(StateKind::YawRateScale).unwrap();
     track.active_mut().unwrap().set_entry(slot, 0.05, 0.01);
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     for k in 0..HYPOTHESES {
         let hypothesis = search.hypotheses.active(k).unwrap();
         assert_eq!(hypothesis.entry(slot), (0.05, 0.0));
@@ -145,9 +145,9 @@ fn the_hypotheses_do_not_learn_the_yaw_rate_scale() {
 
 #[test]
 fn a_course_driven_backwards_is_turned_round_without_odometry() {
-    let (model, track) = moving_track();
+    let (system, track) = moving_track();
     let mut search = HeadingSearch::new();
-    search.seed(&model, &track);
+    search.seed(&system, &track);
     // Hypothesis 4 (heading 0.3 + π) reversed: the same course as 0.
     let first = search.hypotheses.track(0).unwrap().clone();
     search.hypotheses.start(4, &first, -0.5);

@@ -119,18 +119,18 @@ impl HeldCopy {
 
     /// Before a firing: starts a held copy of `main` if none runs and
     /// `main` may be standing.
-    pub fn consider(&mut self, model: &System, main: &Track) {
-        if self.is_active() || !model.config.detect_rest {
+    pub fn consider(&mut self, system: &System, main: &Track) {
+        if self.is_active() || !system.config.detect_rest {
             return;
         }
         let Some(core) = main.active() else {
             return;
         };
-        if core.at_rest() || !core.still(model) {
+        if core.at_rest() || !core.still(system) {
             return;
         }
         if let Some(held) = self.copy.start(0, main, 0.0) {
-            held.hold(model);
+            held.hold(system);
             self.last = 0.0;
             self.fits = true;
         }
@@ -142,7 +142,7 @@ impl HeldCopy {
     /// clearly behind is dropped.
     pub fn fuse_firing(
         &mut self,
-        model: &System,
+        system: &System,
         transmitter: usize,
         arrivals: &[Reception],
         moving: &Fused,
@@ -152,7 +152,7 @@ impl HeldCopy {
         }
         let mut outcome = [(Fused::default(), Counts::default())];
         self.copy
-            .fuse_firing(model, transmitter, arrivals, &mut outcome);
+            .fuse_firing(system, transmitter, arrivals, &mut outcome);
         let (Some(lead), Some(held)) = (self.copy.score(0), self.copy.active(0)) else {
             return;
         };
@@ -176,12 +176,12 @@ impl HeldCopy {
 
     /// Fuses a reading of the robot's own sensors into the held copy; one
     /// that shows the body moving (the wheels turning) drops it.
-    pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
+    pub fn fuse_reading(&mut self, system: &System, time: f64, reading: &dyn Measurement) {
         if !self.is_active() {
             return;
         }
         let mut taken = [false];
-        self.copy.fuse_reading(model, time, reading, &mut taken);
+        self.copy.fuse_reading(system, time, reading, &mut taken);
         if self.copy.active(0).is_some_and(|held| !held.at_rest()) {
             self.copy.clear();
         }

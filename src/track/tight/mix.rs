@@ -100,7 +100,7 @@ impl Mix {
     /// toward `agile` (the filter's own track, left as it is) by the chance
     /// that the robot switched to cruising since their time; if the mix
     /// does not run yet, starts it as a copy of `agile`.
-    pub fn interact(&mut self, model: &System, agile: &Track, time: f64) {
+    pub fn interact(&mut self, system: &System, agile: &Track, time: f64) {
         let Some(own) = agile.active() else {
             self.park();
             return;
@@ -126,7 +126,7 @@ impl Mix {
         // (docs/maths.md §10.5e).
         let share = switch * (1.0 - mu) / foreseen;
         let smooth = self.smooth.track_mut(0).expect("in use");
-        if agile.mix_into(smooth, model, share) {
+        if agile.mix_into(smooth, system, share) {
             self.foreseen = foreseen;
         } else {
             self.park();
@@ -137,7 +137,7 @@ impl Mix {
     /// by how well each foresaw it (`agile`: the own track's take).
     pub fn fuse_firing(
         &mut self,
-        model: &System,
+        system: &System,
         transmitter: usize,
         arrivals: &[Reception],
         agile: &Fused,
@@ -148,7 +148,7 @@ impl Mix {
         // Its counts are the own track's to keep.
         let mut outcome = [(Fused::default(), Counts::default())];
         self.smooth
-            .fuse_firing(model, transmitter, arrivals, &mut outcome);
+            .fuse_firing(system, transmitter, arrivals, &mut outcome);
         if self.smooth.score(0).is_none() {
             return;
         }
@@ -166,12 +166,13 @@ impl Mix {
     }
 
     /// Fuses a reading of the robot's own sensors into the smooth track.
-    pub fn fuse_reading(&mut self, model: &System, time: f64, reading: &dyn Measurement) {
+    pub fn fuse_reading(&mut self, system: &System, time: f64, reading: &dyn Measurement) {
         if self.smooth.score(0).is_none() {
             return;
         }
         // One that cannot take it is dropped: the mix is parked.
-        self.smooth.fuse_reading(model, time, reading, &mut [false]);
+        self.smooth
+            .fuse_reading(system, time, reading, &mut [false]);
     }
 
     /// The mixture of `own` (the filter's own pose) with the smooth track's
@@ -284,12 +285,12 @@ fn mixed_pose(own: &PoseEstimate, other: &PoseEstimate, mu: f64) -> PoseEstimate
 fn mix_into<const N: usize>(
     agile: &TrackState<N>,
     smooth: &mut TrackState<N>,
-    model: &System,
+    system: &System,
     share: f64,
 ) {
     let mut d: SVector<f64, N> = agile.x - smooth.x;
     d[PSI] = wrap_angle(d[PSI]);
-    let own = model.own_states();
+    let own = system.own_states();
     for (i, slot) in own.iter().enumerate() {
         if slot.kind.is_angle() && FIRST_OWN + i < N {
             d[FIRST_OWN + i] = wrap_angle(d[FIRST_OWN + i]);
@@ -321,16 +322,16 @@ impl Track {
     /// Moves `smooth`, of the same size as this track, toward it by
     /// `share` (see `mix`); `false`, `smooth` unchanged, if their sizes
     /// differ.
-    pub fn mix_into(&self, smooth: &mut Track, model: &System, share: f64) -> bool {
+    pub fn mix_into(&self, smooth: &mut Track, system: &System, share: f64) -> bool {
         match (self, smooth) {
-            (Self::Six(a), Self::Six(s)) => mix_into(a, s, model, share),
-            (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, model, share),
-            (Self::Eight(a), Self::Eight(s)) => mix_into(a, s, model, share),
-            (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, model, share),
-            (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, model, share),
-            (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, model, share),
-            (Self::Twelve(a), Self::Twelve(s)) => mix_into(a, s, model, share),
-            (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, model, share),
+            (Self::Six(a), Self::Six(s)) => mix_into(a, s, system, share),
+            (Self::Seven(a), Self::Seven(s)) => mix_into(a, s, system, share),
+            (Self::Eight(a), Self::Eight(s)) => mix_into(a, s, system, share),
+            (Self::Nine(a), Self::Nine(s)) => mix_into(a, s, system, share),
+            (Self::Ten(a), Self::Ten(s)) => mix_into(a, s, system, share),
+            (Self::Eleven(a), Self::Eleven(s)) => mix_into(a, s, system, share),
+            (Self::Twelve(a), Self::Twelve(s)) => mix_into(a, s, system, share),
+            (Self::Biased(a), Self::Biased(s)) => mix_into(a, s, system, share),
             _ => return false,
         }
         true

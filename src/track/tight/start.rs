@@ -99,12 +99,12 @@ fn unconstrained(free: &[bool; MAX_MOTION_STATES]) -> usize {
 /// for the states, an inconsistent fit, a failed solve). A restart passes
 /// what the lost track `carried`.
 pub(super) fn fit(
-    model: &System,
+    system: &System,
     recent: &RecentFirings,
     carried: Option<Carried>,
 ) -> Result<Start, StartProblem> {
-    model.config.motion.visit(Fit {
-        model,
+    system.config.motion.visit(Fit {
+        system,
         recent,
         carried,
     })
@@ -112,7 +112,7 @@ pub(super) fn fit(
 
 /// [`fit`] with the configured motion model.
 struct Fit<'a> {
-    model: &'a System,
+    system: &'a System,
     recent: &'a RecentFirings,
     carried: Option<Carried>,
 }
@@ -121,7 +121,7 @@ impl MotionVisitor for Fit<'_> {
     type Output = Result<Start, StartProblem>;
 
     fn visit<M: Motion>(self, motion: M) -> Result<Start, StartProblem> {
-        let problem = Problem::new(self.model, motion, self.recent, self.carried)?;
+        let problem = Problem::new(self.system, motion, self.recent, self.carried)?;
         let guesses = problem.guesses().ok_or(StartProblem::NoFirstFix)?;
         // Every starting point, then the best by its robust cost.
         let best = problem.best_of(guesses);
@@ -140,7 +140,7 @@ impl MotionVisitor for Fit<'_> {
                     return Err(StartProblem::MirrorAmbiguous);
                 }
                 let below = |x: &FitState| mirror.height(x) <= 0.0;
-                let want_below = self.model.config.side == Side::Below;
+                let want_below = self.system.config.side == Side::Below;
                 if below(&b.1) == want_below { b } else { m }
             }
             (Some(b), Some(m), _) => {
@@ -188,7 +188,7 @@ impl Mirror {
 
 /// The normal equations' pieces that stay fixed over a fit.
 pub(super) struct Problem<'a, M> {
-    pub(super) model: &'a System,
+    pub(super) system: &'a System,
     pub(super) motion: M,
     pub(super) recent: &'a RecentFirings,
     /// The reference time: the latest reception.
@@ -210,12 +210,12 @@ pub(super) struct Problem<'a, M> {
 
 impl<'a, M: Motion> Problem<'a, M> {
     fn new(
-        model: &'a System,
+        system: &'a System,
         motion: M,
         recent: &'a RecentFirings,
         carried: Option<Carried>,
     ) -> Result<Self, StartProblem> {
-        let c = &model.config;
+        let c = &system.config;
         let len = FIRST_OWN + M::STATES.len();
         let mut free = [false; MAX_MOTION_STATES];
         for (k, f) in free.iter_mut().enumerate().take(len) {
@@ -247,7 +247,7 @@ impl<'a, M: Motion> Problem<'a, M> {
             return Err(StartProblem::TooFewRanges { ranges, needed });
         }
         Ok(Self {
-            model,
+            system,
             motion,
             recent,
             time,
@@ -265,7 +265,7 @@ impl<'a, M: Motion> Problem<'a, M> {
     /// at rest; with a single receiver, whose ranges say nothing of the
     /// heading, four headings a quarter turn apart.
     fn guesses(&self) -> Option<[Option<FitState>; 4]> {
-        let body = &self.model.body;
+        let body = &self.system.body;
         let receivers = body.receiver_count();
         let mut fixes = [Point3::origin(); MAX_RECEIVERS];
         for (j, fix) in fixes.iter_mut().enumerate().take(receivers) {
@@ -273,7 +273,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         }
         let mut x = FitState::zeros();
         x[ALPHA] = 1.0;
-        let c = &self.model.config;
+        let c = &self.system.config;
         let headings: [Option<f64>; 4] = if receivers >= 2 {
             let pose = body.fit_pose(&fixes[..receivers]).ok()?;
             x[X] = pose.position.x;
@@ -316,7 +316,7 @@ impl<'a, M: Motion> Problem<'a, M> {
     /// The plane of the transmitters (its best fit), when the height is free
     /// and there are three transmitters or more.
     fn mirror(&self) -> Option<Mirror> {
-        let points = &self.model.transmitters;
+        let points = &self.system.transmitters;
         if !self.free[Z] || points.len() < 3 {
             return None;
         }
@@ -340,7 +340,7 @@ impl<'a, M: Motion> Problem<'a, M> {
     /// Receiver `j`'s position from the latest range of each transmitter in
     /// the window.
     fn receiver_fix(&self, j: usize) -> Option<Point3<f64>> {
-        let transmitters = &self.model.transmitters;
+        let transmitters = &self.system.transmitters;
         let mut latest = [None; MAX_TRANSMITTERS];
         for firing in self.recent.iter() {
             if let Some(a) = firing.arrivals().iter().find(|a| a.receiver == j) {
@@ -357,10 +357,10 @@ impl<'a, M: Motion> Problem<'a, M> {
                 n += 1;
             }
         }
-        let c = &self.model.config;
+        let c = &self.system.config;
         let solver = LeastSquares {
             range_sigma: c.range_sigma,
-            known_height: c.known_height.map(|h| h + self.model.body.offsets()[j].z),
+            known_height: c.known_height.map(|h| h + self.system.body.offsets()[j].z),
             side: c.side,
             // The window may hold echoes: the batch fit refits without them,
             // from whatever minimum this finds.
@@ -397,7 +397,7 @@ impl<'a, M: Motion> Problem<'a, M> {
     /// A single receiver cannot tell driving forward from reversing with
     /// the opposite heading; the fit takes the forward one.
     fn forward(&self, mut x: FitState) -> FitState {
-        if self.model.body.receiver_count() == 1 && x[FIRST_OWN] < 0.0 {
+        if self.system.body.receiver_count() == 1 && x[FIRST_OWN] < 0.0 {
             x[PSI] = wrap_angle(x[PSI] + std::f64::consts::PI);
             x[FIRST_OWN] = -x[FIRST_OWN];
         }
@@ -426,7 +426,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         let half_window = 0.5 * (self.time - self.earliest);
         for (k, free) in self.free.iter().enumerate() {
             if *free {
-                p[(k, k)] += self.model.process_noise[k] * half_window;
+                p[(k, k)] += self.system.process_noise[k] * half_window;
             } else {
                 p.row_mut(k).fill(0.0);
                 p.column_mut(k).fill(0.0);
@@ -437,7 +437,7 @@ impl<'a, M: Motion> Problem<'a, M> {
         // speed clearly away from zero; linearised at a speed within its noise
         // of zero, the information would claim a heading from that noise.
         let (speed, speed_variance) = (x[FIRST_OWN], p[(FIRST_OWN, FIRST_OWN)]);
-        if self.model.body.receiver_count() == 1 && speed < 3.0 * speed_variance.sqrt() {
+        if self.system.body.receiver_count() == 1 && speed < 3.0 * speed_variance.sqrt() {
             p.row_mut(PSI).fill(0.0);
             p.column_mut(PSI).fill(0.0);
             p[(PSI, PSI)] = UNKNOWN_HEADING_VARIANCE;
@@ -456,7 +456,7 @@ impl<'a, M: Motion> Problem<'a, M> {
             .iter()
             .flat_map(|f| f.arrivals().iter().map(move |a| (f.transmitter, a)))
             .filter(|(i, a)| {
-                let (_, expected) = self.model.arrival_row(
+                let (_, expected) = self.system.arrival_row(
                     self.motion,
                     x,
                     sin_cos,

@@ -29,10 +29,10 @@ impl<const N: usize> TrackState<N> {
     /// slots, the sensor states at zero with their priors, and independent
     /// pair biases (if `N` has room for them) of variance `bias_variance`
     /// at zero.
-    fn from_start(start: &Start, model: &System, bias_variance: f64, at_rest: bool) -> Self {
-        let m = model.config.motion.state_len().min(N);
+    fn from_start(start: &Start, system: &System, bias_variance: f64, at_rest: bool) -> Self {
+        let m = system.config.motion.state_len().min(N);
         let prior = |k: usize| {
-            let sensor = model.layout.sensor_state_at(k);
+            let sensor = system.layout.sensor_state_at(k);
             sensor.map_or(bias_variance, |s| s.state.prior)
         };
         let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
@@ -51,7 +51,7 @@ pub(super) trait DynTrack {
     /// [`System::fuse_firing`].
     fn fuse_firing(
         &mut self,
-        model: &System,
+        system: &System,
         transmitter: usize,
         arrivals: &[Reception],
         counts: &mut Counts,
@@ -61,7 +61,7 @@ pub(super) trait DynTrack {
     /// [`System::fuse_reading`].
     fn fuse_reading(
         &mut self,
-        model: &System,
+        system: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool>;
@@ -71,11 +71,11 @@ pub(super) trait DynTrack {
 
     /// The pose part predicted to `time` (at or after the track's) by the
     /// motion model, the track unchanged.
-    fn pose_at(&self, model: &System, time: f64) -> PoseEstimate;
+    fn pose_at(&self, system: &System, time: f64) -> PoseEstimate;
 
     /// The first `len` states, their covariance and time, predicted to
     /// `time` by the motion model when that is later than the track's.
-    fn state(&self, model: &System, len: usize, time: f64) -> StateEstimate;
+    fn state(&self, system: &System, len: usize, time: f64) -> StateEstimate;
 
     /// State `k`'s mean and variance.
     fn entry(&self, k: usize) -> (f64, f64);
@@ -100,16 +100,16 @@ pub(super) trait DynTrack {
     fn set_heading(&mut self, heading: f64, variance: f64);
 
     /// Ends a stationary hold (see [`TrackState::at_rest`]).
-    fn leave_rest(&mut self, model: &System);
+    fn leave_rest(&mut self, system: &System);
 
     /// Starts a stationary hold: speeds and rates zero and certain.
-    fn hold(&mut self, model: &System);
+    fn hold(&mut self, system: &System);
 
     /// [`System::may_be_standing`] of this track.
-    fn still(&self, model: &System) -> bool;
+    fn still(&self, system: &System) -> bool;
 
     /// [`System::clearly_moving`] of this track.
-    fn clearly_moving(&self, model: &System) -> bool;
+    fn clearly_moving(&self, system: &System) -> bool;
 
     /// Whether the track is held at rest.
     fn at_rest(&self) -> bool;
@@ -127,18 +127,18 @@ pub(super) trait DynTrack {
     /// The Jacobian of [`state`](Self::state)'s prediction to `time`, over
     /// the first `len` states (the identity for a time not after the
     /// track's).
-    fn transition(&self, model: &System, len: usize, time: f64) -> DMatrix<f64>;
+    fn transition(&self, system: &System, len: usize, time: f64) -> DMatrix<f64>;
 }
 
 impl<const N: usize> TrackState<N> {
     /// A copy predicted to `time` by the motion model, when that is later
     /// than the track's.
-    fn predicted(&self, model: &System, time: f64) -> Self {
+    fn predicted(&self, system: &System, time: f64) -> Self {
         let mut track = *self;
         if time > track.time {
             let dt = time - track.time;
-            model.config.motion.visit(Predict {
-                model,
+            system.config.motion.visit(Predict {
+                system,
                 track: &mut track,
                 dt,
             });
@@ -151,14 +151,14 @@ impl<const N: usize> TrackState<N> {
 impl<const N: usize> DynTrack for TrackState<N> {
     fn fuse_firing(
         &mut self,
-        model: &System,
+        system: &System,
         transmitter: usize,
         arrivals: &[Reception],
         counts: &mut Counts,
         score: bool,
     ) -> Result<Fused> {
-        model.config.motion.visit(Fuse {
-            model,
+        system.config.motion.visit(Fuse {
+            system,
             track: self,
             transmitter,
             arrivals,
@@ -169,12 +169,12 @@ impl<const N: usize> DynTrack for TrackState<N> {
 
     fn fuse_reading(
         &mut self,
-        model: &System,
+        system: &System,
         time: f64,
         reading: &dyn Measurement,
     ) -> Result<bool> {
-        model.config.motion.visit(FuseReading {
-            model,
+        system.config.motion.visit(FuseReading {
+            system,
             track: self,
             time,
             reading,
@@ -193,19 +193,19 @@ impl<const N: usize> DynTrack for TrackState<N> {
         }
     }
 
-    fn pose_at(&self, model: &System, time: f64) -> PoseEstimate {
+    fn pose_at(&self, system: &System, time: f64) -> PoseEstimate {
         if time <= self.time {
             return self.pose();
         }
-        model.config.motion.visit(PredictPose {
-            model,
+        system.config.motion.visit(PredictPose {
+            system,
             track: self,
             time,
         })
     }
 
-    fn state(&self, model: &System, len: usize, time: f64) -> StateEstimate {
-        let track = self.predicted(model, time);
+    fn state(&self, system: &System, len: usize, time: f64) -> StateEstimate {
+        let track = self.predicted(system, time);
         let len = len.min(N);
         StateEstimate {
             time: track.time,
@@ -238,20 +238,23 @@ impl<const N: usize> DynTrack for TrackState<N> {
         self.p.fixed_view_mut::<3, 3>(0, 0).copy_from(&covariance);
     }
 
-    fn leave_rest(&mut self, model: &System) {
-        model.config.motion.visit(LeaveRest { model, track: self });
+    fn leave_rest(&mut self, system: &System) {
+        system.config.motion.visit(LeaveRest {
+            system,
+            track: self,
+        });
     }
 
-    fn hold(&mut self, model: &System) {
-        model.config.motion.visit(Hold { track: self });
+    fn hold(&mut self, system: &System) {
+        system.config.motion.visit(Hold { track: self });
     }
 
-    fn still(&self, model: &System) -> bool {
-        model.may_be_standing(|k| self.x[k], |k| self.p[(k, k)])
+    fn still(&self, system: &System) -> bool {
+        system.may_be_standing(|k| self.x[k], |k| self.p[(k, k)])
     }
 
-    fn clearly_moving(&self, model: &System) -> bool {
-        model.clearly_moving(|k| self.x[k], |k| self.p[(k, k)])
+    fn clearly_moving(&self, system: &System) -> bool {
+        system.clearly_moving(|k| self.x[k], |k| self.p[(k, k)])
     }
 
     fn at_rest(&self) -> bool {
@@ -277,11 +280,11 @@ impl<const N: usize> DynTrack for TrackState<N> {
         self.smooth = true;
     }
 
-    fn transition(&self, model: &System, len: usize, time: f64) -> DMatrix<f64> {
+    fn transition(&self, system: &System, len: usize, time: f64) -> DMatrix<f64> {
         let mut jacobian = DMatrix::identity(len, len);
         if time > self.time {
-            model.config.motion.visit(Transition {
-                model,
+            system.config.motion.visit(Transition {
+                system,
                 track: self,
                 dt: time - self.time,
                 jacobian: &mut jacobian,
@@ -319,22 +322,22 @@ impl Track {
     /// A track of the model's states (pair biases, of variance
     /// `bias_variance`, if it has them) from a fitted start, held at rest if
     /// `at_rest`.
-    pub fn from_start(model: &System, start: &Start, bias_variance: f64, at_rest: bool) -> Self {
-        let biased = model.config.pair_bias.is_some();
-        match model.state_len() {
+    pub fn from_start(system: &System, start: &Start, bias_variance: f64, at_rest: bool) -> Self {
+        let biased = system.config.pair_bias.is_some();
+        match system.state_len() {
             _ if biased => Self::Biased(Box::new(TrackState::from_start(
                 start,
-                model,
+                system,
                 bias_variance,
                 at_rest,
             ))),
-            6 => Self::Six(TrackState::from_start(start, model, 0.0, at_rest)),
-            7 => Self::Seven(TrackState::from_start(start, model, 0.0, at_rest)),
-            8 => Self::Eight(TrackState::from_start(start, model, 0.0, at_rest)),
-            9 => Self::Nine(TrackState::from_start(start, model, 0.0, at_rest)),
-            10 => Self::Ten(TrackState::from_start(start, model, 0.0, at_rest)),
-            11 => Self::Eleven(TrackState::from_start(start, model, 0.0, at_rest)),
-            12 => Self::Twelve(TrackState::from_start(start, model, 0.0, at_rest)),
+            6 => Self::Six(TrackState::from_start(start, system, 0.0, at_rest)),
+            7 => Self::Seven(TrackState::from_start(start, system, 0.0, at_rest)),
+            8 => Self::Eight(TrackState::from_start(start, system, 0.0, at_rest)),
+            9 => Self::Nine(TrackState::from_start(start, system, 0.0, at_rest)),
+            10 => Self::Ten(TrackState::from_start(start, system, 0.0, at_rest)),
+            11 => Self::Eleven(TrackState::from_start(start, system, 0.0, at_rest)),
+            12 => Self::Twelve(TrackState::from_start(start, system, 0.0, at_rest)),
             _ => unreachable!(
                 "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 4, \
                  checked by the models' test"
