@@ -141,3 +141,68 @@ fn a_barometer_steadies_the_height_on_a_floor() {
     // Measured (6 seeds): 3.01 → 2.79 mm.
     assert!(barometer < 0.95 * without);
 }
+
+/// A row of any values, some of them not finite.
+#[derive(Debug, Clone, Copy)]
+struct AnyRow {
+    weights: (f64, f64),
+    innovation: f64,
+    variance: f64,
+    pair: bool,
+}
+
+impl Measurement for AnyRow {
+    fn row(&self, state: &StateView<'_>, _k: usize, _taken: Taken) -> Option<MeasurementRow> {
+        let (x, y) = (state.slot(StateKind::X)?, state.slot(StateKind::Y)?);
+        Some(MeasurementRow {
+            jacobian: if self.pair {
+                Jacobian::Pair((x, self.weights.0), (y, self.weights.1))
+            } else {
+                Jacobian::Unit(x)
+            },
+            innovation: self.innovation,
+            variance: self.variance,
+        })
+    }
+}
+
+fn any_value() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(0.0),
+        Just(-1.0),
+        1e-6..10.0f64,
+    ]
+}
+
+proptest::proptest! {
+
+    /// A row whose weights, innovation or variance is not finite, or whose
+    /// variance is not positive, is refused and leaves the filter as it
+    /// was; any other is fused or gated, and the state stays finite.
+    #[test]
+    fn a_row_of_bad_values_is_refused_and_changes_nothing(
+        wa in any_value(), wb in any_value(), innovation in any_value(),
+        variance in any_value(), pair in proptest::bool::ANY,
+    ) {
+        let scenario = Scenario::paper(0.5);
+        let mut filter = started_filter(&scenario);
+        let before = filter.state().unwrap();
+        let time = filter.estimate().unwrap().time + 0.01;
+        let row = AnyRow { weights: (wa, wb), innovation, variance, pair };
+        let weights_finite = !pair || (wa.is_finite() && wb.is_finite());
+        let good = weights_finite && innovation.is_finite() && variance.is_finite() && variance > 0.0;
+        let fused = filter.fuse_measurement(time, &row);
+        if good {
+            proptest::prop_assert!(fused.is_ok(), "{row:?}: {fused:?}");
+            let after = filter.state().unwrap();
+            proptest::prop_assert!(after.mean.iter().all(|v| v.is_finite()));
+        } else {
+            proptest::prop_assert_eq!(fused, Err(Error::InvalidMeasurementRow { row: 0 }));
+            proptest::prop_assert_eq!(filter.state().unwrap(), before);
+        }
+    }
+}

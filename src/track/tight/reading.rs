@@ -178,26 +178,26 @@ impl System {
         let Some(row) = reading.row(&view, k, taken) else {
             return Ok(None);
         };
-        let fits = |slot: usize, weight: f64| slot < N && weight.is_finite();
-        let row_of = match row.jacobian {
-            Jacobian::Unit(slot) if fits(slot, 1.0) => Some(Row::Unit(slot)),
-            Jacobian::Pair((a, wa), (b, wb)) if a != b && fits(a, wa) && fits(b, wb) => {
-                Some(Row::pair((a, wa), (b, wb)))
+        let invalid = || Err(Error::InvalidMeasurementRow { row: k });
+        let (row_of, weights) = match row.jacobian {
+            Jacobian::Unit(slot) if slot < N => (Row::Unit(slot), 0.0),
+            Jacobian::Pair((a, wa), (b, wb)) if a != b && a < N && b < N => {
+                (Row::pair((a, wa), (b, wb)), wa * 0.0 + wb * 0.0)
             }
-            _ => None,
+            _ => return invalid(),
         };
-        match row_of {
-            Some(row_of)
-                if row.innovation.is_finite() && row.variance.is_finite() && row.variance > 0.0 =>
-            {
-                Ok(Some(ScalarMeasurement {
-                    row: row_of,
-                    innovation: row.innovation,
-                    variance: row.variance.max(floor),
-                }))
-            }
-            _ => Err(Error::InvalidMeasurementRow { row: k }),
+        // x·0 is zero for a finite x and NaN for an infinite or NaN one: one
+        // test of every value the row carries, without a branch for each
+        // (this runs for every row of every reading).
+        let finite = weights + row.innovation * 0.0 + row.variance * 0.0 == 0.0;
+        if !(finite && row.variance > 0.0) {
+            return invalid();
         }
+        Ok(Some(ScalarMeasurement {
+            row: row_of,
+            innovation: row.innovation,
+            variance: row.variance.max(floor),
+        }))
     }
 
     /// [`fuse_reading_row`](Self::fuse_reading_row) after its first try
