@@ -251,14 +251,18 @@ impl RunState {
         match self.phase(system) {
             Phase::Lost => {}
             Phase::Searching => {
-                let search = self.search.as_deref_mut().expect("a search runs");
+                let Some(search) = self.search.as_deref_mut() else {
+                    return;
+                };
                 // The speed's sign is measured only by odometry.
                 let reverse = system.config.odometry.is_none();
                 let found = HEADING_FOUND * HEADING_FOUND;
                 self.heading_known = search.settle(&mut self.track, found, reverse);
             }
             Phase::Tracking => {
-                let track = self.track.active_mut().expect("not lost");
+                let Some(track) = self.track.active_mut() else {
+                    return;
+                };
                 let (speed, variance) = track.entry(FIRST_OWN);
                 if system.body.receiver_count() == 1 && speed < -3.0 * variance.sqrt() {
                     track.reverse_course();
@@ -274,7 +278,9 @@ impl RunState {
     /// from noise in a speed near zero), and refitted from the recent
     /// firings once a cycle, until a fit knows it.
     fn refit_heading(&mut self, system: &System) {
-        let track = self.track.active_mut().expect("not lost");
+        let Some(track) = self.track.active_mut() else {
+            return;
+        };
         track.forget_heading(start::UNKNOWN_HEADING_VARIANCE);
         self.counts.since_heading_fit += 1;
         if self.counts.since_heading_fit < system.transmitters.len() {

@@ -200,15 +200,18 @@ impl HeadingSearch {
         };
         let top = self.hypotheses.score(best).unwrap_or(0.0);
         for k in 0..HYPOTHESES {
-            match self.hypotheses.score(k) {
-                Some(s) if s >= top - DROP_BELOW_BEST => {
-                    let core = self.hypotheses.active_mut(k).expect("in use");
+            let likely = self
+                .hypotheses
+                .score(k)
+                .is_some_and(|s| s >= top - DROP_BELOW_BEST);
+            match self.hypotheses.active_mut(k).filter(|_| likely) {
+                Some(core) => {
                     let (speed, variance) = core.entry(FIRST_OWN);
                     if reverse && speed < -3.0 * variance.sqrt() {
                         core.reverse_course();
                     }
                 }
-                _ => self.hypotheses.drop_member(k),
+                None => self.hypotheses.drop_member(k),
             }
         }
         self.drop_duplicates();
