@@ -231,6 +231,15 @@ pub enum Error {
         /// Time of the offending event.
         current: f64,
     },
+    /// A pose was asked for at a time before the estimate's
+    /// ([`Estimator::pose_at`](crate::Estimator::pose_at) predicts forward
+    /// only; a smoother gives earlier poses).
+    QueryBeforeEstimate {
+        /// The time asked for, seconds.
+        query: f64,
+        /// The time of the estimate, seconds.
+        estimated_at: f64,
+    },
     /// The estimator does not fuse inputs of this kind (see
     /// [`Estimator::accepts`](crate::Estimator::accepts)): it was not
     /// configured for the sensor, or has no model of it.
@@ -361,6 +370,7 @@ impl fmt::Display for Error {
             | Error::Serialise { .. } => self.fmt_setup(f),
             Error::NotReversible { .. }
             | Error::NonIncreasingTime { .. }
+            | Error::QueryBeforeEstimate { .. }
             | Error::UnsupportedInput(..)
             | Error::InvalidMeasurementRow { .. }
             | Error::HistoryOverflow { .. }
@@ -540,6 +550,14 @@ impl Error {
             Error::NonIncreasingTime { previous, current } => write!(
                 f,
                 "event time {current} s is before the previous event at {previous} s"
+            ),
+            Error::QueryBeforeEstimate {
+                query,
+                estimated_at,
+            } => write!(
+                f,
+                "a pose asked for at {query} s, before the estimate at {estimated_at} s \
+                 (pose_at predicts forward only; smooth the run for earlier poses)"
             ),
             Error::UnsupportedInput(kind) => {
                 write!(f, "this estimator does not fuse {kind} inputs")

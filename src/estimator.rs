@@ -66,7 +66,7 @@ pub trait Estimator {
     ///
     /// # Errors
     /// [`Error::NoEstimate`] with the reason while there is none;
-    /// [`Error::NonIncreasingTime`] for a time before the estimate's;
+    /// [`Error::QueryBeforeEstimate`] for a time before the estimate's;
     /// [`Error::InvalidEventTime`] for a non-finite time.
     fn pose_at(&self, time: f64) -> Result<PoseEstimate>;
 
@@ -108,9 +108,9 @@ pub(crate) fn check_query(
         ));
     };
     if time < estimated_at {
-        return Err(Error::NonIncreasingTime {
-            previous: estimated_at,
-            current: time,
+        return Err(Error::QueryBeforeEstimate {
+            query: time,
+            estimated_at,
         });
     }
     Ok(estimated_at)

@@ -192,6 +192,12 @@ impl MeasurementEvent {
             .unwrap_or(default)
     }
 
+    /// Whether no receiver heard the firing: the event holds no range.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.ranges().iter().all(Option::is_none)
+    }
+
     /// The per-receiver ranges, metres (`None` = missed arrival), each
     /// finite and positive.
     #[must_use]

@@ -351,3 +351,84 @@ fn robustness_reports_each_one_receiver_row_with_its_bound() {
     }
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// A reader that stops early (`usat … | head -1`) closes the pipe: the
+/// command ends quietly, with no panic and no backtrace on stderr.
+#[test]
+fn a_closed_pipe_ends_a_command_quietly() {
+    use std::io::{BufRead, BufReader};
+    use std::process::Stdio;
+    let dir = scratch("pipe");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_usat"))
+        .current_dir(&dir)
+        .args(["accuracy", "static", "--format", "csv", "--fixes", "200"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the usat binary runs");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut first)
+        .unwrap();
+    // The reader is gone: every later line meets a closed pipe.
+    assert_eq!(first.trim(), "layout,solver,axis,rms_mm,crlb_mm");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!stderr.contains("Broken pipe"), "{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// A truth without headings scores the position only and says so; a truth
+/// with no usable row is refused (exit 4), never scored as 0.00 mm; the
+/// NEES is printed beside the RMS.
+#[test]
+fn scoring_cannot_mislead() {
+    let dir = scratch("score");
+    let setup = sample("setup.toml");
+    let out = usat(
+        &dir,
+        &[
+            "simulate", "--setup", &setup, "--log", "a.csv", "--truth", "t.csv",
+        ],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let truth = std::fs::read_to_string(dir.join("t.csv")).unwrap();
+    let planar: String = truth
+        .lines()
+        .map(|line| match line.rsplit_once(',') {
+            Some((pose, _)) if !line.starts_with("time") => format!("{pose},NaN\n"),
+            _ => format!("{line}\n"),
+        })
+        .collect();
+    std::fs::write(dir.join("planar.csv"), planar).unwrap();
+    std::fs::write(dir.join("none.csv"), "time_s,x,y,z,heading_rad\n1,2,3\n").unwrap();
+    let track = |truth: &str| {
+        usat(
+            &dir,
+            &[
+                "track", "--setup", &setup, "--log", "a.csv", "--truth", truth,
+            ],
+        )
+    };
+    let full = track("t.csv");
+    let text = stdout(&full);
+    assert!(text.contains("heading RMS"), "{text}");
+    assert!(text.contains("NEES: x–y "), "{text}");
+    let planar = track("planar.csv");
+    assert!(planar.status.success(), "{planar:?}");
+    let text = stdout(&planar);
+    assert!(text.contains("heading not scored"), "{text}");
+    assert!(!text.contains("malformed"), "{text}");
+    let rms = |text: &str| -> f64 {
+        let rest = text.split("position RMS ").nth(1).unwrap();
+        rest.split(' ').next().unwrap().parse().unwrap()
+    };
+    assert_eq!(rms(&text), rms(&stdout(&full)), "the same positions scored");
+    let none = track("none.csv");
+    assert_eq!(none.status.code(), Some(4), "{none:?}");
+    let stderr = String::from_utf8_lossy(&none.stderr);
+    assert!(stderr.contains("no usable truth row"), "{stderr}");
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -57,8 +57,12 @@ fn pose_at_predicts_without_changing_the_filter() {
     let last = filter.estimate().unwrap().time;
     assert!(matches!(
         at(&filter, last - 0.01),
-        Err(Error::NonIncreasingTime { .. })
+        Err(Error::QueryBeforeEstimate { query, estimated_at })
+            if query == last - 0.01 && estimated_at == last
     ));
+    // The message names the query, not an event.
+    let message = at(&filter, last - 0.01).unwrap_err().to_string();
+    assert!(message.contains("a pose asked for at"), "{message}");
     assert!(matches!(
         at(&filter, last + 60.0),
         Err(Error::TooFarAhead { .. })
@@ -300,4 +304,47 @@ fn an_input_later_than_max_delay_is_refused() {
     // One two firings (0.12 s) late is taken, and changes the state.
     assert!(filter.update(&firings[37].event).is_ok());
     assert_ne!(filter.state(), before);
+}
+
+/// An event no receiver heard changes nothing, the filter's time included
+/// (a firing emitted before it is still taken), and is counted; one of a
+/// transmitter the layout lacks is still refused.
+#[test]
+fn an_event_with_no_ranges_changes_nothing_and_is_counted() {
+    use usat::MeasurementEvent;
+    let scenario = Scenario::paper(0.5);
+    let receivers = scenario.body.receiver_count();
+    let firings: Vec<_> = scenario.simulate(1).unwrap().collect();
+    let paper_config = PaperEkfConfig::default();
+    let mut paper =
+        PaperEkf::new(paper_config, &scenario.transmitters, scenario.body.clone()).unwrap();
+    let (mut filter, mut with_empties) = (tight(&scenario), tight(&scenario));
+    let mut paper_with_empties = paper.clone();
+    for (k, firing) in firings.iter().enumerate().take(60) {
+        if k == 30 {
+            // Heard by nobody, 10 ms after the next firing's emission.
+            let time = firings[31].event.emitted_at() + 0.01;
+            let empty = MeasurementEvent::new(time, 0, receivers).unwrap();
+            assert!(empty.is_empty());
+            with_empties.update(&empty).unwrap();
+            paper_with_empties.update(&empty).unwrap();
+            let stranger = MeasurementEvent::new(time, 99, receivers).unwrap();
+            assert!(matches!(
+                with_empties.update(&stranger),
+                Err(Error::UnknownTransmitter { .. })
+            ));
+            assert!(paper_with_empties.update(&stranger).is_err());
+        }
+        let a = filter.update(&firing.event).unwrap();
+        let b = with_empties.update(&firing.event).unwrap();
+        assert_eq!(a, b, "firing {k}");
+        assert_eq!(
+            paper.update(&firing.event).unwrap(),
+            paper_with_empties.update(&firing.event).unwrap(),
+            "firing {k}"
+        );
+    }
+    assert_eq!(filter.state(), with_empties.state());
+    assert_eq!((filter.empty_events(), with_empties.empty_events()), (0, 1));
+    assert_eq!(paper_with_empties.empty_events(), 1);
 }

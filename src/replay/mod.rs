@@ -49,7 +49,9 @@ pub use sensors::{
     read_gyro, read_height, read_odometry, read_wheel_speeds, write_gyro, write_height,
     write_odometry, write_wheel_speeds,
 };
-pub use truth::{TRACK_HEADER, read_track, read_truth, truth_at, write_track, write_truth};
+pub use truth::{
+    TRACK_HEADER, read_track, read_truth, truth_at, truth_has_headings, write_track, write_truth,
+};
 
 use core::fmt;
 
@@ -159,6 +161,20 @@ pub(super) fn read_timed_rows<const K: usize, T>(
     text: &str,
     make: impl Fn([f64; K]) -> Result<(f64, T), String>,
 ) -> (Vec<(f64, T)>, Vec<LogIssue>) {
+    read_rows_where(
+        text,
+        |values: &[f64; K]| values.iter().all(|v| v.is_finite()),
+        make,
+    )
+}
+
+/// [`read_timed_rows`] for rows whose numbers pass `usable` (all finite
+/// there; some fields of some files may be NaN, meaning not measured).
+pub(super) fn read_rows_where<const K: usize, T>(
+    text: &str,
+    usable: impl Fn(&[f64; K]) -> bool,
+    make: impl Fn([f64; K]) -> Result<(f64, T), String>,
+) -> (Vec<(f64, T)>, Vec<LogIssue>) {
     let mut rows: Vec<(f64, T)> = Vec::new();
     let mut issues = Vec::new();
     let mut header_allowed = true;
@@ -168,7 +184,7 @@ pub(super) fn read_timed_rows<const K: usize, T>(
             continue;
         }
         match fields::<K>(raw) {
-            Ok(values) if values.iter().all(|v| v.is_finite()) => {
+            Ok(values) if usable(&values) => {
                 let (t, row) = match make(values) {
                     Ok(made) => made,
                     Err(what) => {

@@ -4,16 +4,29 @@ use std::io::{self, Write};
 
 use nalgebra::Point3;
 
-use super::{LogIssue, read_timed_rows};
+use super::{LogIssue, read_rows_where};
 use crate::estimator::PoseEstimate;
 use crate::geometry::Pose;
 
-/// Reads a truth file: `(time, pose)` rows and the skipped lines.
+/// Reads a truth file: `(time, pose)` rows and the skipped lines. A
+/// heading of `NaN` (a truth from a tracker of positions only) is kept as
+/// NaN, the row's heading unknown: [`truth_has_headings`] tells whether a
+/// file's rows all have one. Every other field must be finite.
 #[must_use]
 pub fn read_truth(text: &str) -> (Vec<(f64, Pose)>, Vec<LogIssue>) {
-    read_timed_rows(text, |[t, x, y, z, heading]| {
+    let usable = |[t, x, y, z, heading]: &[f64; 5]| {
+        [t, x, y, z].iter().all(|v| v.is_finite()) && (heading.is_finite() || heading.is_nan())
+    };
+    read_rows_where(text, usable, |[t, x, y, z, heading]| {
         Ok((t, Pose::new(x, y, z, heading)))
     })
+}
+
+/// Whether every row of a truth has a heading (none is NaN): a truth
+/// without scores positions only.
+#[must_use]
+pub fn truth_has_headings(rows: &[(f64, Pose)]) -> bool {
+    rows.iter().all(|(_, pose)| !pose.heading.is_nan())
 }
 
 /// Writes a truth file (with header): times exactly (see

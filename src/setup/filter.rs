@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::estimator::FilterKind;
 use super::{Medium, Setup};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::track::{CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, TightEkfConfig};
 
 /// A motion model by its kebab-case name, as a setup file gives it
@@ -156,7 +156,38 @@ impl Default for FilterSpec {
     }
 }
 
+impl FilterSpec {
+    /// The `[filter]` key of a tight filter's setting, by the name
+    /// [`TightEkfConfig`]'s check gives it; other names are their own.
+    pub(super) fn key_of(setting: &'static str) -> &'static str {
+        match setting {
+            "range_sigma" => "range_sigma_m",
+            "known_height" => "known_height_m",
+            "heading_noise" => "heading_noise_rad",
+            "sideslip_noise" => "sideslip_noise_rad",
+            "pair_bias.sigma" => "pair_bias_sigma_m",
+            "pair_bias.correlation_time" => "pair_bias_time_s",
+            other => other,
+        }
+    }
+}
+
 impl Setup {
+    /// Checks the tight filter's settings as the setup gives them, naming
+    /// a refused one by its key in the file.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] with the key of the value refused.
+    pub(super) fn validate_filter(&self) -> Result<()> {
+        crate::settings::Settings::validate(&self.tight_config()?).map_err(|e| match e {
+            Error::InvalidSetting { name, value } => Error::InvalidSetting {
+                name: FilterSpec::key_of(name),
+                value,
+            },
+            other => other,
+        })
+    }
+
     /// The tight filter's settings from the `[filter]` section and the
     /// medium: for radio α is held at 1, and the propagation speed is the
     /// nominal one either way.

@@ -204,6 +204,27 @@ pub struct Setup {
     pub sensors: SensorsSpec,
 }
 
+/// A setting refused by name, as [`Error::Parse`] at the line of the text
+/// that gives it (the first line that sets that key); other errors, and a
+/// setting the text leaves at its default, as they are.
+fn at_its_line(text: &str, error: Error) -> Error {
+    let Error::InvalidSetting { name, .. } = error else {
+        return error;
+    };
+    let sets_key = |line: &str| {
+        line.trim_start()
+            .strip_prefix(name)
+            .is_some_and(|rest| rest.trim_start().starts_with('='))
+    };
+    match text.lines().position(sets_key) {
+        Some(k) => Error::Parse {
+            line: k + 1,
+            message: error.to_string(),
+        },
+        None => error,
+    }
+}
+
 pub(super) fn point(p: &[f64; 3]) -> Point3<f64> {
     Point3::new(p[0], p[1], p[2])
 }
@@ -224,7 +245,7 @@ impl Setup {
                 message: e.message().to_string(),
             }
         })?;
-        setup.validate()?;
+        setup.validate().map_err(|e| at_its_line(text, e))?;
         Ok(setup)
     }
 
@@ -278,6 +299,7 @@ impl Setup {
         }
         self.body()?;
         self.range_equation()?;
+        self.validate_filter()?;
         self.calibration()?;
         if let Some(gyro) = &self.sensors.gyro {
             crate::settings::Settings::validate(&gyro.model())?;

@@ -63,6 +63,25 @@ fn errors_name_the_line() {
         Err(Error::Parse { line, .. }) => assert_eq!(line, 4),
         other => panic!("{other:?}"),
     }
+    // A value the TOML reader takes but the setup refuses, at its line.
+    for value in ["inf", "nan", "-inf"] {
+        let text = PAPER.replacen(
+            "[filter]\n",
+            &format!("[filter]\nknown_height_m = {value}\n"),
+            1,
+        );
+        let line = 1 + text
+            .lines()
+            .position(|l| l.starts_with("known_height_m"))
+            .unwrap();
+        match Setup::from_toml(&text) {
+            Err(Error::Parse { line: at, message }) => {
+                assert_eq!(at, line, "{message}");
+                assert!(message.contains("known_height_m"), "{message}");
+            }
+            other => panic!("known_height_m = {value}: {other:?}"),
+        }
+    }
     let dup = "firing_interval_s = 0.06\n[[transmitter]]\nid = 1\nposition = [0,0,2]\n[[transmitter]]\nid = 1\nposition = [1,0,2]\n[[receiver]]\nid = 1\noffset = [0,0,0]\n";
     assert_eq!(
         Setup::from_toml(dup),

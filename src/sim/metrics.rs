@@ -35,6 +35,8 @@ pub struct RunMetrics {
     pub heading: ErrorStat,
     /// Number of estimates the statistics cover.
     pub estimates: usize,
+    /// Number of them whose heading was scored (the truth had one there).
+    pub headings: usize,
     /// Mean normalised estimation error squared of (x, y, z, ψ),
     /// `eᵀ P⁻¹ e`, over the estimates that carry a covariance; `None` when
     /// none does. A consistent filter averages 4 (the state dimension);
@@ -58,6 +60,7 @@ impl RunMetrics {
             position: mean_stat(|r| r.position),
             heading: mean_stat(|r| r.heading),
             estimates: runs.iter().map(|r| r.estimates).sum(),
+            headings: runs.iter().map(|r| r.headings).sum(),
             nees: {
                 let values: Vec<f64> = runs.iter().filter_map(|r| r.nees).collect();
                 (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
@@ -72,6 +75,8 @@ pub struct ErrorAccumulator {
     max: [f64; 5],
     sum_sq: [f64; 5],
     count: usize,
+    /// Estimates whose heading was scored (the truth had one).
+    headings: usize,
     nees_sum: f64,
     nees_count: usize,
 }
@@ -92,7 +97,8 @@ impl ErrorAccumulator {
         errors
     }
 
-    /// Adds one estimate and the true pose at the same instant.
+    /// Adds one estimate and the true pose at the same instant; a truth
+    /// heading of NaN (unknown) scores the position only.
     pub fn add(&mut self, estimate: &Pose, truth: &Pose) {
         let d = estimate.position - truth.position;
         let errors = [
@@ -102,16 +108,28 @@ impl ErrorAccumulator {
             d.norm(),
             wrap_angle(estimate.heading - truth.heading),
         ];
-        for ((max, sum), e) in self.max.iter_mut().zip(&mut self.sum_sq).zip(errors) {
+        let scored = if truth.heading.is_nan() { 4 } else { 5 };
+        for ((max, sum), e) in self
+            .max
+            .iter_mut()
+            .zip(&mut self.sum_sq)
+            .zip(errors)
+            .take(scored)
+        {
             *max = max.max(e.abs());
             *sum += e * e;
         }
         self.count += 1;
+        self.headings += scored - 4;
     }
 
     /// Adds an estimate's normalised estimation error squared from its
-    /// (x, y, z, ψ) covariance; a singular covariance is skipped.
+    /// (x, y, z, ψ) covariance; a singular covariance, and a truth without
+    /// a heading, are skipped.
     pub fn add_nees(&mut self, estimate: &Pose, covariance: &nalgebra::Matrix4<f64>, truth: &Pose) {
+        if truth.heading.is_nan() {
+            return;
+        }
         let d = estimate.position - truth.position;
         let e = nalgebra::Vector4::new(d.x, d.y, d.z, wrap_angle(estimate.heading - truth.heading));
         if let Some(chol) = covariance.cholesky() {
@@ -132,10 +150,12 @@ impl ErrorAccumulator {
     /// The statistics so far (all zero before any estimate).
     #[must_use]
     pub fn metrics(&self) -> RunMetrics {
-        let n = self.count.max(1) as f64;
-        let stat = |k: usize| ErrorStat {
-            max: self.max[k],
-            rms: (self.sum_sq[k] / n).sqrt(),
+        let stat = |k: usize| {
+            let n = if k == 4 { self.headings } else { self.count };
+            ErrorStat {
+                max: self.max[k],
+                rms: (self.sum_sq[k] / n.max(1) as f64).sqrt(),
+            }
         };
         RunMetrics {
             x: stat(0),
@@ -144,6 +164,7 @@ impl ErrorAccumulator {
             position: stat(3),
             heading: stat(4),
             estimates: self.count,
+            headings: self.headings,
             nees: (self.nees_count > 0).then(|| self.nees_sum / self.nees_count as f64),
         }
     }
@@ -170,6 +191,19 @@ mod tests {
             2.0 * core::f64::consts::PI - 6.2,
             epsilon = 1e-12
         );
-        assert_eq!(m.estimates, 2);
+        assert_eq!((m.estimates, m.headings), (2, 2));
+        // A truth without a heading scores the position alone.
+        acc.add(
+            &Pose::new(0.0, 0.0, 0.0, 1.0),
+            &Pose::new(0.0, 0.0, 0.0, f64::NAN),
+        );
+        let m = acc.metrics();
+        assert_eq!((m.estimates, m.headings), (3, 2));
+        assert_relative_eq!(
+            m.heading.max,
+            2.0 * core::f64::consts::PI - 6.2,
+            epsilon = 1e-12
+        );
+        assert!(m.heading.rms.is_finite());
     }
 }

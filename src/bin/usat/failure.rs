@@ -10,6 +10,8 @@ pub enum Failure {
     Io { path: String, error: std::io::Error },
     /// A file was read but its content refused (exit code 4).
     Content { path: String, error: usat::Error },
+    /// A file was read but holds nothing a command can use (exit code 4).
+    Unusable { path: String, why: String },
     /// The estimation or simulation itself failed (exit code 1).
     Run(String),
 }
@@ -21,7 +23,7 @@ impl Failure {
         ExitCode::from(match self {
             Failure::Run(_) => 1,
             Failure::Io { .. } => 3,
-            Failure::Content { .. } => 4,
+            Failure::Content { .. } | Failure::Unusable { .. } => 4,
         })
     }
 
@@ -53,6 +55,7 @@ impl fmt::Display for Failure {
         match self {
             Failure::Io { path, error } => write!(f, "{path}: {error}"),
             Failure::Content { path, error } => write!(f, "{path}: {error}"),
+            Failure::Unusable { path, why } => write!(f, "{path}: {why}"),
             Failure::Run(message) => f.write_str(message),
         }
     }

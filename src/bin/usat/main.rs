@@ -18,6 +18,7 @@ mod out;
 mod paper;
 mod report;
 mod robustness;
+mod score;
 mod sensors;
 mod simulate;
 mod track;

@@ -19,7 +19,16 @@ pub fn line(args: std::fmt::Arguments<'_>) {
         })
     });
     if captured.is_none() {
-        println!("{args}");
+        use std::io::Write;
+        if let Err(e) = writeln!(std::io::stdout().lock(), "{args}") {
+            // A reader that has gone (`usat … | head`) wants no more: end
+            // quietly, as a command killed by the closed pipe would.
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            eprintln!("usat: writing the results: {e}");
+            std::process::exit(3);
+        }
     }
 }
 

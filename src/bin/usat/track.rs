@@ -9,7 +9,6 @@ use usat::replay::{
     ArrivalLog, read_gyro, read_height, read_odometry, read_truth, read_wheel_speeds, write_track,
 };
 use usat::setup::{FilterKind, Setup, SetupEstimator};
-use usat::sim::ErrorAccumulator;
 use usat::{Estimator, Input, PoseEstimate, TightEkf, TightEkfConfig};
 
 use crate::failure::{self, Failure};
@@ -110,7 +109,7 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         issues
             .iter()
             .for_each(|issue| crate::outln!("  {path}: {issue}"));
-        print_errors(path, &estimates, &rows);
+        crate::score::print(path, &estimates, &rows)?;
     }
     Ok(())
 }
@@ -191,19 +190,6 @@ fn print_summary(
         .iter()
         .take(10)
         .for_each(|r| crate::outln!("  refused {r}"));
-}
-
-/// The position and heading errors of the estimates from t = 0 on.
-fn print_errors(path: &str, estimates: &[PoseEstimate], truth: &[(f64, usat::Pose)]) {
-    let m = ErrorAccumulator::against_truth(estimates, truth, 0.0).metrics();
-    crate::outln!(
-        "error vs {path} ({} estimates, t >= 0): position RMS {:.2} mm, max {:.2} mm; heading RMS {:.3}°, max {:.3}°",
-        m.estimates,
-        m.position.rms * 1e3,
-        m.position.max * 1e3,
-        m.heading.rms.to_degrees(),
-        m.heading.max.to_degrees()
-    );
 }
 
 /// The odometry, gyro and height logs given, as inputs; their skipped lines are

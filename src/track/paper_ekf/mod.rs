@@ -65,6 +65,7 @@ pub struct PaperEkf {
     compass: Option<(f64, f64)>,
     /// Times the filter started again after a gap beyond `max_gap`.
     restarts: usize,
+    empty_events: usize,
 }
 
 /// Maximum rows of one update: position (3), heading, speed, and one range
@@ -95,6 +96,7 @@ impl PaperEkf {
             held: PoseReading::default(),
             compass: None,
             restarts: 0,
+            empty_events: 0,
         })
     }
 
@@ -117,6 +119,13 @@ impl PaperEkf {
     #[must_use]
     pub fn restarts(&self) -> usize {
         self.restarts
+    }
+
+    /// Events that held no range so far: each was checked against the
+    /// layout and otherwise changed nothing (the filter's time included).
+    #[must_use]
+    pub fn empty_events(&self) -> usize {
+        self.empty_events
     }
 
     /// The full state `[x, y, z, ψ, α, v]` and its covariance, once
@@ -380,6 +389,18 @@ impl Estimator for PaperEkf {
     }
 
     fn update(&mut self, event: &MeasurementEvent) -> Result<Option<PoseEstimate>> {
+        // A firing nobody heard says nothing, not even that time has
+        // passed: it is checked against the layout, counted, and dropped.
+        if event.is_empty() {
+            check_event(
+                event,
+                f64::NEG_INFINITY,
+                self.transmitters.len(),
+                self.body.receiver_count(),
+            )?;
+            self.empty_events += 1;
+            return Ok(self.estimate());
+        }
         let held = std::mem::take(&mut self.held);
         let compass = self.compass.take();
         let reading = (held != PoseReading::default()).then_some(&held);

@@ -33,6 +33,8 @@ pub(crate) struct Counts {
     pub readings: usize,
     pub rejected_readings: usize,
     pub readings_waiting: usize,
+    /// Events that held no range, which changed nothing.
+    pub empty_events: usize,
 }
 
 impl Counts {

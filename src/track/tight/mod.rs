@@ -183,6 +183,13 @@ impl TightEkf {
         (c.readings, c.rejected_readings, c.readings_waiting)
     }
 
+    /// Events that held no range so far: each was checked against the
+    /// layout and otherwise changed nothing (the filter's time included).
+    #[must_use]
+    pub fn empty_events(&self) -> usize {
+        self.run.counts.empty_events
+    }
+
     /// Firings treated as manoeuvres so far (see
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
@@ -256,7 +263,9 @@ impl TightEkf {
     /// recorded and fused; late, the filter goes back to the last state
     /// saved before it and fuses it and everything after again.
     fn push_in_order(&mut self, input: &Input) -> Result<Option<PoseEstimate>> {
-        let Some(mut history) = self.history.take() else {
+        let empty = matches!(input, Input::Ranges(event) if event.is_empty());
+        let Some(mut history) = self.history.take().filter(|_| !empty) else {
+            // An empty event is checked and counted, never kept.
             return self.fuse_input(input);
         };
         let result = if input.time() >= history.latest() {

@@ -353,6 +353,12 @@ impl RunState {
             system.transmitters.len(),
             system.body.receiver_count(),
         )?;
+        // A firing nobody heard says nothing, not even that time has
+        // passed: a firing emitted before it may still come.
+        if event.is_empty() {
+            self.counts.empty_events += 1;
+            return Ok(());
+        }
         self.last_emission = event.emitted_at();
         let mut arrivals = [Reception::default(); MAX_RECEIVERS];
         let n = self.sorted_arrivals(system, event, &mut arrivals);
