@@ -193,5 +193,5 @@ pub use settings::Settings;
 pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};
 pub use track::{
     BarometerSettings, GyroSettings, Measurement, MotionModel, OdometrySettings, PaperEkf,
-    PaperEkfConfig, TightEkf, TightEkfConfig,
+    PaperEkfConfig, RangeOffsetSettings, TightEkf, TightEkfConfig,
 };

@@ -99,7 +99,18 @@ fn filter_steps_do_not_allocate() {
         }),
         ..TightEkfConfig::default()
     };
+    // The longest unbiased state: the sideslip model, a gyro and the
+    // common range offset (a track of 13 states).
+    let longest = TightEkfConfig {
+        motion: usat::MotionModel::Sideslip,
+        range_offset: Some(usat::RangeOffsetSettings::default()),
+        gyro: Some(usat::GyroSettings::default()),
+        odometry: Some(usat::OdometrySettings::default()),
+        barometer: Some(usat::BarometerSettings::default()),
+        ..TightEkfConfig::default()
+    };
     let mut filters: Vec<Box<dyn Estimator>> = vec![
+        Box::new(TightEkf::new(longest, &scenario.transmitters, scenario.body.clone()).unwrap()),
         Box::new(
             TightEkf::new(
                 TightEkfConfig::default(),

@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 use super::estimator::FilterKind;
 use super::{Medium, Setup};
 use crate::error::{Error, Result};
-use crate::track::{CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, TightEkfConfig};
+use crate::track::{
+    CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, RangeOffsetSettings, TightEkfConfig,
+};
 
 /// A motion model by its kebab-case name, as a setup file gives it
 /// (`"straight"`, `"constant-turn-rate"`, `"holonomic"`, `"sideslip"`,
@@ -130,6 +132,11 @@ pub struct FilterSpec {
     /// configured one (see [`TightEkfConfig::motion_mix`]), with its
     /// default settings. Default true.
     pub motion_mix: bool,
+    /// Whether the tight filter learns a range offset common to every pair
+    /// (an antenna delay the setup's `range_offset_m` missed; see
+    /// [`TightEkfConfig::range_offset`]). Default: true for radio, false
+    /// for ultrasound.
+    pub learn_range_offset: Option<bool>,
 }
 
 impl Default for FilterSpec {
@@ -152,6 +159,7 @@ impl Default for FilterSpec {
             huber: tight.huber,
             detect_rest: tight.detect_rest,
             motion_mix: tight.motion_mix.is_some(),
+            learn_range_offset: None,
         }
     }
 }
@@ -212,6 +220,10 @@ impl Setup {
             huber: spec.huber,
             detect_rest: spec.detect_rest,
             motion_mix: spec.motion_mix.then(MotionMix::default),
+            range_offset: spec
+                .learn_range_offset
+                .unwrap_or(self.medium == Medium::Radio)
+                .then(RangeOffsetSettings::default),
             known_height: spec.known_height_m,
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,

@@ -34,6 +34,7 @@
 //! # motion_mix = true            # a smooth manner of motion mixed with the agile one
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
+//! # learn_range_offset = true    # learn a delay common to every range (default: radio)
 //!
 //! [sensors.gyro]                 # optional: a gyro the tight filter fuses
 //! rate_hz = 100.0

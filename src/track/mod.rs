@@ -26,7 +26,9 @@ pub(crate) mod state_kind;
 mod tight;
 
 pub use kalman::CovarianceUpdate;
-pub use measure::{BarometerSettings, GyroSettings, Measurement, OdometrySettings};
+pub use measure::{
+    BarometerSettings, GyroSettings, Measurement, OdometrySettings, RangeOffsetSettings,
+};
 pub use motion::MotionModel;
 pub use paper_ekf::{
     PaperEkf, PaperEkfConfig, PaperMeasurementNoise, PaperProcessNoise, VirtualSensorSource,

@@ -36,11 +36,13 @@ pub enum StateKind {
     YawRateScale,
     /// A barometer's height bias, metres.
     HeightBias,
+    /// The range offset common to every pair, metres.
+    RangeOffset,
 }
 
 impl StateKind {
     /// Every kind, in declaration order.
-    pub const ALL: [Self; 14] = [
+    pub const ALL: [Self; 15] = [
         Self::X,
         Self::Y,
         Self::Z,
@@ -55,6 +57,7 @@ impl StateKind {
         Self::SpeedScale,
         Self::YawRateScale,
         Self::HeightBias,
+        Self::RangeOffset,
     ];
 
     /// The number of kinds.

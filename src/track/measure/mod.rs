@@ -51,6 +51,7 @@ pub use barometer::{BarometerSettings, BarometricHeight};
 pub use compass::CompassHeading;
 pub use gyro::{GyroRate, GyroSettings};
 pub use odometry::{OdometrySettings, WheelOdometry};
+pub use range::RangeOffsetSettings;
 
 use crate::track::state_kind::{SlotTable, StateKind};
 

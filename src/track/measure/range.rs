@@ -11,7 +11,56 @@
 
 use nalgebra::{Point3, SVector, Vector3};
 
+use super::SensorState;
+use crate::error::Result;
+use crate::settings::{MAX_LENGTH, MAX_NOISE_DENSITY, Settings, spread};
 use crate::track::motion::{ALPHA, Motion, SinCos, X, Y, Z, chain_row};
+use crate::track::state_kind::StateKind;
+
+/// A range offset common to every pair, learnt as a state: the part of a
+/// UWB antenna delay, or of an ultrasonic `d0`, that the setup's
+/// `range_offset_m` (already taken off each range) missed. Each range is
+/// `α·d + b + (the pair's bias)`, `b` starting at zero, the setup's offset
+/// being its prior mean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct RangeOffsetSettings {
+    /// The offset's spread before any range, metres.
+    pub prior_sigma: f64,
+    /// How fast it may change, m/√s (an antenna's delay with temperature).
+    pub drift: f64,
+}
+
+impl Default for RangeOffsetSettings {
+    /// 0.2 m before any range (a UWB module's uncalibrated antenna delay is
+    /// a few decimetres), drifting by 0.1 mm/√s.
+    fn default() -> Self {
+        Self {
+            prior_sigma: 0.2,
+            drift: 1e-4,
+        }
+    }
+}
+
+impl Settings for RangeOffsetSettings {
+    fn validate(&self) -> Result<()> {
+        spread("range_offset.prior_sigma", self.prior_sigma, MAX_LENGTH)?;
+        spread("range_offset.drift", self.drift, MAX_NOISE_DENSITY)
+    }
+}
+
+impl RangeOffsetSettings {
+    /// The state the offset adds.
+    pub(crate) fn state(&self) -> SensorState {
+        SensorState {
+            kind: StateKind::RangeOffset,
+            name: "range_offset",
+            prior: self.prior_sigma * self.prior_sigma,
+            density: self.drift * self.drift,
+            bound: None,
+        }
+    }
+}
 
 /// The predicted range `α·|R − T|` from a transmitter to one receiver, and
 /// its gradient with respect to the shared states.
@@ -68,6 +117,8 @@ pub(crate) struct PairRange<'a> {
     pub transmitter: &'a Point3<f64>,
     /// The pair's bias state, added to the range.
     pub bias_slot: Option<usize>,
+    /// The common offset's state, added to the range.
+    pub offset_slot: Option<usize>,
 }
 
 impl PairRange<'_> {
@@ -90,13 +141,12 @@ impl PairRange<'_> {
         for (k, g) in shared.gradient.into_iter().enumerate() {
             row[k] = g;
         }
-        match self.bias_slot {
-            Some(k) => {
-                row[k] = 1.0;
-                (row, shared.expected + x[k])
-            }
-            None => (row, shared.expected),
+        let mut expected = shared.expected;
+        for k in [self.offset_slot, self.bias_slot].into_iter().flatten() {
+            row[k] = 1.0;
+            expected += x[k];
         }
+        (row, expected)
     }
 
     /// [`row`](Self::row) for a range received `delta` seconds after the

@@ -8,6 +8,7 @@ use crate::settings::{
 };
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
+use crate::track::measure::range::RangeOffsetSettings;
 use crate::track::measure::{BarometerSettings, GyroSettings, OdometrySettings};
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel, MotionSettings, PSI, X, Y};
 use crate::track::state_kind::StateKind;
@@ -138,6 +139,19 @@ pub struct TightEkfConfig {
     /// `None`.
     #[cfg_attr(feature = "serde", serde(default))]
     pub barometer: Option<BarometerSettings>,
+    /// The ranges' common offset learnt as a state
+    /// ([`RangeOffsetSettings`]): a UWB antenna delay or an ultrasonic
+    /// `d0` the setup did not give, or gave wrong. `None` trusts the
+    /// ranges' offset as given. Default `None`; a setup file of radio
+    /// ranging turns it on (see `learn_range_offset` in
+    /// [`FilterSpec`](crate::setup::FilterSpec)).
+    ///
+    /// With radio (α held at 1) the offset is seen clearly. With
+    /// ultrasound in a room whose transmitters are all overhead, a common
+    /// offset, the height and α change the ranges nearly alike, so the
+    /// offset is learnt poorly and its state costs some accuracy.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub range_offset: Option<RangeOffsetSettings>,
     /// How late an input may arrive, seconds: with `max_delay > 0` the
     /// filter keeps the recent inputs and a few saved states, and an input
     /// older than the latest is fused at its own time (the filter goes
@@ -232,6 +246,7 @@ impl Default for TightEkfConfig {
             gyro: None,
             odometry: None,
             barometer: None,
+            range_offset: None,
             max_delay: 0.0,
             covariance_update: CovarianceUpdate::Joseph,
             motion_mix: Some(MotionMix::default()),
@@ -295,6 +310,7 @@ impl TightEkfConfig {
             gyro: self.gyro.as_ref(),
             odometry: self.odometry.as_ref(),
             barometer: self.barometer.as_ref(),
+            range_offset: self.range_offset.as_ref(),
         }
     }
 
@@ -429,6 +445,9 @@ impl TightEkfConfig {
         }
         if let Some(barometer) = &self.barometer {
             barometer.validate()?;
+        }
+        if let Some(offset) = &self.range_offset {
+            offset.validate()?;
         }
         StateLayout::of(self.motion, self.sensors())?;
         Ok(())

@@ -15,6 +15,7 @@ use crate::track::kalman::{
 };
 use crate::track::measure::range::PairRange;
 use crate::track::motion::{FIRST_OWN, Motion, PSI, SinCos, X, Y};
+use crate::track::state_kind::StateKind;
 
 type State<const N: usize> = SVector<f64, N>;
 
@@ -120,6 +121,23 @@ impl System {
         transmitter: usize,
         receiver: usize,
     ) -> (State<N>, f64) {
+        let mut pair = self.pair_range::<M, N>(transmitter, receiver);
+        pair.offset_slot = self.layout.slots.slot(StateKind::RangeOffset);
+        pair.row_at(motion, x, sin_cos, delta)
+    }
+    /// [`arrival_row`](Self::arrival_row) for a start's fit, whose state
+    /// holds the motion states alone: the common offset is its prior mean,
+    /// zero (the setup's offset is already off the ranges).
+    #[inline]
+    pub fn fit_arrival_row<M: Motion, const N: usize>(
+        &self,
+        motion: M,
+        x: &State<N>,
+        sin_cos: SinCos,
+        delta: f64,
+        transmitter: usize,
+        receiver: usize,
+    ) -> (State<N>, f64) {
         self.pair_range::<M, N>(transmitter, receiver)
             .row_at(motion, x, sin_cos, delta)
     }
@@ -140,6 +158,7 @@ impl System {
             offset: &self.body.offsets()[receiver],
             transmitter: &self.transmitters[transmitter].position,
             bias_slot,
+            offset_slot: None,
         }
     }
     /// Fuses one firing's arrivals in order; with `SCORE`, also sums

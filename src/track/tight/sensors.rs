@@ -10,13 +10,14 @@
 //! mix without resampling.
 
 use crate::error::{Error, Result};
+use crate::track::measure::range::RangeOffsetSettings;
 use crate::track::measure::{BarometerSettings, GyroSettings, OdometrySettings, SensorState};
 use crate::track::motion::{ALPHA, FIRST_OWN, MotionModel, PSI, X, Y, Z};
 use crate::track::state_kind::{SlotTable, StateKind};
 
 /// The most sensor states a filter carries: a gyro bias, two odometry
-/// scales and a barometer's bias.
-pub(crate) const MAX_SENSOR_STATES: usize = 4;
+/// scales, a barometer's bias, and the ranges' common offset.
+pub(crate) const MAX_SENSOR_STATES: usize = 5;
 
 /// The sensors a filter is configured with.
 #[derive(Debug, Clone, Copy, Default)]
@@ -24,6 +25,9 @@ pub(crate) struct Sensors<'a> {
     pub gyro: Option<&'a GyroSettings>,
     pub odometry: Option<&'a OdometrySettings>,
     pub barometer: Option<&'a BarometerSettings>,
+    /// The ranges' common offset (a state of the ranges, not of a sensor
+    /// of the robot's, but kept alike).
+    pub range_offset: Option<&'a RangeOffsetSettings>,
 }
 
 /// One sensor state, at its slot.
@@ -80,6 +84,7 @@ impl StateLayout {
             speed_scale,
             yaw_rate_scale,
             sensors.barometer.map(BarometerSettings::state),
+            sensors.range_offset.map(RangeOffsetSettings::state),
         ];
         let mut sensor_states = [None; MAX_SENSOR_STATES];
         let mut count = 0;

@@ -456,7 +456,7 @@ impl<'a, M: Motion> Problem<'a, M> {
             .iter()
             .flat_map(|f| f.arrivals().iter().map(move |a| (f.transmitter, a)))
             .filter(|(i, a)| {
-                let (_, expected) = self.system.arrival_row(
+                let (_, expected) = self.system.fit_arrival_row(
                     self.motion,
                     x,
                     sin_cos,

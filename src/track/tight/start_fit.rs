@@ -34,7 +34,7 @@ impl<M: Motion> Problem<'_, M> {
                 let delta = arrival.received - self.time;
                 let sigma = (arrival.variance + self.extra_variance).sqrt();
                 let residual = |state: &FitState, sin_cos| {
-                    let (row, expected) = self.system.arrival_row(
+                    let (row, expected) = self.system.fit_arrival_row(
                         self.motion,
                         state,
                         sin_cos,

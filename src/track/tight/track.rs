@@ -305,6 +305,10 @@ impl<const N: usize> DynTrack for TrackState<N> {
 
 /// The track, sized for the motion model and the pair biases; `Lost`
 /// before the first fix and after a restart.
+// Each size is held inline, as its own variant, so copying a track (the
+// held copy, the heading search) never allocates; only the pair biases'
+// track, far larger, is boxed.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub(super) enum Track {
     Lost,
@@ -315,6 +319,7 @@ pub(super) enum Track {
     Ten(TrackState<10>),
     Eleven(TrackState<11>),
     Twelve(TrackState<12>),
+    Thirteen(TrackState<13>),
     Biased(Box<TrackState<BIASED>>),
 }
 
@@ -338,8 +343,9 @@ impl Track {
             10 => Self::Ten(TrackState::from_start(start, system, 0.0, at_rest)),
             11 => Self::Eleven(TrackState::from_start(start, system, 0.0, at_rest)),
             12 => Self::Twelve(TrackState::from_start(start, system, 0.0, at_rest)),
+            13 => Self::Thirteen(TrackState::from_start(start, system, 0.0, at_rest)),
             _ => unreachable!(
-                "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 4, \
+                "motion states are 6 to {MAX_MOTION_STATES} and sensor states 0 to 5, \
                  checked by the models' test"
             ),
         }
@@ -365,6 +371,7 @@ impl Track {
             Self::Ten(t) => Some(t),
             Self::Eleven(t) => Some(t),
             Self::Twelve(t) => Some(t),
+            Self::Thirteen(t) => Some(t),
             Self::Biased(t) => Some(t.as_ref()),
         }
     }
@@ -380,6 +387,7 @@ impl Track {
             Self::Ten(t) => Some(t),
             Self::Eleven(t) => Some(t),
             Self::Twelve(t) => Some(t),
+            Self::Thirteen(t) => Some(t),
             Self::Biased(t) => Some(t.as_mut()),
         }
     }
