@@ -77,10 +77,13 @@ fn table(
 }
 
 fn main() -> Result<()> {
-    let seeds: u64 = std::env::args()
-        .nth(1)
-        .map_or(Ok(20), |a| a.parse())
-        .expect("seeds: a whole number");
+    let seeds: u64 = match std::env::args().nth(1) {
+        None => 20,
+        Some(arg) => arg.parse().map_err(|_| usat::Error::InvalidSetting {
+            name: "seeds (a whole number)",
+            value: f64::NAN,
+        })?,
+    };
     let setup = Setup::from_toml(include_str!("../data/rooms/trolley_uwb.toml"))?;
     let mut trolley = setup
         .scenario()?

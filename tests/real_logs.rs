@@ -31,7 +31,7 @@ fn position_rms(setup: &Setup, scenario: &Scenario, learn: Option<bool>) -> f64 
 
 /// A common delay of 0.1 m that the setup does not give costs the radio
 /// trolley little: the filter learns it (on by default for radio) to
-/// about a centimetre in 10 s, its σ covering the error, and tracks within
+/// 10 mm RMS in 10 s, its σ covering the error, and tracks within
 /// 1.1× of a run whose delay was configured. Without the offset state the same delay costs several
 /// times the error.
 #[test]
@@ -51,8 +51,9 @@ fn an_unconfigured_antenna_delay_is_learnt() {
         "{ignored} m against {configured} m"
     );
     let config = setup.tight_config().unwrap();
+    let seeds = 1..=12;
     let mut squared = 0.0;
-    for seed in 1..=4 {
+    for seed in seeds.clone() {
         let mut filter =
             TightEkf::new(config, &delayed.transmitters, delayed.body.clone()).unwrap();
         for firing in delayed.simulate(seed).unwrap() {
@@ -70,9 +71,9 @@ fn an_unconfigured_antenna_delay_is_learnt() {
         );
         squared += (offset - 0.1).powi(2);
     }
-    // Measured: 10.4 mm RMS over these 4 seeds, σ 5.6 mm; 7.5 mm over 20
-    // seeds (`usat report`). The pair biases' common part (24 pairs of
-    // 60 mm, 1 s apart) limits it to a few millimetres by 10 s.
-    let error = (squared / 4.0).sqrt();
-    assert!(error <= 0.012, "offset learnt to {error} m");
+    // Measured: 8.8 mm RMS over these 12 seeds, 7.5 mm over 20, σ about 5.6 mm
+    // (examples/range_offset.rs); the pair biases' common part (24 pairs of
+    // 60 mm, wandering over 1 s) limits it to a few millimetres by 10 s.
+    let error = (squared / seeds.count() as f64).sqrt();
+    assert!(error <= 0.010, "offset learnt to {error} m");
 }

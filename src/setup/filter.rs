@@ -165,16 +165,20 @@ impl Default for FilterSpec {
 }
 
 impl FilterSpec {
-    /// The `[filter]` key of a tight filter's setting, by the name
-    /// [`TightEkfConfig`]'s check gives it; other names are their own.
+    /// The `filter.` key of a tight filter's setting that the section
+    /// sets, by the name [`TightEkfConfig`]'s check gives it; the name
+    /// itself for a setting the section cannot set.
     pub(super) fn key_of(setting: &'static str) -> &'static str {
         match setting {
-            "range_sigma" => "range_sigma_m",
-            "known_height" => "known_height_m",
-            "heading_noise" => "heading_noise_rad",
-            "sideslip_noise" => "sideslip_noise_rad",
-            "pair_bias.sigma" => "pair_bias_sigma_m",
-            "pair_bias.correlation_time" => "pair_bias_time_s",
+            "range_sigma" => "filter.range_sigma_m",
+            "gate" => "filter.gate",
+            "known_height" => "filter.known_height_m",
+            "heading_noise" => "filter.heading_noise_rad",
+            "yaw_acceleration_noise" => "filter.yaw_acceleration_noise",
+            "sideslip_noise" => "filter.sideslip_noise_rad",
+            "pair_bias.sigma" => "filter.pair_bias_sigma_m",
+            "pair_bias.correlation_time" => "filter.pair_bias_time_s",
+            "huber" => "filter.huber",
             other => other,
         }
     }

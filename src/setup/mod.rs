@@ -206,16 +206,31 @@ pub struct Setup {
 }
 
 /// A setting refused by name, as [`Error::Parse`] at the line of the text
-/// that gives it (the first line that sets that key); other errors, and a
-/// setting the text leaves at its default, as they are.
+/// that sets it: a name `section.key` within that `[section]` (a key such
+/// as `range_sigma_m` is in two), any other name where it is first set.
+/// Other errors, and a setting the text leaves at its default, as they are.
 fn at_its_line(text: &str, error: Error) -> Error {
     let Error::InvalidSetting { name, .. } = error else {
         return error;
     };
+    let (section, key) = match name.split_once('.') {
+        Some((section, key)) if text.lines().any(|l| l.trim() == format!("[{section}]")) => {
+            (Some(format!("[{section}]")), key)
+        }
+        _ => (None, name),
+    };
+    let mut in_section = section.is_none();
     let sets_key = |line: &str| {
-        line.trim_start()
-            .strip_prefix(name)
-            .is_some_and(|rest| rest.trim_start().starts_with('='))
+        let line = line.trim();
+        if let Some(header) = &section
+            && line.starts_with('[')
+        {
+            in_section = line == header;
+        }
+        in_section
+            && line
+                .strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
     };
     match text.lines().position(sets_key) {
         Some(k) => Error::Parse {

@@ -82,6 +82,17 @@ fn errors_name_the_line() {
             other => panic!("known_height_m = {value}: {other:?}"),
         }
     }
+    // A key of two sections is found in the section refused, whichever
+    // comes first in the file.
+    let text = "[simulation]\nrange_sigma_m = 0.006\n\n[filter]\nrange_sigma_m = -1.0\n";
+    let refused = Error::InvalidSetting {
+        name: "filter.range_sigma_m",
+        value: -1.0,
+    };
+    assert!(matches!(
+        at_its_line(text, refused),
+        Error::Parse { line: 5, .. }
+    ));
     let dup = "firing_interval_s = 0.06\n[[transmitter]]\nid = 1\nposition = [0,0,2]\n[[transmitter]]\nid = 1\nposition = [1,0,2]\n[[receiver]]\nid = 1\noffset = [0,0,0]\n";
     assert_eq!(
         Setup::from_toml(dup),

@@ -121,6 +121,17 @@ impl PaperEkf {
         self.restarts
     }
 
+    /// Checks `event` against the layout (transmitter index, receiver
+    /// count), not its time.
+    fn check_layout(&self, event: &MeasurementEvent) -> Result<()> {
+        check_event(
+            event,
+            f64::NEG_INFINITY,
+            self.transmitters.len(),
+            self.body.receiver_count(),
+        )
+    }
+
     /// Events that held no range so far: each was checked against the
     /// layout and otherwise changed nothing (the filter's time included).
     #[must_use]
@@ -392,12 +403,7 @@ impl Estimator for PaperEkf {
         // A firing nobody heard says nothing, not even that time has
         // passed: it is checked against the layout, counted, and dropped.
         if event.is_empty() {
-            check_event(
-                event,
-                f64::NEG_INFINITY,
-                self.transmitters.len(),
-                self.body.receiver_count(),
-            )?;
+            self.check_layout(event)?;
             self.empty_events += 1;
             return Ok(self.estimate());
         }
@@ -421,12 +427,7 @@ impl Estimator for PaperEkf {
             self.snapshot.update(event)?
         } else {
             // Time order is checked against the filter's own time below.
-            check_event(
-                event,
-                f64::NEG_INFINITY,
-                self.transmitters.len(),
-                self.body.receiver_count(),
-            )?;
+            self.check_layout(event)?;
             None
         };
         let Some(mut state) = self.state else {
