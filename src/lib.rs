@@ -192,6 +192,6 @@ pub use ranging::RangeEquation;
 pub use settings::Settings;
 pub use solver::{Fix, Geometric, InverseMatrix, LeastSquares, PositionSolver};
 pub use track::{
-    BarometerSettings, GyroSettings, Measurement, MotionModel, OdometrySettings, PaperEkf,
-    PaperEkfConfig, RangeOffsetSettings, TightEkf, TightEkfConfig,
+    BarometerSettings, GyroSettings, LearntNoise, Measurement, MotionModel, NoiseLearning,
+    OdometrySettings, PaperEkf, PaperEkfConfig, RangeOffsetSettings, TightEkf, TightEkfConfig,
 };

@@ -77,3 +77,68 @@ fn an_unconfigured_antenna_delay_is_learnt() {
     let error = (squared / seeds.count() as f64).sqrt();
     assert!(error <= 0.010, "offset learnt to {error} m");
 }
+
+/// The paper's room, the body standing 5 s before it moves at 0.4 m/s,
+/// with the ranges corrupted by `corrupt`: the mean NEES of (x, y, z, ψ)
+/// and the position RMS from 1 s after the set-off, over eight seeds, and
+/// the noise one run learnt.
+fn consistency(
+    corrupt: impl Fn(&mut Scenario),
+    learn: bool,
+) -> (f64, f64, Option<usat::LearntNoise>) {
+    let mut scenario = Scenario::paper(0.4);
+    scenario.start_time = -5.0;
+    corrupt(&mut scenario);
+    let config = usat::TightEkfConfig {
+        noise_learning: learn.then(usat::NoiseLearning::default),
+        ..usat::TightEkfConfig::default()
+    };
+    let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+    let traces = ErrorTrace::runs(&scenario, 1..=8, make).unwrap();
+    let nees = mean_over(&traces, |t| t.mean_nees(1.0, f64::INFINITY)).unwrap();
+    let rms = mean_over(&traces, |t| t.position_rms(1.0, f64::INFINITY)).unwrap();
+    let mut filter = make().unwrap();
+    ErrorTrace::run(&scenario, 1, &mut filter).unwrap();
+    (nees, rms, filter.learnt_noise())
+}
+
+/// Ranges three times noisier than the settings say: the filter learns
+/// their σ (to within 15 % of 18 mm), its NEES is that of a consistent
+/// filter, and it tracks as well as one told the noise. Without learning,
+/// the gate throws most ranges away and the σ claimed is a tenth of the
+/// error.
+#[test]
+fn noise_heavier_than_configured_is_learnt() {
+    let heavier = |s: &mut Scenario| s.noise.range_sigma = 0.018;
+    let (nees, rms, learnt) = consistency(heavier, true);
+    let (nees_fixed, rms_fixed, _) = consistency(heavier, false);
+    let sigma = learnt.unwrap().range_sigma;
+    // Measured (8 seeds): NEES 5.2, σ 16.6 mm, RMS 10.8 mm; not learnt:
+    // NEES 92, RMS 28 mm.
+    assert!((sigma / 0.018 - 1.0).abs() < 0.15, "σ {sigma} m learnt");
+    assert!((2.5..6.0).contains(&nees), "NEES {nees}");
+    assert!(
+        nees_fixed > 20.0 && rms < 0.5 * rms_fixed,
+        "{rms} m against {rms_fixed} m"
+    );
+}
+
+/// A 6 mm error per pair that wanders over 1 s: the filter finds the
+/// ranges correlated (a wandering factor above 2) and claims a σ that
+/// covers its error while moving, where without learning its NEES is
+/// four times too large. Noise as configured is left as it is.
+#[test]
+fn a_wandering_error_is_found_and_white_noise_left_alone() {
+    let wandering = |s: &mut Scenario| s.noise.correlated_sigma = 0.006;
+    let (nees, _, learnt) = consistency(wandering, true);
+    let (nees_fixed, _, _) = consistency(wandering, false);
+    // Measured (8 seeds): NEES 3.7, factor 5.2; not learnt: NEES 21;
+    // white noise, NEES 3.7, λ 1.02.
+    assert!(learnt.unwrap().wandering > 2.0, "{learnt:?}");
+    assert!((2.5..6.0).contains(&nees), "NEES {nees}");
+    assert!(nees_fixed > 10.0, "NEES {nees_fixed} not learnt");
+    let (nees_white, _, white) = consistency(|_| {}, true);
+    let white = white.unwrap();
+    assert!(white.wandering == 1.0 && white.scale < 1.1, "{white:?}");
+    assert!((2.5..5.0).contains(&nees_white), "NEES {nees_white}");
+}

@@ -262,7 +262,10 @@ fn estimators_without_an_estimate_say_why() {
     );
 }
 
-/// The trolley analog's first 40 s (seed 1) filtered and smoothed.
+/// The trolley analog's first 40 s (seed 1) filtered and smoothed: the
+/// heading RMS of the filter's estimate at the end of each epoch (its
+/// events sharing an emission time), as the smoother gives one an epoch,
+/// and of the smoother's.
 fn trolley(text: &str) -> (f64, f64, usat::track::Smoothed) {
     let setup = Setup::from_toml(text).unwrap();
     let mut scenario = setup.scenario().unwrap().unwrap();
@@ -278,10 +281,14 @@ fn trolley(text: &str) -> (f64, f64, usat::track::Smoothed) {
         errors.metrics().heading.rms
     };
     let mut filter = make().unwrap();
-    let filtered: Vec<_> = events
-        .iter()
-        .filter_map(|e| filter.update(e).unwrap())
-        .collect();
+    let mut filtered = Vec::new();
+    for (k, event) in events.iter().enumerate() {
+        let estimate = filter.update(event).unwrap();
+        let epoch_ends = events
+            .get(k + 1)
+            .is_none_or(|next| next.emitted_at() != event.emitted_at());
+        filtered.extend(estimate.filter(|_| epoch_ends));
+    }
     let smoothed = usat::track::smooth_states(&events, make).unwrap();
     (heading(&filtered), heading(&smoothed.estimates), smoothed)
 }

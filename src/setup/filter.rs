@@ -7,7 +7,8 @@ use super::estimator::FilterKind;
 use super::{Medium, Setup};
 use crate::error::{Error, Result};
 use crate::track::{
-    CovarianceUpdate, MotionMix, MotionModel, PairBiasSettings, RangeOffsetSettings, TightEkfConfig,
+    CovarianceUpdate, MotionMix, MotionModel, NoiseLearning, PairBiasSettings, RangeOffsetSettings,
+    TightEkfConfig,
 };
 
 /// A motion model by its kebab-case name, as a setup file gives it
@@ -137,6 +138,10 @@ pub struct FilterSpec {
     /// [`TightEkfConfig::range_offset`]). Default: true for radio, false
     /// for ultrasound.
     pub learn_range_offset: Option<bool>,
+    /// Whether the tight filter learns the range noise from the ranges
+    /// (how much heavier than `range_sigma_m`, and how much of it wanders;
+    /// see [`TightEkfConfig::noise_learning`]). Default true.
+    pub learn_range_noise: bool,
 }
 
 impl Default for FilterSpec {
@@ -160,6 +165,7 @@ impl Default for FilterSpec {
             detect_rest: tight.detect_rest,
             motion_mix: tight.motion_mix.is_some(),
             learn_range_offset: None,
+            learn_range_noise: tight.noise_learning.is_some(),
         }
     }
 }
@@ -228,6 +234,7 @@ impl Setup {
                 .learn_range_offset
                 .unwrap_or(self.medium == Medium::Radio)
                 .then(RangeOffsetSettings::default),
+            noise_learning: spec.learn_range_noise.then(NoiseLearning::default),
             known_height: spec.known_height_m,
             heading_noise: spec.heading_noise_rad,
             yaw_acceleration_noise: spec.yaw_acceleration_noise,

@@ -35,6 +35,7 @@
 //! # pair_bias_sigma_m = 0.06     # a wandering bias state per pair …
 //! # pair_bias_time_s = 1.0       # … with this correlation time
 //! # learn_range_offset = true    # learn a delay common to every range (default: radio)
+//! # learn_range_noise = true     # learn how noisy the ranges are, and how much it wanders
 //!
 //! [sensors.gyro]                 # optional: a gyro the tight filter fuses
 //! rate_hz = 100.0

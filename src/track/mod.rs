@@ -27,7 +27,8 @@ mod tight;
 
 pub use kalman::CovarianceUpdate;
 pub use measure::{
-    BarometerSettings, GyroSettings, Measurement, OdometrySettings, RangeOffsetSettings,
+    BarometerSettings, GyroSettings, Measurement, NoiseLearning, OdometrySettings,
+    RangeOffsetSettings,
 };
 pub use motion::MotionModel;
 pub use paper_ekf::{
@@ -39,7 +40,9 @@ pub use smooth::{
 };
 pub use start_problem::StartProblem;
 pub use state_kind::StateKind;
-pub use tight::{MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkf, TightEkfConfig};
+pub use tight::{
+    LearntNoise, MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkf, TightEkfConfig,
+};
 
 use nalgebra::{DMatrix, DVector};
 

@@ -13,7 +13,9 @@
 //! 3 a file could not be read or written, 4 a file's content was refused.
 
 mod accuracy;
+mod consistency;
 mod failure;
+mod learnt;
 mod out;
 mod paper;
 mod report;
@@ -46,6 +48,7 @@ const EXAMPLES: &str = "Examples (from a checkout of the repository):
   usat track --setup data/sample/setup.toml --log arrivals.csv --truth truth.csv --out track.csv
   usat reproduce-paper --format csv
   usat robustness --runs 100
+  usat consistency --seeds 20
   usat report --out docs/results.md
   usat accuracy static --point 2.5,2.5,0
   usat accuracy toa --trials 2000
@@ -62,6 +65,7 @@ enum Command {
     ReproducePaper(paper::Options),
     Robustness(robustness::Options),
     Sensors(sensors::Options),
+    Consistency(consistency::Options),
     Report(report::Options),
     #[command(subcommand)]
     Accuracy(accuracy::Command),
@@ -75,6 +79,7 @@ fn dispatch(command: &Command) -> Result<(), Failure> {
         Command::ReproducePaper(options) => paper::run(options),
         Command::Robustness(options) => robustness::run(options),
         Command::Sensors(options) => sensors::run(options),
+        Command::Consistency(options) => consistency::run(options),
         Command::Report(options) => report::run(options),
         Command::Accuracy(command) => accuracy::run(command),
     }

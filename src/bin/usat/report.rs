@@ -61,6 +61,11 @@ const SECTIONS: &[Section] = &[
         command: &["sensors", "--seeds", "6"],
     },
     Section {
+        title: "Uncertainty that matches the error",
+        about: "Whether the tight filter's claimed σ covers its errors when the ranges are noisier than the setup says, and what learning the noise (`TightEkfConfig::noise_learning`, docs/maths.md §10.3a) does: with it, without it, and with the filter told the truth.",
+        command: &["consistency", "--seeds", "20"],
+    },
+    Section {
         title: "How well any filter could do in the sample room",
         about: "The Cramér–Rao bound of a robot standing in `data/sample`'s room.",
         command: &["accuracy", "pose", "--setup", "data/sample/setup.toml"],

@@ -94,6 +94,9 @@ pub fn run(o: &Options) -> Result<(), Failure> {
         }
         crate::outln!("  no estimate at the end of the log: {reason}");
     }
+    if let Some(filter) = estimator.as_tight() {
+        crate::learnt::print(filter, log.events.len(), estimates.len());
+    }
     if o.smooth {
         estimates = smooth(&setup, &inputs, o)?;
     }

@@ -46,12 +46,14 @@ mod compass;
 mod gyro;
 mod odometry;
 pub(crate) mod range;
+pub(crate) mod range_noise;
 
 pub use barometer::{BarometerSettings, BarometricHeight};
 pub use compass::CompassHeading;
 pub use gyro::{GyroRate, GyroSettings};
 pub use odometry::{OdometrySettings, WheelOdometry};
 pub use range::RangeOffsetSettings;
+pub use range_noise::NoiseLearning;
 
 use crate::track::state_kind::{SlotTable, StateKind};
 

@@ -57,8 +57,33 @@ impl RunState {
             Phase::Searching => self.fuse_searching(system, transmitter, arrivals)?,
             _ => self.fuse_moving(system, transmitter, arrivals)?,
         };
+        // The reported track's innovations: the held copy's while it leads
+        // (a wandering error shows fully only to a track of long memory),
+        // else the moving track's. A heading hypothesis's say as much of
+        // its heading as of the noise, and a manoeuvre's of the motion.
+        let reported = *self.held.leading_fused().unwrap_or(&fused);
+        let learns = phase != Phase::Searching && !reported.manoeuvre;
+        if let Some(noise) = self.noise.as_mut().filter(|_| learns) {
+            noise.learn(reported.seen());
+            if let Some(change) = noise.rescale() {
+                self.scale_covariances(change);
+            }
+        }
         self.after_firing(system, &fused, predicted_for, more_of_the_last);
         Ok(())
+    }
+    /// Multiplies every track's covariance by `factor`: the range noise
+    /// learnt heavier or lighter by as much, which the information the
+    /// ranges fused so far gave was too (docs/maths.md §10.3a).
+    fn scale_covariances(&mut self, factor: f64) {
+        self.track.scale_covariance(factor);
+        self.held.scale_covariance(factor);
+        if let Some(mix) = self.mix.as_deref_mut() {
+            mix.scale_covariance(factor);
+        }
+        if let Some(search) = self.search.as_deref_mut() {
+            search.scale_covariance(factor);
+        }
     }
     /// A firing while a body of one receiver searches for its heading: into
     /// every hypothesis (the mix parked), and the held copy weighed against

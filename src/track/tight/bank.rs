@@ -67,6 +67,13 @@ impl<const K: usize> Bank<K> {
         self.scores[k] = None;
     }
 
+    /// Multiplies every member's covariance by `factor`.
+    pub fn scale_covariance(&mut self, factor: f64) {
+        for track in &mut self.tracks {
+            track.scale_covariance(factor);
+        }
+    }
+
     /// Takes every member out of use.
     pub fn clear(&mut self) {
         self.scores = [None; K];

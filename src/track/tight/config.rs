@@ -9,7 +9,7 @@ use crate::settings::{
 use crate::solver::Side;
 use crate::track::CovarianceUpdate;
 use crate::track::measure::range::RangeOffsetSettings;
-use crate::track::measure::{BarometerSettings, GyroSettings, OdometrySettings};
+use crate::track::measure::{BarometerSettings, GyroSettings, NoiseLearning, OdometrySettings};
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, MotionModel, MotionSettings, PSI, X, Y};
 use crate::track::state_kind::StateKind;
 
@@ -152,6 +152,15 @@ pub struct TightEkfConfig {
     /// offset is learnt poorly and its state costs some accuracy.
     #[cfg_attr(feature = "serde", serde(default))]
     pub range_offset: Option<RangeOffsetSettings>,
+    /// The range noise learnt from the ranges' innovations
+    /// ([`NoiseLearning`]): how much heavier or lighter than
+    /// [`range_sigma`](Self::range_sigma) (and the events' own σs) it is,
+    /// and how much of it wanders from a pair's range to its next, so that
+    /// the covariance the filter claims matches the errors it makes.
+    /// `None` fuses each range with its σ as given. Default
+    /// `Some(NoiseLearning::default())`.
+    #[cfg_attr(feature = "serde", serde(default = "noise_learning_by_default"))]
+    pub noise_learning: Option<NoiseLearning>,
     /// How late an input may arrive, seconds: with `max_delay > 0` the
     /// filter keeps the recent inputs and a few saved states, and an input
     /// older than the latest is fused at its own time (the filter goes
@@ -209,6 +218,13 @@ fn detect_rest_by_default() -> bool {
     true
 }
 
+/// [`TightEkfConfig::noise_learning`]'s default, for a setting read without it.
+#[cfg(feature = "serde")]
+#[allow(clippy::unnecessary_wraps)] // serde's default must return the field's type
+fn noise_learning_by_default() -> Option<NoiseLearning> {
+    Some(NoiseLearning::default())
+}
+
 /// [`TightEkfConfig::motion_mix`]'s default, for a setting read without it.
 #[cfg(feature = "serde")]
 #[allow(clippy::unnecessary_wraps)] // serde's default must return the field's type
@@ -247,6 +263,7 @@ impl Default for TightEkfConfig {
             odometry: None,
             barometer: None,
             range_offset: None,
+            noise_learning: Some(NoiseLearning::default()),
             max_delay: 0.0,
             covariance_update: CovarianceUpdate::Joseph,
             motion_mix: Some(MotionMix::default()),
@@ -448,6 +465,9 @@ impl TightEkfConfig {
         }
         if let Some(offset) = &self.range_offset {
             offset.validate()?;
+        }
+        if let Some(learning) = &self.noise_learning {
+            learning.validate()?;
         }
         StateLayout::of(self.motion, self.sensors())?;
         Ok(())

@@ -1,6 +1,9 @@
 //! What the tight filter's parts hand each other for one firing: its
 //! arrivals ready to fuse, what fusing them did, and the running counts.
 
+use crate::geometry::MAX_RECEIVERS;
+use crate::track::measure::range_noise::RangeSeen;
+
 /// One range of a firing, ready to fuse.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Reception {
@@ -65,4 +68,17 @@ pub(crate) struct Fused {
     /// track before it, up to a constant per range: `−½ Σ (ν²/S + ln S)`,
     /// a rejected range counted at the gate (zero otherwise).
     pub log_likelihood: f64,
+    /// Whether the firing was fused as a manoeuvre (its ranges misfitting
+    /// the motion model's prediction, the state widened first).
+    pub manoeuvre: bool,
+    /// The fused ranges' innovations, for learning their noise: the first
+    /// `accepted` entries.
+    pub seen: [RangeSeen; MAX_RECEIVERS],
+}
+
+impl Fused {
+    /// The fused ranges' innovations.
+    pub fn seen(&self) -> &[RangeSeen] {
+        &self.seen[..self.accepted.min(MAX_RECEIVERS)]
+    }
 }

@@ -65,6 +65,11 @@ impl HeadingSearch {
         }
     }
 
+    /// Multiplies every hypothesis's covariance by `factor`.
+    pub fn scale_covariance(&mut self, factor: f64) {
+        self.hypotheses.scale_covariance(factor);
+    }
+
     /// Whether the hypotheses are running.
     pub fn is_seeded(&self) -> bool {
         self.hypotheses.in_use() > 0

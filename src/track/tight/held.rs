@@ -49,6 +49,8 @@ pub(super) struct HeldCopy {
     /// Whether the latest firing's ranges fitted the held copy (their NIS
     /// below the χ² quantile chance exceeds once in a hundred).
     fits: bool,
+    /// What the latest firing did to the copy.
+    fused: Fused,
 }
 
 impl Clone for HeldCopy {
@@ -58,6 +60,7 @@ impl Clone for HeldCopy {
             before: self.before.clone(),
             last: self.last,
             fits: self.fits,
+            fused: self.fused,
         }
     }
 
@@ -67,6 +70,7 @@ impl Clone for HeldCopy {
         self.before.copy_from(&source.before);
         self.last = source.last;
         self.fits = source.fits;
+        self.fused = source.fused;
     }
 }
 
@@ -78,6 +82,7 @@ impl HeldCopy {
             before: Track::Lost,
             last: 0.0,
             fits: true,
+            fused: Fused::default(),
         }
     }
 
@@ -94,6 +99,19 @@ impl HeldCopy {
         let lead = self.copy.score(0)?;
         let favoured = lead > 0.0 && self.last > -HIDE_BELOW && self.fits;
         self.copy.track(0).filter(|_| favoured)
+    }
+
+    /// Multiplies the copy's covariances by `factor`.
+    pub fn scale_covariance(&mut self, factor: f64) {
+        self.copy.scale_covariance(factor);
+        self.before.scale_covariance(factor);
+    }
+
+    /// What the latest firing did to the copy, while the copy leads and
+    /// that firing's ranges fitted it (not the first firings of a robot
+    /// setting off, before its lead is gone).
+    pub fn leading_fused(&self) -> Option<&Fused> {
+        self.leading().filter(|_| self.fits).map(|_| &self.fused)
     }
 
     /// Drops the held copy (the track starts again, or moves).
@@ -157,6 +175,7 @@ impl HeldCopy {
             return;
         };
         let fused = outcome[0].0;
+        self.fused = fused;
         // Ranges the moving track takes and the held copy refuses: the
         // body has moved.
         if !held.at_rest() || fused.rejected > moving.rejected {

@@ -78,6 +78,11 @@ impl Mix {
         }
     }
 
+    /// Multiplies the smooth track's covariance by `factor`.
+    pub fn scale_covariance(&mut self, factor: f64) {
+        self.smooth.scale_covariance(factor);
+    }
+
     /// Stops the mix: the filter's own track is reported alone until the
     /// mix starts again from it (a hold, a heading search, a restart, a
     /// set-off: anything done to the own track alone).

@@ -190,6 +190,19 @@ impl TightEkf {
         self.run.counts.empty_events
     }
 
+    /// The range noise learnt so far ([`TightEkfConfig::noise_learning`]);
+    /// `None` without it.
+    #[must_use]
+    pub fn learnt_noise(&self) -> Option<LearntNoise> {
+        let noise = self.run.noise.as_ref()?;
+        let (scale, wandering) = (noise.scale(), noise.wandering());
+        Some(LearntNoise {
+            scale,
+            wandering,
+            range_sigma: self.system.config.range_sigma * scale.sqrt(),
+        })
+    }
+
     /// Firings treated as manoeuvres so far (see
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
@@ -256,6 +269,19 @@ impl TightEkf {
         let (mean, variance) = self.run.reported_entry(&self.system, k)?;
         Some((mean, variance.sqrt()))
     }
+}
+
+/// The range noise a [`TightEkf`] has learnt ([`TightEkf::learnt_noise`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearntNoise {
+    /// The white noise's variance over the configured one, `λ`.
+    pub scale: f64,
+    /// The factor by which a wandering error makes successive ranges of a
+    /// pair worth less than independent ones, `κ` (1 for white errors).
+    pub wandering: f64,
+    /// The learnt white range σ: [`TightEkfConfig::range_sigma`] times
+    /// `√λ`, metres.
+    pub range_sigma: f64,
 }
 
 impl TightEkf {

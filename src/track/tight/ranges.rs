@@ -14,6 +14,7 @@ use crate::track::kalman::{
     Row, ScalarMeasurement, ScalarOutcome, check_health, dot_arrays, noise_floor, scalar_update,
 };
 use crate::track::measure::range::PairRange;
+use crate::track::measure::range_noise::RangeSeen;
 use crate::track::motion::{FIRST_OWN, Motion, PSI, SinCos, X, Y};
 use crate::track::state_kind::StateKind;
 
@@ -77,7 +78,8 @@ impl System {
             }
         }
         let checked = outcome.and_then(|fused| check_health(&track.x, &track.p).map(|()| fused));
-        let fused = checked.inspect_err(|_| *track = saved)?;
+        let mut fused = checked.inspect_err(|_| *track = saved)?;
+        fused.manoeuvre = manoeuvre;
         if track.at_rest {
             hold_at_rest::<M, N>(track);
         }
@@ -219,6 +221,15 @@ impl System {
                 self.config.huber,
                 self.config.covariance_update,
             )?;
+            if let ScalarOutcome::Accepted(seen) = outcome {
+                fused.seen[fused.accepted] = RangeSeen {
+                    pair: transmitter * self.body.receiver_count() + arrival.receiver,
+                    time: arrival.received,
+                    innovation: measurement.innovation,
+                    variance: seen.variance,
+                    noise: measurement.variance,
+                };
+            }
             self.count::<SCORE>(&mut fused, &mut spread, outcome);
         }
         if SCORE {

@@ -20,6 +20,8 @@ use crate::estimator::check_event;
 use crate::event::MeasurementEvent;
 use crate::geometry::MAX_RECEIVERS;
 use crate::track::measure::Measurement;
+use crate::track::measure::NoiseLearning;
+use crate::track::measure::range_noise::NoiseLearner;
 use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
 use crate::track::start_problem::StartProblem;
 
@@ -49,6 +51,9 @@ pub(super) struct RunState {
     /// With [`TightEkfConfig::motion_mix`], the track moved by the smooth
     /// model beside this one's (see `mix`).
     pub mix: Option<Box<Mix>>,
+    /// With [`TightEkfConfig::noise_learning`], the ranges' noise learnt
+    /// from the track's innovations.
+    pub noise: Option<NoiseLearner>,
 }
 
 impl Checkpoint for RunState {
@@ -66,6 +71,10 @@ impl Checkpoint for RunState {
         self.search.clone_from(&other.search);
         self.held.clone_from(&other.held);
         self.mix.clone_from(&other.mix);
+        match (&mut self.noise, &other.noise) {
+            (Some(noise), Some(other)) => noise.copy_from(other),
+            (noise, other) => noise.clone_from(other),
+        }
     }
 }
 
@@ -127,6 +136,15 @@ impl RunState {
                 .motion_mix
                 .filter(|_| config.gyro.is_none() && config.odometry.is_none())
                 .map(|mix| Box::new(Mix::new(mix))),
+            noise: config
+                .noise_learning
+                // Pair biases model what wanders: only the white part is
+                // learnt beside them.
+                .map(|learning| NoiseLearning {
+                    wandering: learning.wandering && config.pair_bias.is_none(),
+                    ..learning
+                })
+                .map(|learning| NoiseLearner::new(learning, transmitters * receivers)),
         }
     }
 
@@ -324,6 +342,7 @@ impl RunState {
         let config = &system.config;
         let mut n = 0;
         let flight_per_metre = 1.0 / config.speed_of_sound;
+        let factor = self.noise.as_ref().map_or(1.0, NoiseLearner::factor);
         for (j, range) in event.ranges().iter().enumerate() {
             // Finite and positive already (the event's invariant).
             if let Some(d) = range.filter(|d| *d <= config.max_range) {
@@ -331,7 +350,7 @@ impl RunState {
                     received: event.emitted_at() + d * flight_per_metre,
                     receiver: j,
                     range: d,
-                    variance: event.range_sigma(j, config.range_sigma).powi(2),
+                    variance: event.range_sigma(j, config.range_sigma).powi(2) * factor,
                 };
                 let mut slot = n;
                 while slot > 0 && arrivals[slot - 1].received > arrival.received {

@@ -84,6 +84,10 @@ pub(super) trait DynTrack {
     /// O(N³)).
     fn covariance_is_sound(&self) -> bool;
 
+    /// Multiplies the covariance by `factor` (the range noise learnt
+    /// heavier or lighter by as much).
+    fn scale_covariance(&mut self, factor: f64);
+
     /// Sets state `k` to `mean` with `variance`, uncorrelated with the rest.
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64);
 
@@ -222,6 +226,10 @@ impl<const N: usize> DynTrack for TrackState<N> {
         positive_semidefinite(&self.p)
     }
 
+    fn scale_covariance(&mut self, factor: f64) {
+        self.p *= factor;
+    }
+
     fn set_entry(&mut self, k: usize, mean: f64, variance: f64) {
         self.x[k] = mean;
         self.p.row_mut(k).fill(0.0);
@@ -353,6 +361,13 @@ impl Track {
 
     /// Copies `other` in, reusing the storage of a track with pair biases
     /// (only a change between lost and biased allocates).
+    /// Multiplies the covariance by `factor`, if the track is active.
+    pub fn scale_covariance(&mut self, factor: f64) {
+        if let Some(track) = self.active_mut() {
+            track.scale_covariance(factor);
+        }
+    }
+
     pub fn copy_from(&mut self, other: &Track) {
         match (self, other) {
             (Self::Biased(to), Self::Biased(from)) => **to = **from,
