@@ -267,7 +267,16 @@ proptest! {
         let estimate = filter.update(&last.event).unwrap().expect("tracking");
         let truth = last.truth.pose.position;
         prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
-        prop_assert!(filter.readings().1 > refused_before);
+        if which == 1 {
+            // The wheels' yaw rate is on probation until the ranges judge
+            // it, which a straight run never lets them: a reading of motion
+            // is not fused at all, and the yaw rate stays the ranges'.
+            prop_assert_eq!(filter.odometry_verdicts().map(|v| v[1]), Some(usat::track::Verdict::Unchecked));
+            let (yaw_rate, _) = filter.state_entry("yaw_rate").unwrap();
+            prop_assert!(yaw_rate.abs() < 0.1, "{yaw_rate}");
+        } else {
+            prop_assert!(filter.readings().1 > refused_before);
+        }
     }
 
     /// A virtual-sensor reading off by orders of magnitude is refused, not

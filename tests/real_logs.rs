@@ -142,3 +142,73 @@ fn a_wandering_error_is_found_and_white_noise_left_alone() {
     assert!(white.wandering == 1.0 && white.scale < 1.1, "{white:?}");
     assert!((2.5..5.0).contains(&nees_white), "NEES {nees_white}");
 }
+
+/// One receiver on the six-transmitter room's 0.5 m/s arc at 0.4 rad/s,
+/// the height known, with wheels whose yaw rate reads `yaw_rate_scale`
+/// (`None`: no wheels): the position RMS over four seeds, and what the
+/// ranges said of the wheels in one run.
+fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Verdict; 2]>) {
+    use usat::sim::SimulatedOdometry;
+    use usat::sim::cases;
+    let six = Setup::from_toml(include_str!("../data/rooms/six_transmitters_s_path.toml")).unwrap();
+    let mut arc = six.scenario().unwrap().unwrap();
+    arc.trajectory = usat::sim::Trajectory::Arc {
+        start: usat::geometry::Pose::new(2.5, 1.5, 0.0, 0.0),
+        speed: 0.5,
+        yaw_rate: 0.4,
+    };
+    arc.end_time = 15.0;
+    let floor = arc.trajectory.state_at(0.0).pose.position.z;
+    let mut scenario = cases::one_receiver(arc);
+    let mut config = usat::TightEkfConfig {
+        known_height: Some(floor),
+        ..six.tight_config().unwrap()
+    };
+    if let Some(scale) = yaw_rate_scale {
+        scenario.sensors.odometry = Some(SimulatedOdometry {
+            yaw_rate_scale: scale - 1.0,
+            ..SimulatedOdometry::default()
+        });
+        config.odometry = Some(usat::track::OdometrySettings::default());
+    }
+    let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+    let traces = ErrorTrace::runs(&scenario, 1..=4, make).unwrap();
+    let rms = mean_over(&traces, |t| {
+        t.position_rms(f64::NEG_INFINITY, f64::INFINITY)
+    })
+    .unwrap();
+    let mut filter = make().unwrap();
+    ErrorTrace::run(&scenario, 1, &mut filter).unwrap();
+    (rms, filter.odometry_verdicts())
+}
+
+/// Wheels whose yaw rate has the wrong sign and twice the scale track no
+/// worse than ranges alone (trusted, they made it over 40 times worse),
+/// and the filter says which channel disagrees and how; wheels of twice
+/// the scale track within 1.2× of correct ones, the scale learnt. Correct
+/// wheels are judged to agree.
+#[test]
+fn wheels_that_contradict_the_ranges_are_found() {
+    use usat::track::Verdict;
+    let (alone, _) = arc_with_wheels(None);
+    let (correct, verdicts) = arc_with_wheels(Some(1.1));
+    assert!(
+        matches!(verdicts, Some([_, Verdict::Agrees { .. }])),
+        "{verdicts:?}"
+    );
+    let (flipped, verdicts) = arc_with_wheels(Some(-2.0));
+    let Some([_, Verdict::Contradicts { scale }]) = verdicts else {
+        panic!("{verdicts:?}");
+    };
+    assert!(scale < -1.5, "scale {scale}");
+    let (doubled, verdicts) = arc_with_wheels(Some(2.0));
+    let Some([_, Verdict::Contradicts { scale }]) = verdicts else {
+        panic!("{verdicts:?}");
+    };
+    assert!(scale > 1.6, "scale {scale}");
+    // Measured (4 seeds): ranges alone 7.5 mm, correct wheels 5.1 mm,
+    // flipped and doubled 5.1 mm, doubled 5.1 mm.
+    assert!(flipped <= alone, "{flipped} m against {alone} m alone");
+    assert!(doubled <= 1.2 * correct, "{doubled} m against {correct} m");
+    assert!(correct < alone, "{correct} m against {alone} m alone");
+}

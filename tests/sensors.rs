@@ -182,7 +182,11 @@ fn odometry_of_unknown_scale_is_tracked_at_the_bound() {
 /// hold the wheels' yaw-rate scale fixed (each would explain its turn to
 /// the course as a scale error), so the track that wins has an honest
 /// heading. Before: 1.43° RMS with a heading NEES of 5.2 over 100 seeds
-/// (`usat robustness`); now 0.73° and 1.16.
+/// (`usat robustness`); now 0.73° and 1.16. The wheels are trusted from
+/// the first reading here (`OdometrySettings::checked` false), as the
+/// heading search is the subject: checked against the ranges first, their
+/// yaw rate waits some seconds for the ranges' verdict, and the heading
+/// RMS over this run is 2.0° (`tests/real_logs.rs` checks the wheels).
 #[test]
 fn one_receiver_with_odometry_on_a_curve_is_sure_of_its_heading_only_as_it_should_be() {
     use usat::geometry::Pose;
@@ -196,6 +200,10 @@ fn one_receiver_with_odometry_on_a_curve_is_sure_of_its_heading_only_as_it_shoul
     scenario.sensors.odometry = Some(SimulatedOdometry::default());
     let config = TightEkfConfig {
         known_height: Some(0.0),
+        odometry: Some(OdometrySettings {
+            checked: false,
+            ..OdometrySettings::default()
+        }),
         ..with_odometry()
     };
     let t = ErrorTrace::runs(&scenario, 1..=12, || {

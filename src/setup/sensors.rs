@@ -88,6 +88,11 @@ pub struct OdometrySpec {
     /// The yaw-rate scale error's spread before any estimate. Default 0.2.
     #[serde(default = "OdometrySpec::default_yaw_rate_scale_sigma")]
     pub yaw_rate_scale_sigma: f64,
+    /// Whether the tight filter checks the wheels against the ranges
+    /// before trusting them (see [`OdometrySettings::checked`]). Default
+    /// true.
+    #[serde(default = "OdometrySpec::default_checked")]
+    pub checked: bool,
     /// Simulation: the wheels' speed scale error. Default 0.02.
     #[serde(default = "OdometrySpec::default_speed_scale")]
     pub speed_scale: f64,
@@ -100,6 +105,9 @@ pub struct OdometrySpec {
 }
 
 impl OdometrySpec {
+    fn default_checked() -> bool {
+        OdometrySettings::default().checked
+    }
     fn default_rate() -> f64 {
         1.0 / OdometrySettings::default().interval
     }
@@ -145,6 +153,7 @@ impl OdometrySpec {
             speed_scale_sigma: self.speed_scale_sigma,
             yaw_rate_scale_sigma: self.yaw_rate_scale_sigma,
             interval: 1.0 / self.rate_hz,
+            checked: self.checked,
             ..OdometrySettings::default()
         }
     }

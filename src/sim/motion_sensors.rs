@@ -47,9 +47,12 @@ pub struct SimulatedOdometry {
     pub speed_sigma: f64,
     /// Yaw-rate noise per reading, rad/s.
     pub yaw_rate_sigma: f64,
-    /// The speed's scale error (0.02: the wheels read 2 % fast).
+    /// The speed's scale error: the wheels read `1 + speed_scale` times
+    /// the speed (0.02: 2 % fast; −2: the sign flipped).
     pub speed_scale: f64,
-    /// The yaw rate's scale error.
+    /// The yaw rate's scale error, alike (−3: the sign flipped and the
+    /// scale doubled, a yaw rate in the other convention and of twice the
+    /// track width).
     pub yaw_rate_scale: f64,
     /// How long after its time stamp a reading reaches the estimator, s.
     pub latency: f64,
@@ -144,7 +147,9 @@ impl Settings for MotionSensors {
                 ("odometry.speed_scale", o.speed_scale),
                 ("odometry.yaw_rate_scale", o.yaw_rate_scale),
             ] {
-                if !(scale.is_finite() && scale > -1.0) {
+                // Any finite scale: below −1 the reading's sign is flipped
+                // (wheels wired the wrong way round, or another convention).
+                if !scale.is_finite() {
                     return Err(Error::InvalidSetting { name, value: scale });
                 }
             }

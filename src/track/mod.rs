@@ -41,7 +41,7 @@ pub use smooth::{
 pub use start_problem::StartProblem;
 pub use state_kind::StateKind;
 pub use tight::{
-    LearntNoise, MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkf, TightEkfConfig,
+    LearntNoise, MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkf, TightEkfConfig, Verdict,
 };
 
 use nalgebra::{DMatrix, DVector};

@@ -59,7 +59,8 @@ fn figures(scenario: &Scenario, config: TightEkfConfig, seeds: u64) -> usat::Res
 }
 
 /// Whether the tight filter's claimed σ matches its errors when the
-/// ranges are not as the setup says.
+/// ranges are not as the setup says, and what it makes of wheels that
+/// contradict the ranges.
 ///
 /// The mean NEES of (x, y, z, ψ) (4 is consistent) and the position RMS on
 /// the paper's room at each of the paper's speeds, the body standing 5 s
@@ -67,7 +68,9 @@ fn figures(scenario: &Scenario, config: TightEkfConfig, seeds: u64) -> usat::Res
 /// step to full speed is a manoeuvre's, not the noise's). Ranges with the
 /// noise as configured, three times heavier, and with a 6 mm error per
 /// pair wandering over 1 s; each run with the noise learnt (the default),
-/// not learnt, and with the filter told the truth. Means over --seeds
+/// not learnt, and with the filter told the truth. Then wheel odometry
+/// whose yaw rate is right, twice too large, or flipped and twice too
+/// large, on a robot of one receiver driving an arc. Means over --seeds
 /// seeds from 1.
 #[derive(clap::Args)]
 pub struct Options {
@@ -77,7 +80,74 @@ pub struct Options {
 }
 
 pub fn run(o: &Options) -> Result<(), Failure> {
-    Ok(noise(o.seeds)?)
+    noise(o.seeds)?;
+    wheels(o.seeds)?;
+    Ok(())
+}
+
+/// Wheels whose yaw rate is right, twice too large, or of the wrong sign
+/// and twice too large, on a robot of one receiver in the six-transmitter
+/// room driving a 0.5 m/s arc at 0.4 rad/s, the height known.
+fn wheels(seeds: u64) -> usat::Result<()> {
+    use usat::sim::{SimulatedOdometry, Trajectory, cases};
+    use usat::track::{OdometrySettings, Verdict};
+    let six = usat::setup::Setup::from_toml(include_str!(
+        "../../../data/rooms/six_transmitters_s_path.toml"
+    ))?;
+    let mut arc = six.scenario()?.expect("a [simulation] section");
+    arc.trajectory = Trajectory::Arc {
+        start: usat::geometry::Pose::new(2.5, 1.5, 0.0, 0.0),
+        speed: 0.5,
+        yaw_rate: 0.4,
+    };
+    arc.end_time = 15.0;
+    let floor = arc.trajectory.state_at(0.0).pose.position.z;
+    crate::outln!(
+        "\nWheels against the ranges: one receiver, six transmitters, 0.5 m/s arc at 0.4 rad/s, \
+         height known; position and heading RMS over {seeds} seeds (heading from 0.5 s), and \
+         what the ranges said of the wheels' yaw rate (seed 1)"
+    );
+    let cases = [
+        ("ranges only", None),
+        ("wheels as configured", Some(1.1)),
+        ("yaw rate doubled", Some(2.0)),
+        ("yaw rate flipped, doubled", Some(-2.0)),
+    ];
+    for (label, yaw_rate_scale) in cases {
+        let mut scenario = cases::one_receiver(arc.clone());
+        let mut config = TightEkfConfig {
+            known_height: Some(floor),
+            ..six.tight_config()?
+        };
+        if let Some(scale) = yaw_rate_scale {
+            scenario.sensors.odometry = Some(SimulatedOdometry {
+                yaw_rate_scale: scale - 1.0,
+                ..SimulatedOdometry::default()
+            });
+            config.odometry = Some(OdometrySettings::default());
+        }
+        let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+        let traces = ErrorTrace::runs(&scenario, 1..=seeds, make)?;
+        let position = mean_over(&traces, |t| {
+            t.position_rms(f64::NEG_INFINITY, f64::INFINITY)
+        });
+        let heading = mean_over(&traces, |t| t.heading_rms(0.5, f64::INFINITY));
+        let mut filter = make()?;
+        ErrorTrace::run(&scenario, 1, &mut filter)?;
+        let said = filter
+            .odometry_verdicts()
+            .map_or(String::new(), |[_, yaw]| match yaw {
+                Verdict::Unchecked => "  not judged".into(),
+                Verdict::Agrees { scale } => format!("  agrees, reads {scale:.2}×"),
+                Verdict::Contradicts { scale } => format!("  contradicts, reads {scale:.2}×"),
+            });
+        crate::outln!(
+            "  {label:<28} {:6.2} mm {:6.3}°{said}",
+            position.unwrap_or(f64::NAN) * 1e3,
+            heading.unwrap_or(f64::NAN).to_degrees()
+        );
+    }
+    Ok(())
 }
 
 /// The noise cases' table.

@@ -4,6 +4,7 @@
 //! had an estimate.
 
 use usat::TightEkf;
+use usat::track::Verdict;
 
 /// The learnt states, by the name the filter gives them, with how each is
 /// printed: a label, a unit and the factor into it.
@@ -54,10 +55,39 @@ pub fn print(filter: &TightEkf, firings: usize, estimated: usize) {
             );
         }
     }
+    if let Some(verdicts) = filter.odometry_verdicts() {
+        for (channel, verdict) in ["speed", "yaw rate"].into_iter().zip(verdicts) {
+            crate::outln!("  wheel {channel}: {}", judged(verdict));
+        }
+    }
     if firings > 0 {
         crate::outln!(
             "  an estimate at {:.1} % of the firings ({estimated} of {firings})",
             100.0 * estimated as f64 / firings as f64
         );
+    }
+}
+
+/// What the ranges said of a wheel channel, in words.
+fn judged(verdict: Verdict) -> String {
+    match verdict {
+        Verdict::Unchecked => {
+            "not judged (the robot did not move enough for the ranges to tell)".into()
+        }
+        Verdict::Agrees { scale } => format!("agrees with the ranges (reads {scale:.3}× the rate)"),
+        Verdict::Contradicts { scale } if scale.abs() < 0.1 => {
+            format!("CONTRADICTS the ranges: reads {scale:.3}× the rate, nearly nothing; not fused")
+        }
+        Verdict::Contradicts { scale } => {
+            let sign = if scale < 0.0 {
+                "its sign is flipped, and "
+            } else {
+                ""
+            };
+            format!(
+                "CONTRADICTS the ranges: {sign}it reads {:.2}× the rate; fused divided by {scale:.2}",
+                scale.abs()
+            )
+        }
     }
 }

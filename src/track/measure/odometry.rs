@@ -28,6 +28,21 @@ pub struct OdometrySettings {
     /// The time between readings, seconds: how long a sudden change of
     /// speed may have acted before a reading shows it.
     pub interval: f64,
+    /// Check the readings against the ranges before trusting them
+    /// (docs/maths.md §10.5g): a yaw rate of the wrong sign, or a scale
+    /// beyond the scale states' reach, is found, undone and reported; the
+    /// yaw rate's readings of a turn wait until the ranges have judged
+    /// them. Default true. False trusts the wheels from the first reading:
+    /// for wheels known to be right, a body of one receiver then knows its
+    /// heading within a second or two of moving rather than several.
+    #[cfg_attr(feature = "serde", serde(default = "checked_by_default"))]
+    pub checked: bool,
+}
+
+/// [`OdometrySettings::checked`]'s default, for settings read without it.
+#[cfg(feature = "serde")]
+fn checked_by_default() -> bool {
+    true
 }
 
 impl Default for OdometrySettings {
@@ -41,6 +56,7 @@ impl Default for OdometrySettings {
             yaw_rate_scale_sigma: 0.2,
             scale_drift: 1e-4,
             interval: 0.02,
+            checked: true,
         }
     }
 }
@@ -127,8 +143,11 @@ impl OdometrySettings {
 /// scale to its bound in half a second).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WheelOdometry {
-    speed: f64,
-    yaw_rate: f64,
+    /// The channels fused; `None`, one not fused (see `tight::sensor_check`).
+    speed: Option<f64>,
+    yaw_rate: Option<f64>,
+    /// Whether the wheels read motion, fused or not.
+    moving: bool,
     settings: OdometrySettings,
 }
 
@@ -137,9 +156,21 @@ impl WheelOdometry {
     /// `settings`.
     #[must_use]
     pub fn new(speed: f64, yaw_rate: f64, settings: &OdometrySettings) -> Self {
+        Self::checked(Some(speed), Some(yaw_rate), speed, settings)
+    }
+
+    /// A reading of which only the channels given are fused, of wheels
+    /// whose speed reads `read_speed` (for [`shows_motion`](Measurement::shows_motion)).
+    pub(crate) fn checked(
+        speed: Option<f64>,
+        yaw_rate: Option<f64>,
+        read_speed: f64,
+        settings: &OdometrySettings,
+    ) -> Self {
         Self {
             speed,
             yaw_rate,
+            moving: read_speed.abs() > 3.0 * settings.speed_sigma,
             settings: *settings,
         }
     }
@@ -166,6 +197,7 @@ impl Measurement for WheelOdometry {
             ),
             _ => return None,
         };
+        let value = value?;
         let (r, s) = (state.slot(rate)?, state.slot(scale)?);
         let (x_r, x_s) = (state.at(r), state.at(s));
         let share = if taken == Taken::AsManoeuvre || x_r.abs() <= SCALE_RATE_FLOOR * sigma {
@@ -190,6 +222,6 @@ impl Measurement for WheelOdometry {
     }
 
     fn shows_motion(&self) -> bool {
-        self.speed.abs() > 3.0 * self.settings.speed_sigma
+        self.moving
     }
 }

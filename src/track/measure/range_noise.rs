@@ -51,6 +51,13 @@ pub struct NoiseLearning {
     /// A pair's previous innovation older than this, seconds, is not
     /// compared with its next (the pair was out of sight). Default 2.
     pub max_lag: f64,
+    /// Learn also when the filter fuses wheel odometry or a gyro. Default
+    /// false: beside them, misfits that come of the motion (a path whose
+    /// heading steps at its corners, which the wheels read as rate spikes)
+    /// were learnt as noise, the ranges then weighed less and the wheels
+    /// more, and the misfits grew (a robot of one receiver on the
+    /// six-transmitter S-path: 12 mm RMS became 63 mm).
+    pub beside_sensors: bool,
 }
 
 impl Default for NoiseLearning {
@@ -61,6 +68,7 @@ impl Default for NoiseLearning {
             wandering: true,
             max_correlation: 0.9,
             max_lag: 2.0,
+            beside_sensors: false,
         }
     }
 }

@@ -158,7 +158,8 @@ pub struct TightEkfConfig {
     /// and how much of it wanders from a pair's range to its next, so that
     /// the covariance the filter claims matches the errors it makes.
     /// `None` fuses each range with its σ as given. Default
-    /// `Some(NoiseLearning::default())`.
+    /// `Some(NoiseLearning::default())`, which learns only while no wheel
+    /// odometry or gyro is fused (see [`NoiseLearning::beside_sensors`]).
     #[cfg_attr(feature = "serde", serde(default = "noise_learning_by_default"))]
     pub noise_learning: Option<NoiseLearning>,
     /// How late an input may arrive, seconds: with `max_delay > 0` the

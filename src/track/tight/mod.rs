@@ -20,6 +20,7 @@ mod ranges;
 mod reading;
 mod recent;
 mod run;
+mod sensor_check;
 mod sensors;
 mod start;
 mod start_fit;
@@ -28,6 +29,7 @@ mod system;
 mod track;
 
 pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkfConfig};
+pub use sensor_check::Verdict;
 
 use crate::error::{Error, Result};
 use crate::estimator::{Estimator, NoEstimate, PoseEstimate, check_layout, check_query};
@@ -191,7 +193,8 @@ impl TightEkf {
     }
 
     /// The range noise learnt so far ([`TightEkfConfig::noise_learning`]);
-    /// `None` without it.
+    /// `None` without it, or where it does not run (beside wheel odometry
+    /// or a gyro, unless [`NoiseLearning::beside_sensors`](crate::NoiseLearning::beside_sensors)).
     #[must_use]
     pub fn learnt_noise(&self) -> Option<LearntNoise> {
         let noise = self.run.noise.as_ref()?;
@@ -201,6 +204,21 @@ impl TightEkf {
             wandering,
             range_sigma: self.system.config.range_sigma * scale.sqrt(),
         })
+    }
+
+    /// What the ranges say of the wheel odometry's speed and yaw rate
+    /// (in that order), with [`TightEkfConfig::odometry`]: whether each
+    /// agrees, contradicts them (a flipped sign, a scale beyond what the
+    /// filter's scale state reaches: then the filter fuses the readings
+    /// divided by the scale found), or is not judged yet. Until judged, a
+    /// channel's readings of motion are not fused. A body of one receiver
+    /// cannot tell its speed's sign from the ranges: its speed is always
+    /// fused, and never judged.
+    #[must_use]
+    pub fn odometry_verdicts(&self) -> Option<[Verdict; 2]> {
+        self.system.config.odometry?;
+        let check = &self.run.odometry_check;
+        Some([check.speed.verdict(), check.yaw_rate.verdict()])
     }
 
     /// Firings treated as manoeuvres so far (see
@@ -344,7 +362,17 @@ impl TightEkf {
                 run.fuse_reading(system, time, &GyroRate::new(g.yaw_rate, &gyro))
             }
             Input::Odometry(o) if let Some(wheels) = config.odometry => {
-                let reading = WheelOdometry::new(o.speed, o.yaw_rate, &wheels);
+                // Each channel as the check against the ranges says.
+                let shown = run.shown_motion(system);
+                let one_receiver = system.body.receiver_count() == 1;
+                let taken = run.odometry_check.take(
+                    time,
+                    (o.speed, o.yaw_rate),
+                    shown,
+                    &wheels,
+                    one_receiver,
+                );
+                let reading = WheelOdometry::checked(taken.speed, taken.yaw_rate, o.speed, &wheels);
                 run.fuse_reading(system, time, &reading)
             }
             Input::Heading(h) => {

@@ -12,6 +12,7 @@ use super::held::HeldCopy;
 use super::history::Checkpoint;
 use super::mix::Mix;
 use super::recent::RecentFirings;
+use super::sensor_check::{OdometryCheck, Shown};
 use super::start::{self, Carried, Start};
 use super::system::System;
 use super::track::Track;
@@ -22,7 +23,7 @@ use crate::geometry::MAX_RECEIVERS;
 use crate::track::measure::Measurement;
 use crate::track::measure::NoiseLearning;
 use crate::track::measure::range_noise::NoiseLearner;
-use crate::track::motion::{ALPHA, FIRST_OWN, PSI, Z};
+use crate::track::motion::{ALPHA, FIRST_OWN, PSI, X, Y, Z};
 use crate::track::start_problem::StartProblem;
 
 /// What changes as the filter runs: everything but its fixed model and its
@@ -54,6 +55,8 @@ pub(super) struct RunState {
     /// With [`TightEkfConfig::noise_learning`], the ranges' noise learnt
     /// from the track's innovations.
     pub noise: Option<NoiseLearner>,
+    /// Wheel odometry checked against the ranges.
+    pub odometry_check: OdometryCheck,
 }
 
 impl Checkpoint for RunState {
@@ -75,6 +78,7 @@ impl Checkpoint for RunState {
             (Some(noise), Some(other)) => noise.copy_from(other),
             (noise, other) => noise.clone_from(other),
         }
+        self.odometry_check = other.odometry_check;
     }
 }
 
@@ -138,6 +142,9 @@ impl RunState {
                 .map(|mix| Box::new(Mix::new(mix))),
             noise: config
                 .noise_learning
+                .filter(|l| {
+                    l.beside_sensors || (config.odometry.is_none() && config.gyro.is_none())
+                })
                 // Pair biases model what wanders: only the white part is
                 // learnt beside them.
                 .map(|learning| NoiseLearning {
@@ -145,6 +152,7 @@ impl RunState {
                     ..learning
                 })
                 .map(|learning| NoiseLearner::new(learning, transmitters * receivers)),
+            odometry_check: OdometryCheck::new(),
         }
     }
 
@@ -169,6 +177,18 @@ impl RunState {
         Some(match self.reported_mix() {
             Some(mix) => mix.entry(own, k, system.slot_role(k).angle),
             None => own,
+        })
+    }
+
+    /// What the reported track shows of the motion the wheels read: its
+    /// position, with σ, and its heading (see `sensor_check`).
+    pub(super) fn shown_motion(&self, system: &System) -> Option<Shown> {
+        let entry = |k| self.reported_entry(system, k);
+        let (x, y, psi) = (entry(X)?, entry(Y)?, entry(PSI)?);
+        let sigma = (0.5 * (x.1 + y.1)).max(0.0).sqrt();
+        Some(Shown {
+            position: ([x.0, y.0], sigma),
+            heading: psi.0,
         })
     }
 
