@@ -183,7 +183,7 @@ fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Ve
 }
 
 /// Wheels whose yaw rate has the wrong sign and twice the scale track no
-/// worse than ranges alone (trusted, they made it over 40 times worse),
+/// worse than ranges alone (trusted, they made it four times worse),
 /// and the filter says which channel disagrees and how; wheels of twice
 /// the scale track within 1.2× of correct ones, the scale learnt. Correct
 /// wheels are judged to agree.
@@ -211,4 +211,46 @@ fn wheels_that_contradict_the_ranges_are_found() {
     assert!(flipped <= alone, "{flipped} m against {alone} m alone");
     assert!(doubled <= 1.2 * correct, "{doubled} m against {correct} m");
     assert!(correct < alone, "{correct} m against {alone} m alone");
+}
+
+/// The trolley analog with its height not given: its anchors lie 8 cm
+/// above its tags, in their plane as the ranges see it. The filter says the
+/// height cannot be told, and reports a height σ that covers the height's
+/// error (a z NEES of at most 2 over four seeds, measured 0.61; 78 before,
+/// on seed 1 over 40 s).
+/// Rooms whose transmitters are not one plane are not flagged.
+#[test]
+fn a_height_the_layout_cannot_tell_is_said_and_its_sigma_covers_the_error() {
+    use usat::Estimator;
+    let (mut setup, mut scenario) = trolley(0.0);
+    setup.filter.known_height_m = None;
+    scenario.end_time = 10.0;
+    let config = setup.tight_config().unwrap();
+    let (mut squared, mut n) = (0.0, 0);
+    for seed in 1..=4 {
+        let mut filter =
+            TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
+        for firing in scenario.simulate(seed).unwrap() {
+            if let Some(e) = filter.update(&firing.event).unwrap() {
+                let truth = scenario.trajectory.state_at(e.time).pose.position;
+                let variance = e.covariance.unwrap()[(2, 2)];
+                squared += (e.pose.position.z - truth.z).powi(2) / variance;
+                n += 1;
+            }
+        }
+        assert!(filter.unobservable_height().is_some(), "seed {seed}");
+    }
+    let nees = squared / f64::from(n);
+    assert!(nees <= 2.0, "z NEES {nees}");
+    let paper = Scenario::paper(0.5);
+    let mut filter = TightEkf::new(
+        usat::TightEkfConfig::default(),
+        &paper.transmitters,
+        paper.body.clone(),
+    )
+    .unwrap();
+    for firing in paper.simulate(1).unwrap() {
+        filter.update(&firing.event).unwrap();
+    }
+    assert_eq!(filter.unobservable_height(), None);
 }

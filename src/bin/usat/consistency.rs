@@ -105,15 +105,19 @@ fn wheels(seeds: u64) -> usat::Result<()> {
     crate::outln!(
         "\nWheels against the ranges: one receiver, six transmitters, 0.5 m/s arc at 0.4 rad/s, \
          height known; position and heading RMS over {seeds} seeds (heading from 0.5 s), and \
-         what the ranges said of the wheels' yaw rate (seed 1)"
+         what the ranges said of the wheels' yaw rate (seed 1); last, the wheels trusted as read \
+         (`checked = false`)"
     );
     let cases = [
-        ("ranges only", None),
-        ("wheels as configured", Some(1.1)),
-        ("yaw rate doubled", Some(2.0)),
-        ("yaw rate flipped, doubled", Some(-2.0)),
+        ("ranges only", None, true),
+        ("wheels as configured", Some(1.1), true),
+        ("yaw rate doubled", Some(2.0), true),
+        ("yaw rate flipped, doubled", Some(-2.0), true),
+        ("as configured, not checked", Some(1.1), false),
+        ("doubled, not checked", Some(2.0), false),
+        ("flipped, doubled, not checked", Some(-2.0), false),
     ];
-    for (label, yaw_rate_scale) in cases {
+    for (label, yaw_rate_scale, checked) in cases {
         let mut scenario = cases::one_receiver(arc.clone());
         let mut config = TightEkfConfig {
             known_height: Some(floor),
@@ -124,7 +128,10 @@ fn wheels(seeds: u64) -> usat::Result<()> {
                 yaw_rate_scale: scale - 1.0,
                 ..SimulatedOdometry::default()
             });
-            config.odometry = Some(OdometrySettings::default());
+            config.odometry = Some(OdometrySettings {
+                checked,
+                ..OdometrySettings::default()
+            });
         }
         let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
         let traces = ErrorTrace::runs(&scenario, 1..=seeds, make)?;

@@ -34,6 +34,12 @@ pub fn print(filter: &TightEkf, firings: usize, estimated: usize) {
             }
         );
     }
+    if let Some(sigma) = filter.unobservable_height() {
+        crate::outln!(
+            "  height: NOT OBSERVABLE in this layout (the transmitters lie in the tags' plane); \
+             reported with σ {sigma:.2} m. Set known_height_m in [filter] if the robot drives on a level floor"
+        );
+    }
     let names: Vec<String> = filter.state_names().collect();
     for (name, label, unit, factor) in STATES {
         if !names.iter().any(|n| n == name) {

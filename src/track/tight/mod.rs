@@ -206,6 +206,18 @@ impl TightEkf {
         })
     }
 
+    /// The height's σ, metres, where this layout cannot tell the height:
+    /// no known height is set, the transmitters lie within 10 cm of one
+    /// plane and the tags near it (their median elevation, seen from the
+    /// tags at the first start, under 0.2 rad). The ranges then say
+    /// nearly nothing of the height (a height `Δz` off the plane lengthens a
+    /// range of `r` by `Δz²/2r`), and the estimate's height σ is at least
+    /// this, `√(2 r σ_r)`. [`TightEkfConfig::known_height`] fixes it.
+    #[must_use]
+    pub fn unobservable_height(&self) -> Option<f64> {
+        self.run.unobservable_height
+    }
+
     /// What the ranges say of the wheel odometry's speed and yaw rate
     /// (in that order), with [`TightEkfConfig::odometry`]: whether each
     /// agrees, contradicts them (a flipped sign, a scale beyond what the
@@ -453,10 +465,18 @@ impl Estimator for TightEkf {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         let own = self.run.reported().active()?.pose();
-        Some(match self.run.reported_mix() {
+        let mut estimate = match self.run.reported_mix() {
             Some(mix) => mix.pose(own, |t| Some(t.active()?.pose())),
             None => own,
-        })
+        };
+        // A height the layout cannot tell is reported with the σ it leaves
+        // (adding to the diagonal keeps the covariance positive).
+        if let (Some(sigma), Some(covariance)) =
+            (self.run.unobservable_height, estimate.covariance.as_mut())
+        {
+            covariance[(2, 2)] = covariance[(2, 2)].max(sigma * sigma);
+        }
+        Some(estimate)
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {
