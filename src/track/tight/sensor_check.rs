@@ -76,6 +76,8 @@ struct Scale {
     /// compared, `a` the readings' integral and `b` the change shown.
     moments: [f64; 4],
     windows: usize,
+    /// The latest reading's time.
+    last: f64,
 }
 
 impl Scale {
@@ -84,7 +86,16 @@ impl Scale {
             verdict: Verdict::Unchecked,
             moments: [0.0; 4],
             windows: 0,
+            last: f64::NEG_INFINITY,
         }
+    }
+
+    /// The time a reading at `time` integrates over (since the last,
+    /// at most [`MAX_STEP`]), while the channel is still to be judged.
+    fn step(&mut self, time: f64) -> Option<f64> {
+        let step = (time - self.last).clamp(0.0, MAX_STEP);
+        self.last = time;
+        (self.verdict == Verdict::Unchecked).then_some(step)
     }
 
     /// Compares one window: the readings' integral `a` against the change
@@ -140,7 +151,6 @@ pub(super) struct SpeedCheck {
     /// The window open: what the track showed at its start, and when.
     start: Option<(Shown, f64)>,
     integral: f64,
-    last: f64,
 }
 
 impl SpeedCheck {
@@ -149,7 +159,6 @@ impl SpeedCheck {
             scale: Scale::new(),
             start: None,
             integral: 0.0,
-            last: f64::NEG_INFINITY,
         }
     }
 
@@ -165,9 +174,7 @@ impl SpeedCheck {
         shown: Option<Shown>,
         reach: f64,
     ) -> Option<f64> {
-        if self.scale.verdict == Verdict::Unchecked {
-            let step = (time - self.last).clamp(0.0, MAX_STEP);
-            self.last = time;
+        if let Some(step) = self.scale.step(time) {
             match (self.start, shown) {
                 (Some((first, opened)), Some(now)) => {
                     self.integral += z * step;
@@ -213,7 +220,6 @@ pub(super) struct YawRateCheck {
     start: Option<([f64; 2], f64, f64)>,
     halves: [f64; 2],
     previous: Option<Course>,
-    last: f64,
 }
 
 impl YawRateCheck {
@@ -223,7 +229,6 @@ impl YawRateCheck {
             start: None,
             halves: [0.0; 2],
             previous: None,
-            last: f64::NEG_INFINITY,
         }
     }
 
@@ -239,9 +244,7 @@ impl YawRateCheck {
         shown: Option<Shown>,
         reach: f64,
     ) -> Option<f64> {
-        if self.scale.verdict == Verdict::Unchecked {
-            let step = (time - self.last).clamp(0.0, MAX_STEP);
-            self.last = time;
+        if let Some(step) = self.scale.step(time) {
             match (self.start, shown.map(|s| s.position)) {
                 (Some((first, first_sigma, opened)), Some((now, sigma_now))) => {
                     let half = usize::from(time - opened >= 0.5 * WINDOW);
