@@ -238,7 +238,11 @@ fn a_height_the_layout_cannot_tell_is_said_and_its_sigma_covers_the_error() {
                 n += 1;
             }
         }
-        assert!(filter.unobservable_height().is_some(), "seed {seed}");
+        let sigma = filter.unobservable_height().expect("flagged");
+        // A pose asked for ahead carries the same σ.
+        let ahead = filter.estimate().unwrap().time + 0.05;
+        let predicted = filter.pose_at(ahead).unwrap().covariance.unwrap()[(2, 2)];
+        assert!(predicted >= sigma * sigma, "seed {seed}: {predicted}");
     }
     let nees = squared / f64::from(n);
     assert!(nees <= 2.0, "z NEES {nees}");

@@ -231,7 +231,7 @@ fn irregular_firings_with_jitter_and_stalls_still_track() {
 #[test]
 fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency() {
     // 6 mm of per-pair error wandering over 1 s on top of 6 mm white noise
-    // (measured, 20 runs: NEES 12.3 at the nominal σ, 3.4 at σ = 12 mm),
+    // (measured, 20 runs: NEES 13.9 at the nominal σ, 4.8 at σ = 12 mm),
     // the σ as set, not learnt (`tests/real_logs.rs` learns it).
     let mut scenario = Scenario::paper(1.0);
     scenario.noise.correlated_sigma = 0.006;
@@ -255,8 +255,9 @@ fn nees_exposes_correlated_range_errors_and_inflated_noise_restores_consistency(
 #[test]
 fn pair_bias_states_stay_consistent_and_beat_inflated_noise() {
     use usat::track::PairBiasSettings;
-    // As above (measured, 20 runs: inflated σ 10.4 mm RMS, NEES 3.4; a
-    // bias state per pair 9.4 mm, NEES 3.7), the inflated σ as set.
+    // As above (measured, 20 runs: inflated σ 10.9 mm RMS, NEES 4.8; a
+    // bias state per pair 10.35 mm, NEES 4.25, its white noise learnt;
+    // 10.30 mm and 4.34 not learnt), the inflated σ as set.
     let mut scenario = Scenario::paper(1.0);
     scenario.noise.correlated_sigma = 0.006;
     scenario.noise.correlation_time = 1.0;

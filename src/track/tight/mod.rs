@@ -315,6 +315,19 @@ pub struct LearntNoise {
 }
 
 impl TightEkf {
+    /// `estimate` with a height the layout cannot tell given the σ it
+    /// leaves ([`unobservable_height`](Self::unobservable_height); adding to
+    /// the diagonal keeps the covariance positive), for every pose the
+    /// filter reports.
+    fn reported_height(&self, mut estimate: PoseEstimate) -> PoseEstimate {
+        if let (Some(sigma), Some(covariance)) =
+            (self.run.unobservable_height, estimate.covariance.as_mut())
+        {
+            covariance[(2, 2)] = covariance[(2, 2)].max(sigma * sigma);
+        }
+        estimate
+    }
+
     /// An input, through the history when there is one: in order, it is
     /// recorded and fused; late, the filter goes back to the last state
     /// saved before it and fuses it and everything after again.
@@ -439,10 +452,10 @@ impl Estimator for TightEkf {
             return Err(Error::TooFarAhead { ahead, max });
         }
         let pose = track.pose_at(&self.system, time);
-        let pose = match self.run.reported_mix() {
+        let pose = self.reported_height(match self.run.reported_mix() {
             Some(mix) => mix.pose(pose, |t| Some(t.active()?.pose_at(&self.system, time))),
             None => pose,
-        };
+        });
         // Every value looked at (`&`, not `&&`): no branch per value, and
         // the loop vectorises.
         let all_finite = |values: &[f64]| values.iter().fold(true, |ok, v| ok & v.is_finite());
@@ -465,18 +478,11 @@ impl Estimator for TightEkf {
 
     fn estimate(&self) -> Option<PoseEstimate> {
         let own = self.run.reported().active()?.pose();
-        let mut estimate = match self.run.reported_mix() {
+        let estimate = match self.run.reported_mix() {
             Some(mix) => mix.pose(own, |t| Some(t.active()?.pose())),
             None => own,
         };
-        // A height the layout cannot tell is reported with the σ it leaves
-        // (adding to the diagonal keeps the covariance positive).
-        if let (Some(sigma), Some(covariance)) =
-            (self.run.unobservable_height, estimate.covariance.as_mut())
-        {
-            covariance[(2, 2)] = covariance[(2, 2)].max(sigma * sigma);
-        }
-        Some(estimate)
+        Some(self.reported_height(estimate))
     }
 
     fn no_estimate(&self) -> Option<NoEstimate> {

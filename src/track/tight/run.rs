@@ -58,7 +58,8 @@ pub(super) struct RunState {
     /// Wheel odometry checked against the ranges.
     pub odometry_check: OdometryCheck,
     /// The height's σ the layout leaves, where the transmitters lie in the
-    /// tags' plane (see [`flat_layout`]); found at the first start.
+    /// tags' plane (see [`System::unobservable_height`]); found at the first
+    /// start.
     pub unobservable_height: Option<f64>,
 }
 
@@ -252,7 +253,7 @@ impl RunState {
         }
         self.heading_known = start.p[(PSI, PSI)] < HEADING_FOUND * HEADING_FOUND;
         if self.counts.starts == 0 {
-            self.unobservable_height = flat_layout(system, start.x[Z]);
+            self.unobservable_height = system.unobservable_height(start.x[Z]);
         }
         self.counts.starts += 1;
         self.held.clear();
@@ -429,51 +430,4 @@ impl RunState {
         }
         Ok(())
     }
-}
-
-/// The widest span of the transmitters' heights, metres, that makes them
-/// one plane for [`flat_layout`].
-const FLAT_SPAN: f64 = 0.1;
-/// The median elevation of the transmitters seen from the receivers below
-/// which their plane is the tags' own: the ranges' information on the
-/// height is then at most a twenty-fifth of that on the plane's position.
-const FLAT_ELEVATION: f64 = 0.2;
-
-/// Whether the ranges of this layout cannot tell the height, the body's
-/// reference point at height `z` (the start's): no known height, the
-/// transmitters within [`FLAT_SPAN`] of one plane, seen from the receivers
-/// at a median elevation below [`FLAT_ELEVATION`] (docs/maths.md §10.5h).
-/// Then a height `Δz` off the plane lengthens a range of horizontal length
-/// `r` by only `Δz²/2r`, and the height's σ is the `Δz` whose lengthening
-/// is one range σ, `√(2 r σ)`, `r` the median range: that σ is returned.
-pub(super) fn flat_layout(system: &System, z: f64) -> Option<f64> {
-    let c = &system.config;
-    if c.known_height.is_some() || system.transmitters.is_empty() {
-        return None;
-    }
-    let heights = system.transmitters.iter().map(|t| t.position.z);
-    let (low, high) = heights.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| {
-        (lo.min(h), hi.max(h))
-    });
-    if high - low > FLAT_SPAN {
-        return None;
-    }
-    let offsets = system.body.offsets();
-    let receivers = z + offsets.iter().map(|o| o.z).sum::<f64>() / offsets.len().max(1) as f64;
-    let plane = 0.5 * (low + high);
-    // Horizontal distances from the layout's centre stand in for the
-    // receivers' own (the start's position is not needed for a median).
-    let n = system.transmitters.len() as f64;
-    let centre = system.transmitters.iter().fold([0.0; 2], |[x, y], t| {
-        [x + t.position.x / n, y + t.position.y / n]
-    });
-    let mut distances = [0.0; crate::estimator::MAX_TRANSMITTERS];
-    for (d, t) in distances.iter_mut().zip(&system.transmitters) {
-        *d = (t.position.x - centre[0]).hypot(t.position.y - centre[1]);
-    }
-    let distances = &mut distances[..system.transmitters.len()];
-    distances.sort_by(f64::total_cmp);
-    let median = distances[distances.len() / 2];
-    let elevation = (plane - receivers).abs() / median.max(f64::MIN_POSITIVE);
-    (elevation < FLAT_ELEVATION).then(|| (2.0 * median * c.range_sigma).sqrt())
 }

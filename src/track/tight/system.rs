@@ -260,3 +260,52 @@ fn decay_biases<const N: usize>(
         track.p[(k, k)] += gain;
     }
 }
+
+/// The widest span of the transmitters' heights, metres, that makes them
+/// one plane for [`System::unobservable_height`].
+const FLAT_SPAN: f64 = 0.1;
+/// The median elevation of the transmitters seen from the receivers below
+/// which their plane is the tags' own: the ranges' information on the
+/// height is then at most a twenty-fifth of that on the plane's position.
+const FLAT_ELEVATION: f64 = 0.2;
+
+impl System {
+    /// The height's σ the ranges of this layout leave, if they cannot tell
+    /// the height, the body's reference point at height `z` (the start's):
+    /// no known height, the transmitters within [`FLAT_SPAN`] of one plane,
+    /// seen from the receivers at a median elevation below
+    /// [`FLAT_ELEVATION`] (docs/maths.md §10.5h). A height `Δz` off the
+    /// plane then lengthens a range of horizontal length `r` by only
+    /// `Δz²/2r`, and the height's σ is the `Δz` whose lengthening is one
+    /// range σ, `√(2 r σ)`, `r` the median range.
+    pub fn unobservable_height(&self, z: f64) -> Option<f64> {
+        if self.config.known_height.is_some() || self.transmitters.is_empty() {
+            return None;
+        }
+        let heights = self.transmitters.iter().map(|t| t.position.z);
+        let (low, high) = heights.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| {
+            (lo.min(h), hi.max(h))
+        });
+        if high - low > FLAT_SPAN {
+            return None;
+        }
+        let offsets = self.body.offsets();
+        let receivers = z + offsets.iter().map(|o| o.z).sum::<f64>() / offsets.len().max(1) as f64;
+        let plane = 0.5 * (low + high);
+        // Horizontal distances from the layout's centre stand in for the
+        // receivers' own (the start's position is not needed for a median).
+        let n = self.transmitters.len() as f64;
+        let centre = self.transmitters.iter().fold([0.0; 2], |[x, y], t| {
+            [x + t.position.x / n, y + t.position.y / n]
+        });
+        let mut distances = [0.0; crate::estimator::MAX_TRANSMITTERS];
+        for (d, t) in distances.iter_mut().zip(&self.transmitters) {
+            *d = (t.position.x - centre[0]).hypot(t.position.y - centre[1]);
+        }
+        let distances = &mut distances[..self.transmitters.len()];
+        distances.sort_by(f64::total_cmp);
+        let median = distances[distances.len() / 2];
+        let elevation = (plane - receivers).abs() / median.max(f64::MIN_POSITIVE);
+        (elevation < FLAT_ELEVATION).then(|| (2.0 * median * self.config.range_sigma).sqrt())
+    }
+}
