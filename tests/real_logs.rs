@@ -258,3 +258,48 @@ fn a_height_the_layout_cannot_tell_is_said_and_its_sigma_covers_the_error() {
     }
     assert_eq!(filter.unobservable_height(), None);
 }
+
+/// The trolley analog left standing twice for 10 s on its loop (the
+/// setup's `stops_s`): its position while standing is no worse than while
+/// it moves, and the heading, which standing leaves to the tags' 0.3 m
+/// spread alone (the sideslip model's course no longer helps), is as
+/// close to the σ the filter claims for it as while moving.
+#[test]
+fn standing_is_no_worse_than_moving() {
+    let text = TROLLEY.replace(
+        "[simulation]\n",
+        "[simulation]\nstops_s = [[12.0, 10.0], [32.0, 10.0]]\n",
+    );
+    let setup = Setup::from_toml(&text).unwrap();
+    let mut scenario = setup.scenario().unwrap().unwrap();
+    scenario.end_time = 50.0;
+    let standing = |t: f64| (12.0..22.0).contains(&t) || (32.0..42.0).contains(&t);
+    let config = setup.tight_config().unwrap();
+    let traces = ErrorTrace::runs(&scenario, 1..=6, || {
+        TightEkf::new(config, &scenario.transmitters, scenario.body.clone())
+    })
+    .unwrap();
+    // Squared position error, squared heading error and heading variance,
+    // summed while standing [0] and while moving [1].
+    let mut sums = [[0.0; 3]; 2];
+    let mut counts = [0.0; 2];
+    for point in traces.iter().flat_map(|t| t.between(5.0, 50.0)) {
+        let phase = usize::from(!standing(point.time));
+        sums[phase][0] += point.position_error.powi(2);
+        sums[phase][1] += point.heading_error.powi(2);
+        sums[phase][2] += point.heading_variance.unwrap();
+        counts[phase] += 1.0;
+    }
+    let rms = |phase: usize, k: usize| (sums[phase][k] / counts[phase]).sqrt();
+    let (stood, moved) = (rms(0, 0), rms(1, 0));
+    // Measured (20 seeds of three stops over 70 s): 16.6 mm standing,
+    // 25.5 mm moving.
+    assert!(stood <= moved, "standing {stood} m, moving {moved} m");
+    // The heading error over its claimed σ, standing and moving; measured
+    // 1.15 and 1.12 (4.4° against 3.9°, 4.0° against 3.6°).
+    let (stood, moved) = (rms(0, 1) / rms(0, 2), rms(1, 1) / rms(1, 2));
+    assert!(
+        stood <= 1.1 * moved,
+        "heading error / σ: standing {stood}, moving {moved}"
+    );
+}

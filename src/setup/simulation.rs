@@ -11,7 +11,7 @@ use crate::error::Result;
 #[cfg(feature = "sim")]
 use crate::geometry::Pose;
 #[cfg(feature = "sim")]
-use crate::sim::{FiringTiming, RangeNoise, Scenario, Trajectory, WaypointPath};
+use crate::sim::{FiringTiming, RangeNoise, Scenario, Stop, Trajectory, WaypointPath};
 
 /// A simulated trajectory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,6 +121,10 @@ pub struct SimulationSpec {
     pub correlation_time_s: f64,
     /// Constant sideslip (course minus heading), radians. Default 0.
     pub sideslip_rad: f64,
+    /// Stops on the way, each `[at_s, duration_s]` on the run's clock, in
+    /// time order: the body halts where it is and goes on along its
+    /// trajectory afterwards. Default none.
+    pub stops_s: Vec<[f64; 2]>,
     /// All transmitters fire at once each interval (epochs of simultaneous
     /// ranges). Default false.
     pub simultaneous: bool,
@@ -154,6 +158,7 @@ impl Default for SimulationSpec {
             correlated_sigma_m: 0.0,
             correlation_time_s: 1.0,
             sideslip_rad: 0.0,
+            stops_s: Vec::new(),
             simultaneous: false,
             jitter_s: 0.0,
             stall_probability: 0.0,
@@ -181,6 +186,19 @@ impl Setup {
     #[cfg(feature = "sim")]
     pub(super) fn scenario_from(&self, sim: &SimulationSpec) -> Result<Scenario> {
         let trajectory = sim.trajectory.trajectory()?;
+        let trajectory = if sim.stops_s.is_empty() {
+            trajectory
+        } else {
+            Trajectory::Pausing {
+                path: Box::new(trajectory),
+                stops: sim
+                    .stops_s
+                    .iter()
+                    .map(|&[at, duration]| Stop { at, duration })
+                    .collect(),
+            }
+        };
+        trajectory.validate()?;
         let trajectory = if sim.sideslip_rad == 0.0 {
             trajectory
         } else {

@@ -25,5 +25,5 @@ pub use scenario::{
     SimulatedFiring, Simulation, VirtualSensors,
 };
 pub use sensors::SimulatedInput;
-pub use trajectory::{MotionState, Trajectory, WaypointPath};
+pub use trajectory::{MotionState, Stop, Trajectory, WaypointPath};
 pub use waveform::{DetectorChoice, WaveformRanging};

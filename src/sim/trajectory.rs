@@ -78,6 +78,33 @@ pub enum Trajectory {
         /// Displacement, metres.
         offset: Vector3<f64>,
     },
+    /// Another trajectory with stops: at each [`Stop`] the body halts where
+    /// it is, with the heading it has, and goes on along `path` from the
+    /// same place when the stop ends (a trolley left standing).
+    Pausing {
+        /// The motion between the stops.
+        path: Box<Trajectory>,
+        /// The stops, in time order and not overlapping.
+        stops: Vec<Stop>,
+    },
+}
+
+/// A stop of [`Trajectory::Pausing`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Stop {
+    /// When the body halts, seconds on the run's clock.
+    pub at: f64,
+    /// How long it stands, seconds.
+    pub duration: f64,
+}
+
+impl Stop {
+    /// Whether the body stands at time `t`.
+    #[must_use]
+    pub fn covers(&self, t: f64) -> bool {
+        t >= self.at && t < self.at + self.duration
+    }
 }
 
 /// A path through waypoints with one speed per segment. Built by
@@ -246,6 +273,28 @@ impl Trajectory {
                 }
                 path.validate()
             }
+            Trajectory::Pausing { path, stops } => {
+                let mut free_from = f64::NEG_INFINITY;
+                for stop in stops {
+                    finite("stop_time", stop.at)?;
+                    if !(stop.duration.is_finite() && stop.duration > 0.0) {
+                        return Err(Error::InvalidSetting {
+                            name: "stop_duration",
+                            value: stop.duration,
+                        });
+                    }
+                    // Stops out of order or overlapping would make the
+                    // path's clock run backwards.
+                    if stop.at < free_from {
+                        return Err(Error::InvalidSetting {
+                            name: "stop_time",
+                            value: stop.at,
+                        });
+                    }
+                    free_from = stop.at + stop.duration;
+                }
+                path.validate()
+            }
         }
     }
 
@@ -259,6 +308,18 @@ impl Trajectory {
             Trajectory::Waypoints(path) => path.arrival.last().copied(),
             Trajectory::Slipping { path, .. } | Trajectory::Kidnapped { path, .. } => {
                 path.end_time()
+            }
+            Trajectory::Pausing { path, stops } => {
+                let end = path.end_time()?;
+                // A stop counts if it begins before the path's end on the
+                // run's clock, which the stops before it have delayed.
+                let mut delayed = end;
+                for stop in stops {
+                    if stop.at < delayed {
+                        delayed += stop.duration;
+                    }
+                }
+                Some(delayed)
             }
             _ => None,
         }
@@ -294,6 +355,18 @@ impl Trajectory {
                 let mut state = path.state_at(t);
                 if t >= *at {
                     state.pose.position += offset;
+                }
+                state
+            }
+            Trajectory::Pausing { path, stops } => {
+                let stood: f64 = stops
+                    .iter()
+                    .map(|stop| (t - stop.at).clamp(0.0, stop.duration))
+                    .sum();
+                let mut state = path.state_at(t - stood);
+                if stops.iter().any(|stop| stop.covers(t)) {
+                    state.speed = 0.0;
+                    state.yaw_rate = 0.0;
                 }
                 state
             }
@@ -495,5 +568,51 @@ mod tests {
         assert_eq!(s.speed, 0.5);
         assert!(WaypointPath::new(vec![Point3::origin()], vec![]).is_err());
         assert!(WaypointPath::new(vec![Point3::origin(), Point3::origin()], vec![1.0]).is_err());
+    }
+
+    #[test]
+    fn a_stop_halts_the_body_where_it_is_and_it_goes_on_after() {
+        let line = Trajectory::Line {
+            start: Point3::new(0.0, 0.0, 0.0),
+            end: Point3::new(10.0, 0.0, 0.0),
+            speed: 1.0,
+        };
+        let pausing = Trajectory::Pausing {
+            path: Box::new(line),
+            stops: vec![Stop {
+                at: 2.0,
+                duration: 3.0,
+            }],
+        };
+        pausing.validate().unwrap();
+        assert_relative_eq!(pausing.end_time().unwrap(), 13.0);
+        let standing = pausing.state_at(4.0);
+        assert_relative_eq!(standing.pose.position.x, 2.0);
+        assert_eq!(standing.speed, 0.0);
+        let after = pausing.state_at(6.0);
+        assert_relative_eq!(after.pose.position.x, 3.0);
+        assert_eq!(after.speed, 1.0);
+        let overlapping = Trajectory::Pausing {
+            path: Box::new(Trajectory::paper_line(1.0)),
+            stops: vec![
+                Stop {
+                    at: 1.0,
+                    duration: 2.0,
+                },
+                Stop {
+                    at: 2.0,
+                    duration: 1.0,
+                },
+            ],
+        };
+        assert!(overlapping.validate().is_err());
+        let empty = Trajectory::Pausing {
+            path: Box::new(Trajectory::paper_line(1.0)),
+            stops: vec![Stop {
+                at: 1.0,
+                duration: 0.0,
+            }],
+        };
+        assert!(empty.validate().is_err());
     }
 }
