@@ -267,11 +267,13 @@ proptest! {
         let estimate = filter.update(&last.event).unwrap().expect("tracking");
         let truth = last.truth.pose.position;
         prop_assert!((estimate.pose.position - truth).norm() < 0.2, "{estimate:?}");
-        if which == 1 {
-            // The wheels' yaw rate is on probation until the ranges judge
-            // it, which a straight run never lets them: a reading of motion
-            // is not fused at all, and the yaw rate stays the ranges'.
-            prop_assert_eq!(filter.odometry_verdicts().map(|v| v[1]), Some(usat::track::Verdict::Unchecked));
+        if which >= 1 {
+            // A yaw rate, the wheels' or the gyro's, is on probation until
+            // the ranges judge it, which a straight run never lets them: a
+            // reading of motion is not fused at all, and the yaw rate stays
+            // the ranges'.
+            let verdict = if which == 1 { filter.odometry_verdicts().map(|v| v[1]) } else { filter.gyro_verdict() };
+            prop_assert_eq!(verdict, Some(usat::track::Verdict::Unchecked));
             let (yaw_rate, _) = filter.state_entry("yaw_rate").unwrap();
             prop_assert!(yaw_rate.abs() < 0.1, "{yaw_rate}");
         } else {

@@ -144,11 +144,9 @@ fn a_wandering_error_is_found_and_white_noise_left_alone() {
 }
 
 /// One receiver on the six-transmitter room's 0.5 m/s arc at 0.4 rad/s,
-/// the height known, with wheels whose yaw rate reads `yaw_rate_scale`
-/// (`None`: no wheels): the position RMS over four seeds, and what the
-/// ranges said of the wheels in one run.
-fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Verdict; 2]>) {
-    use usat::sim::SimulatedOdometry;
+/// the height known, with the sensors `fit` gives the scenario and the
+/// filter: the position RMS over four seeds, and the filter of one run.
+fn arc(fit: impl Fn(&mut Scenario, &mut usat::TightEkfConfig)) -> (f64, TightEkf) {
     use usat::sim::cases;
     let six = Setup::from_toml(include_str!("../data/rooms/six_transmitters_s_path.toml")).unwrap();
     let mut arc = six.scenario().unwrap().unwrap();
@@ -164,13 +162,7 @@ fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Ve
         known_height: Some(floor),
         ..six.tight_config().unwrap()
     };
-    if let Some(scale) = yaw_rate_scale {
-        scenario.sensors.odometry = Some(SimulatedOdometry {
-            yaw_rate_scale: scale - 1.0,
-            ..SimulatedOdometry::default()
-        });
-        config.odometry = Some(usat::track::OdometrySettings::default());
-    }
+    fit(&mut scenario, &mut config);
     let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
     let traces = ErrorTrace::runs(&scenario, 1..=4, make).unwrap();
     let rms = mean_over(&traces, |t| {
@@ -179,6 +171,21 @@ fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Ve
     .unwrap();
     let mut filter = make().unwrap();
     ErrorTrace::run(&scenario, 1, &mut filter).unwrap();
+    (rms, filter)
+}
+
+/// [`arc`] with wheels whose yaw rate reads `yaw_rate_scale` times the
+/// truth (`None`: no wheels), and what the ranges said of them.
+fn arc_with_wheels(yaw_rate_scale: Option<f64>) -> (f64, Option<[usat::track::Verdict; 2]>) {
+    let (rms, filter) = arc(|scenario, config| {
+        if let Some(scale) = yaw_rate_scale {
+            scenario.sensors.odometry = Some(usat::sim::SimulatedOdometry {
+                yaw_rate_scale: scale - 1.0,
+                ..usat::sim::SimulatedOdometry::default()
+            });
+            config.odometry = Some(usat::track::OdometrySettings::default());
+        }
+    });
     (rms, filter.odometry_verdicts())
 }
 
@@ -206,9 +213,77 @@ fn wheels_that_contradict_the_ranges_are_found() {
         panic!("{verdicts:?}");
     };
     assert!(scale > 1.6, "scale {scale}");
-    // Measured (4 seeds): ranges alone 7.5 mm, correct wheels 5.1 mm,
-    // flipped and doubled 5.1 mm, doubled 5.1 mm.
+    // Measured (4 seeds): ranges alone 7.5 mm, correct wheels 5.4 mm,
+    // flipped and doubled 5.3 mm, doubled 5.3 mm.
     assert!(flipped <= alone, "{flipped} m against {alone} m alone");
+    assert!(doubled <= 1.2 * correct, "{doubled} m against {correct} m");
+    assert!(correct < alone, "{correct} m against {alone} m alone");
+}
+
+/// [`arc`] with a gyro reading `scale` times the yaw rate, checked or
+/// trusted as read, and what the ranges said of it.
+fn arc_with_gyro(scale: f64, checked: bool) -> (f64, Option<usat::track::Verdict>) {
+    let (rms, filter) = arc(|scenario, config| {
+        scenario.sensors.gyro = Some(usat::sim::SimulatedGyro {
+            scale: scale - 1.0,
+            ..usat::sim::SimulatedGyro::default()
+        });
+        config.gyro = Some(usat::GyroSettings {
+            checked,
+            ..usat::GyroSettings::default()
+        });
+    });
+    (rms, filter.gyro_verdict())
+}
+
+/// A gyro mounted upside down (its sign flipped) tracks no worse than
+/// ranges alone, where trusted it makes the track worse, and the filter
+/// says it contradicts the ranges with a scale near −1; a gyro reading
+/// twice the rate is found the same way and tracks within 1.2× of a
+/// correct one. A correct gyro is judged to agree.
+#[test]
+fn a_gyro_that_contradicts_the_ranges_is_found() {
+    use usat::track::Verdict;
+    let (alone, _) = arc_with_wheels(None);
+    let (correct, verdict) = arc_with_gyro(1.0, true);
+    assert!(
+        matches!(verdict, Some(Verdict::Agrees { .. })),
+        "{verdict:?}"
+    );
+    let (flipped, verdict) = arc_with_gyro(-1.0, true);
+    let Some(Verdict::Contradicts { scale }) = verdict else {
+        panic!("{verdict:?}");
+    };
+    assert!((scale + 1.0).abs() < 0.2, "scale {scale}");
+    let (trusted, _) = arc_with_gyro(-1.0, false);
+    let (doubled, verdict) = arc_with_gyro(2.0, true);
+    let Some(Verdict::Contradicts { scale }) = verdict else {
+        panic!("{verdict:?}");
+    };
+    assert!((scale - 2.0).abs() < 0.3, "scale {scale}");
+    eprintln!("correct unchecked {:?}", arc_with_gyro(1.0, false));
+    eprintln!("alone unlearnt {:?}", arc(|_, c| c.noise_learning = None).0);
+    eprintln!("alone unmixed {:?}", arc(|_, c| c.motion_mix = None).0);
+    eprintln!(
+        "gyro learnt {:?}",
+        arc(|s, c| {
+            s.sensors.gyro = Some(usat::sim::SimulatedGyro::default());
+            c.gyro = Some(usat::GyroSettings::default());
+            c.noise_learning = Some(usat::NoiseLearning {
+                beside_sensors: true,
+                ..Default::default()
+            });
+        })
+        .0
+    );
+    eprintln!(
+        "alone {alone} correct {correct} flipped {flipped} trusted {trusted} doubled {doubled}"
+    );
+    assert!(flipped <= alone, "{flipped} m against {alone} m alone");
+    assert!(
+        trusted > alone,
+        "trusted: {trusted} m against {alone} m alone"
+    );
     assert!(doubled <= 1.2 * correct, "{doubled} m against {correct} m");
     assert!(correct < alone, "{correct} m against {alone} m alone");
 }

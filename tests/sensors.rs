@@ -369,14 +369,24 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
     let setup = usat::setup::Setup::from_toml(TROLLEY).unwrap();
     let mut scenario = setup.scenario().unwrap().unwrap();
     scenario.sensors.gyro = Some(SimulatedGyro::default());
+    // Trusted as read: the bound is of a gyro known to be right, and a
+    // checked one waits for the ranges' verdict (three corners here).
     let config = TightEkfConfig {
-        gyro: Some(GyroSettings::default()),
+        gyro: Some(GyroSettings {
+            checked: false,
+            ..GyroSettings::default()
+        }),
         ..setup.tight_config().unwrap()
     };
     for seed in [1, 3] {
         let mut filter =
             TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
         let trace = ErrorTrace::run(&scenario, seed, &mut filter).unwrap();
+        eprintln!(
+            "VERDICT {:?} {:?}",
+            filter.gyro_verdict(),
+            filter.state_entry("gyro_bias")
+        );
         let bound = GyroBound::default().along(&scenario, seed).unwrap();
         let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
         let heading =

@@ -25,12 +25,23 @@ pub struct GyroSpec {
     /// Simulation: the bias at the start, rad/s. Default 0.5 °/s.
     #[serde(default = "GyroSpec::default_bias")]
     pub initial_bias_radps: f64,
+    /// Whether the tight filter checks the gyro against the ranges before
+    /// trusting it (see [`GyroSettings::checked`]). Default true.
+    #[serde(default = "GyroSpec::default_checked")]
+    pub checked: bool,
+    /// Simulation: the scale error, the gyro reading `1 + scale` times the
+    /// yaw rate (−2: the sign flipped). Default 0.
+    #[serde(default)]
+    pub scale: f64,
     /// Simulation: how late each sample reaches the filter, s. Default 0.
     #[serde(default)]
     pub latency_s: f64,
 }
 
 impl GyroSpec {
+    fn default_checked() -> bool {
+        GyroSettings::default().checked
+    }
     fn default_rate() -> f64 {
         GyroSettings::default().sample_rate
     }
@@ -53,6 +64,7 @@ impl GyroSpec {
             noise_density: self.noise_density,
             initial_bias: self.initial_bias_radps,
             bias_drift: self.bias_drift,
+            scale: self.scale,
             latency: self.latency_s,
         }
     }
@@ -65,6 +77,7 @@ impl GyroSpec {
             sample_rate: self.rate_hz,
             bias_sigma: self.bias_sigma_radps,
             bias_drift: self.bias_drift,
+            checked: self.checked,
         }
     }
 }

@@ -17,19 +17,23 @@ pub struct SimulatedGyro {
     pub initial_bias: f64,
     /// The bias's random walk, rad/s/√s.
     pub bias_drift: f64,
+    /// The scale error: the gyro reads `1 + scale` times the yaw rate
+    /// (−2: mounted upside down, the sign flipped).
+    pub scale: f64,
     /// How long after its time stamp a sample reaches the estimator, s.
     pub latency: f64,
 }
 
 impl Default for SimulatedGyro {
     /// 100 Hz, 0.005 rad/s/√Hz, 0.5 °/s of bias drifting by 1e-4 rad/s/√s,
-    /// no latency.
+    /// no scale error, no latency.
     fn default() -> Self {
         Self {
             rate: 100.0,
             noise_density: 0.005,
             initial_bias: 0.5f64.to_radians(),
             bias_drift: 1e-4,
+            scale: 0.0,
             latency: 0.0,
         }
     }
@@ -131,11 +135,13 @@ impl Settings for MotionSensors {
             positive("gyro.noise_density", g.noise_density)?;
             finite_non_negative("gyro.bias_drift", g.bias_drift)?;
             finite_non_negative("gyro.latency", g.latency)?;
-            if !g.initial_bias.is_finite() {
-                return Err(Error::InvalidSetting {
-                    name: "gyro.initial_bias",
-                    value: g.initial_bias,
-                });
+            for (name, value) in [
+                ("gyro.initial_bias", g.initial_bias),
+                ("gyro.scale", g.scale),
+            ] {
+                if !value.is_finite() {
+                    return Err(Error::InvalidSetting { name, value });
+                }
             }
         }
         if let Some(o) = &self.odometry {

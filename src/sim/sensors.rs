@@ -116,7 +116,10 @@ impl Scenario {
             let walk: f64 = StandardNormal.sample(rng);
             bias += gyro.bias_drift * dt.sqrt() * walk;
             inputs.push(SimulatedInput {
-                input: Input::Gyro(Gyro::new(t, yaw_rate + bias + white * noise)?),
+                input: Input::Gyro(Gyro::new(
+                    t,
+                    (1.0 + gyro.scale) * yaw_rate + bias + white * noise,
+                )?),
                 delivered: t + gyro.latency,
                 truth: self.trajectory.state_at(t),
             });

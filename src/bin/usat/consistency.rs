@@ -70,7 +70,8 @@ fn figures(scenario: &Scenario, config: TightEkfConfig, seeds: u64) -> usat::Res
 /// pair wandering over 1 s; each run with the noise learnt (the default),
 /// not learnt, and with the filter told the truth. Then wheel odometry
 /// whose yaw rate is right, twice too large, or flipped and twice too
-/// large, on a robot of one receiver driving an arc. Last, the radio
+/// large, and a gyro right or flipped, on a robot of one receiver driving
+/// an arc. Last, the radio
 /// trolley analog left standing twice for 10 s: its errors while standing
 /// and while moving, with the copy held at rest and without. Means over
 /// --seeds seeds from 1.
@@ -89,11 +90,12 @@ pub fn run(o: &Options) -> Result<(), Failure> {
 }
 
 /// Wheels whose yaw rate is right, twice too large, or of the wrong sign
-/// and twice too large, on a robot of one receiver in the six-transmitter
-/// room driving a 0.5 m/s arc at 0.4 rad/s, the height known.
+/// and twice too large, and a gyro right or of the wrong sign, checked and
+/// trusted, on a robot of one receiver in the six-transmitter room driving
+/// a 0.5 m/s arc at 0.4 rad/s, the height known.
 fn wheels(seeds: u64) -> usat::Result<()> {
-    use usat::sim::{SimulatedOdometry, Trajectory, cases};
-    use usat::track::{OdometrySettings, Verdict};
+    use usat::sim::{SimulatedGyro, SimulatedOdometry, Trajectory, cases};
+    use usat::track::{GyroSettings, OdometrySettings, Verdict};
     let six = usat::setup::Setup::from_toml(include_str!(
         "../../../data/rooms/six_transmitters_s_path.toml"
     ))?;
@@ -106,35 +108,58 @@ fn wheels(seeds: u64) -> usat::Result<()> {
     arc.end_time = 15.0;
     let floor = arc.trajectory.state_at(0.0).pose.position.z;
     crate::outln!(
-        "\nWheels against the ranges: one receiver, six transmitters, 0.5 m/s arc at 0.4 rad/s, \
-         height known; position and heading RMS over {seeds} seeds (heading from 0.5 s), and \
-         what the ranges said of the wheels' yaw rate (seed 1); last, the wheels trusted as read \
-         (`checked = false`)"
+        "\nWheels and a gyro against the ranges: one receiver, six transmitters, 0.5 m/s arc at \
+         0.4 rad/s, height known; position and heading RMS over {seeds} seeds (heading from \
+         0.5 s), and what the ranges said of the yaw rate read (seed 1); `not checked`: trusted \
+         as read"
     );
+    // What reads the yaw rate: nothing, the wheels or a gyro, at a scale.
+    enum Reader {
+        Nothing,
+        Wheels(f64),
+        Gyro(f64),
+    }
     let cases = [
-        ("ranges only", None, true),
-        ("wheels as configured", Some(1.1), true),
-        ("yaw rate doubled", Some(2.0), true),
-        ("yaw rate flipped, doubled", Some(-2.0), true),
-        ("as configured, not checked", Some(1.1), false),
-        ("doubled, not checked", Some(2.0), false),
-        ("flipped, doubled, not checked", Some(-2.0), false),
+        ("ranges only", Reader::Nothing, true),
+        ("wheels as configured", Reader::Wheels(1.1), true),
+        ("yaw rate doubled", Reader::Wheels(2.0), true),
+        ("yaw rate flipped, doubled", Reader::Wheels(-2.0), true),
+        ("as configured, not checked", Reader::Wheels(1.1), false),
+        ("doubled, not checked", Reader::Wheels(2.0), false),
+        ("flipped, doubled, not checked", Reader::Wheels(-2.0), false),
+        ("gyro, right", Reader::Gyro(1.0), true),
+        ("gyro flipped", Reader::Gyro(-1.0), true),
+        ("gyro right, not checked", Reader::Gyro(1.0), false),
+        ("gyro flipped, not checked", Reader::Gyro(-1.0), false),
     ];
-    for (label, yaw_rate_scale, checked) in cases {
+    for (label, reader, checked) in cases {
         let mut scenario = cases::one_receiver(arc.clone());
         let mut config = TightEkfConfig {
             known_height: Some(floor),
             ..six.tight_config()?
         };
-        if let Some(scale) = yaw_rate_scale {
-            scenario.sensors.odometry = Some(SimulatedOdometry {
-                yaw_rate_scale: scale - 1.0,
-                ..SimulatedOdometry::default()
-            });
-            config.odometry = Some(OdometrySettings {
-                checked,
-                ..OdometrySettings::default()
-            });
+        match reader {
+            Reader::Nothing => {}
+            Reader::Wheels(scale) => {
+                scenario.sensors.odometry = Some(SimulatedOdometry {
+                    yaw_rate_scale: scale - 1.0,
+                    ..SimulatedOdometry::default()
+                });
+                config.odometry = Some(OdometrySettings {
+                    checked,
+                    ..OdometrySettings::default()
+                });
+            }
+            Reader::Gyro(scale) => {
+                scenario.sensors.gyro = Some(SimulatedGyro {
+                    scale: scale - 1.0,
+                    ..SimulatedGyro::default()
+                });
+                config.gyro = Some(GyroSettings {
+                    checked,
+                    ..GyroSettings::default()
+                });
+            }
         }
         let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
         let traces = ErrorTrace::runs(&scenario, 1..=seeds, make)?;
@@ -144,15 +169,17 @@ fn wheels(seeds: u64) -> usat::Result<()> {
         let heading = mean_over(&traces, |t| t.heading_rms(0.5, f64::INFINITY));
         let mut filter = make()?;
         ErrorTrace::run(&scenario, 1, &mut filter)?;
-        let said = filter
+        let verdict = filter
             .odometry_verdicts()
-            .map_or(String::new(), |[_, yaw]| match yaw {
-                Verdict::Unchecked => "  not judged".into(),
-                Verdict::Agrees { scale } => format!("  agrees, reads {scale:.2}×"),
-                Verdict::Contradicts { scale } => format!("  contradicts, reads {scale:.2}×"),
-            });
+            .map(|[_, yaw]| yaw)
+            .or(filter.gyro_verdict());
+        let said = verdict.map_or(String::new(), |verdict| match verdict {
+            Verdict::Unchecked => "  not judged".into(),
+            Verdict::Agrees { scale } => format!("  agrees, reads {scale:.2}×"),
+            Verdict::Contradicts { scale } => format!("  contradicts, reads {scale:.2}×"),
+        });
         crate::outln!(
-            "  {label:<28} {:6.2} mm {:6.3}°{said}",
+            "  {label:<30} {:6.2} mm {:6.3}°{said}",
             position.unwrap_or(f64::NAN) * 1e3,
             heading.unwrap_or(f64::NAN).to_degrees()
         );

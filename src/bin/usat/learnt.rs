@@ -66,6 +66,9 @@ pub fn print(filter: &TightEkf, firings: usize, estimated: usize) {
             crate::outln!("  wheel {channel}: {}", judged(verdict));
         }
     }
+    if let Some(verdict) = filter.gyro_verdict() {
+        crate::outln!("  gyro: {}", judged(verdict));
+    }
     if firings > 0 {
         crate::outln!(
             "  an estimate at {:.1} % of the firings ({estimated} of {firings})",
@@ -74,7 +77,7 @@ pub fn print(filter: &TightEkf, firings: usize, estimated: usize) {
     }
 }
 
-/// What the ranges said of a wheel channel, in words.
+/// What the ranges said of a wheel channel or the gyro, in words.
 fn judged(verdict: Verdict) -> String {
     match verdict {
         Verdict::Unchecked => {

@@ -25,6 +25,19 @@ pub struct GyroSettings {
     pub bias_sigma: f64,
     /// The bias's random walk, rad/s/√s.
     pub bias_drift: f64,
+    /// Check the readings against the ranges before trusting them
+    /// (docs/maths.md §10.5g): a gyro of the wrong sign (mounted upside
+    /// down) or of a scale more than 10 % off is found, undone and
+    /// reported; its readings of a turn wait until the ranges have judged
+    /// them. Default true. False trusts the gyro from the first reading.
+    #[cfg_attr(feature = "serde", serde(default = "checked_by_default"))]
+    pub checked: bool,
+}
+
+/// [`GyroSettings::checked`]'s default, for settings read without it.
+#[cfg(feature = "serde")]
+fn checked_by_default() -> bool {
+    true
 }
 
 impl Default for GyroSettings {
@@ -36,6 +49,7 @@ impl Default for GyroSettings {
             sample_rate: 100.0,
             bias_sigma: 0.5f64.to_radians(),
             bias_drift: 1e-4,
+            checked: true,
         }
     }
 }
@@ -73,6 +87,8 @@ impl GyroSettings {
 pub struct GyroRate {
     rate: f64,
     variance: f64,
+    /// Whether the sample reads the bias state too.
+    biased: bool,
 }
 
 impl GyroRate {
@@ -82,16 +98,36 @@ impl GyroRate {
         Self {
             rate,
             variance: settings.sample_variance(),
+            biased: true,
+        }
+    }
+
+    /// A sample of a gyro not yet checked against the ranges, of no turn:
+    /// a reading of the yaw rate alone, its bias's prior spread added to
+    /// its noise. It leaves the bias alone: fused as `ω + b`, a reading of
+    /// no turn at a stop would tie `b` to `−ω`, and the ranges, showing the
+    /// turn that follows while the readings of it wait, would then drive
+    /// the bias by the turn's rate.
+    pub(crate) fn unchecked(rate: f64, settings: &GyroSettings) -> Self {
+        Self {
+            rate,
+            variance: settings.sample_variance() + settings.bias_sigma * settings.bias_sigma,
+            biased: false,
         }
     }
 }
 
 impl Measurement for GyroRate {
     fn row(&self, state: &StateView<'_>, _k: usize, _taken: Taken) -> Option<MeasurementRow> {
-        let (omega, bias) = (
-            state.slot(StateKind::YawRate)?,
-            state.slot(StateKind::GyroBias)?,
-        );
+        let omega = state.slot(StateKind::YawRate)?;
+        if !self.biased {
+            return Some(MeasurementRow {
+                jacobian: super::Jacobian::Unit(omega),
+                innovation: self.rate - state.at(omega),
+                variance: self.variance,
+            });
+        }
+        let bias = state.slot(StateKind::GyroBias)?;
         Some(MeasurementRow {
             jacobian: super::Jacobian::Pair((omega, 1.0), (bias, 1.0)),
             innovation: self.rate - state.at(omega) - state.at(bias),

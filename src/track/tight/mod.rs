@@ -15,6 +15,7 @@ mod firing;
 mod heading_search;
 mod held;
 mod history;
+mod learnt;
 mod mix;
 mod ranges;
 mod reading;
@@ -29,6 +30,7 @@ mod system;
 mod track;
 
 pub use config::{MAX_BIASED_PAIRS, MotionMix, PairBiasSettings, TightEkfConfig};
+pub use learnt::LearntNoise;
 pub use sensor_check::Verdict;
 
 use crate::error::{Error, Result};
@@ -38,9 +40,7 @@ use crate::geometry::{Body, Transmitter};
 use crate::input::{Input, InputKind};
 use crate::settings::Settings;
 use crate::track::StateEstimate;
-use crate::track::measure::{
-    BarometricHeight, CompassHeading, GyroRate, Measurement, WheelOdometry,
-};
+use crate::track::measure::{BarometricHeight, CompassHeading, Measurement, WheelOdometry};
 use crate::track::smooth::{Reversible, SlotRole, Smoothable};
 use history::History;
 use run::RunState;
@@ -192,47 +192,6 @@ impl TightEkf {
         self.run.counts.empty_events
     }
 
-    /// The range noise learnt so far ([`TightEkfConfig::noise_learning`]);
-    /// `None` without it, or where it does not run (beside wheel odometry
-    /// or a gyro, unless [`NoiseLearning::beside_sensors`](crate::NoiseLearning::beside_sensors)).
-    #[must_use]
-    pub fn learnt_noise(&self) -> Option<LearntNoise> {
-        let noise = self.run.noise.as_ref()?;
-        let (scale, wandering) = (noise.scale(), noise.wandering());
-        Some(LearntNoise {
-            scale,
-            wandering,
-            range_sigma: self.system.config.range_sigma * scale.sqrt(),
-        })
-    }
-
-    /// The height's σ, metres, where this layout cannot tell the height:
-    /// no known height is set, the transmitters lie within 10 cm of one
-    /// plane and the tags near it (their median elevation, seen from the
-    /// tags at the first start, under 0.2 rad). The ranges then say
-    /// nearly nothing of the height (a height `Δz` off the plane lengthens a
-    /// range of `r` by `Δz²/2r`), and the estimate's height σ is at least
-    /// this, `√(2 r σ_r)`. [`TightEkfConfig::known_height`] fixes it.
-    #[must_use]
-    pub fn unobservable_height(&self) -> Option<f64> {
-        self.run.unobservable_height
-    }
-
-    /// What the ranges say of the wheel odometry's speed and yaw rate
-    /// (in that order), with [`TightEkfConfig::odometry`]: whether each
-    /// agrees, contradicts them (a flipped sign, a scale beyond what the
-    /// filter's scale state reaches: then the filter fuses the readings
-    /// divided by the scale found), or is not judged yet. Until judged, a
-    /// channel's readings of motion are not fused. A body of one receiver
-    /// cannot tell its speed's sign from the ranges: its speed is always
-    /// fused, and never judged.
-    #[must_use]
-    pub fn odometry_verdicts(&self) -> Option<[Verdict; 2]> {
-        self.system.config.odometry?;
-        let check = &self.run.odometry_check;
-        Some([check.speed.verdict(), check.yaw_rate.verdict()])
-    }
-
     /// Firings treated as manoeuvres so far (see
     /// [`TightEkfConfig::manoeuvre_speed_sigma`]).
     #[must_use]
@@ -299,19 +258,6 @@ impl TightEkf {
         let (mean, variance) = self.run.reported_entry(&self.system, k)?;
         Some((mean, variance.sqrt()))
     }
-}
-
-/// The range noise a [`TightEkf`] has learnt ([`TightEkf::learnt_noise`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LearntNoise {
-    /// The white noise's variance over the configured one, `λ`.
-    pub scale: f64,
-    /// The factor by which a wandering error makes successive ranges of a
-    /// pair worth less than independent ones, `κ` (1 for white errors).
-    pub wandering: f64,
-    /// The learnt white range σ: [`TightEkfConfig::range_sigma`] times
-    /// `√λ`, metres.
-    pub range_sigma: f64,
 }
 
 impl TightEkf {
@@ -384,7 +330,13 @@ impl TightEkf {
         match *input {
             Input::Ranges(ref event) => run.fuse_event(system, event),
             Input::Gyro(g) if let Some(gyro) = config.gyro => {
-                run.fuse_reading(system, time, &GyroRate::new(g.yaw_rate, &gyro))
+                // As the check against the ranges says; a reading it
+                // withholds changes nothing.
+                let shown = run.shown_motion(system);
+                match run.gyro_check.take_gyro(time, g.yaw_rate, shown, &gyro) {
+                    Some(reading) => run.fuse_reading(system, time, &reading),
+                    None => Ok(()),
+                }
             }
             Input::Odometry(o) if let Some(wheels) = config.odometry => {
                 // Each channel as the check against the ranges says.

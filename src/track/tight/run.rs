@@ -12,7 +12,7 @@ use super::held::HeldCopy;
 use super::history::Checkpoint;
 use super::mix::Mix;
 use super::recent::RecentFirings;
-use super::sensor_check::{OdometryCheck, Shown};
+use super::sensor_check::{OdometryCheck, Shown, YawRateCheck};
 use super::start::{self, Carried, Start};
 use super::system::System;
 use super::track::Track;
@@ -57,6 +57,8 @@ pub(super) struct RunState {
     pub noise: Option<NoiseLearner>,
     /// Wheel odometry checked against the ranges.
     pub odometry_check: OdometryCheck,
+    /// The gyro checked against the ranges.
+    pub gyro_check: YawRateCheck,
     /// The height's σ the layout leaves, where the transmitters lie in the
     /// tags' plane (see [`System::unobservable_height`]); found at the first
     /// start.
@@ -83,6 +85,7 @@ impl Checkpoint for RunState {
             (noise, other) => noise.clone_from(other),
         }
         self.odometry_check = other.odometry_check;
+        self.gyro_check = other.gyro_check;
         self.unobservable_height = other.unobservable_height;
     }
 }
@@ -139,11 +142,12 @@ impl RunState {
             search: (receivers == 1 && config.pair_bias.is_none())
                 .then(|| Box::new(HeadingSearch::new())),
             held: Box::new(HeldCopy::new()),
-            // Wheels or a gyro measure the motion the mix would guess at
-            // from the ranges alone (docs/maths.md §10.5e).
+            // Wheels measure the motion the mix would guess at from the
+            // ranges alone (docs/maths.md §10.5e); a gyro only the turn
+            // rate, and the speed is still the mix's to guess.
             mix: config
                 .motion_mix
-                .filter(|_| config.gyro.is_none() && config.odometry.is_none())
+                .filter(|_| config.odometry.is_none())
                 .map(|mix| Box::new(Mix::new(mix))),
             noise: config
                 .noise_learning
@@ -158,6 +162,7 @@ impl RunState {
                 })
                 .map(|learning| NoiseLearner::new(learning, transmitters * receivers)),
             odometry_check: OdometryCheck::new(),
+            gyro_check: YawRateCheck::new(),
             unobservable_height: None,
         }
     }

@@ -1,7 +1,7 @@
-//! Wheel odometry checked against the ranges before the filter trusts it
-//! (docs/maths.md §10.5g): a rate the wheels read is compared with the
-//! filter's own estimate of that rate while the ranges alone drive it,
-//! and its sign and scale are judged from the two.
+//! Wheel odometry and a gyro checked against the ranges before the filter
+//! trusts them (docs/maths.md §10.5g): a rate the wheels or the gyro read
+//! is compared with what the track shows of that rate while the ranges
+//! alone drive it, and its sign and scale are judged from the two.
 //!
 //! Until a channel (the speed, the yaw rate) is judged, its readings are
 //! fused only where they read no motion (within three σ of zero: whatever
@@ -19,6 +19,8 @@
 //! reported. A channel whose `k` is near zero (a wheel that reads
 //! nothing) is never fused.
 
+use crate::track::measure::{GyroRate, GyroSettings};
+
 /// How far a channel's scale may be from 1 and still agree, in the scale
 /// state's prior σs (its own bound).
 const AGREES_WITHIN: f64 = 3.0;
@@ -32,8 +34,18 @@ const EXCITED_SIGMAS: f64 = 3.0;
 const STILL_SIGMAS: f64 = 3.0;
 /// A scale below this in magnitude reads nothing of the rate.
 const DEAD: f64 = 0.1;
+/// How long the yaw rate's recent mean, which must read no turn for a
+/// reading on probation to be fused, looks back, seconds.
+const RECENT: f64 = 0.5;
 /// The longest gap between readings integrated, seconds.
 const MAX_STEP: f64 = 0.1;
+/// The most windows an episode adds up (a long steady turn is compared
+/// every few seconds; its lag is the same at both ends).
+const EPISODE_WINDOWS: usize = 6;
+/// How far a gyro's scale may be from 1 and still agree: it has no scale
+/// state, and within this the motion model's yaw-rate noise takes the
+/// rest.
+const GYRO_REACH: f64 = 0.2;
 
 /// What the ranges say of a sensor's channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,15 +79,70 @@ pub(super) struct Shown {
     pub heading: f64,
 }
 
+/// Sums over the compared turns (or drives) for the scale `k` of
+/// `a ≈ k b`, `a` the readings' integral and `b` the change shown, of σ
+/// `σ_b`: `Σ a b`, `Σ b²`, `Σ b² σ_b²` and `Σ σ_b²`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    sums: [f64; 4],
+    count: usize,
+}
+
+impl Moments {
+    fn add(&mut self, a: f64, b: f64, spread: f64) {
+        let variance = spread * spread;
+        for (sum, term) in self
+            .sums
+            .iter_mut()
+            .zip([a * b, b * b, b * b * variance, variance])
+        {
+            *sum += term;
+        }
+        self.count += 1;
+    }
+
+    /// `k` and its relative σ, from the first on (each is several
+    /// windows).
+    fn scale(&self) -> Option<(f64, f64)> {
+        let [ab, bb, bbs, ss] = self.sums;
+        // k = Σab/Σb², less its shrinking by the errors in b (Σb² holds
+        // their Σσ² too); relative σ √(Σb²σ²)/Σb².
+        let scale = ab / (bb - ss);
+        (self.count >= 1 && scale.is_finite()).then(|| (scale, bbs.sqrt() / bb))
+    }
+}
+
+/// One turn (or drive) as its windows add up: the readings' integral and
+/// the change shown over all of them, the largest σ of a window's change,
+/// its windows so far and the quiet ones at its end.
+#[derive(Debug, Clone, Copy, Default)]
+struct Episode {
+    read: f64,
+    shown: f64,
+    spread: f64,
+    windows: usize,
+    quiet: usize,
+}
+
 /// The readings' integrals against what the track shows, window by
 /// window, and the verdict they come to.
+///
+/// Windows are added up into episodes, a turn (or a drive) from the first
+/// window in which either change is clearly away from zero to the second
+/// quiet one after (or at most [`EPISODE_WINDOWS`]), and the episodes
+/// compared. Window by window, the track's change lags and is smeared
+/// across the next windows (its motion model foresees no turn, and the
+/// readings of one are not fused until judged): a window's `b` is smaller
+/// than its `a` at a turn's start and larger after its end, shrinking `k`
+/// or, chosen by `a`, inflating it (by a third on the trolley analog's
+/// corners). Over a whole episode the smear adds up to nothing, and the
+/// change shown is the difference of its ends, of about one window's σ
+/// however long it is.
 #[derive(Debug, Clone, Copy)]
 struct Scale {
     verdict: Verdict,
-    /// `Σ a b`, `Σ b²`, `Σ b² σ_b²` and `Σ σ_b²` over the windows
-    /// compared, `a` the readings' integral and `b` the change shown.
-    moments: [f64; 4],
-    windows: usize,
+    moments: Moments,
+    episode: Episode,
     /// The latest reading's time.
     last: f64,
 }
@@ -84,8 +151,8 @@ impl Scale {
     fn new() -> Self {
         Self {
             verdict: Verdict::Unchecked,
-            moments: [0.0; 4],
-            windows: 0,
+            moments: Moments::default(),
+            episode: Episode::default(),
             last: f64::NEG_INFINITY,
         }
     }
@@ -98,28 +165,46 @@ impl Scale {
         (self.verdict == Verdict::Unchecked).then_some(step)
     }
 
-    /// Compares one window: the readings' integral `a` against the change
-    /// `b` the track shows, of σ `spread`; judges the channel once `k` is
-    /// known to [`JUDGED_AT`], a scale within `reach` of 1 agreeing.
+    /// Forgets the episode open (the track's change is no longer shown).
+    fn interrupt(&mut self) {
+        self.episode = Episode::default();
+    }
+
+    /// Adds one window, the readings' integral `a` against the change `b`
+    /// the track shows, of σ `spread`, to its episode; judges the channel
+    /// once `k` is known to [`JUDGED_AT`], a scale within `reach` of 1
+    /// agreeing.
     fn compare(&mut self, a: f64, b: f64, spread: f64, reach: f64) {
-        if !(a.is_finite() && b.is_finite() && spread.is_finite())
-            || b.abs() <= EXCITED_SIGMAS * spread
-        {
+        if !(a.is_finite() && b.is_finite() && spread.is_finite()) {
+            self.interrupt();
             return;
         }
-        self.moments[0] += a * b;
-        self.moments[1] += b * b;
-        self.moments[2] += b * b * spread * spread;
-        self.moments[3] += spread * spread;
-        self.windows += 1;
-        let [ab, bb, bbs, ss] = self.moments;
-        // k = Σab/Σb², less its shrinking by the errors in b (Σb² holds
-        // their Σσ² too); relative σ √(Σb²σ²)/Σb².
-        let scale = ab / (bb - ss);
-        let relative = bbs.sqrt() / bb;
-        if self.windows < 2 || !scale.is_finite() {
+        let active = a.abs().max(b.abs()) > EXCITED_SIGMAS * spread;
+        let episode = &mut self.episode;
+        if episode.windows == 0 && !active {
             return;
         }
+        episode.read += a;
+        episode.shown += b;
+        episode.spread = episode.spread.max(spread);
+        episode.windows += 1;
+        episode.quiet = if active { 0 } else { episode.quiet + 1 };
+        if episode.quiet < 2 && episode.windows < EPISODE_WINDOWS {
+            return;
+        }
+        let Episode {
+            read,
+            shown,
+            spread,
+            ..
+        } = std::mem::take(episode);
+        if read.abs().max(shown.abs()) <= EXCITED_SIGMAS * spread {
+            return;
+        }
+        self.moments.add(read, shown, spread);
+        let Some((scale, relative)) = self.moments.scale() else {
+            return;
+        };
         // Agreeing needs `k` only within the scale state's reach, two σ
         // and all; contradicting, `k` well enough to divide by.
         let sigma = relative * scale.abs();
@@ -190,7 +275,10 @@ impl SpeedCheck {
                     }
                 }
                 (None, Some(now)) => (self.start, self.integral) = (Some((now, time)), 0.0),
-                (_, None) => self.start = None,
+                (_, None) => {
+                    self.start = None;
+                    self.scale.interrupt();
+                }
             }
         }
         self.scale.fused(z, sigma, false)
@@ -220,21 +308,50 @@ pub(super) struct YawRateCheck {
     start: Option<([f64; 2], f64, f64)>,
     halves: [f64; 2],
     previous: Option<Course>,
+    /// The readings' mean over about the last [`RECENT`] seconds, while
+    /// unjudged.
+    recent: f64,
 }
 
 impl YawRateCheck {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         Self {
             scale: Scale::new(),
             start: None,
             halves: [0.0; 2],
             previous: None,
+            recent: 0.0,
         }
     }
 
     /// The verdict so far.
     pub fn verdict(&self) -> Verdict {
         self.scale.verdict
+    }
+
+    /// What to fuse of a gyro's reading `rate` at `time`, the track showing
+    /// `shown`; `None`: nothing. Unless `settings` trust the gyro as read,
+    /// it is on probation as the wheels' yaw rate is (see
+    /// [`OdometryCheck::take`]), a scale within 20 % of 1 agreeing, and a
+    /// reading of no turn on probation is a reading of the yaw rate alone
+    /// (see [`GyroRate::unchecked`]).
+    pub fn take_gyro(
+        &mut self,
+        time: f64,
+        rate: f64,
+        shown: Option<Shown>,
+        settings: &GyroSettings,
+    ) -> Option<GyroRate> {
+        if !settings.checked {
+            return Some(GyroRate::new(rate, settings));
+        }
+        let sigma = settings.sample_variance().sqrt();
+        let taken = self.take(time, (rate, sigma), shown, GYRO_REACH)?;
+        Some(if self.scale.verdict == Verdict::Unchecked {
+            GyroRate::unchecked(taken, settings)
+        } else {
+            GyroRate::new(taken, settings)
+        })
     }
 
     fn take(
@@ -244,7 +361,9 @@ impl YawRateCheck {
         shown: Option<Shown>,
         reach: f64,
     ) -> Option<f64> {
-        if let Some(step) = self.scale.step(time) {
+        let step = self.scale.step(time);
+        if let Some(step) = step {
+            self.recent += (z - self.recent) * (-(step / RECENT)).exp_m1().abs();
             match (self.start, shown.map(|s| s.position)) {
                 (Some((first, first_sigma, opened)), Some((now, sigma_now))) => {
                     let half = usize::from(time - opened >= 0.5 * WINDOW);
@@ -260,10 +379,20 @@ impl YawRateCheck {
                     self.halves = [0.0; 2];
                     self.previous = None;
                 }
-                (_, None) => (self.start, self.previous) = (None, None),
+                (_, None) => {
+                    (self.start, self.previous) = (None, None);
+                    self.scale.interrupt();
+                }
             }
         }
-        self.scale.fused(z, sigma, true)
+        // On probation, a reading of no turn is fused only where the last
+        // moments read none either: a turn read as a few large readings
+        // among readings of none (a rate sampled from a heading that
+        // changes in steps) must not be fused as its readings of none.
+        let still = self.recent.abs() <= STILL_SIGMAS * sigma;
+        self.scale
+            .fused(z, sigma, true)
+            .filter(|_| still || step.is_none())
     }
 
     /// Closes a window from `first` (σ `first_sigma`) to `now`: its course,
@@ -284,14 +413,23 @@ impl YawRateCheck {
             sigma: spread / length,
             second_half: self.halves[1],
         });
-        if let (Some(previous), Some(course)) = (self.previous, course) {
-            let turned = crate::geometry::wrap_angle(course.course - previous.course);
-            // More than a quarter turn in a window: a reversal, not a turn.
-            if turned.abs() < std::f64::consts::FRAC_PI_2 {
-                let read = previous.second_half + self.halves[0];
-                self.scale
-                    .compare(read, turned, previous.sigma.hypot(course.sigma), reach);
+        let turned = match (self.previous, course) {
+            (Some(previous), Some(course)) => {
+                let turned = crate::geometry::wrap_angle(course.course - previous.course);
+                // More than a quarter turn in a window: a reversal, not a
+                // turn.
+                (turned.abs() < std::f64::consts::FRAC_PI_2).then(|| {
+                    let read = previous.second_half + self.halves[0];
+                    (read, turned, previous.sigma.hypot(course.sigma))
+                })
             }
+            _ => None,
+        };
+        match turned {
+            Some((read, turned, spread)) => self.scale.compare(read, turned, spread, reach),
+            // An episode's windows must follow on for its changes to add
+            // up to the change between its ends.
+            None => self.scale.interrupt(),
         }
         self.previous = course;
     }
@@ -369,7 +507,7 @@ impl OdometryCheck {
 mod tests {
     use super::*;
 
-    /// Feeds 6 s of readings at 50 Hz of a body driving 0.5 m/s on a turn
+    /// Feeds 12 s of readings at 50 Hz of a body driving 0.5 m/s on a turn
     /// of `yaw_rate(t)` read `scale` times, its position shown to 5 mm.
     fn fed(
         check: &mut YawRateCheck,
@@ -377,7 +515,7 @@ mod tests {
         scale: f64,
     ) -> Vec<Option<f64>> {
         let (mut heading, mut position) = (0.0_f64, [0.0, 0.0]);
-        (0..300)
+        (0..600)
             .map(|k| {
                 let t = f64::from(k) * 0.02;
                 let w = yaw_rate(t);
@@ -438,7 +576,8 @@ mod tests {
     fn a_flipped_speed_is_found() {
         let mut check = SpeedCheck::new();
         let mut taken = Vec::new();
-        for k in 0..200 {
+        // Eight seconds: the first episode closes after six windows.
+        for k in 0..400 {
             let t = f64::from(k) * 0.02;
             let shown = Shown {
                 position: ([0.5 * t, 0.0], 0.005),
@@ -452,5 +591,49 @@ mod tests {
         );
         let last = taken.last().unwrap().unwrap();
         assert!((last - 0.5).abs() < 0.01, "{last}");
+    }
+
+    /// A track that shows each turn 0.4 s late (as a filter whose motion
+    /// model foresees no turn does): corners of 90° at 0.4 rad/s between
+    /// straights, read by a right gyro, are judged to agree, `k` within a
+    /// few percent of 1. Window by window, `k` came out a tenth to a third
+    /// off on the trolley analog's corners.
+    #[test]
+    fn a_track_late_in_its_turns_still_judges_a_right_rate() {
+        // Yaw rate: 2 s straight, then a quarter turn at 0.4 rad/s, over
+        // and over.
+        let turn = std::f64::consts::FRAC_PI_2 / 0.4;
+        let rate = |t: f64| {
+            if t.rem_euclid(2.0 + turn) < 2.0 {
+                0.0
+            } else {
+                0.4
+            }
+        };
+        let step = 0.01;
+        // Positions at every step, driven at 0.5 m/s.
+        let (mut heading, mut position) = (0.0_f64, [0.0, 0.0]);
+        let mut path = Vec::new();
+        for k in 0..4000 {
+            let t = f64::from(k) * step;
+            heading += rate(t) * step;
+            position[0] += 0.5 * heading.cos() * step;
+            position[1] += 0.5 * heading.sin() * step;
+            path.push((position, heading));
+        }
+        let mut check = YawRateCheck::new();
+        for (k, &(_, _)) in path.iter().enumerate().skip(40) {
+            let t = k as f64 * step;
+            let (late, late_heading) = path[k - 40];
+            let shown = Shown {
+                position: (late, 0.01),
+                heading: late_heading,
+            };
+            check.take(t, (rate(t), 0.02), Some(shown), 0.2);
+        }
+        let Verdict::Agrees { scale } = check.verdict() else {
+            panic!("{:?}", check.verdict());
+        };
+        assert!((scale - 1.0).abs() < 0.05, "{scale}");
     }
 }
