@@ -72,7 +72,7 @@ fn an_unconfigured_antenna_delay_is_learnt() {
         squared += (offset - 0.1).powi(2);
     }
     // Measured: 8.8 mm RMS over these 12 seeds, 7.5 mm over 20, σ about 5.6 mm
-    // (examples/range_offset.rs); the pair biases' common part (24 pairs of
+    // (`usat consistency`); the pair biases' common part (24 pairs of
     // 60 mm, wandering over 1 s) limits it to a few millimetres by 10 s.
     let error = (squared / seeds.count() as f64).sqrt();
     assert!(error <= 0.010, "offset learnt to {error} m");
@@ -377,4 +377,77 @@ fn standing_is_no_worse_than_moving() {
         stood <= 1.1 * moved,
         "heading error / σ: standing {stood}, moving {moved}"
     );
+}
+
+/// The paper's ultrasonic room with every range 0.1 m long, the offset
+/// learnt as a state (off by default for ultrasound: learning one that is
+/// not there costs what the bound says it must): the position is within
+/// 1.25× of the bound of an estimator that knows the path and not the
+/// offset, where the filter without the state is ten times off, and the
+/// offset is learnt to 10 mm by the run's end, its σ covering the error.
+#[test]
+fn an_ultrasonic_delay_is_learnt_as_the_bound_allows() {
+    use usat::Estimator;
+    use usat::bound::PathBound;
+    let learning = usat::TightEkfConfig {
+        range_offset: Some(usat::RangeOffsetSettings::default()),
+        ..usat::TightEkfConfig::default()
+    };
+    for speed in [0.0, 1.0] {
+        let mut scenario = Scenario::paper(speed);
+        scenario.noise.range_bias = 0.1;
+        let seeds = 1..=8;
+        let rms = |config: usat::TightEkfConfig| {
+            let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+            let traces = ErrorTrace::runs(&scenario, seeds.clone(), make).unwrap();
+            mean_over(&traces, |t| t.position_rms(0.0, f64::INFINITY)).unwrap()
+        };
+        let bound = PathBound {
+            offset_prior_sigma: Some(usat::RangeOffsetSettings::default().prior_sigma),
+            ..PathBound::default()
+        };
+        let mut bounds = 0.0;
+        for seed in seeds.clone() {
+            let along = bound.along(&scenario, seed).unwrap();
+            let times: Vec<f64> = along
+                .points()
+                .iter()
+                .map(|p| p.time)
+                .filter(|t| *t >= 0.0)
+                .collect();
+            bounds += along.position_rms(times).unwrap() / 8.0;
+        }
+        let (learnt, ignored) = (rms(learning), rms(usat::TightEkfConfig::default()));
+        // Measured (these 8 seeds): 8.3 mm standing against the bound's
+        // 7.7 mm, 7.2 mm at 1 m/s against 8.1 mm (the offset's error is one
+        // draw a run: eight runs scatter by a quarter); without the state
+        // 75 and 72 mm.
+        assert!(
+            learnt <= 1.25 * bounds,
+            "{speed} m/s: {learnt} m, bound {bounds} m"
+        );
+        assert!(
+            learnt <= 0.2 * ignored,
+            "{speed} m/s: {learnt} m, without {ignored} m"
+        );
+        let mut squared = 0.0;
+        for seed in seeds.clone() {
+            let mut filter =
+                TightEkf::new(learning, &scenario.transmitters, scenario.body.clone()).unwrap();
+            for firing in scenario.simulate(seed).unwrap() {
+                filter.update(&firing.event).unwrap();
+            }
+            let (offset, sigma) = filter.state_entry("range_offset").unwrap();
+            assert!(
+                (offset - 0.1).abs() <= 4.0 * sigma,
+                "{offset} m, σ {sigma} m"
+            );
+            squared += (offset - 0.1).powi(2) / 8.0;
+        }
+        assert!(
+            squared.sqrt() <= 0.010,
+            "{speed} m/s: offset to {} m",
+            squared.sqrt()
+        );
+    }
 }

@@ -122,6 +122,7 @@ fn one_receiver_with_odometry_is_tracked_near_the_bound_of_a_known_path() {
         alpha_prior_sigma: Some(config.alpha_prior_sigma),
         known_height: false,
         speed_scale_sigma: None,
+        offset_prior_sigma: None,
     };
     let quantiles = [-1.534, -0.887, -0.489, -0.157, 0.157, 0.489, 0.887, 1.534];
     let (mut filter, mut known) = (0.0, 0.0);
@@ -158,6 +159,7 @@ fn odometry_of_unknown_scale_is_tracked_at_the_bound() {
         alpha_prior_sigma: Some(config.alpha_prior_sigma),
         known_height: false,
         speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
+        offset_prior_sigma: None,
     };
     let (mut filter, mut known, mut n) = (0.0, 0.0, 0);
     for seed in 1..=40 {

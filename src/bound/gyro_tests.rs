@@ -127,6 +127,7 @@ fn standing_with_white_ranges_the_position_is_the_standing_bound() {
         cycles,
         alpha_prior_sigma: None,
         known_height: true,
+        offset_prior_sigma: None,
     }
     .at(&scenario.transmitters, &scenario.body, &pose)
     .unwrap();

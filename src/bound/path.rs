@@ -9,18 +9,18 @@
 //! know the path but for its length: [`PathBound::speed_scale_sigma`] adds
 //! that scale as a sixth unknown, the bound such a filter can reach.
 
-use nalgebra::{Matrix3x6, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 
-use super::standing::{ALPHA, PSI, Z, remove_known};
+use super::standing::{ALPHA, OFFSET, PSI, Z, remove_known};
 use super::{Along, AxisErrors, BoundPoint, PoseBound};
 use crate::error::Result;
 use crate::settings::{MAX_RATIO, Settings, spread};
 use crate::sim::Scenario;
 
-/// The unknowns: the standing bound's five, of the start, and the path's
+/// The unknowns: the standing bound's six, of the start, and the path's
 /// length scale.
-const UNKNOWNS: usize = 6;
-const SCALE: usize = 5;
+const UNKNOWNS: usize = 7;
+const SCALE: usize = 6;
 
 /// What the bound assumes beside the path: which of the height, `α` and
 /// the path's length are known. The ranges' noise is the scenario's.
@@ -52,6 +52,11 @@ pub struct PathBound {
     /// `None` when it is known (perfect wheels).
     #[cfg_attr(feature = "serde", serde(default))]
     pub speed_scale_sigma: Option<f64>,
+    /// A common offset of every range is unknown, with this spread before
+    /// any range, as [`StandingBound::offset_prior_sigma`](crate::bound::StandingBound::offset_prior_sigma);
+    /// `None` when it is known.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub offset_prior_sigma: Option<f64>,
 }
 
 impl Default for PathBound {
@@ -62,6 +67,7 @@ impl Default for PathBound {
             alpha_prior_sigma: Some(0.005),
             known_height: false,
             speed_scale_sigma: None,
+            offset_prior_sigma: None,
         }
     }
 }
@@ -71,6 +77,7 @@ impl Settings for PathBound {
         let spreads = [
             ("alpha_prior_sigma", self.alpha_prior_sigma),
             ("speed_scale_sigma", self.speed_scale_sigma),
+            ("offset_prior_sigma", self.offset_prior_sigma),
         ];
         for (name, sigma) in spreads {
             if let Some(sigma) = sigma {
@@ -98,6 +105,9 @@ impl PathBound {
         }
         if let Some(sigma) = self.speed_scale_sigma {
             information[(SCALE, SCALE)] = 1.0 / (sigma * sigma);
+        }
+        if let Some(sigma) = self.offset_prior_sigma {
+            information[(OFFSET, OFFSET)] = 1.0 / (sigma * sigma);
         }
         let mut start = None;
         let mut points = Vec::new();
@@ -129,6 +139,7 @@ impl PathBound {
                     u.z,
                     u.dot(&turned),
                     distance,
+                    1.0,
                     u.dot(&moved),
                 ]);
                 information += g * g.transpose() / variance;
@@ -139,12 +150,13 @@ impl PathBound {
                 (PSI, !heading_seen),
                 (ALPHA, self.alpha_prior_sigma.is_none()),
                 (SCALE, self.speed_scale_sigma.is_none()),
+                (OFFSET, self.offset_prior_sigma.is_none()),
             ];
             let Ok(covariance) = remove_known(information, &known) else {
                 continue;
             };
             // The body's position now, as a function of the unknowns.
-            let mut jacobian = Matrix3x6::zeros();
+            let mut jacobian = SMatrix::<f64, 3, UNKNOWNS>::zeros();
             jacobian[(0, 0)] = 1.0;
             jacobian[(1, 1)] = 1.0;
             jacobian[(2, Z)] = if self.known_height { 0.0 } else { 1.0 };

@@ -43,17 +43,25 @@ pub struct StandingBound {
     pub alpha_prior_sigma: Option<f64>,
     /// The height is known (a robot on a level floor).
     pub known_height: bool,
+    /// A common offset `b` of every range (an antenna delay, an
+    /// ultrasonic d₀) is unknown, with this spread before any range (0.2 m:
+    /// the tight filter's [`RangeOffsetSettings`](crate::track::RangeOffsetSettings)
+    /// prior); `None` when it is known.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub offset_prior_sigma: Option<f64>,
 }
 
 impl Default for StandingBound {
     /// One cycle of ranges at the paper's 6 mm, `α` known to ±0.5 %, the
-    /// height unknown: what the tight filter assumes by default.
+    /// height unknown, no range offset: what the tight filter assumes by
+    /// default.
     fn default() -> Self {
         Self {
             range_sigma: 0.006,
             cycles: 1,
             alpha_prior_sigma: Some(0.005),
             known_height: false,
+            offset_prior_sigma: None,
         }
     }
 }
@@ -69,15 +77,18 @@ impl Settings for StandingBound {
         }
         self.alpha_prior_sigma.map_or(Ok(()), |sigma| {
             spread("alpha_prior_sigma", sigma, MAX_RATIO)
-        })
+        })?;
+        self.offset_prior_sigma
+            .map_or(Ok(()), |sigma| length("offset_prior_sigma", sigma))
     }
 }
 
-/// The states of the bound: x, y, z, ψ, α.
-pub(super) const STATES: usize = 5;
+/// The states of the bound: x, y, z, ψ, α and the common range offset.
+pub(super) const STATES: usize = 6;
 pub(super) const Z: usize = 2;
 pub(super) const PSI: usize = 3;
 pub(super) const ALPHA: usize = 4;
+pub(super) const OFFSET: usize = 5;
 
 /// The bound `J⁻¹` of information `J` with the states `known` flags as
 /// known taken out: each one's row and column cleared and a one on the
@@ -125,6 +136,7 @@ impl StandingBound {
             (Z, self.known_height),
             (PSI, !heading_seen),
             (ALPHA, self.alpha_prior_sigma.is_none()),
+            (OFFSET, self.offset_prior_sigma.is_none()),
         ];
         let covariance = remove_known(information, &known)?;
         let variance = |k: usize, is_known: bool| if is_known { 0.0 } else { covariance[(k, k)] };
@@ -142,9 +154,9 @@ impl StandingBound {
         })
     }
 
-    /// The Fisher information of every cycle's ranges and the α prior:
-    /// each range `α·|R_j − T_i|` adds `g gᵀ/σ²` with `g` its derivative
-    /// at `α = 1` (the unit line of sight, its lever arm on ψ, the range).
+    /// The Fisher information of every cycle's ranges and the priors: each
+    /// range `α·|R_j − T_i| + b` adds `g gᵀ/σ²` with `g` its derivative at
+    /// `α = 1` (the unit line of sight, its lever arm on ψ, the range, 1).
     fn information(
         &self,
         transmitters: &[Transmitter],
@@ -168,13 +180,16 @@ impl StandingBound {
                     continue;
                 }
                 let u = d / range;
-                let g = SVector::<f64, STATES>::from([u.x, u.y, u.z, u.dot(&turned), range]);
+                let g = SVector::<f64, STATES>::from([u.x, u.y, u.z, u.dot(&turned), range, 1.0]);
                 information += g * g.transpose();
             }
         }
         information *= self.cycles as f64 / (self.range_sigma * self.range_sigma);
         if let Some(sigma) = self.alpha_prior_sigma {
             information[(ALPHA, ALPHA)] += 1.0 / (sigma * sigma);
+        }
+        if let Some(sigma) = self.offset_prior_sigma {
+            information[(OFFSET, OFFSET)] += 1.0 / (sigma * sigma);
         }
         information
     }
@@ -266,6 +281,53 @@ mod tests {
             let b = told.at(&layout, &Body::paper(), &pose).unwrap();
             assert!(b.position.x <= unknown.position.x && b.position.p < unknown.position.p);
         }
+    }
+
+    /// An unknown common offset costs the ceiling's layout, where it
+    /// trades with the height and α, far more than a ring of transmitters
+    /// around the body at its height with α known (a radio room), where a
+    /// constant is unlike every other state's signature.
+    #[test]
+    fn an_unknown_offset_costs_most_under_a_ceiling() {
+        let pose = Pose::new(2.0, 1.5, 0.0, 0.4);
+        let cost = |layout: &[Transmitter], alpha: Option<f64>| {
+            let known = StandingBound {
+                cycles: 20,
+                alpha_prior_sigma: alpha,
+                ..StandingBound::default()
+            };
+            let unknown = StandingBound {
+                offset_prior_sigma: Some(0.2),
+                ..known
+            };
+            let body = Body::paper();
+            let (a, b) = (
+                known.at(layout, &body, &pose).unwrap(),
+                unknown.at(layout, &body, &pose).unwrap(),
+            );
+            b.position.p / a.position.p
+        };
+        let ceiling = cost(&paper_layout_sloped(), Some(0.005));
+        let ring: Vec<Transmitter> = (0..8)
+            .map(|k| {
+                let angle = f64::from(k) * std::f64::consts::FRAC_PI_4;
+                let (s, c) = angle.sin_cos();
+                // Alternately above and below the tags: the height is seen.
+                let z = if k % 2 == 0 { 1.5 } else { -0.5 };
+                Transmitter::new(k, 2.0 + 3.0 * c, 1.5 + 3.0 * s, z)
+            })
+            .collect();
+        let around = cost(&ring, None);
+        assert!(ceiling > 1.3, "ceiling: {ceiling}×");
+        assert!((1.0..1.1).contains(&around), "around: {around}×");
+        assert!(
+            StandingBound {
+                offset_prior_sigma: Some(f64::NAN),
+                ..StandingBound::default()
+            }
+            .at(&paper_layout_sloped(), &Body::paper(), &pose)
+            .is_err()
+        );
     }
 
     #[test]

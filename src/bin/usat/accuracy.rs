@@ -162,6 +162,7 @@ fn run_path(o: &PathOptions) -> Result<(), Failure> {
             alpha_prior_sigma,
             known_height,
             speed_scale_sigma: o.speed_scale_sigma,
+            offset_prior_sigma: filter.range_offset.map(|r| r.prior_sigma),
         }
         .along(&scenario, o.seed)
     };
@@ -319,6 +320,7 @@ height {label}"
                 cycles,
                 alpha_prior_sigma,
                 known_height,
+                offset_prior_sigma: filter.range_offset.map(|r| r.prior_sigma),
             }
             .at(&transmitters, &body, &pose)?;
             pose_row(label, cycles, &bound, csv);

@@ -194,6 +194,7 @@ fn path_bound_rms(
         alpha_prior_sigma: config.estimate_alpha.then_some(config.alpha_prior_sigma),
         known_height: config.known_height.is_some(),
         speed_scale_sigma: config.odometry.map(|o| o.speed_scale_sigma),
+        offset_prior_sigma: config.range_offset.map(|r| r.prior_sigma),
     };
     let mut bounds = Vec::with_capacity(traces.len());
     for (seed, trace) in (1..).zip(traces) {

@@ -18,7 +18,12 @@ fn moving_track_of(config: TightEkfConfig) -> (System, Track) {
     (x[X], x[Y], x[PSI], x[crate::track::motion::ALPHA]) = (2.0, 2.0, 0.3, 1.0);
     x[FIRST_OWN] = 0.5;
     let p = FitCovariance::identity() * 1e-4;
-    let start = Start { x, p, time: 0.0 };
+    let start = Start {
+        x,
+        p,
+        time: 0.0,
+        offset: None,
+    };
     let track = Track::from_start(&filter.system, &start, 0.0, false);
     (filter.system, track)
 }

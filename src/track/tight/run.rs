@@ -236,6 +236,9 @@ impl RunState {
                     start.x[k] = 0.0;
                     start.p.row_mut(k).fill(0.0);
                     start.p.column_mut(k).fill(0.0);
+                    if let Some(offset) = start.offset.as_mut() {
+                        offset.cross[k] = 0.0;
+                    }
                 }
             }
         }

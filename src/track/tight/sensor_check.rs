@@ -34,8 +34,8 @@ const EXCITED_SIGMAS: f64 = 3.0;
 const STILL_SIGMAS: f64 = 3.0;
 /// A scale below this in magnitude reads nothing of the rate.
 const DEAD: f64 = 0.1;
-/// How long the yaw rate's recent mean, which must read no turn for a
-/// reading on probation to be fused, looks back, seconds.
+/// How long after a reading of a turn a reading of none on probation is
+/// not fused, seconds.
 const RECENT: f64 = 0.5;
 /// The longest gap between readings integrated, seconds.
 const MAX_STEP: f64 = 0.1;
@@ -308,9 +308,8 @@ pub(super) struct YawRateCheck {
     start: Option<([f64; 2], f64, f64)>,
     halves: [f64; 2],
     previous: Option<Course>,
-    /// The readings' mean over about the last [`RECENT`] seconds, while
-    /// unjudged.
-    recent: f64,
+    /// When a reading last read a turn.
+    turning: f64,
 }
 
 impl YawRateCheck {
@@ -320,7 +319,7 @@ impl YawRateCheck {
             start: None,
             halves: [0.0; 2],
             previous: None,
-            recent: 0.0,
+            turning: f64::NEG_INFINITY,
         }
     }
 
@@ -331,10 +330,17 @@ impl YawRateCheck {
 
     /// What to fuse of a gyro's reading `rate` at `time`, the track showing
     /// `shown`; `None`: nothing. Unless `settings` trust the gyro as read,
-    /// it is on probation as the wheels' yaw rate is (see
-    /// [`OdometryCheck::take`]), a scale within 20 % of 1 agreeing, and a
-    /// reading of no turn on probation is a reading of the yaw rate alone
-    /// (see [`GyroRate::unchecked`]).
+    /// nothing is fused until the ranges have judged it, a scale within
+    /// 20 % of 1 agreeing.
+    ///
+    /// Not even its readings of no turn, as the wheels' are: fused as
+    /// `ω + b`, a reading of no turn at a stop ties the bias `b` to `−ω`,
+    /// and the ranges, showing the turn that follows while its readings
+    /// wait, then drive `b` by the turn's rate (to −0.1 rad/s within 5 s on
+    /// the trolley analog); fused as `ω` alone, 100 of them a second pin
+    /// the turn rate to zero at every turn's start until they stop, and
+    /// held the trolley analog's heading at 4.8° RMS until judged, against
+    /// 1.9° for its ranges alone.
     pub fn take_gyro(
         &mut self,
         time: f64,
@@ -346,12 +352,10 @@ impl YawRateCheck {
             return Some(GyroRate::new(rate, settings));
         }
         let sigma = settings.sample_variance().sqrt();
-        let taken = self.take(time, (rate, sigma), shown, GYRO_REACH)?;
-        Some(if self.scale.verdict == Verdict::Unchecked {
-            GyroRate::unchecked(taken, settings)
-        } else {
-            GyroRate::new(taken, settings)
-        })
+        let taken = self.take(time, (rate, sigma), shown, GYRO_REACH);
+        taken
+            .filter(|_| self.scale.verdict != Verdict::Unchecked)
+            .map(|rate| GyroRate::new(rate, settings))
     }
 
     fn take(
@@ -361,9 +365,10 @@ impl YawRateCheck {
         shown: Option<Shown>,
         reach: f64,
     ) -> Option<f64> {
-        let step = self.scale.step(time);
-        if let Some(step) = step {
-            self.recent += (z - self.recent) * (-(step / RECENT)).exp_m1().abs();
+        if z.abs() > STILL_SIGMAS * sigma {
+            self.turning = time;
+        }
+        if let Some(step) = self.scale.step(time) {
             match (self.start, shown.map(|s| s.position)) {
                 (Some((first, first_sigma, opened)), Some((now, sigma_now))) => {
                     let half = usize::from(time - opened >= 0.5 * WINDOW);
@@ -385,14 +390,15 @@ impl YawRateCheck {
                 }
             }
         }
-        // On probation, a reading of no turn is fused only where the last
-        // moments read none either: a turn read as a few large readings
-        // among readings of none (a rate sampled from a heading that
-        // changes in steps) must not be fused as its readings of none.
-        let still = self.recent.abs() <= STILL_SIGMAS * sigma;
-        self.scale
-            .fused(z, sigma, true)
-            .filter(|_| still || step.is_none())
+        // On probation, a reading of no turn is fused only where no reading
+        // of the last moments read one: a turn read as a few large
+        // readings among readings of none (a rate sampled from a heading
+        // that changes in steps) must not be fused as its readings of none.
+        let fused = self.scale.fused(z, sigma, true);
+        match self.scale.verdict {
+            Verdict::Unchecked => fused.filter(|_| time - self.turning >= RECENT),
+            _ => fused,
+        }
     }
 
     /// Closes a window from `first` (σ `first_sigma`) to `now`: its course,

@@ -37,6 +37,18 @@ pub(super) struct Start {
     pub x: FitState,
     pub p: FitCovariance,
     pub time: f64,
+    /// The common range offset as the fit's ranges leave it, where the
+    /// filter has one to learn (a first start).
+    pub offset: Option<OffsetStart>,
+}
+
+/// The common range offset at a start: its mean and variance, and its
+/// covariance with each of the fit's states.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct OffsetStart {
+    pub mean: f64,
+    pub variance: f64,
+    pub cross: FitState,
 }
 
 /// What a lost track still knows and a restart keeps: the air (α) and the
@@ -206,6 +218,9 @@ pub(super) struct Problem<'a, M> {
     pub(super) extra_variance: f64,
     /// Earliest reception, seconds.
     pub(super) earliest: f64,
+    /// The common range offset's prior variance, where the filter learns
+    /// one and this is its first start.
+    pub(super) offset_prior: Option<f64>,
 }
 
 impl<'a, M: Motion> Problem<'a, M> {
@@ -257,6 +272,8 @@ impl<'a, M: Motion> Problem<'a, M> {
             robust_alpha: carried.is_none(),
             extra_variance: c.pair_bias.map_or(0.0, |b| b.sigma * b.sigma),
             earliest,
+            // A restart's offset is the one the lost track learnt.
+            offset_prior: carried.is_none().then(|| system.offset_prior()).flatten(),
         })
     }
 
@@ -379,9 +396,9 @@ impl<'a, M: Motion> Problem<'a, M> {
     fn solve(&self, mut x: FitState, inliers_of: Option<&FitState>) -> Option<(FitState, f64)> {
         let mut cost = f64::INFINITY;
         for _ in 0..ITERATIONS {
-            let (a, b, c) = self.normal_equations(&x, inliers_of, true)?;
-            cost = c;
-            let step = a.cholesky()?.solve(&b);
+            let normal = self.normal_equations(&x, inliers_of, true)?;
+            cost = normal.cost;
+            let step = normal.a.cholesky()?.solve(&normal.b);
             x += step;
             x[PSI] = wrap_angle(x[PSI]);
             if !x.iter().all(|v| v.is_finite()) {
@@ -408,7 +425,8 @@ impl<'a, M: Motion> Problem<'a, M> {
     /// (from the inliers, unweighted) widened by the process noise over
     /// half the window, and a check that the ranges fit as their noise says.
     fn finish(&self, x: FitState) -> Option<Start> {
-        let (a, _, cost) = self.normal_equations(&x, Some(&x), false)?;
+        let normal = self.normal_equations(&x, Some(&x), false)?;
+        let (a, cost) = (normal.a, normal.cost);
         let inliers = self.inliers(&x);
         let unknowns = unconstrained(&self.free);
         // Most ranges explained, and the rest fitting as their noise says.
@@ -422,7 +440,27 @@ impl<'a, M: Motion> Problem<'a, M> {
         if misfit > MAX_MISFIT {
             return None;
         }
-        let mut p = a.cholesky()?.inverse() * misfit.max(1.0);
+        let mut p = a.cholesky()?.inverse();
+        let (mut x, mut offset) = (x, None);
+        if let Some(prior) = self.offset_prior {
+            let (start, p_offset) = joint_with_offset(&normal, &p, prior);
+            // Where the layout cannot tell the height, it trades with the
+            // offset almost exactly (every range's row in z nearly the
+            // same constant): the ranges cannot place both, and the step
+            // would move the height by metres. Both stay where the fit put
+            // them, with the joint covariance.
+            let flat = self.system.unobservable_height(x[Z]).is_some();
+            if !flat {
+                x += start.cross;
+            }
+            offset = Some(OffsetStart {
+                mean: if flat { 0.0 } else { start.mean },
+                variance: start.variance * misfit.max(1.0),
+                cross: p_offset * misfit.max(1.0),
+            });
+            p = start_covariance(&p, &p_offset, start.variance);
+        }
+        p *= misfit.max(1.0);
         let half_window = 0.5 * (self.time - self.earliest);
         for (k, free) in self.free.iter().enumerate() {
             if *free {
@@ -430,6 +468,9 @@ impl<'a, M: Motion> Problem<'a, M> {
             } else {
                 p.row_mut(k).fill(0.0);
                 p.column_mut(k).fill(0.0);
+                if let Some(offset) = offset.as_mut() {
+                    offset.cross[k] = 0.0;
+                }
             }
         }
         let mut p = 0.5 * (p + p.transpose());
@@ -446,6 +487,7 @@ impl<'a, M: Motion> Problem<'a, M> {
             x,
             p,
             time: self.time,
+            offset,
         })
     }
 
@@ -468,4 +510,47 @@ impl<'a, M: Motion> Problem<'a, M> {
             })
             .count()
     }
+}
+
+/// The fit's ranges with a common offset `b` of prior mean zero and
+/// variance `prior` beside its states (docs/maths.md §10.3): the
+/// Gauss–Newton step of the joint fit from the fit's optimum at `b = 0`,
+/// and `b`'s variance and covariance with the states. Returned as an
+/// [`OffsetStart`] whose `cross` is the states' step, and `P_xb`.
+/// `normal` is the fit's at its optimum (its `b`, the gradient, zero).
+///
+/// The fit holds `b` at zero, where z and α take up a delay, and its
+/// covariance then claims them known to the ranges' noise: a filter
+/// starting from it found `b` to 2 mm in its first second, 90 mm off, on
+/// the paper's ultrasonic room. With `b` beside them, the joint
+/// information `[[A, c], [cᵀ, d]]` (`c = Σ h/σ²`, `d = Σ 1/σ² + 1/prior`)
+/// gives `P_bb = 1/(d − cᵀA⁻¹c)`, `P_xb = −A⁻¹c P_bb`,
+/// `P_xx = A⁻¹ + A⁻¹c cᵀA⁻¹ P_bb`.
+fn joint_with_offset(
+    normal: &super::start_fit::Normal,
+    inverse: &FitCovariance,
+    prior: f64,
+) -> (OffsetStart, FitState) {
+    let (column, information, gradient) = normal.offset;
+    let u = inverse * column;
+    let variance = 1.0 / (information + 1.0 / prior - column.dot(&u));
+    let p_offset = -u * variance;
+    // The joint step [Δx; Δb] = P [g_x; g_b] from the fit's optimum, where
+    // g_x is zero: the rest of it, amplified by A⁻¹ along a state the
+    // ranges barely see (a flat layout's height), would be noise.
+    let step = p_offset * gradient;
+    let mean = variance * gradient;
+    (
+        OffsetStart {
+            mean,
+            variance,
+            cross: step,
+        },
+        p_offset,
+    )
+}
+
+/// `P_xx = A⁻¹ + P_xb P_xbᵀ / P_bb` of [`joint_with_offset`].
+fn start_covariance(inverse: &FitCovariance, p_offset: &FitState, variance: f64) -> FitCovariance {
+    inverse + p_offset * p_offset.transpose() / variance
 }

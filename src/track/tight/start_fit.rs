@@ -6,26 +6,32 @@ use crate::track::motion::{ALPHA, Motion, PSI};
 
 /// The normal equations of a Gauss–Newton step as they are summed, and
 /// the cost at the state they are taken at.
-struct Normal {
-    a: FitCovariance,
-    b: FitState,
-    cost: f64,
+pub(super) struct Normal {
+    /// `A = Σ w hᵀh/σ²` and the priors' information.
+    pub a: FitCovariance,
+    /// The matching gradient.
+    pub b: FitState,
+    pub cost: f64,
+    /// A common range offset's column beside them (each range reads it with
+    /// weight 1): `Σ w h/σ²`, `Σ w/σ²` and `Σ w e/σ²`.
+    pub offset: (FitState, f64, f64),
 }
 
 impl<M: Motion> Problem<'_, M> {
-    /// `(A, b, cost)` of one Gauss–Newton step at `x`: `A = Σ w hᵀh/r` plus
-    /// the prior information, `b` the matching gradient; held states get a
-    /// unit diagonal and no step.
+    /// The normal equations of one Gauss–Newton step at `x`: `A = Σ w hᵀh/r`
+    /// plus the prior information, `b` the matching gradient; held states
+    /// get a unit diagonal and no step.
     pub(super) fn normal_equations(
         &self,
         x: &FitState,
         inliers_of: Option<&FitState>,
         robust: bool,
-    ) -> Option<(FitCovariance, FitState, f64)> {
+    ) -> Option<Normal> {
         let mut normal = Normal {
             a: FitCovariance::zeros(),
             b: FitState::zeros(),
             cost: 0.0,
+            offset: (FitState::zeros(), 0.0, 0.0),
         };
         let sin_cos = x[PSI].sin_cos();
         let reference = inliers_of.map(|r| (r, r[PSI].sin_cos()));
@@ -50,16 +56,16 @@ impl<M: Motion> Problem<'_, M> {
                     continue;
                 }
                 let (row, e) = residual(x, sin_cos);
-                self.add_range(&mut normal, row / sigma, e / sigma, robust);
+                self.add_range(&mut normal, row / sigma, e / sigma, 1.0 / sigma, robust);
             }
         }
         self.add_priors(&mut normal, x);
-        let Normal { a, b, cost } = normal;
-        cost.is_finite().then_some((a, b, cost))
+        normal.cost.is_finite().then_some(normal)
     }
     /// Adds one range's row `h` and normalised residual `e` (Huber-weighted
-    /// if `robust`), with the held states' entries left out.
-    fn add_range(&self, normal: &mut Normal, mut h: FitState, e: f64, robust: bool) {
+    /// if `robust`), with the held states' entries left out; `unit` is the
+    /// offset's normalised row, `1/σ`.
+    fn add_range(&self, normal: &mut Normal, mut h: FitState, e: f64, unit: f64, robust: bool) {
         let large = robust && e.abs() > HUBER;
         let weight = if large { HUBER / e.abs() } else { 1.0 };
         normal.cost += if large {
@@ -74,6 +80,10 @@ impl<M: Motion> Problem<'_, M> {
         }
         normal.a += weight * h * h.transpose();
         normal.b += weight * e * h;
+        let (column, information, gradient) = &mut normal.offset;
+        *column += (weight * unit) * h;
+        *information += weight * unit * unit;
+        *gradient += weight * unit * e;
     }
     /// Adds the priors at `x`, and a unit diagonal for the held states.
     fn add_priors(&self, normal: &mut Normal, x: &FitState) {

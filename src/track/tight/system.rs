@@ -8,6 +8,7 @@ use crate::geometry::{Body, Transmitter, wrap_angle};
 use crate::track::kalman::propagate_sparse;
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, Motion, PSI, StateSlot, Step, X, Y};
 use crate::track::smooth::SlotRole;
+use crate::track::state_kind::StateKind;
 
 /// The measurement and motion model of the tight filter: everything but
 /// the track, so a step can borrow it and the track at once.
@@ -111,6 +112,13 @@ impl System {
                 ..SlotRole::default()
             },
         }
+    }
+
+    /// The common range offset state's prior variance, where the filter
+    /// learns one.
+    pub fn offset_prior(&self) -> Option<f64> {
+        let slot = self.layout.slots.slot(StateKind::RangeOffset)?;
+        Some(self.layout.sensor_state_at(slot)?.state.prior)
     }
 
     /// The number of transmitter–receiver pairs.

@@ -15,6 +15,7 @@ use crate::track::StateEstimate;
 use crate::track::kalman::positive_semidefinite;
 use crate::track::measure::Measurement;
 use crate::track::motion::{FIRST_OWN, MAX_MOTION_STATES, PSI};
+use crate::track::state_kind::StateKind;
 
 /// The speed's slot: every model's first own state.
 const SPEED: usize = FIRST_OWN;
@@ -35,12 +36,23 @@ impl<const N: usize> TrackState<N> {
             let sensor = system.layout.sensor_state_at(k);
             sensor.map_or(bias_variance, |s| s.state.prior)
         };
-        let x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
-        let p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
+        let mut x = SVector::<f64, N>::from_fn(|i, _| if i < m { start.x[i] } else { 0.0 });
+        let mut p = SMatrix::<f64, N, N>::from_fn(|i, j| match (i < m, j < m) {
             (true, true) => start.p[(i, j)],
             _ if i == j => prior(i),
             _ => 0.0,
         });
+        // The offset as the fit's ranges left it, and how it goes with the
+        // fit's states.
+        let offset_slot = system.layout.slots.slot(StateKind::RangeOffset);
+        if let (Some(k), Some(offset)) = (offset_slot.filter(|&k| k < N), start.offset) {
+            x[k] = offset.mean;
+            p[(k, k)] = offset.variance;
+            for i in 0..m {
+                p[(i, k)] = offset.cross[i];
+                p[(k, i)] = offset.cross[i];
+            }
+        }
         Self::new(x, p, start.time, at_rest)
     }
 }
