@@ -321,6 +321,25 @@ fn a_height_the_layout_cannot_tell_is_said_and_its_sigma_covers_the_error() {
     }
     let nees = squared / f64::from(n);
     assert!(nees <= 2.0, "z NEES {nees}");
+    // The smoothers report the height no surer: both passes are blind to it.
+    let events: Vec<_> = scenario.simulate(1).unwrap().map(|f| f.event).collect();
+    let make = || TightEkf::new(config, &scenario.transmitters, scenario.body.clone());
+    let floor = {
+        let mut filter = make().unwrap();
+        for event in &events {
+            usat::Estimator::update(&mut filter, event).unwrap();
+        }
+        filter.unobservable_height().unwrap()
+    };
+    for smoothed in [
+        usat::track::smooth_rts(&events, make).unwrap(),
+        usat::track::smooth_states(&events, make).unwrap(),
+    ] {
+        for estimate in &smoothed.estimates {
+            let variance = estimate.covariance.unwrap()[(2, 2)];
+            assert!(variance >= floor * floor, "{variance} against {floor}²");
+        }
+    }
     let paper = Scenario::paper(0.5);
     let mut filter = TightEkf::new(
         usat::TightEkfConfig::default(),

@@ -87,6 +87,8 @@ impl GyroSettings {
 pub struct GyroRate {
     rate: f64,
     variance: f64,
+    /// Whether the sample reads the bias state too.
+    biased: bool,
 }
 
 impl GyroRate {
@@ -96,16 +98,36 @@ impl GyroRate {
         Self {
             rate,
             variance: settings.sample_variance(),
+            biased: true,
+        }
+    }
+
+    /// A sample of a gyro not yet checked against the ranges, of no turn:
+    /// a reading of the yaw rate alone, its bias's prior spread added to
+    /// its noise. It leaves the bias alone: fused as `ω + b`, a reading of
+    /// no turn at a stop would tie `b` to `−ω`, and the ranges, showing the
+    /// turn that follows while the readings of it wait, would then drive
+    /// the bias by the turn's rate.
+    pub(crate) fn unchecked(rate: f64, settings: &GyroSettings) -> Self {
+        Self {
+            rate,
+            variance: settings.sample_variance() + settings.bias_sigma * settings.bias_sigma,
+            biased: false,
         }
     }
 }
 
 impl Measurement for GyroRate {
     fn row(&self, state: &StateView<'_>, _k: usize, _taken: Taken) -> Option<MeasurementRow> {
-        let (omega, bias) = (
-            state.slot(StateKind::YawRate)?,
-            state.slot(StateKind::GyroBias)?,
-        );
+        let omega = state.slot(StateKind::YawRate)?;
+        if !self.biased {
+            return Some(MeasurementRow {
+                jacobian: super::Jacobian::Unit(omega),
+                innovation: self.rate - state.at(omega),
+                variance: self.variance,
+            });
+        }
+        let bias = state.slot(StateKind::GyroBias)?;
         Some(MeasurementRow {
             jacobian: super::Jacobian::Pair((omega, 1.0), (bias, 1.0)),
             innovation: self.rate - state.at(omega) - state.at(bias),

@@ -122,6 +122,20 @@ impl Merge {
         self.disagreements += usize::from(!agreed);
     }
 
+    /// Reports no height with a σ below `floor` (see
+    /// [`Smoothable::height_floor`]).
+    pub(super) fn floor_height(&mut self, floor: Option<f64>) {
+        let Some(floor) = floor else {
+            return;
+        };
+        let estimates = self.estimates.iter_mut();
+        for estimate in estimates.chain(self.forward.iter_mut().map(|(_, e)| e)) {
+            if let Some(covariance) = estimate.covariance.as_mut() {
+                covariance[(2, 2)] = covariance[(2, 2)].max(floor * floor);
+            }
+        }
+    }
+
     pub(super) fn finish(mut self, refused: (usize, usize)) -> Smoothed {
         let combined = self.forward.len();
         let fell_back = self.disagreements as f64 > MAX_DISAGREEMENT * combined as f64;
@@ -166,6 +180,15 @@ pub trait Smoothable: Estimator + Clone {
     /// switch to another of the tracks it keeps. A smoother does not carry
     /// information across such a change.
     fn lineage(&self) -> u64;
+
+    /// The least σ the height may be reported with, metres, where the
+    /// filter found the layout cannot tell it (the tight filter's
+    /// [`unobservable_height`](crate::TightEkf::unobservable_height)): a
+    /// smoother reports none smaller, since two passes that each cannot
+    /// see the height do not see it together. `None` by default.
+    fn height_floor(&self) -> Option<f64> {
+        None
+    }
 
     /// The filter as one Gaussian track, as [`smooth_rts`] runs it forward
     /// and [`smooth_states`] backward: a filter that mixes several tracks

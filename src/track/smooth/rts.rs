@@ -135,6 +135,7 @@ pub fn smooth_rts_inputs<F: Smoothable>(
     for (smoothed, filtered, agreed) in merge {
         out.both(smoothed, filtered, agreed);
     }
+    out.floor_height(forward.height_floor());
     Ok(out.finish((refused, 0)))
 }
 

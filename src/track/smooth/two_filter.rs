@@ -125,6 +125,7 @@ pub fn smooth_states_inputs<F: Reversible>(
             );
         }
     }
+    merge.floor_height(forward.height_floor());
     Ok(merge.finish((refused_forward, refused_backward)))
 }
 

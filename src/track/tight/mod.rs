@@ -499,6 +499,10 @@ impl Smoothable for TightEkf {
         self
     }
 
+    fn height_floor(&self) -> Option<f64> {
+        self.run.unobservable_height
+    }
+
     fn lineage(&self) -> u64 {
         let c = &self.run.counts;
         // While a body of one receiver searches for its heading, the track

@@ -330,17 +330,10 @@ impl YawRateCheck {
 
     /// What to fuse of a gyro's reading `rate` at `time`, the track showing
     /// `shown`; `None`: nothing. Unless `settings` trust the gyro as read,
-    /// nothing is fused until the ranges have judged it, a scale within
-    /// 20 % of 1 agreeing.
-    ///
-    /// Not even its readings of no turn, as the wheels' are: fused as
-    /// `ω + b`, a reading of no turn at a stop ties the bias `b` to `−ω`,
-    /// and the ranges, showing the turn that follows while its readings
-    /// wait, then drive `b` by the turn's rate (to −0.1 rad/s within 5 s on
-    /// the trolley analog); fused as `ω` alone, 100 of them a second pin
-    /// the turn rate to zero at every turn's start until they stop, and
-    /// held the trolley analog's heading at 4.8° RMS until judged, against
-    /// 1.9° for its ranges alone.
+    /// it is on probation as the wheels' yaw rate is (see
+    /// [`OdometryCheck::take`]), a scale within 20 % of 1 agreeing, and its
+    /// readings of no turn on probation are readings of the yaw rate alone
+    /// (see [`GyroRate::unchecked`]).
     pub fn take_gyro(
         &mut self,
         time: f64,
@@ -352,10 +345,12 @@ impl YawRateCheck {
             return Some(GyroRate::new(rate, settings));
         }
         let sigma = settings.sample_variance().sqrt();
-        let taken = self.take(time, (rate, sigma), shown, GYRO_REACH);
-        taken
-            .filter(|_| self.scale.verdict != Verdict::Unchecked)
-            .map(|rate| GyroRate::new(rate, settings))
+        let taken = self.take(time, (rate, sigma), shown, GYRO_REACH)?;
+        Some(if self.scale.verdict == Verdict::Unchecked {
+            GyroRate::unchecked(taken, settings)
+        } else {
+            GyroRate::new(taken, settings)
+        })
     }
 
     fn take(
