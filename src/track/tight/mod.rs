@@ -2,9 +2,15 @@
 //! own reception time.
 //!
 //! - `config`: [`TightEkfConfig`] and the pair-bias model;
-//! - `model`: the layout, body and settings, and how a track moves and takes
-//!   a firing (everything but the state);
-//! - `track`: the state and covariance, sized once for the motion model.
+//! - `system`: the layout, body and settings, and how a track moves and
+//!   takes a firing (`ranges`) or a reading (`reading`): everything but the
+//!   state; `sensors`, the states the robot's own sensors add;
+//! - `state`, `track`: one track's state and covariance, sized once for the
+//!   motion model (`dispatch` names the model at run time);
+//! - `run`: the track and what the run keeps beside it (`alternatives`,
+//!   `bank`, `heading_search`, `held`, `mix`), its starts (`start`,
+//!   `start_fit`, `recent`) and its checks (`divergence`, `sensor_check`);
+//! - `history`: late inputs; `learnt`: what the filter learnt of its inputs.
 
 mod alternatives;
 mod bank;
