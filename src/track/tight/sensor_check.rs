@@ -134,10 +134,10 @@ struct Episode {
 /// across the next windows (its motion model foresees no turn, and the
 /// readings of one are not fused until judged): a window's `b` is smaller
 /// than its `a` at a turn's start and larger after its end, shrinking `k`
-/// or, chosen by `a`, inflating it (by a third on the trolley analog's
-/// corners). Over a whole episode the smear adds up to nothing, and the
-/// change shown is the difference of its ends, of about one window's σ
-/// however long it is.
+/// or, chosen by `a`, inflating it (docs/maths.md §10.5g has the trolley
+/// analog's figures). Over a whole episode the smear adds up to nothing,
+/// and the change shown is the difference of its ends, of about one
+/// window's σ however long it is.
 #[derive(Debug, Clone, Copy)]
 struct Scale {
     verdict: Verdict,

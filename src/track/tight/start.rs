@@ -520,9 +520,9 @@ impl<'a, M: Motion> Problem<'a, M> {
 /// `normal` is the fit's at its optimum (its `b`, the gradient, zero).
 ///
 /// The fit holds `b` at zero, where z and α take up a delay, and its
-/// covariance then claims them known to the ranges' noise: a filter
-/// starting from it found `b` to 2 mm in its first second, 90 mm off, on
-/// the paper's ultrasonic room. With `b` beside them, the joint
+/// covariance then claims them known to the ranges' noise, so a filter
+/// started from it is sure of a `b` far from the truth under ceiling
+/// transmitters (docs/maths.md §10.3). With `b` beside them, the joint
 /// information `[[A, c], [cᵀ, d]]` (`c = Σ h/σ²`, `d = Σ 1/σ² + 1/prior`)
 /// gives `P_bb = 1/(d − cᵀA⁻¹c)`, `P_xb = −A⁻¹c P_bb`,
 /// `P_xx = A⁻¹ + A⁻¹c cᵀA⁻¹ P_bb`.
