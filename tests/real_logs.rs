@@ -261,24 +261,8 @@ fn a_gyro_that_contradicts_the_ranges_is_found() {
         panic!("{verdict:?}");
     };
     assert!((scale - 2.0).abs() < 0.3, "scale {scale}");
-    eprintln!("correct unchecked {:?}", arc_with_gyro(1.0, false));
-    eprintln!("alone unlearnt {:?}", arc(|_, c| c.noise_learning = None).0);
-    eprintln!("alone unmixed {:?}", arc(|_, c| c.motion_mix = None).0);
-    eprintln!(
-        "gyro learnt {:?}",
-        arc(|s, c| {
-            s.sensors.gyro = Some(usat::sim::SimulatedGyro::default());
-            c.gyro = Some(usat::GyroSettings::default());
-            c.noise_learning = Some(usat::NoiseLearning {
-                beside_sensors: true,
-                ..Default::default()
-            });
-        })
-        .0
-    );
-    eprintln!(
-        "alone {alone} correct {correct} flipped {flipped} trusted {trusted} doubled {doubled}"
-    );
+    // Measured (4 seeds): ranges alone 7.5 mm, a right gyro 6.8 mm (6.2
+    // trusted as read), flipped 6.7 mm (40.5 trusted), doubled 6.7 mm.
     assert!(flipped <= alone, "{flipped} m against {alone} m alone");
     assert!(
         trusted > alone,
@@ -386,11 +370,11 @@ fn standing_is_no_worse_than_moving() {
     }
     let rms = |phase: usize, k: usize| (sums[phase][k] / counts[phase]).sqrt();
     let (stood, moved) = (rms(0, 0), rms(1, 0));
-    // Measured (20 seeds of three stops over 70 s): 16.6 mm standing,
-    // 25.5 mm moving.
+    // Measured (these 6 seeds): 19.8 mm standing, 28.0 mm moving; over 20
+    // (`usat consistency`) 16.6 and 25.2 mm.
     assert!(stood <= moved, "standing {stood} m, moving {moved} m");
     // The heading error over its claimed σ, standing and moving; measured
-    // 1.15 and 1.12 (4.4° against 3.9°, 4.0° against 3.6°).
+    // 1.14 and 1.12 (over 20 seeds 4.46° against 3.84°, 4.07° against 3.61°).
     let (stood, moved) = (rms(0, 1) / rms(0, 2), rms(1, 1) / rms(1, 2));
     assert!(
         stood <= 1.1 * moved,
@@ -428,12 +412,7 @@ fn an_ultrasonic_delay_is_learnt_as_the_bound_allows() {
         let mut bounds = 0.0;
         for seed in seeds.clone() {
             let along = bound.along(&scenario, seed).unwrap();
-            let times: Vec<f64> = along
-                .points()
-                .iter()
-                .map(|p| p.time)
-                .filter(|t| *t >= 0.0)
-                .collect();
+            let times = along.points().iter().map(|p| p.time).filter(|t| *t >= 0.0);
             bounds += along.position_rms(times).unwrap() / 8.0;
         }
         let (learnt, ignored) = (rms(learning), rms(usat::TightEkfConfig::default()));

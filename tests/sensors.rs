@@ -384,11 +384,6 @@ fn the_trolley_with_a_gyro_is_tracked_near_its_heading_bound() {
         let mut filter =
             TightEkf::new(config, &scenario.transmitters, scenario.body.clone()).unwrap();
         let trace = ErrorTrace::run(&scenario, seed, &mut filter).unwrap();
-        eprintln!(
-            "VERDICT {:?} {:?}",
-            filter.gyro_verdict(),
-            filter.state_entry("gyro_bias")
-        );
         let bound = GyroBound::default().along(&scenario, seed).unwrap();
         let times = || trace.between(0.0, f64::INFINITY).map(|p| p.time);
         let heading =

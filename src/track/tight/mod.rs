@@ -337,8 +337,10 @@ impl TightEkf {
             Input::Ranges(ref event) => run.fuse_event(system, event),
             Input::Gyro(g) if let Some(gyro) = config.gyro => {
                 // As the check against the ranges says; a reading it
-                // withholds changes nothing.
-                let shown = run.shown_motion(system);
+                // withholds changes nothing. The track is shown to the
+                // check only while it judges.
+                let judging = run.gyro_check.judging(gyro.checked);
+                let shown = judging.then(|| run.shown_motion(system)).flatten();
                 match run.gyro_check.take_gyro(time, g.yaw_rate, shown, &gyro) {
                     Some(reading) => run.fuse_reading(system, time, &reading),
                     None => Ok(()),
@@ -346,8 +348,9 @@ impl TightEkf {
             }
             Input::Odometry(o) if let Some(wheels) = config.odometry => {
                 // Each channel as the check against the ranges says.
-                let shown = run.shown_motion(system);
                 let one_receiver = system.body.receiver_count() == 1;
+                let judging = run.odometry_check.judging(&wheels, one_receiver);
+                let shown = judging.then(|| run.shown_motion(system)).flatten();
                 let taken = run.odometry_check.take(
                     time,
                     (o.speed, o.yaw_rate),

@@ -85,7 +85,6 @@ pub(super) struct Shown {
 #[derive(Debug, Clone, Copy, Default)]
 struct Moments {
     sums: [f64; 4],
-    count: usize,
 }
 
 impl Moments {
@@ -98,17 +97,17 @@ impl Moments {
         {
             *sum += term;
         }
-        self.count += 1;
     }
 
-    /// `k` and its relative σ, from the first on (each is several
-    /// windows).
+    /// `k` and its relative σ, from the first episode on (each is several
+    /// windows); `None` before it.
     fn scale(&self) -> Option<(f64, f64)> {
         let [ab, bb, bbs, ss] = self.sums;
         // k = Σab/Σb², less its shrinking by the errors in b (Σb² holds
         // their Σσ² too); relative σ √(Σb²σ²)/Σb².
         let scale = ab / (bb - ss);
-        (self.count >= 1 && scale.is_finite()).then(|| (scale, bbs.sqrt() / bb))
+        // Before any episode, 0/0.
+        scale.is_finite().then(|| (scale, bbs.sqrt() / bb))
     }
 }
 
@@ -328,8 +327,15 @@ impl YawRateCheck {
         self.scale.verdict
     }
 
+    /// Whether the track is still to be compared with the readings: the
+    /// channel is checked and not yet judged.
+    pub fn judging(&self, checked: bool) -> bool {
+        checked && self.scale.verdict == Verdict::Unchecked
+    }
+
     /// What to fuse of a gyro's reading `rate` at `time`, the track showing
-    /// `shown`; `None`: nothing. Unless `settings` trust the gyro as read,
+    /// `shown` (needed only while [`judging`](Self::judging)); `None`:
+    /// nothing. Unless `settings` trust the gyro as read,
     /// it is on probation as the wheels' yaw rate is (see
     /// [`OdometryCheck::take`]), a scale within 20 % of 1 agreeing, and its
     /// readings of no turn on probation are readings of the yaw rate alone
@@ -457,6 +463,17 @@ impl OdometryCheck {
         }
     }
 
+    /// Whether the track is still to be compared with the readings: the
+    /// wheels are checked and a channel they judge is not yet judged.
+    pub fn judging(
+        &self,
+        settings: &crate::track::measure::OdometrySettings,
+        one_receiver: bool,
+    ) -> bool {
+        let speed = !one_receiver && self.speed.verdict() == Verdict::Unchecked;
+        settings.checked && (speed || self.yaw_rate.verdict() == Verdict::Unchecked)
+    }
+
     /// What to fuse of a wheel reading of `speed` and `yaw_rate` at `time`,
     /// the track showing `shown`; `settings` give the readings' noise and
     /// the scale states' priors.
@@ -470,6 +487,8 @@ impl OdometryCheck {
     /// A body of one receiver cannot tell its speed's sign from the ranges
     /// (the same course, the heading turned by π): its speed is fused as
     /// read, and not judged.
+    ///
+    /// `shown` is needed only while [`judging`](Self::judging).
     pub fn take(
         &mut self,
         time: f64,

@@ -443,22 +443,23 @@ impl<'a, M: Motion> Problem<'a, M> {
         let mut p = a.cholesky()?.inverse();
         let (mut x, mut offset) = (x, None);
         if let Some(prior) = self.offset_prior {
-            let (start, p_offset) = joint_with_offset(&normal, &p, prior);
+            let mut joint = joint_with_offset(&normal, &p, prior);
+            // P_xx = A⁻¹ + P_xb P_xbᵀ / P_bb.
+            p += joint.cross * joint.cross.transpose() / joint.variance;
             // Where the layout cannot tell the height, it trades with the
             // offset almost exactly (every range's row in z nearly the
             // same constant): the ranges cannot place both, and the step
             // would move the height by metres. Both stay where the fit put
             // them, with the joint covariance.
-            let flat = self.system.unobservable_height(x[Z]).is_some();
-            if !flat {
-                x += start.cross;
+            if self.system.unobservable_height(x[Z]).is_some() {
+                joint.mean = 0.0;
+            } else {
+                // The states' part of the joint step: Δx = P_xb Δb / P_bb.
+                x += joint.cross * (joint.mean / joint.variance);
             }
-            offset = Some(OffsetStart {
-                mean: if flat { 0.0 } else { start.mean },
-                variance: start.variance * misfit.max(1.0),
-                cross: p_offset * misfit.max(1.0),
-            });
-            p = start_covariance(&p, &p_offset, start.variance);
+            joint.variance *= misfit.max(1.0);
+            joint.cross *= misfit.max(1.0);
+            offset = Some(joint);
         }
         p *= misfit.max(1.0);
         let half_window = 0.5 * (self.time - self.earliest);
@@ -513,44 +514,33 @@ impl<'a, M: Motion> Problem<'a, M> {
 }
 
 /// The fit's ranges with a common offset `b` of prior mean zero and
-/// variance `prior` beside its states (docs/maths.md §10.3): the
-/// Gauss–Newton step of the joint fit from the fit's optimum at `b = 0`,
-/// and `b`'s variance and covariance with the states. Returned as an
-/// [`OffsetStart`] whose `cross` is the states' step, and `P_xb`.
-/// `normal` is the fit's at its optimum (its `b`, the gradient, zero).
+/// variance `prior` beside its states (docs/maths.md §10.3): `b`'s
+/// variance and covariance with the states in the joint fit, and its mean
+/// after the joint fit's Gauss–Newton step from the fit's optimum at
+/// `b = 0`, where the states' gradient is zero (`normal` is the fit's
+/// there).
 ///
 /// The fit holds `b` at zero, where z and α take up a delay, and its
 /// covariance then claims them known to the ranges' noise, so a filter
 /// started from it is sure of a `b` far from the truth under ceiling
-/// transmitters (docs/maths.md §10.3). With `b` beside them, the joint
-/// information `[[A, c], [cᵀ, d]]` (`c = Σ h/σ²`, `d = Σ 1/σ² + 1/prior`)
-/// gives `P_bb = 1/(d − cᵀA⁻¹c)`, `P_xb = −A⁻¹c P_bb`,
-/// `P_xx = A⁻¹ + A⁻¹c cᵀA⁻¹ P_bb`.
+/// transmitters. With `b` beside them, the joint information
+/// `[[A, c], [cᵀ, d]]` (`c = Σ h/σ²`, `d = Σ 1/σ² + 1/prior`) gives
+/// `P_bb = 1/(d − cᵀA⁻¹c)` and `P_xb = −A⁻¹c P_bb`, and the step
+/// `[Δx; Δb] = P [0; g_b]` gives `Δb = P_bb g_b` (and `Δx = P_xb g_b`).
+/// Taking the states' gradient as zero rather than as summed keeps out
+/// its rounding, which `A⁻¹` would amplify along a state the ranges barely
+/// see (a flat layout's height).
 fn joint_with_offset(
     normal: &super::start_fit::Normal,
     inverse: &FitCovariance,
     prior: f64,
-) -> (OffsetStart, FitState) {
+) -> OffsetStart {
     let (column, information, gradient) = normal.offset;
     let u = inverse * column;
     let variance = 1.0 / (information + 1.0 / prior - column.dot(&u));
-    let p_offset = -u * variance;
-    // The joint step [Δx; Δb] = P [g_x; g_b] from the fit's optimum, where
-    // g_x is zero: the rest of it, amplified by A⁻¹ along a state the
-    // ranges barely see (a flat layout's height), would be noise.
-    let step = p_offset * gradient;
-    let mean = variance * gradient;
-    (
-        OffsetStart {
-            mean,
-            variance,
-            cross: step,
-        },
-        p_offset,
-    )
-}
-
-/// `P_xx = A⁻¹ + P_xb P_xbᵀ / P_bb` of [`joint_with_offset`].
-fn start_covariance(inverse: &FitCovariance, p_offset: &FitState, variance: f64) -> FitCovariance {
-    inverse + p_offset * p_offset.transpose() / variance
+    OffsetStart {
+        mean: variance * gradient,
+        variance,
+        cross: -u * variance,
+    }
 }

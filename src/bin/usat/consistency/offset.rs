@@ -64,9 +64,7 @@ fn bound(
     for seed in 1..=seeds {
         let along = bound.along(scenario, seed)?;
         let times = along.points().iter().map(|p| p.time).filter(|t| *t >= from);
-        sum += along
-            .position_rms(times.collect::<Vec<_>>())
-            .unwrap_or(f64::NAN);
+        sum += along.position_rms(times).unwrap_or(f64::NAN);
     }
     Ok(sum / seeds as f64 * 1e3)
 }
